@@ -1,0 +1,436 @@
+//! The paper's backstepping controller, corrected, and its integral variant.
+//!
+//! # The laws, and where they differ from the paper
+//!
+//! With the paper's errors `e_i = x_ir - x_i` (eq. 12) and
+//! `e_{i+1} = x_{i+1} - x'_ir - c_i e_i` (eq. 16), the equality case of eq. (19)
+//! asks each second-order subsystem (angle or position, and its rate) for
+//!
+//! ```text
+//! x''_des = x''_r + c_i e_i' + e_i - c_{i+1} e_{i+1}            (the bracket of (20))
+//! ```
+//!
+//! which makes `V = (e_i^2 + e_{i+1}^2) / 2` decrease as `V' = -c_i e_i^2 - c_{i+1} e_{i+1}^2`.
+//! Eq. (20) as printed has two typos, fixed here: the pitch law uses `- c4 e4`
+//! (the paper prints `- c5 e5`) and the altitude law ends in `+ e7` (printed `+ z7`).
+//!
+//! - **Altitude** (eq. 20, `u1`): `u1 = m (z''_des + g) / (c(phi) c(theta))` with
+//!   `b4 = 1/m` (the paper uses `b4` without defining it); the cosine is guarded
+//!   from below by [`MIN_TILT_COSINE`].
+//! - **Attitude** (eq. 20, `u2, u3, u4`): the paper divides by `b_i = 1/I_i` and
+//!   subtracts `a_i` times products of Euler rates, which is the inverse of its
+//!   model (7)-(9), itself the small-angle form of the rigid-body equations (with
+//!   `a1 = (Iyy - Izz)/Ixx`, corrected from the printed `(Iyy - Ixx)/Ixx`). Here the
+//!   exact map is inverted instead: body rates `w = E(eta) eta'` (the inverse of
+//!   eq. (1)'s Euler-rate matrix), so `w' = E eta''_des + E' eta'` and
+//!   `u = I w' + w x (I w)`. At hover (`E = 1`, `E' = 0`) this is exactly (20); away
+//!   from hover it keeps `V' <= 0` along the true dynamics, not only along (7)-(9).
+//! - **Position** (x, y: not in the paper): the same two-step law as altitude gives
+//!   a desired horizontal acceleration, turned into desired roll and pitch by
+//!   [`desired_roll_pitch`]. The attitude laws need the first and second derivatives
+//!   of those desired angles; differentiating the outer loop analytically needs the
+//!   vehicle's jerk, so they come from a critically damped second-order command
+//!   filter instead (command-filtered backstepping, Farrell et al., IEEE TAC 2009):
+//!   its state gives the filtered angle, its rate and its acceleration, consistent
+//!   with each other by construction. Yaw's derivatives come from the trajectory.
+//!
+//! # Integral backstepping
+//!
+//! The fix the paper suggests (section 4) and Bouabdallah & Siegwart (IROS 2007)
+//! use: with `chi = integral of e_i`, the virtual control becomes
+//! `x'_des = x'_r + c_i e_i + lambda_i chi` and the law
+//! `x''_des = x''_r + c_i e_i' + lambda_i e_i + e_i - c_{i+1} e_{i+1}`; then
+//! `V = (e_i^2 + lambda_i chi^2 + e_{i+1}^2) / 2` has `V' = -c_i e_i^2 - c_{i+1} e_{i+1}^2`,
+//! and a constant disturbance leaves no steady-state error. Integrators are clamped
+//! (`integral_limit_*`) and frozen while the rotors saturate (anti-windup).
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use quad_model::{Mixer, VehicleParams, Wrench};
+
+use crate::common::{
+    check_inputs, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput, Controller, ControllerKind,
+    ControllerStatus, FlightState, MIN_TILT_COSINE,
+};
+use crate::trajectory::Reference;
+
+/// Gains of the plain backstepping controller. Each pair `(c_i, c_{i+1})` places
+/// the linearised closed loop of its axis at `s^2 + (c_i + c_{i+1}) s + 1 + c_i c_{i+1}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BacksteppingGains {
+    /// `c` on the position errors x, y, z (z: the paper's c7), 1/s. Default [2.5, 2.5, 3.0].
+    pub position: [f64; 3],
+    /// `c` on the velocity errors x, y, z (z: the paper's c8), 1/s. Default [2.5, 2.5, 3.0].
+    pub velocity: [f64; 3],
+    /// `c` on the roll, pitch, yaw errors (the paper's c1, c3, c5), 1/s. Default [16, 16, 8].
+    pub attitude: [f64; 3],
+    /// `c` on the roll, pitch, yaw rate errors (the paper's c2, c4, c6), 1/s. Default [16, 16, 8].
+    pub rate: [f64; 3],
+    /// Largest desired tilt the position loop asks for, rad. Default 0.6 (34 degrees).
+    pub max_tilt_rad: f64,
+    /// Natural frequency of the command filter on desired roll and pitch, rad/s. Default 50.
+    pub command_filter_radps: f64,
+}
+
+impl Default for BacksteppingGains {
+    fn default() -> Self {
+        Self {
+            position: [2.5, 2.5, 3.0],
+            velocity: [2.5, 2.5, 3.0],
+            attitude: [16.0, 16.0, 8.0],
+            rate: [16.0, 16.0, 8.0],
+            max_tilt_rad: 0.6,
+            command_filter_radps: 50.0,
+        }
+    }
+}
+
+impl BacksteppingGains {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (name, v) in [
+            ("position", &self.position),
+            ("velocity", &self.velocity),
+            ("attitude", &self.attitude),
+            ("rate", &self.rate),
+        ] {
+            for (i, g) in v.iter().enumerate() {
+                in_range_open_min(&format!("{name}[{i}]"), *g, 0.0, 1000.0)?;
+            }
+        }
+        in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
+        in_range_open_min("command_filter_radps", self.command_filter_radps, 0.0, 1000.0)
+    }
+}
+
+/// Gains of integral backstepping: the backstepping gains plus integral gains
+/// (`lambda`) and integrator limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegralBacksteppingGains {
+    /// As [`BacksteppingGains::position`].
+    pub position: [f64; 3],
+    /// As [`BacksteppingGains::velocity`].
+    pub velocity: [f64; 3],
+    /// As [`BacksteppingGains::attitude`].
+    pub attitude: [f64; 3],
+    /// As [`BacksteppingGains::rate`].
+    pub rate: [f64; 3],
+    /// As [`BacksteppingGains::max_tilt_rad`].
+    pub max_tilt_rad: f64,
+    /// As [`BacksteppingGains::command_filter_radps`].
+    pub command_filter_radps: f64,
+    /// `lambda` on the integrated position errors x, y, z, 1/s^2. Default [2.0, 2.0, 3.0].
+    pub integral_position: [f64; 3],
+    /// `lambda` on the integrated roll, pitch, yaw errors, 1/s^2. Default [0, 0, 4]:
+    /// the model puts no disturbance moment on roll and pitch (drag acts at the centre
+    /// of mass), so integral action there would only add lag; yaw keeps one against
+    /// rotor mismatch.
+    pub integral_attitude: [f64; 3],
+    /// Clamp on each integrated position error, m s. Default 2.0.
+    pub integral_limit_position_m_s: f64,
+    /// Clamp on each integrated attitude error, rad s. Default 0.5.
+    pub integral_limit_attitude_rad_s: f64,
+}
+
+impl Default for IntegralBacksteppingGains {
+    fn default() -> Self {
+        let b = BacksteppingGains::default();
+        Self {
+            position: b.position,
+            velocity: b.velocity,
+            attitude: b.attitude,
+            rate: b.rate,
+            max_tilt_rad: b.max_tilt_rad,
+            command_filter_radps: b.command_filter_radps,
+            integral_position: [2.0, 2.0, 3.0],
+            integral_attitude: [0.0, 0.0, 4.0],
+            integral_limit_position_m_s: 2.0,
+            integral_limit_attitude_rad_s: 0.5,
+        }
+    }
+}
+
+impl IntegralBacksteppingGains {
+    /// The backstepping part.
+    pub fn backstepping(&self) -> BacksteppingGains {
+        BacksteppingGains {
+            position: self.position,
+            velocity: self.velocity,
+            attitude: self.attitude,
+            rate: self.rate,
+            max_tilt_rad: self.max_tilt_rad,
+            command_filter_radps: self.command_filter_radps,
+        }
+    }
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.backstepping().validate()?;
+        all_in_range("integral_position", &self.integral_position, 0.0, 1000.0)?;
+        all_in_range("integral_attitude", &self.integral_attitude, 0.0, 1000.0)?;
+        in_range(
+            "integral_limit_position_m_s",
+            self.integral_limit_position_m_s,
+            0.0,
+            1000.0,
+        )?;
+        in_range(
+            "integral_limit_attitude_rad_s",
+            self.integral_limit_attitude_rad_s,
+            0.0,
+            1000.0,
+        )
+    }
+}
+
+/// A critically damped second-order filter `x'' = w^2 (u - x) - 2 w x'` that
+/// yields a smooth signal with its first and second derivatives.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct CommandFilter {
+    value: f64,
+    rate: f64,
+}
+
+impl CommandFilter {
+    /// Advances by `dt_s` toward `input`; returns (value, rate, acceleration).
+    fn update(&mut self, input: f64, natural_radps: f64, dt_s: f64) -> (f64, f64, f64) {
+        let w = natural_radps;
+        let accel = w * w * (input - self.value) - 2.0 * w * self.rate;
+        // Semi-implicit Euler: stable for w dt < 1 at any plausible rate.
+        self.rate += accel * dt_s;
+        self.value += self.rate * dt_s;
+        let accel_next = w * w * (input - self.value) - 2.0 * w * self.rate;
+        (self.value, self.rate, accel_next)
+    }
+}
+
+/// Integral terms: all zero for plain backstepping.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct IntegralTerms {
+    position: Vector3<f64>,
+    attitude: Vector3<f64>,
+    limit_position: f64,
+    limit_attitude: f64,
+}
+
+/// Plain or integral backstepping (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct BacksteppingController {
+    kind: ControllerKind,
+    gains: BacksteppingGains,
+    lambda: IntegralTerms,
+    vehicle: VehicleParams,
+    mixer: Mixer,
+    inertia: Matrix3<f64>,
+    integral_position_m_s: Vector3<f64>,
+    integral_attitude_rad_s: Vector3<f64>,
+    roll_filter: CommandFilter,
+    pitch_filter: CommandFilter,
+    filters_initialised: bool,
+    last_saturated: bool,
+    status: ControllerStatus,
+}
+
+impl BacksteppingController {
+    /// Plain backstepping for the nominal vehicle `vehicle`.
+    pub fn new(gains: BacksteppingGains, vehicle: &VehicleParams) -> Result<Self, ParamError> {
+        gains.validate()?;
+        Ok(Self::build(
+            ControllerKind::Backstepping,
+            gains,
+            IntegralTerms::default(),
+            vehicle,
+        ))
+    }
+
+    /// Integral backstepping for the nominal vehicle `vehicle`.
+    pub fn new_integral(gains: IntegralBacksteppingGains, vehicle: &VehicleParams) -> Result<Self, ParamError> {
+        gains.validate()?;
+        let lambda = IntegralTerms {
+            position: Vector3::from(gains.integral_position),
+            attitude: Vector3::from(gains.integral_attitude),
+            limit_position: gains.integral_limit_position_m_s,
+            limit_attitude: gains.integral_limit_attitude_rad_s,
+        };
+        Ok(Self::build(
+            ControllerKind::IntegralBackstepping,
+            gains.backstepping(),
+            lambda,
+            vehicle,
+        ))
+    }
+
+    fn build(kind: ControllerKind, gains: BacksteppingGains, lambda: IntegralTerms, vehicle: &VehicleParams) -> Self {
+        Self {
+            kind,
+            gains,
+            lambda,
+            vehicle: vehicle.clone(),
+            mixer: Mixer::new(vehicle),
+            inertia: Matrix3::from_diagonal(&Vector3::from(vehicle.inertia_kg_m2)),
+            integral_position_m_s: Vector3::zeros(),
+            integral_attitude_rad_s: Vector3::zeros(),
+            roll_filter: CommandFilter::default(),
+            pitch_filter: CommandFilter::default(),
+            filters_initialised: false,
+            last_saturated: false,
+            status: ControllerStatus::default(),
+        }
+    }
+
+    /// The gains in use.
+    pub fn gains(&self) -> &BacksteppingGains {
+        &self.gains
+    }
+}
+
+/// One backstepping step on a scalar subsystem with `error = x_r - x`,
+/// `error_rate = x'_r - x'`: returns (desired second derivative, the rate error
+/// `e_{i+1} = x' - x'_r - c_i e_i - lambda chi`, the Lyapunov value).
+fn backstep_axis(
+    error: f64,
+    error_rate: f64,
+    reference_accel: f64,
+    c_i: f64,
+    c_next: f64,
+    lambda: f64,
+    integral: f64,
+) -> (f64, f64, f64) {
+    let e_next = -error_rate - c_i * error - lambda * integral;
+    let accel = reference_accel + c_i * error_rate + lambda * error + error - c_next * e_next;
+    let lyapunov = 0.5 * (error * error + lambda * integral * integral + e_next * e_next);
+    (accel, e_next, lyapunov)
+}
+
+impl Controller for BacksteppingController {
+    fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    fn update(&mut self, state: &FlightState, reference: &Reference, dt_s: f64) -> Result<ControlOutput, ControlError> {
+        check_inputs(state, reference, dt_s)?;
+        let g = self.vehicle.gravity_mps2;
+        let m = self.vehicle.mass_kg;
+        let (angles, euler_rates) = euler_state(state);
+
+        // Position and altitude subsystems (x, y: ours; z: eq. (20), u1).
+        let position_error = reference.position_m - state.position_m;
+        let velocity_error = reference.velocity_mps - state.velocity_mps;
+        if !self.last_saturated {
+            self.integral_position_m_s += position_error * dt_s;
+        }
+        let limit = self.lambda.limit_position;
+        self.integral_position_m_s = self.integral_position_m_s.map(|v| v.clamp(-limit, limit));
+        let mut accel_des = Vector3::zeros();
+        let mut lyapunov = [0.0; 6];
+        for axis in 0..3 {
+            let (a, _, v) = backstep_axis(
+                position_error[axis],
+                velocity_error[axis],
+                reference.acceleration_mps2[axis],
+                self.gains.position[axis],
+                self.gains.velocity[axis],
+                self.lambda.position[axis],
+                self.integral_position_m_s[axis],
+            );
+            accel_des[axis] = a;
+            lyapunov[axis] = v;
+        }
+        let tilt_cosine = (angles.roll_rad.cos() * angles.pitch_rad.cos()).max(MIN_TILT_COSINE);
+        let thrust_n = (m * (accel_des.z + g) / tilt_cosine).max(0.0);
+
+        // Desired roll and pitch, smoothed with their derivatives by the command filter.
+        let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, self.gains.max_tilt_rad, 0.2 * g);
+        if !self.filters_initialised {
+            self.roll_filter = CommandFilter {
+                value: roll_des,
+                rate: 0.0,
+            };
+            self.pitch_filter = CommandFilter {
+                value: pitch_des,
+                rate: 0.0,
+            };
+            self.filters_initialised = true;
+        }
+        let wn = self.gains.command_filter_radps;
+        let (roll_r, roll_rate_r, roll_accel_r) = self.roll_filter.update(roll_des, wn, dt_s);
+        let (pitch_r, pitch_rate_r, pitch_accel_r) = self.pitch_filter.update(pitch_des, wn, dt_s);
+        let eta_r = Vector3::new(roll_r, pitch_r, reference.yaw_rad);
+        let eta_rate_r = Vector3::new(roll_rate_r, pitch_rate_r, reference.yaw_rate_radps);
+        let eta_accel_r = Vector3::new(roll_accel_r, pitch_accel_r, reference.yaw_acceleration_radps2);
+
+        // Attitude subsystems (eq. (20), u2..u4, on the exact kinematics).
+        let eta = Vector3::new(angles.roll_rad, angles.pitch_rad, angles.yaw_rad);
+        let mut attitude_error = eta_r - eta;
+        attitude_error.z = wrap_angle(attitude_error.z);
+        let attitude_rate_error = eta_rate_r - euler_rates;
+        if !self.last_saturated {
+            self.integral_attitude_rad_s += attitude_error * dt_s;
+        }
+        let limit = self.lambda.limit_attitude;
+        self.integral_attitude_rad_s = self.integral_attitude_rad_s.map(|v| v.clamp(-limit, limit));
+        let mut eta_accel_des = Vector3::zeros();
+        for axis in 0..3 {
+            let (a, _, v) = backstep_axis(
+                attitude_error[axis],
+                attitude_rate_error[axis],
+                eta_accel_r[axis],
+                self.gains.attitude[axis],
+                self.gains.rate[axis],
+                self.lambda.attitude[axis],
+                self.integral_attitude_rad_s[axis],
+            );
+            eta_accel_des[axis] = a;
+            lyapunov[3 + axis] = v;
+        }
+        let (sf, cf) = angles.roll_rad.sin_cos();
+        let (st, ct) = angles.pitch_rad.sin_cos();
+        let (df, dt) = (euler_rates.x, euler_rates.y);
+        // w = E eta', E the inverse of eq. (1)'s Euler-rate matrix; w' = E eta'' + E' eta'.
+        let e = Matrix3::new(1.0, 0.0, -st, 0.0, cf, sf * ct, 0.0, -sf, cf * ct);
+        let e_dot = Matrix3::new(
+            0.0,
+            0.0,
+            -ct * dt,
+            0.0,
+            -sf * df,
+            cf * ct * df - sf * st * dt,
+            0.0,
+            -cf * df,
+            -sf * ct * df - cf * st * dt,
+        );
+        let w = state.body_rates_radps;
+        let angular_accel_des = e * eta_accel_des + e_dot * euler_rates;
+        let moment_nm = self.inertia * angular_accel_des + w.cross(&(self.inertia * w));
+
+        let requested = Wrench { thrust_n, moment_nm };
+        let allocation = self.mixer.allocate(&requested);
+        self.last_saturated = allocation.saturated;
+        self.status = ControllerStatus {
+            position_error_m: position_error,
+            attitude_error_rad: attitude_error,
+            lyapunov: Some(lyapunov),
+            saturated: allocation.saturated,
+            desired_roll_pitch_rad: [roll_des, pitch_des],
+        };
+        Ok(ControlOutput { requested, allocation })
+    }
+
+    fn reset(&mut self) {
+        self.integral_position_m_s = Vector3::zeros();
+        self.integral_attitude_rad_s = Vector3::zeros();
+        self.roll_filter = CommandFilter::default();
+        self.pitch_filter = CommandFilter::default();
+        self.filters_initialised = false;
+        self.last_saturated = false;
+        self.status = ControllerStatus::default();
+    }
+
+    fn status(&self) -> ControllerStatus {
+        self.status
+    }
+}

@@ -1,0 +1,252 @@
+//! Reference trajectories with analytic derivatives. A controller's feed-forward
+//! terms (velocity, acceleration, yaw rate and acceleration) come from here, never
+//! from numerical differencing.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+
+/// The desired flight state at one instant (world ENU, `odom` frame).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reference {
+    /// Position, m.
+    pub position_m: Vector3<f64>,
+    /// Velocity, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// Acceleration, m/s^2.
+    pub acceleration_mps2: Vector3<f64>,
+    /// Jerk, m/s^3 (telemetry and future use; no controller here needs it).
+    pub jerk_mps3: Vector3<f64>,
+    /// Yaw, rad.
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+    /// Yaw acceleration, rad/s^2.
+    pub yaw_acceleration_radps2: f64,
+}
+
+impl Reference {
+    /// A still reference at `position_m` with yaw `yaw_rad`.
+    pub fn hold(position_m: Vector3<f64>, yaw_rad: f64) -> Self {
+        Self {
+            position_m,
+            yaw_rad,
+            ..Self::default()
+        }
+    }
+
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        [
+            self.position_m,
+            self.velocity_mps,
+            self.acceleration_mps2,
+            self.jerk_mps3,
+        ]
+        .iter()
+        .all(|v| v.iter().all(|c| c.is_finite()))
+            && self.yaw_rad.is_finite()
+            && self.yaw_rate_radps.is_finite()
+            && self.yaw_acceleration_radps2.is_finite()
+    }
+}
+
+/// Anything that gives a reference at a time.
+pub trait Trajectory {
+    /// The reference at time `t_s` (s since the start of the run).
+    fn reference(&self, t_s: f64) -> Reference;
+}
+
+/// Trajectory configuration, tagged by `type` in YAML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TrajectoryParams {
+    /// Hold one point.
+    Hover {
+        /// Position to hold, m.
+        position_m: [f64; 3],
+        /// Heading, rad.
+        #[serde(default)]
+        yaw_rad: f64,
+    },
+    /// Jump from one point to another at `step_time_s` (a setpoint step: its
+    /// derivatives are zero except at the jump, where they are not defined).
+    Step {
+        /// Position before the step, m.
+        initial_position_m: [f64; 3],
+        /// Position after the step, m.
+        final_position_m: [f64; 3],
+        /// Time of the step, s.
+        step_time_s: f64,
+        /// Heading, rad.
+        #[serde(default)]
+        yaw_rad: f64,
+    },
+    /// The paper's spiral (a helix about the vertical), whose parameters the paper
+    /// does not give: `x = cx + r cos(w t)`, `y = cy + r sin(w t)`,
+    /// `z = z0 + climb_rate t`. At t = 0 it is at `(cx + r, cy, z0)` moving at `r w`
+    /// along +y, so a vehicle starting at rest there has a short initial transient.
+    Spiral {
+        /// Centre of the circle at t = 0, m.
+        center_m: [f64; 3],
+        /// Radius, m.
+        radius_m: f64,
+        /// Angular rate about the vertical, rad/s (positive: counter-clockwise from above).
+        angular_rate_radps: f64,
+        /// Vertical speed, m/s.
+        climb_rate_mps: f64,
+        /// Heading, rad (held constant).
+        #[serde(default)]
+        yaw_rad: f64,
+    },
+}
+
+impl TrajectoryParams {
+    /// The paper-scenario default: radius 2 m, one turn every 20 s (0.63 m/s),
+    /// climbing 0.1 m/s from 1 m, centred on the origin.
+    pub fn paper_spiral() -> Self {
+        Self::Spiral {
+            center_m: [0.0, 0.0, 1.0],
+            radius_m: 2.0,
+            angular_rate_radps: std::f64::consts::TAU / 20.0,
+            climb_rate_mps: 0.1,
+            yaw_rad: 0.0,
+        }
+    }
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        const FAR: f64 = 1.0e4;
+        match self {
+            Self::Hover { position_m, yaw_rad } => {
+                all_in_range("position_m", position_m, -FAR, FAR)?;
+                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+            }
+            Self::Step {
+                initial_position_m,
+                final_position_m,
+                step_time_s,
+                yaw_rad,
+            } => {
+                all_in_range("initial_position_m", initial_position_m, -FAR, FAR)?;
+                all_in_range("final_position_m", final_position_m, -FAR, FAR)?;
+                in_range("step_time_s", *step_time_s, 0.0, 1.0e6)?;
+                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+            }
+            Self::Spiral {
+                center_m,
+                radius_m,
+                angular_rate_radps,
+                climb_rate_mps,
+                yaw_rad,
+            } => {
+                all_in_range("center_m", center_m, -FAR, FAR)?;
+                in_range_open_min("radius_m", *radius_m, 0.0, 1.0e3)?;
+                in_range("angular_rate_radps", *angular_rate_radps, -10.0, 10.0)?;
+                in_range("climb_rate_mps", *climb_rate_mps, -20.0, 20.0)?;
+                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+            }
+        }
+    }
+
+    /// Where the trajectory starts (the natural initial position of the vehicle).
+    pub fn start(&self) -> Reference {
+        self.reference(0.0)
+    }
+}
+
+impl Trajectory for TrajectoryParams {
+    fn reference(&self, t_s: f64) -> Reference {
+        match self {
+            Self::Hover { position_m, yaw_rad } => Reference::hold(Vector3::from(*position_m), *yaw_rad),
+            Self::Step {
+                initial_position_m,
+                final_position_m,
+                step_time_s,
+                yaw_rad,
+            } => {
+                let p = if t_s < *step_time_s {
+                    initial_position_m
+                } else {
+                    final_position_m
+                };
+                Reference::hold(Vector3::from(*p), *yaw_rad)
+            }
+            Self::Spiral {
+                center_m,
+                radius_m,
+                angular_rate_radps,
+                climb_rate_mps,
+                yaw_rad,
+            } => {
+                let (r, w) = (*radius_m, *angular_rate_radps);
+                let (s, c) = (w * t_s).sin_cos();
+                let center = Vector3::from(*center_m);
+                Reference {
+                    position_m: center + Vector3::new(r * c, r * s, climb_rate_mps * t_s),
+                    velocity_mps: Vector3::new(-r * w * s, r * w * c, *climb_rate_mps),
+                    acceleration_mps2: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
+                    jerk_mps3: Vector3::new(r * w.powi(3) * s, -r * w.powi(3) * c, 0.0),
+                    yaw_rad: *yaw_rad,
+                    yaw_rate_radps: 0.0,
+                    yaw_acceleration_radps2: 0.0,
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic derivatives agree with central differences of the level below.
+    #[test]
+    fn spiral_derivatives_match_central_differences() {
+        let spiral = TrajectoryParams::paper_spiral();
+        let h = 1e-5;
+        for k in 0..50 {
+            let t = 0.37 * k as f64;
+            let (a, b, mid) = (spiral.reference(t - h), spiral.reference(t + h), spiral.reference(t));
+            let check = |name: &str, num: Vector3<f64>, ana: Vector3<f64>| {
+                assert!(
+                    (num - ana).norm() < 1e-6,
+                    "{name} at t={t}: numeric {num:?} analytic {ana:?}"
+                );
+            };
+            check("velocity", (b.position_m - a.position_m) / (2.0 * h), mid.velocity_mps);
+            check(
+                "acceleration",
+                (b.velocity_mps - a.velocity_mps) / (2.0 * h),
+                mid.acceleration_mps2,
+            );
+            check(
+                "jerk",
+                (b.acceleration_mps2 - a.acceleration_mps2) / (2.0 * h),
+                mid.jerk_mps3,
+            );
+        }
+    }
+
+    #[test]
+    fn step_switches_at_its_time() {
+        let step = TrajectoryParams::Step {
+            initial_position_m: [0.0, 0.0, 1.0],
+            final_position_m: [1.0, 0.0, 1.0],
+            step_time_s: 2.0,
+            yaw_rad: 0.0,
+        };
+        assert_eq!(step.reference(1.999).position_m.x, 0.0);
+        assert_eq!(step.reference(2.0).position_m.x, 1.0);
+    }
+
+    #[test]
+    fn zero_radius_is_refused() {
+        let mut spiral = TrajectoryParams::paper_spiral();
+        if let TrajectoryParams::Spiral { radius_m, .. } = &mut spiral {
+            *radius_m = 0.0;
+        }
+        assert_eq!(spiral.validate().expect_err("zero radius").field, "radius_m");
+    }
+}

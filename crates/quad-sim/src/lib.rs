@@ -1,0 +1,12 @@
+//! # quad-sim
+//!
+//! The closed loop of `quad-model` and `quad-control` in-process: fast,
+//! deterministic, for batch runs, plots and tuning. Scenarios come from YAML files
+//! in `config/` ([`scenario`]); [`simulate`] runs one and returns the time series
+//! and the tracking metrics.
+
+pub mod scenario;
+pub mod sim;
+
+pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
+pub use sim::{run_loop, simulate, Metrics, RecordOptions, Sample, SimError, SimResult};

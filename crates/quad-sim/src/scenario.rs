@@ -1,0 +1,281 @@
+//! Scenarios and the YAML files they come from.
+//!
+//! Vehicle and gain files use the ROS 2 parameter layout
+//! (`node_name: ros__parameters: {...}`, `/**` for any node), so the same files
+//! configure `quadsim` and, later, the ROS 2 nodes. A scenario file is plain YAML
+//! that names its vehicle and gains files by paths relative to itself.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use quad_control::{ControllerGains, TrajectoryParams};
+use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use quad_model::{VehicleParams, WindParams};
+
+/// How the metrics are computed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsParams {
+    /// Initial transient left out of every RMSE, s. Default 5.
+    pub transient_s: f64,
+    /// Band the position error must stay inside for the vehicle to count as
+    /// recovered after the disturbance onset, m. Default 0.1.
+    pub recovery_band_m: f64,
+    /// Window at the end of the run over which the steady-state error is averaged, s. Default 5.
+    pub steady_state_window_s: f64,
+    /// Position error past which the run counts as diverged and stops, m. Default 10.
+    pub divergence_error_m: f64,
+}
+
+impl Default for MetricsParams {
+    fn default() -> Self {
+        Self {
+            transient_s: 5.0,
+            recovery_band_m: 0.1,
+            steady_state_window_s: 5.0,
+            divergence_error_m: 10.0,
+        }
+    }
+}
+
+impl MetricsParams {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        in_range("transient_s", self.transient_s, 0.0, 1.0e6)?;
+        in_range_open_min("recovery_band_m", self.recovery_band_m, 0.0, 1.0e3)?;
+        in_range_open_min("steady_state_window_s", self.steady_state_window_s, 0.0, 1.0e6)?;
+        in_range_open_min("divergence_error_m", self.divergence_error_m, 0.0, 1.0e6)
+    }
+}
+
+/// Everything a closed-loop run needs, fully resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Short name, e.g. `paper`.
+    pub name: String,
+    /// One line saying what the scenario is.
+    pub description: String,
+    /// Length of the run, s.
+    pub duration_s: f64,
+    /// Fixed step of plant and controller, s.
+    pub dt_s: f64,
+    /// The simulated vehicle (the controllers use the same values as their nominal model).
+    pub vehicle: VehicleParams,
+    /// Controller gains.
+    pub gains: ControllerGains,
+    /// The reference.
+    pub trajectory: TrajectoryParams,
+    /// The disturbance.
+    pub wind: WindParams,
+    /// Start position relative to the trajectory's start, m (world ENU).
+    pub initial_offset_m: [f64; 3],
+    /// Metric settings.
+    pub metrics: MetricsParams,
+}
+
+impl Scenario {
+    /// The paper's experiment with the project's defaults: the F450 of Table 1, the
+    /// spiral, wind stepping from 0 to 6 m/s along +x at 25 s, 60 s at 1 kHz.
+    pub fn paper() -> Self {
+        Self {
+            name: "paper".into(),
+            description: "Spiral, wind step 0 -> 6 m/s along +x at 25 s, 60 s at 1 kHz".into(),
+            duration_s: 60.0,
+            dt_s: 0.001,
+            vehicle: VehicleParams::default(),
+            gains: ControllerGains::default(),
+            trajectory: TrajectoryParams::paper_spiral(),
+            wind: WindParams::Step {
+                onset_s: 25.0,
+                initial_speed_mps: 0.0,
+                final_speed_mps: 6.0,
+                direction: [1.0, 0.0, 0.0],
+            },
+            initial_offset_m: [0.0; 3],
+            metrics: MetricsParams::default(),
+        }
+    }
+
+    /// Checks every part, naming the field with its section.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        in_range_open_min("dt_s", self.dt_s, 0.0, 0.1)?;
+        in_range_open_min("duration_s", self.duration_s, 0.0, 1.0e5)?;
+        if self.duration_s / self.dt_s > 1.0e8 {
+            return Err(ParamError::new(
+                "duration_s",
+                self.duration_s,
+                format!("at most {} s at dt_s = {} (10^8 steps)", 1.0e8 * self.dt_s, self.dt_s),
+            ));
+        }
+        self.vehicle.validate().map_err(|e| e.within("vehicle"))?;
+        self.gains.validate().map_err(|e| e.within("gains"))?;
+        self.trajectory.validate().map_err(|e| e.within("trajectory"))?;
+        self.wind.validate().map_err(|e| e.within("wind"))?;
+        all_in_range("initial_offset_m", &self.initial_offset_m, -1.0e3, 1.0e3)?;
+        self.metrics.validate().map_err(|e| e.within("metrics"))
+    }
+
+    /// Number of fixed steps in the run.
+    pub fn steps(&self) -> usize {
+        (self.duration_s / self.dt_s).round() as usize
+    }
+}
+
+/// A scenario file as written (paths not yet resolved).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    vehicle_file: PathBuf,
+    gains_file: PathBuf,
+    duration_s: f64,
+    dt_s: f64,
+    trajectory: TrajectoryParams,
+    #[serde(default)]
+    wind: WindParams,
+    #[serde(default)]
+    initial_offset_m: [f64; 3],
+    #[serde(default)]
+    metrics: MetricsParams,
+}
+
+/// Why a configuration file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The YAML does not parse, or does not have the expected shape (unknown key,
+    /// wrong type); line and column when the parser knows them.
+    #[error("{path}{}: {message}", location.map(|(l, c)| format!(":{l}:{c}")).unwrap_or_default())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line and column.
+        location: Option<(usize, usize)>,
+        /// What the parser said.
+        message: String,
+    },
+    /// The file parses but has no parameters for us.
+    #[error("{path}: {message}")]
+    Layout {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{path}: {source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Field, value and allowed range.
+        source: ParamError,
+    },
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    serde_yaml_ng::from_str(text).map_err(|e| ConfigError::Parse {
+        path: path.to_owned(),
+        location: e.location().map(|l| (l.line(), l.column())),
+        message: e.to_string(),
+    })
+}
+
+/// `ros__parameters` of one node entry in a ROS 2 parameter file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NodeEntry<S> {
+    #[serde(rename = "ros__parameters")]
+    parameters: S,
+}
+
+/// Reads a ROS 2 parameter file and returns the parameters of `node` (an entry
+/// named `node` or `/node`, else the wildcard `/**`).
+pub fn load_ros_parameters<S: DeserializeOwned>(path: &Path, node: &str) -> Result<S, ConfigError> {
+    let text = read(path)?;
+    let mut entries: BTreeMap<String, NodeEntry<S>> = parse(path, &text)?;
+    let keys: Vec<String> = entries.keys().cloned().collect();
+    for key in [node.to_owned(), format!("/{node}"), "/**".to_owned()] {
+        if let Some(entry) = entries.remove(&key) {
+            return Ok(entry.parameters);
+        }
+    }
+    Err(ConfigError::Layout {
+        path: path.to_owned(),
+        message: format!("no parameters for node `{node}` or `/**` (entries: {keys:?})"),
+    })
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VehicleSection {
+    vehicle: VehicleParams,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GainsSection {
+    gains: ControllerGains,
+}
+
+/// Reads and validates a vehicle file (`/**: ros__parameters: vehicle: {...}`).
+pub fn load_vehicle(path: &Path) -> Result<VehicleParams, ConfigError> {
+    let section: VehicleSection = load_ros_parameters(path, "plant")?;
+    section.vehicle.validate().map_err(|e| ConfigError::Invalid {
+        path: path.to_owned(),
+        source: e.within("vehicle"),
+    })?;
+    Ok(section.vehicle)
+}
+
+/// Reads and validates a gains file (`/**: ros__parameters: gains: {...}`).
+pub fn load_gains(path: &Path) -> Result<ControllerGains, ConfigError> {
+    let section: GainsSection = load_ros_parameters(path, "controller")?;
+    section.gains.validate().map_err(|e| ConfigError::Invalid {
+        path: path.to_owned(),
+        source: e.within("gains"),
+    })?;
+    Ok(section.gains)
+}
+
+/// Reads a scenario file and the vehicle and gains files it names, and validates all.
+pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
+    let text = read(path)?;
+    let file: ScenarioFile = parse(path, &text)?;
+    let base = path.parent().unwrap_or_else(|| Path::new("."));
+    let scenario = Scenario {
+        name: file.name,
+        description: file.description,
+        duration_s: file.duration_s,
+        dt_s: file.dt_s,
+        vehicle: load_vehicle(&base.join(&file.vehicle_file))?,
+        gains: load_gains(&base.join(&file.gains_file))?,
+        trajectory: file.trajectory,
+        wind: file.wind,
+        initial_offset_m: file.initial_offset_m,
+        metrics: file.metrics,
+    };
+    scenario.validate().map_err(|source| ConfigError::Invalid {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(scenario)
+}

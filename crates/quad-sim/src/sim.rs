@@ -1,0 +1,286 @@
+//! The closed loop: trajectory -> controller -> mixer -> model under wind, at fixed
+//! steps, with the tracking metrics computed as it runs.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use quad_control::{build_controller, ControlError, Controller, ControllerKind, FlightState, Trajectory};
+use quad_model::attitude::tilt_rad;
+use quad_model::{EulerAngles, ParamError, Quadrotor, VehicleState, Wind, WindModel};
+
+use crate::scenario::Scenario;
+
+/// One recorded step (all world ENU / body FLU, SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    /// Time at the start of the step, s.
+    pub t_s: f64,
+    /// Reference position, m.
+    pub reference_position_m: [f64; 3],
+    /// Vehicle position, m.
+    pub position_m: [f64; 3],
+    /// Vehicle velocity, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Roll, pitch, yaw, rad.
+    pub attitude_rad: [f64; 3],
+    /// Body rates p, q, r, rad/s.
+    pub body_rates_radps: [f64; 3],
+    /// Collective thrust the rotors were commanded to give (after allocation), N.
+    pub thrust_n: f64,
+    /// Body moments commanded (after allocation), N m.
+    pub moment_nm: [f64; 3],
+    /// Per-rotor thrust commands, N.
+    pub rotor_thrusts_n: [f64; 4],
+    /// Wind velocity, m/s.
+    pub wind_mps: [f64; 3],
+    /// Norm of the position error, m.
+    pub error_m: f64,
+    /// Whether the allocation saturated.
+    pub saturated: bool,
+    /// Lyapunov values x, y, z, roll, pitch, yaw (backstepping only).
+    pub lyapunov: Option<[f64; 6]>,
+}
+
+/// The tracking figures of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// RMS position error after the initial transient, m.
+    pub rmse_m: f64,
+    /// RMS position error from the transient to the disturbance onset, m
+    /// (the whole run after the transient if there is no onset).
+    pub rmse_before_disturbance_m: Option<f64>,
+    /// RMS position error after the onset, m (`None` without a disturbance).
+    pub rmse_after_disturbance_m: Option<f64>,
+    /// Largest position error after the onset, m.
+    pub max_error_after_disturbance_m: Option<f64>,
+    /// Time from the onset until the error stays inside the recovery band, s
+    /// (`None` if it never does, or there is no onset).
+    pub recovery_time_s: Option<f64>,
+    /// Mean position error over the last steady-state window, m.
+    pub steady_state_error_m: f64,
+    /// Largest tilt of the body z axis from vertical, rad.
+    pub max_tilt_rad: f64,
+    /// Fraction of steps on which the allocation saturated a rotor.
+    pub saturation_fraction: f64,
+    /// True when the state went non-finite, tilted past 90 degrees, or the error
+    /// passed the divergence bound (the run stops there).
+    pub diverged: bool,
+    /// Number of steps simulated.
+    pub steps: usize,
+}
+
+/// A run's time series and metrics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    /// Which controller flew.
+    pub controller: ControllerKind,
+    /// Samples, every `record_every` steps (empty when recording is off).
+    pub samples: Vec<Sample>,
+    /// Tracking figures.
+    pub metrics: Metrics,
+    /// The final state.
+    pub final_state: VehicleState,
+}
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Invalid(#[from] ParamError),
+}
+
+/// Options that change what is recorded, not what is simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecordOptions {
+    /// Keep one sample every this many steps; 0 records nothing.
+    pub record_every: usize,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        Self { record_every: 1 }
+    }
+}
+
+/// Streaming accumulator for [`Metrics`].
+#[derive(Debug, Default)]
+struct MetricsAccumulator {
+    sum_sq_all: f64,
+    n_all: usize,
+    sum_sq_before: f64,
+    n_before: usize,
+    sum_sq_after: f64,
+    n_after: usize,
+    max_after: f64,
+    last_outside_band_s: Option<f64>,
+    sum_steady: f64,
+    n_steady: usize,
+    max_tilt: f64,
+    saturated_steps: usize,
+}
+
+/// Runs `scenario` with the controller `kind`.
+pub fn simulate(scenario: &Scenario, kind: ControllerKind, options: RecordOptions) -> Result<SimResult, SimError> {
+    scenario.validate()?;
+    let model = Quadrotor::new(scenario.vehicle.clone())?;
+    let mut controller = build_controller(kind, &scenario.gains, &scenario.vehicle)?;
+    let mut wind = Wind::new(scenario.wind.clone());
+    Ok(run_loop(scenario, &model, controller.as_mut(), &mut wind, options))
+}
+
+/// The loop itself, for callers that bring their own controller or wind model.
+pub fn run_loop(
+    scenario: &Scenario,
+    model: &Quadrotor,
+    controller: &mut dyn Controller,
+    wind: &mut dyn WindModel,
+    options: RecordOptions,
+) -> SimResult {
+    let dt = scenario.dt_s;
+    let steps = scenario.steps();
+    let trajectory = &scenario.trajectory;
+    let start = trajectory.reference(0.0);
+    let mut state = VehicleState::hover(
+        &scenario.vehicle,
+        start.position_m + Vector3::from(scenario.initial_offset_m),
+        start.yaw_rad,
+    );
+    let onset = wind.onset_s();
+    let m = &scenario.metrics;
+    let steady_from = scenario.duration_s - m.steady_state_window_s;
+    let mut acc = MetricsAccumulator::default();
+    let capacity = if options.record_every == 0 {
+        0
+    } else {
+        steps / options.record_every + 1
+    };
+    let mut samples = Vec::with_capacity(capacity);
+    let mut diverged = false;
+    let mut done = 0;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let reference = trajectory.reference(t);
+        let wind_mps = wind.velocity_mps(t, dt);
+        let output = match controller.update(&FlightState::from(&state), &reference, dt) {
+            Ok(o) => o,
+            Err(ControlError::NonFiniteState | ControlError::NonFiniteReference | ControlError::InvalidTimeStep(_)) => {
+                diverged = true;
+                break;
+            }
+        };
+        let error = reference.position_m - state.position_m;
+        let error_m = error.norm();
+        let tilt = tilt_rad(&state.attitude);
+        if !state.is_finite() || tilt > std::f64::consts::FRAC_PI_2 || error_m > m.divergence_error_m {
+            diverged = true;
+            break;
+        }
+        accumulate(
+            &mut acc,
+            t,
+            error_m,
+            tilt,
+            output.allocation.saturated,
+            onset,
+            m,
+            steady_from,
+        );
+        if options.record_every > 0 && k % options.record_every == 0 {
+            let angles = EulerAngles::from_quaternion(&state.attitude);
+            samples.push(Sample {
+                t_s: t,
+                reference_position_m: reference.position_m.into(),
+                position_m: state.position_m.into(),
+                velocity_mps: state.velocity_mps.into(),
+                attitude_rad: [angles.roll_rad, angles.pitch_rad, angles.yaw_rad],
+                body_rates_radps: state.body_rates_radps.into(),
+                thrust_n: output.allocation.achieved.thrust_n,
+                moment_nm: output.allocation.achieved.moment_nm.into(),
+                rotor_thrusts_n: output.allocation.rotor_thrusts_n,
+                wind_mps: wind_mps.into(),
+                error_m,
+                saturated: output.allocation.saturated,
+                lyapunov: controller.status().lyapunov,
+            });
+        }
+        state = model.step(&state, &output.allocation.rotor_thrusts_n, &wind_mps, dt);
+        done = k + 1;
+    }
+    SimResult {
+        controller: controller.kind(),
+        samples,
+        metrics: finish(&acc, done, diverged, onset, scenario),
+        final_state: state,
+    }
+}
+
+#[allow(clippy::too_many_arguments)] // Private helper of the loop above.
+fn accumulate(
+    acc: &mut MetricsAccumulator,
+    t: f64,
+    error_m: f64,
+    tilt: f64,
+    saturated: bool,
+    onset: Option<f64>,
+    m: &crate::scenario::MetricsParams,
+    steady_from: f64,
+) {
+    let e2 = error_m * error_m;
+    acc.max_tilt = acc.max_tilt.max(tilt);
+    acc.saturated_steps += usize::from(saturated);
+    if t >= steady_from {
+        acc.sum_steady += error_m;
+        acc.n_steady += 1;
+    }
+    let after_onset = onset.is_some_and(|o| t >= o);
+    if after_onset {
+        acc.sum_sq_after += e2;
+        acc.n_after += 1;
+        acc.max_after = acc.max_after.max(error_m);
+        if error_m > m.recovery_band_m {
+            acc.last_outside_band_s = Some(t);
+        }
+    }
+    if t >= m.transient_s {
+        acc.sum_sq_all += e2;
+        acc.n_all += 1;
+        if !after_onset {
+            acc.sum_sq_before += e2;
+            acc.n_before += 1;
+        }
+    }
+}
+
+fn finish(acc: &MetricsAccumulator, steps: usize, diverged: bool, onset: Option<f64>, scenario: &Scenario) -> Metrics {
+    let rms = |sum: f64, n: usize| (n > 0).then(|| (sum / n as f64).sqrt());
+    let recovery_time_s = match (onset, diverged) {
+        (Some(o), false) if acc.n_after > 0 => match acc.last_outside_band_s {
+            None => Some(0.0),
+            // Still outside the band at the last step: it never recovered.
+            Some(last) if last + scenario.dt_s >= scenario.duration_s - 0.5 * scenario.dt_s => None,
+            Some(last) => Some(last + scenario.dt_s - o),
+        },
+        _ => None,
+    };
+    Metrics {
+        rmse_m: rms(acc.sum_sq_all, acc.n_all).unwrap_or(f64::NAN),
+        rmse_before_disturbance_m: rms(acc.sum_sq_before, acc.n_before),
+        rmse_after_disturbance_m: rms(acc.sum_sq_after, acc.n_after),
+        max_error_after_disturbance_m: (acc.n_after > 0).then_some(acc.max_after),
+        recovery_time_s,
+        steady_state_error_m: if acc.n_steady > 0 {
+            acc.sum_steady / acc.n_steady as f64
+        } else {
+            f64::NAN
+        },
+        max_tilt_rad: acc.max_tilt,
+        saturation_fraction: if steps > 0 {
+            acc.saturated_steps as f64 / steps as f64
+        } else {
+            0.0
+        },
+        diverged,
+        steps,
+    }
+}

@@ -1,0 +1,65 @@
+//! The YAML files in `config/` load, validate, and agree with the code's defaults
+//! where they say they do; bad files give errors that name the place.
+
+use std::path::{Path, PathBuf};
+
+use quad_control::{IntegralBacksteppingGains, PidGains};
+use quad_sim::{load_gains, load_scenario, load_vehicle, ConfigError, Scenario};
+
+fn config(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(rel)
+}
+
+fn write_temp(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("quad-sim-config-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write temp file");
+    path
+}
+
+#[test]
+fn paper_scenario_file_equals_the_built_in_paper_scenario() {
+    let loaded = load_scenario(&config("scenarios/paper.yaml")).expect("paper.yaml loads");
+    assert_eq!(loaded, Scenario::paper());
+}
+
+#[test]
+fn pid_gains_in_the_file_match_the_integral_backstepping_poles() {
+    let gains = load_gains(&config("controllers/gains.yaml")).expect("gains.yaml loads");
+    assert_eq!(gains.pid, PidGains::matching(&gains.integral_backstepping));
+    assert_eq!(gains.integral_backstepping, IntegralBacksteppingGains::default());
+}
+
+#[test]
+fn unknown_key_is_an_error_with_line_and_column() {
+    let path = write_temp(
+        "typo.yaml",
+        "/**:\n  ros__parameters:\n    vehicle:\n      mass_kg: 2.0\n      mas_kg: 3.0\n",
+    );
+    match load_vehicle(&path) {
+        Err(ConfigError::Parse { location, message, .. }) => {
+            assert!(message.contains("mas_kg"), "{message}");
+            assert_eq!(location.map(|l| l.0), Some(5), "{message}");
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+}
+
+#[test]
+fn out_of_range_value_names_field_value_and_range() {
+    let path = write_temp(
+        "heavy.yaml",
+        "/**:\n  ros__parameters:\n    vehicle:\n      mass_kg: -2.0\n",
+    );
+    let err = load_vehicle(&path).expect_err("negative mass");
+    let text = err.to_string();
+    assert!(text.contains("vehicle.mass_kg") && text.contains("-2"), "{text}");
+}
+
+#[test]
+fn missing_file_is_an_io_error_naming_the_path() {
+    let err = load_vehicle(Path::new("/nonexistent/vehicle.yaml")).expect_err("missing");
+    assert!(matches!(err, ConfigError::Io { .. }));
+    assert!(err.to_string().contains("/nonexistent/vehicle.yaml"));
+}

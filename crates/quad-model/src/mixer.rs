@@ -134,6 +134,14 @@ impl Mixer {
     ///    direction, because attitude control is what keeps the vehicle upright.
     pub fn allocate(&self, wrench: &Wrench) -> Allocation {
         let max = self.max_thrust_n;
+        let exact = self.rotor_thrusts_unlimited(wrench);
+        if exact.iter().all(|t| (0.0..=max).contains(t)) {
+            return Allocation {
+                rotor_thrusts_n: exact,
+                achieved: *wrench,
+                saturated: false,
+            };
+        }
         let column = |w: Wrench| self.rotor_thrusts_unlimited(&w);
         let roll_pitch = column(Wrench {
             thrust_n: 0.0,
@@ -153,7 +161,14 @@ impl Mixer {
         let collective_per_rotor = wrench.thrust_n / 4.0;
         // The per-rotor offset closest to the requested one that keeps every rotor
         // inside [0, max] once the (scaled) roll/pitch part is added.
-        let offset = collective_per_rotor.clamp(-rp_min * rp_scale, max - rp_max * rp_scale);
+        let (lowest, highest) = (-rp_min * rp_scale, max - rp_max * rp_scale);
+        // After scaling, `lowest <= highest` up to rounding; where rounding inverts
+        // them, the only feasible offset is (numerically) their midpoint.
+        let offset = if lowest <= highest {
+            collective_per_rotor.clamp(lowest, highest)
+        } else {
+            0.5 * (lowest + highest)
+        };
         let mut base = [0.0; 4];
         for (b, rp) in base.iter_mut().zip(roll_pitch) {
             *b = offset + rp * rp_scale;
@@ -172,11 +187,11 @@ impl Mixer {
             // The clamp only removes rounding residue: the construction keeps each in range.
             *t = (b + y * yaw_scale).clamp(0.0, max);
         }
-        let saturated = rp_scale < 1.0 || offset != collective_per_rotor || yaw_scale < 1.0;
         Allocation {
             rotor_thrusts_n,
             achieved: self.wrench(&rotor_thrusts_n),
-            saturated,
+            // The exact solution did not fit, so something gave way.
+            saturated: true,
         }
     }
 }

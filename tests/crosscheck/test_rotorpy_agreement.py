@@ -369,27 +369,34 @@ def _inertia_arg(scale):
     return _vector_arg(np.array(INERTIA_KG_M2) * np.array(scale))
 
 
+TRAJECTORY = ("position_m", "velocity_mps", "attitude_rad", "body_rates_radps")
+ROTORS = ("rotor_thrust_n",)
+
+# name: (perturbed quad-model run, the quantities of which one must miss by >= 100x).
 SENSITIVITY_CASES = {
-    "roll moment sign flipped": lambda s: replay_quad_model(s, moments=_flip(s, 0)),
-    "pitch moment sign flipped": lambda s: replay_quad_model(s, moments=_flip(s, 1)),
-    "yaw moment sign flipped": lambda s: replay_quad_model(s, moments=_flip(s, 2)),
-    "Ixx +1 %": lambda s: replay_quad_model(s, extra_args=["--inertia", _inertia_arg([1.01, 1, 1])]),
-    "Izz +1 %": lambda s: replay_quad_model(s, extra_args=["--inertia", _inertia_arg([1, 1, 1.01])]),
-    "mass +1 %": lambda s: replay_quad_model(s, extra_args=["--mass", _csv_number(MASS_KG * 1.01)]),
-    # The wrench interface cancels the mixer (inverse then forward), so only the
+    # A moment applied with the wrong sign, as a sign error in the model would.
+    "roll moment sign flipped": (lambda s: replay_quad_model(s, moments=_flip(s, 0)), TRAJECTORY),
+    "pitch moment sign flipped": (lambda s: replay_quad_model(s, moments=_flip(s, 1)), TRAJECTORY),
+    "yaw moment sign flipped": (lambda s: replay_quad_model(s, moments=_flip(s, 2)), TRAJECTORY),
+    "Ixx +1 %": (lambda s: replay_quad_model(s, extra_args=["--inertia", _inertia_arg([1.01, 1, 1])]), TRAJECTORY),
+    "Izz +1 %": (lambda s: replay_quad_model(s, extra_args=["--inertia", _inertia_arg([1, 1, 1.01])]), TRAJECTORY),
+    "mass +1 %": (lambda s: replay_quad_model(s, extra_args=["--mass", _csv_number(MASS_KG * 1.01)]), TRAJECTORY),
+    # The wrench interface cancels the mixer (inverse, then forward map), so only the
     # rotor thrust comparison can see the yaw coefficient or the rotor layout.
-    "yaw moment per thrust +5 %": lambda s: replay_quad_model(
-        s, extra_args=["--yaw-coeff", _csv_number(YAW_MOMENT_PER_THRUST_M * 1.05)]
+    "yaw moment per thrust +5 %": (
+        lambda s: replay_quad_model(s, extra_args=["--yaw-coeff", _csv_number(YAW_MOMENT_PER_THRUST_M * 1.05)]),
+        ROTORS,
     ),
-    "plus frame instead of X": lambda s: replay_quad_model(s, extra_args=["--frame", "plus"]),
+    "plus frame instead of X": (lambda s: replay_quad_model(s, extra_args=["--frame", "plus"]), ROTORS),
 }
 
 
 @pytest.mark.parametrize("case", list(SENSITIVITY_CASES))
 def test_comparison_is_sensitive(seq, reference, case):
-    """A plausible modelling error makes some quantity miss by 100x its tolerance."""
-    diff = differences(SENSITIVITY_CASES[case](seq), reference)
-    worst = max(diff, key=lambda k: diff[k] / TOLERANCE[k])
+    """A plausible modelling error makes the comparison miss by 100x its tolerance."""
+    run, quantities = SENSITIVITY_CASES[case]
+    diff = differences(run(seq), reference)
+    worst = max(quantities, key=lambda k: diff[k] / TOLERANCE[k])
     print(f"\n{case}: worst {worst} = {diff[worst]:.3e} ({diff[worst] / TOLERANCE[worst]:.1e} x tolerance)")
     assert diff[worst] > 100 * TOLERANCE[worst], _report(f"{case} went unnoticed:", diff)
 

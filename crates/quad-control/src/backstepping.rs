@@ -189,6 +189,11 @@ impl IntegralBacksteppingGains {
 
 /// A critically damped second-order filter `x'' = w^2 (u - x) - 2 w x'` that
 /// yields a smooth signal with its first and second derivatives.
+///
+/// The input is held over each step and the filter is propagated exactly (closed
+/// form), so the value, rate and acceleration handed to the attitude laws are
+/// exactly one another's derivatives: the reference is a true C1 signal, as the
+/// Lyapunov argument assumes, whatever the step size.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct CommandFilter {
     value: f64,
@@ -196,15 +201,22 @@ struct CommandFilter {
 }
 
 impl CommandFilter {
-    /// Advances by `dt_s` toward `input`; returns (value, rate, acceleration).
-    fn update(&mut self, input: f64, natural_radps: f64, dt_s: f64) -> (f64, f64, f64) {
+    /// Returns (value, rate, acceleration) now for the held input `input`, then
+    /// advances the state by `dt_s`.
+    fn sample_and_advance(&mut self, input: f64, natural_radps: f64, dt_s: f64) -> (f64, f64, f64) {
         let w = natural_radps;
-        let accel = w * w * (input - self.value) - 2.0 * w * self.rate;
-        // Semi-implicit Euler: stable for w dt < 1 at any plausible rate.
-        self.rate += accel * dt_s;
-        self.value += self.rate * dt_s;
-        let accel_next = w * w * (input - self.value) - 2.0 * w * self.rate;
-        (self.value, self.rate, accel_next)
+        let now = (
+            self.value,
+            self.rate,
+            w * w * (input - self.value) - 2.0 * w * self.rate,
+        );
+        // y = x - u obeys y'' + 2 w y' + w^2 y = 0: y(t) = (y0 + (v0 + w y0) t) e^{-w t}.
+        let y0 = self.value - input;
+        let b = self.rate + w * y0;
+        let decay = (-w * dt_s).exp();
+        self.value = input + (y0 + b * dt_s) * decay;
+        self.rate = (self.rate - w * b * dt_s) * decay;
+        now
     }
 }
 
@@ -346,19 +358,23 @@ impl Controller for BacksteppingController {
         // Desired roll and pitch, smoothed with their derivatives by the command filter.
         let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, self.gains.max_tilt_rad, 0.2 * g);
         if !self.filters_initialised {
+            // Start the filters at the vehicle's own attitude, at rest, so the
+            // commanded attitude leaves from where the vehicle is (no jump at start-up
+            // or when this controller takes over from another) and any rotation the
+            // vehicle already has is damped rather than carried on.
             self.roll_filter = CommandFilter {
-                value: roll_des,
+                value: angles.roll_rad,
                 rate: 0.0,
             };
             self.pitch_filter = CommandFilter {
-                value: pitch_des,
+                value: angles.pitch_rad,
                 rate: 0.0,
             };
             self.filters_initialised = true;
         }
         let wn = self.gains.command_filter_radps;
-        let (roll_r, roll_rate_r, roll_accel_r) = self.roll_filter.update(roll_des, wn, dt_s);
-        let (pitch_r, pitch_rate_r, pitch_accel_r) = self.pitch_filter.update(pitch_des, wn, dt_s);
+        let (roll_r, roll_rate_r, roll_accel_r) = self.roll_filter.sample_and_advance(roll_des, wn, dt_s);
+        let (pitch_r, pitch_rate_r, pitch_accel_r) = self.pitch_filter.sample_and_advance(pitch_des, wn, dt_s);
         let eta_r = Vector3::new(roll_r, pitch_r, reference.yaw_rad);
         let eta_rate_r = Vector3::new(roll_rate_r, pitch_rate_r, reference.yaw_rate_radps);
         let eta_accel_r = Vector3::new(roll_accel_r, pitch_accel_r, reference.yaw_acceleration_radps2);

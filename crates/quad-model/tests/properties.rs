@@ -132,14 +132,14 @@ proptest! {
         let mixer = model.mixer();
         let wrench = mixer.wrench(&t);
         let back = mixer.rotor_thrusts_unlimited(&wrench);
-        for i in 0..4 {
-            prop_assert!((back[i] - t[i]).abs() < 1e-9);
+        for (b, x) in back.iter().zip(&t) {
+            prop_assert!((b - x).abs() < 1e-9);
         }
         let allocation = mixer.allocate(&wrench);
         // Rounding can put a rotor at the limit a hair outside it.
         prop_assert!(!allocation.saturated || t.iter().any(|x| *x < 1e-9 || *x > 10.0 - 1e-9));
-        for i in 0..4 {
-            prop_assert!((allocation.rotor_thrusts_n[i] - t[i]).abs() < 1e-9);
+        for (a, x) in allocation.rotor_thrusts_n.iter().zip(&t) {
+            prop_assert!((a - x).abs() < 1e-9);
         }
     }
 

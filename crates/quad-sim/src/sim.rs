@@ -150,11 +150,7 @@ pub fn run_loop(
     let m = &scenario.metrics;
     let steady_from = scenario.duration_s - m.steady_state_window_s;
     let mut acc = MetricsAccumulator::default();
-    let capacity = if options.record_every == 0 {
-        0
-    } else {
-        steps / options.record_every + 1
-    };
+    let capacity = steps.checked_div(options.record_every).map_or(0, |n| n + 1);
     let mut samples = Vec::with_capacity(capacity);
     let mut diverged = false;
     let mut done = 0;

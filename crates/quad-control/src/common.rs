@@ -131,6 +131,18 @@ pub struct ControllerStatus {
     pub desired_roll_pitch_rad: [f64; 2],
 }
 
+/// What one controller hands to the next when they are swapped mid-flight: the
+/// integrated errors. With the default gains a PID's `ki chi` and integral
+/// backstepping's `c_{i+1} lambda chi` are equal term by term (docs/controllers.md),
+/// so handing `chi` over keeps the disturbance estimate and the swap is bumpless.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Handover {
+    /// Integrated x, y, z position error, m s.
+    pub position_integral_m_s: Vector3<f64>,
+    /// Integrated roll, pitch, yaw error, rad s.
+    pub attitude_integral_rad_s: Vector3<f64>,
+}
+
 /// One small contract for every controller: state, reference and dt in, command out.
 pub trait Controller {
     /// Which controller this is.
@@ -142,6 +154,12 @@ pub trait Controller {
     fn reset(&mut self);
     /// Telemetry of the last successful update.
     fn status(&self) -> ControllerStatus;
+    /// The state to hand to a successor (see [`Handover`]).
+    fn handover(&self) -> Handover {
+        Handover::default()
+    }
+    /// Takes over from a predecessor (integrators clamped to this controller's limits).
+    fn take_over(&mut self, _from: &Handover) {}
 }
 
 /// Checks the inputs every controller needs finite.

@@ -32,7 +32,7 @@ use quad_model::{Mixer, VehicleParams, Wrench};
 use crate::backstepping::IntegralBacksteppingGains;
 use crate::common::{
     check_inputs, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput, Controller, ControllerKind,
-    ControllerStatus, FlightState, MIN_TILT_COSINE,
+    ControllerStatus, FlightState, Handover, MIN_TILT_COSINE,
 };
 use crate::trajectory::Reference;
 
@@ -219,5 +219,21 @@ impl Controller for PidController {
 
     fn status(&self) -> ControllerStatus {
         self.status
+    }
+
+    fn handover(&self) -> Handover {
+        Handover {
+            position_integral_m_s: self.integral_position_m_s,
+            attitude_integral_rad_s: self.integral_attitude_rad_s,
+        }
+    }
+
+    fn take_over(&mut self, from: &Handover) {
+        let (lp, la) = (
+            self.gains.integral_limit_position_m_s,
+            self.gains.integral_limit_attitude_rad_s,
+        );
+        self.integral_position_m_s = from.position_integral_m_s.map(|v| v.clamp(-lp, lp));
+        self.integral_attitude_rad_s = from.attitude_integral_rad_s.map(|v| v.clamp(-la, la));
     }
 }

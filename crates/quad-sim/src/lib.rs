@@ -9,4 +9,4 @@ pub mod scenario;
 pub mod sim;
 
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
-pub use sim::{run_loop, simulate, Metrics, RecordOptions, Sample, SimError, SimResult};
+pub use sim::{run_loop, simulate, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult};

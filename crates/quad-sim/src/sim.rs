@@ -103,8 +103,61 @@ impl Default for RecordOptions {
     }
 }
 
-/// Streaming accumulator for [`Metrics`].
-#[derive(Debug, Default)]
+/// Streaming accumulator for [`Metrics`]: the in-process loop uses it, and so can a
+/// run that happens elsewhere (the ROS 2 plant node), so both compute the figures
+/// the same way.
+#[derive(Debug, Default, Clone)]
+pub struct MetricsRecorder {
+    acc: MetricsAccumulator,
+    onset: Option<f64>,
+    steady_from: f64,
+    params: crate::scenario::MetricsParams,
+    dt_s: f64,
+    duration_s: f64,
+}
+
+impl MetricsRecorder {
+    /// A recorder for `scenario`, whose disturbance starts at `onset_s`.
+    pub fn new(scenario: &Scenario, onset_s: Option<f64>) -> Self {
+        Self {
+            acc: MetricsAccumulator::default(),
+            onset: onset_s,
+            steady_from: scenario.duration_s - scenario.metrics.steady_state_window_s,
+            params: scenario.metrics.clone(),
+            dt_s: scenario.dt_s,
+            duration_s: scenario.duration_s,
+        }
+    }
+
+    /// Adds one step: its time, position error, tilt and whether it saturated.
+    pub fn record(&mut self, t_s: f64, error_m: f64, tilt_rad: f64, saturated: bool) {
+        accumulate(
+            &mut self.acc,
+            t_s,
+            error_m,
+            tilt_rad,
+            saturated,
+            self.onset,
+            &self.params,
+            self.steady_from,
+        );
+    }
+
+    /// True when this state ends the run as diverged (non-finite, tilted past 90
+    /// degrees, or farther than the divergence bound).
+    pub fn diverges(&self, state: &VehicleState, error_m: f64) -> bool {
+        !state.is_finite()
+            || tilt_rad(&state.attitude) > std::f64::consts::FRAC_PI_2
+            || error_m > self.params.divergence_error_m
+    }
+
+    /// The metrics of the `steps` recorded steps.
+    pub fn finish(&self, steps: usize, diverged: bool) -> Metrics {
+        finish_metrics(&self.acc, steps, diverged, self.onset, self.dt_s, self.duration_s)
+    }
+}
+
+#[derive(Debug, Default, Clone)]
 struct MetricsAccumulator {
     sum_sq_all: f64,
     n_all: usize,
@@ -146,10 +199,7 @@ pub fn run_loop(
         start.position_m + Vector3::from(scenario.initial_offset_m),
         start.yaw_rad,
     );
-    let onset = wind.onset_s();
-    let m = &scenario.metrics;
-    let steady_from = scenario.duration_s - m.steady_state_window_s;
-    let mut acc = MetricsAccumulator::default();
+    let mut recorder = MetricsRecorder::new(scenario, wind.onset_s());
     let capacity = steps.checked_div(options.record_every).map_or(0, |n| n + 1);
     let mut samples = Vec::with_capacity(capacity);
     let mut diverged = false;
@@ -167,21 +217,11 @@ pub fn run_loop(
         };
         let error = reference.position_m - state.position_m;
         let error_m = error.norm();
-        let tilt = tilt_rad(&state.attitude);
-        if !state.is_finite() || tilt > std::f64::consts::FRAC_PI_2 || error_m > m.divergence_error_m {
+        if recorder.diverges(&state, error_m) {
             diverged = true;
             break;
         }
-        accumulate(
-            &mut acc,
-            t,
-            error_m,
-            tilt,
-            output.allocation.saturated,
-            onset,
-            m,
-            steady_from,
-        );
+        recorder.record(t, error_m, tilt_rad(&state.attitude), output.allocation.saturated);
         if options.record_every > 0 && k % options.record_every == 0 {
             let angles = EulerAngles::from_quaternion(&state.attitude);
             samples.push(Sample {
@@ -206,7 +246,7 @@ pub fn run_loop(
     SimResult {
         controller: controller.kind(),
         samples,
-        metrics: finish(&acc, done, diverged, onset, scenario),
+        metrics: recorder.finish(done, diverged),
         final_state: state,
     }
 }
@@ -248,14 +288,21 @@ fn accumulate(
     }
 }
 
-fn finish(acc: &MetricsAccumulator, steps: usize, diverged: bool, onset: Option<f64>, scenario: &Scenario) -> Metrics {
+fn finish_metrics(
+    acc: &MetricsAccumulator,
+    steps: usize,
+    diverged: bool,
+    onset: Option<f64>,
+    dt_s: f64,
+    duration_s: f64,
+) -> Metrics {
     let rms = |sum: f64, n: usize| (n > 0).then(|| (sum / n as f64).sqrt());
     let recovery_time_s = match (onset, diverged) {
         (Some(o), false) if acc.n_after > 0 => match acc.last_outside_band_s {
             None => Some(0.0),
             // Still outside the band at the last step: it never recovered.
-            Some(last) if last + scenario.dt_s >= scenario.duration_s - 0.5 * scenario.dt_s => None,
-            Some(last) => Some(last + scenario.dt_s - o),
+            Some(last) if last + dt_s >= duration_s - 0.5 * dt_s => None,
+            Some(last) => Some(last + dt_s - o),
         },
         _ => None,
     };

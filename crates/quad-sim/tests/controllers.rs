@@ -307,3 +307,57 @@ fn controllers_refuse_non_finite_input_and_stay_bounded_near_the_singularity() {
         assert!(out.allocation.rotor_thrusts_n.iter().all(|t| t.is_finite()));
     }
 }
+
+/// Swapping controllers mid-flight in a steady wind: with the integrators handed
+/// over, the vehicle hardly moves; without them, the new controller must relearn
+/// the wind and the error grows (but stays bounded).
+#[test]
+fn a_mid_flight_swap_with_handover_is_bumpless() {
+    let scenario = hover_scenario(
+        [0.0; 3],
+        WindParams::Constant {
+            velocity_mps: [6.0, 0.0, 0.0],
+        },
+        1.0,
+    );
+    let model = Quadrotor::new(scenario.vehicle.clone()).expect("valid");
+    let reference = Reference::hold(Vector3::new(0.0, 0.0, 2.0), 0.0);
+    let wind = Vector3::new(6.0, 0.0, 0.0);
+    let dt = scenario.dt_s;
+    let fly = |handover: bool, from: ControllerKind, to: ControllerKind| {
+        let mut first = build_controller(from, &scenario.gains, &scenario.vehicle).expect("valid");
+        let mut state = quad_model::VehicleState::hover(&scenario.vehicle, Vector3::new(0.0, 0.0, 2.0), 0.0);
+        for _ in 0..20_000 {
+            let out = first
+                .update(&FlightState::from(&state), &reference, dt)
+                .expect("finite");
+            state = model.step(&state, &out.allocation.rotor_thrusts_n, &wind, dt);
+        }
+        let mut second = build_controller(to, &scenario.gains, &scenario.vehicle).expect("valid");
+        if handover {
+            second.take_over(&first.handover());
+        }
+        let mut worst: f64 = 0.0;
+        for _ in 0..10_000 {
+            let out = second
+                .update(&FlightState::from(&state), &reference, dt)
+                .expect("finite");
+            state = model.step(&state, &out.allocation.rotor_thrusts_n, &wind, dt);
+            worst = worst.max((state.position_m - reference.position_m).norm());
+        }
+        worst
+    };
+    for (from, to) in [
+        (ControllerKind::IntegralBackstepping, ControllerKind::Pid),
+        (ControllerKind::Pid, ControllerKind::IntegralBackstepping),
+    ] {
+        let with = fly(true, from, to);
+        let without = fly(false, from, to);
+        println!("{from} -> {to} in 6 m/s wind: worst error {with:.2e} m with handover, {without:.4} m without");
+        assert!(with < 0.01, "{from} -> {to}: {with} m");
+        assert!(
+            without > 5.0 * with && without < 0.5,
+            "{from} -> {to}: without handover {without} m"
+        );
+    }
+}

@@ -1,0 +1,591 @@
+//! The `quadsim` binary as a user runs it: bad input gives a clear message and a
+//! non-zero exit code (never a panic), the paper scenario writes every file, and
+//! `metrics.json` has exactly the documented shape.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// Exit codes documented in `quadsim --help`.
+const EXIT_USAGE: i32 = 2;
+const EXIT_INVALID_SCENARIO: i32 = 3;
+const EXIT_OUTPUT: i32 = 4;
+
+const METRIC_KEYS: [&str; 11] = [
+    "rmse_m",
+    "rmse_before_disturbance_m",
+    "rmse_after_disturbance_m",
+    "max_error_after_disturbance_m",
+    "recovery_time_s",
+    "steady_state_error_m",
+    "max_tilt_rad",
+    "saturation_fraction",
+    "diverged",
+    "steps",
+    "wall_time_s",
+];
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn config(rel: &str) -> String {
+    workspace().join("config").join(rel).display().to_string()
+}
+
+/// A fresh, empty temporary directory for one test, removed again when the test
+/// passes (kept for a look when it fails).
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn join(&self, rel: &str) -> PathBuf {
+        self.0.join(rel)
+    }
+    fn display(&self) -> std::path::Display<'_> {
+        self.0.display()
+    }
+}
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+fn temp_dir(test: &str) -> TempDir {
+    let dir = std::env::temp_dir().join(format!("quadsim-cli-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create temp dir");
+    TempDir(dir)
+}
+
+fn quadsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args(args)
+        .current_dir(workspace())
+        .output()
+        .expect("run quadsim")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Asserts the exit code, that nothing panicked, and that stderr holds every `needle`.
+fn assert_fails(out: &Output, code: i32, needles: &[&str]) {
+    let err = stderr(out);
+    assert_eq!(out.status.code(), Some(code), "stderr: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for needle in needles {
+        assert!(err.contains(needle), "expected {needle:?} in stderr: {err}");
+    }
+}
+
+/// A scenario file in `dir` with `body` after the paths to the real vehicle and
+/// gains files.
+fn scenario_file(dir: &Path, name: &str, body: &str) -> String {
+    let text = format!(
+        "name: test\nvehicle_file: {}\ngains_file: {}\n{body}",
+        config("vehicles/f450.yaml"),
+        config("controllers/gains.yaml")
+    );
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write scenario");
+    path.display().to_string()
+}
+
+const HOVER_BODY: &str = "duration_s: 2.0\ndt_s: 0.001\ntrajectory:\n  type: hover\n  position_m: [0.0, 0.0, 1.0]\n";
+
+#[test]
+fn a_missing_scenario_file_is_exit_3_naming_the_file() {
+    let dir = temp_dir("missing");
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        "config/scenarios/no_such_file.yaml",
+        "--controller",
+        "pid",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["cannot load scenario", "no_such_file.yaml", "No such file"],
+    );
+}
+
+#[test]
+fn yaml_that_does_not_parse_is_exit_3_with_line_and_column() {
+    let dir = temp_dir("syntax");
+    let path = dir.join("broken.yaml");
+    // A YAML syntax error (not a type error): a second `:` in a plain value on line 3.
+    std::fs::write(&path, "name: broken\ndescription: a\nduration_s: 5.0: 3\ndt_s: 0.001\n").expect("write");
+    let out = quadsim(&[
+        "compare",
+        "--scenario",
+        &path.display().to_string(),
+        "--out",
+        &dir.join("out").display().to_string(),
+    ]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["broken.yaml:3:16:", "mapping values are not allowed"],
+    );
+    // `path:LINE:COLUMN: message`, the location being where the parser stopped.
+    let err = stderr(&out);
+    let after = err
+        .split("broken.yaml:")
+        .find(|rest| rest.starts_with(|c: char| c.is_ascii_digit()))
+        .expect("a location after the path");
+    let mut parts = after.split(':');
+    let line: usize = parts.next().and_then(|l| l.parse().ok()).expect("a line number");
+    let column: usize = parts.next().and_then(|c| c.parse().ok()).expect("a column number");
+    assert_eq!((line, column), (3, 16), "{err}");
+}
+
+#[test]
+fn an_unknown_key_is_exit_3_naming_the_key_and_its_line() {
+    let dir = temp_dir("unknown-key");
+    let path = scenario_file(&dir, "typo.yaml", &format!("{HOVER_BODY}duratoin_s: 3.0\n"));
+    let out = quadsim(&["check", "--scenario", &path]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["typo.yaml:", "duratoin_s", "unknown field"],
+    );
+    // The unknown key is on line 9 of the file (3 header lines, 5 of HOVER_BODY).
+    assert!(stderr(&out).contains("typo.yaml:9:1:"), "{}", stderr(&out));
+}
+
+#[test]
+fn an_unknown_key_in_the_vehicle_file_names_that_file() {
+    let dir = temp_dir("unknown-vehicle-key");
+    let vehicle = dir.join("vehicle.yaml");
+    std::fs::write(
+        &vehicle,
+        "/**:\n  ros__parameters:\n    vehicle:\n      mass_kg: 2.0\n      mas_kg: 3.0\n",
+    )
+    .expect("write");
+    let path = dir.join("scenario.yaml");
+    std::fs::write(
+        &path,
+        format!(
+            "name: t\nvehicle_file: vehicle.yaml\ngains_file: {}\n{HOVER_BODY}",
+            config("controllers/gains.yaml")
+        ),
+    )
+    .expect("write");
+    let out = quadsim(&["check", "--scenario", &path.display().to_string()]);
+    assert_fails(&out, EXIT_INVALID_SCENARIO, &["vehicle.yaml:5:", "mas_kg"]);
+}
+
+#[test]
+fn a_value_out_of_range_in_the_file_is_exit_3_with_field_value_and_range() {
+    let dir = temp_dir("range-file");
+    let body = HOVER_BODY.replace("dt_s: 0.001", "dt_s: 0.5");
+    let path = scenario_file(&dir, "coarse.yaml", &body);
+    let out = quadsim(&["check", "--scenario", &path]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["coarse.yaml", "`dt_s` = 0.5", "allowed (0, 0.1]"],
+    );
+}
+
+#[test]
+fn an_override_out_of_range_is_exit_3_with_field_value_and_range() {
+    let dir = temp_dir("range-override");
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--controller",
+        "pid",
+        "--duration-s",
+        "-1",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["command-line overrides", "`duration_s` = -1", "allowed"],
+    );
+}
+
+#[test]
+fn an_unknown_controller_is_a_usage_error_listing_the_names() {
+    let dir = temp_dir("controller");
+    let out_dir = dir.display().to_string();
+    let run = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--controller",
+        "lqr",
+        "--out",
+        &out_dir,
+    ]);
+    assert_fails(
+        &run,
+        EXIT_USAGE,
+        &["unknown controller `lqr`", "pid, backstepping, integral_backstepping"],
+    );
+    let compare = quadsim(&[
+        "compare",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--controllers",
+        "pid,sliding_mode",
+        "--out",
+        &out_dir,
+    ]);
+    assert_fails(&compare, EXIT_USAGE, &["unknown controller `sliding_mode`"]);
+}
+
+#[test]
+fn a_bad_number_is_a_usage_error() {
+    let dir = temp_dir("bad-number");
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--controller",
+        "pid",
+        "--dt-s",
+        "fast",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_fails(&out, EXIT_USAGE, &["--dt-s", "fast"]);
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--controller",
+        "pid",
+        "--sample-period-s",
+        "0",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_fails(&out, EXIT_USAGE, &["--sample-period-s", "not a positive number"]);
+}
+
+#[test]
+fn an_output_directory_that_cannot_be_written_is_exit_4() {
+    let dir = temp_dir("unwritable");
+    let file = dir.join("a_file");
+    std::fs::write(&file, "not a directory").expect("write");
+    for out_dir in [file.clone(), file.join("sub")] {
+        let out = quadsim(&[
+            "run",
+            "--scenario",
+            &config("scenarios/hover_gust.yaml"),
+            "--controller",
+            "pid",
+            "--duration-s",
+            "1",
+            "--out",
+            &out_dir.display().to_string(),
+        ]);
+        assert_fails(&out, EXIT_OUTPUT, &["output directory", &out_dir.display().to_string()]);
+    }
+}
+
+fn read_json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).expect("metrics.json exists");
+    serde_json::from_str(&text).expect("metrics.json parses")
+}
+
+/// Width and height from a PNG's IHDR chunk, after checking the signature.
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).expect("png exists");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    (be(&bytes[16..20]), be(&bytes[20..24]))
+}
+
+#[test]
+fn the_paper_scenario_writes_every_file_and_metrics_json_has_the_exact_shape() {
+    let dir = temp_dir("paper");
+    let out = quadsim(&[
+        "compare",
+        "--scenario",
+        &config("scenarios/paper.yaml"),
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(&out));
+
+    // Every file.
+    let names = [
+        "metrics.json",
+        "metrics.md",
+        "pid.csv",
+        "backstepping.csv",
+        "integral_backstepping.csv",
+        "position.png",
+        "attitude.png",
+        "trajectory.png",
+        "error.png",
+        "inputs.png",
+    ];
+    for name in names {
+        let meta = std::fs::metadata(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(meta.len() > 100, "{name} is nearly empty");
+    }
+    for name in names.iter().filter(|n| n.ends_with(".png")) {
+        let (w, h) = png_size(&dir.join(name));
+        assert!(w >= 1000 && h >= 700, "{name}: {w}x{h}");
+    }
+
+    // metrics.json: exactly {"scenario", "controllers"}, the three controllers,
+    // exactly the documented keys with the documented types.
+    let json = read_json(&dir.join("metrics.json"));
+    let top: Vec<&str> = json.as_object().expect("object").keys().map(String::as_str).collect();
+    assert_eq!(top, ["controllers", "scenario"]);
+    assert_eq!(json["scenario"], "paper");
+    let controllers = json["controllers"].as_object().expect("controllers object");
+    let mut names: Vec<&str> = controllers.keys().map(String::as_str).collect();
+    names.sort_unstable();
+    assert_eq!(names, ["backstepping", "integral_backstepping", "pid"]);
+    let mut expected_keys = METRIC_KEYS.to_vec();
+    expected_keys.sort_unstable();
+    for (name, m) in controllers {
+        let mut keys: Vec<&str> = m
+            .as_object()
+            .expect("metrics object")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        keys.sort_unstable();
+        assert_eq!(keys, expected_keys, "{name}");
+        for key in [
+            "rmse_m",
+            "steady_state_error_m",
+            "max_tilt_rad",
+            "saturation_fraction",
+            "wall_time_s",
+        ] {
+            assert!(m[key].as_f64().is_some_and(f64::is_finite), "{name}.{key} = {}", m[key]);
+        }
+        for key in [
+            "rmse_before_disturbance_m",
+            "rmse_after_disturbance_m",
+            "max_error_after_disturbance_m",
+        ] {
+            assert!(m[key].is_f64(), "{name}.{key} = {} (the paper has an onset)", m[key]);
+        }
+        assert!(m["recovery_time_s"].is_null() || m["recovery_time_s"].is_f64());
+        assert_eq!(m["diverged"], false, "{name}");
+        assert_eq!(m["steps"], 60_000, "{name}");
+        assert!(m["wall_time_s"].as_f64().is_some_and(|t| t > 0.0));
+    }
+
+    // CSV: a header naming units, one row per 10 ms.
+    let csv = std::fs::read_to_string(dir.join("pid.csv")).expect("csv");
+    let mut lines = csv.lines();
+    let header = lines.next().expect("header");
+    for column in [
+        "t_s",
+        "ref_x_m",
+        "x_m",
+        "roll_rad",
+        "p_radps",
+        "thrust_n",
+        "moment_x_nm",
+        "rotor4_thrust_n",
+        "wind_x_mps",
+        "error_norm_m",
+    ] {
+        assert!(header.split(',').any(|c| c == column), "{column} missing from {header}");
+    }
+    let columns = header.split(',').count();
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 6000);
+    assert!(rows.iter().all(|r| r.split(',').count() == columns));
+
+    // The summary table on stdout: one row per controller.
+    let text = stdout(&out);
+    for name in ["pid", "backstepping", "integral_backstepping"] {
+        assert_eq!(
+            text.lines()
+                .filter(|l| l.split_whitespace().next() == Some(name))
+                .count(),
+            1,
+            "{text}"
+        );
+    }
+}
+
+#[test]
+fn run_writes_one_controller_and_compare_keeps_the_order_given() {
+    let dir = temp_dir("run");
+    let run_dir = dir.join("run");
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/hover_gust.yaml"),
+        "--controller",
+        "integral_backstepping",
+        "--duration-s",
+        "12",
+        "--dt-s",
+        "0.002",
+        "--no-plots",
+        "--out",
+        &run_dir.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let json = read_json(&run_dir.join("metrics.json"));
+    let controllers = json["controllers"].as_object().expect("object");
+    assert_eq!(controllers.len(), 1);
+    assert_eq!(controllers["integral_backstepping"]["steps"], 6000);
+    assert!(run_dir.join("integral_backstepping.csv").exists());
+    assert!(!run_dir.join("position.png").exists(), "--no-plots");
+
+    let compare_dir = dir.join("compare");
+    let out = quadsim(&[
+        "compare",
+        "--scenario",
+        &config("scenarios/hover_gust.yaml"),
+        "--controllers",
+        "integral_backstepping,pid,integral_backstepping",
+        "--duration-s",
+        "3",
+        "--no-csv",
+        "--no-plots",
+        "--out",
+        &compare_dir.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = std::fs::read_to_string(compare_dir.join("metrics.json")).expect("json");
+    let ib = text.find("\"integral_backstepping\"").expect("ib");
+    let pid = text.find("\"pid\"").expect("pid");
+    assert!(ib < pid, "order as given: {text}");
+    assert_eq!(
+        read_json(&compare_dir.join("metrics.json"))["controllers"]
+            .as_object()
+            .map(|o| o.len()),
+        Some(2)
+    );
+    assert!(!compare_dir.join("pid.csv").exists(), "--no-csv");
+}
+
+#[test]
+fn the_seed_override_draws_another_turbulence_and_the_same_seed_repeats_bit_for_bit() {
+    let dir = temp_dir("seed");
+    let metrics = |seed: &str, sub: &str| {
+        let out_dir = dir.join(sub);
+        let out = quadsim(&[
+            "compare",
+            "--scenario",
+            &config("scenarios/turbulence.yaml"),
+            "--controllers",
+            "pid",
+            "--duration-s",
+            "14",
+            "--seed",
+            seed,
+            "--no-csv",
+            "--no-plots",
+            "--out",
+            &out_dir.display().to_string(),
+        ]);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+        let mut m = read_json(&out_dir.join("metrics.json"))["controllers"]["pid"].clone();
+        m.as_object_mut().expect("object").remove("wall_time_s");
+        m
+    };
+    let a = metrics("1", "a");
+    let b = metrics("1", "b");
+    let c = metrics("2", "c");
+    assert_eq!(a, b);
+    assert_ne!(a["rmse_after_disturbance_m"], c["rmse_after_disturbance_m"]);
+}
+
+#[test]
+fn a_seed_for_a_wind_without_randomness_is_noted_not_refused() {
+    let dir = temp_dir("seed-note");
+    let out = quadsim(&[
+        "run",
+        "--scenario",
+        &config("scenarios/hover_gust.yaml"),
+        "--controller",
+        "pid",
+        "--duration-s",
+        "1",
+        "--seed",
+        "5",
+        "--no-plots",
+        "--no-csv",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--seed 5 has no effect"), "{}", stderr(&out));
+}
+
+#[test]
+fn every_scenario_file_in_config_checks() {
+    let dir = workspace().join("config/scenarios");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).expect("config/scenarios") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "yaml") {
+            let out = quadsim(&["check", "--scenario", &path.display().to_string()]);
+            assert_eq!(out.status.code(), Some(0), "{}: {}", path.display(), stderr(&out));
+            count += 1;
+        }
+    }
+    assert!(
+        count >= 4,
+        "paper plus at least a gust, a constant wind and a turbulence scenario"
+    );
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for (sub, needles) in [
+        (
+            "run",
+            vec![
+                "--scenario",
+                "--controller",
+                "--out",
+                "--duration-s",
+                "--dt-s",
+                "--seed",
+            ],
+        ),
+        ("compare", vec!["--controllers", "--out", "integral_backstepping"]),
+        ("check", vec!["--scenario"]),
+    ] {
+        let out = quadsim(&[sub, "--help"]);
+        assert_eq!(out.status.code(), Some(0));
+        let text = stdout(&out);
+        for needle in needles {
+            assert!(text.contains(needle), "{sub} --help lacks {needle}: {text}");
+        }
+    }
+    let top = stdout(&quadsim(&["--help"]));
+    assert!(top.contains("Exit codes") && top.contains("compare"), "{top}");
+}

@@ -1,0 +1,905 @@
+//! Conversions at the node boundary between the wire types of this crate and the
+//! flight core's compute types (`quad_control::FlightState`, `Reference`,
+//! `ControlOutput`, `ControllerStatus`).
+//!
+//! Outgoing conversions (`*_to_msg`, `odometry_from_state`,
+//! `rotor_command_from_output`) cannot fail: they fill in the frames and copy.
+//! Incoming conversions check everything a node must not act on and say which field
+//! is wrong and why ([`InputError`]):
+//!
+//! - every number used must be finite;
+//! - magnitudes must lie inside an envelope ([`StateLimits`], [`ReferenceLimits`],
+//!   the rotor limit), so that a corrupted or absurd message is refused rather than
+//!   flown;
+//! - frame ids must be the expected ones, see [`frame_matches`].
+//!
+//! # Frames (REP-103, REP-105)
+//!
+//! - `odom` ([`ODOM_FRAME`]): the world frame, ENU (x east, y north, z up).
+//! - `base_link` ([`BASE_LINK_FRAME`]): the body frame, FLU (x forward, y left, z up).
+//!
+//! A `nav_msgs/Odometry` has its pose in `header.frame_id` (`odom`) and its twist in
+//! `child_frame_id` (`base_link`): the linear velocity on the wire is the body-frame
+//! velocity `R^T v_world`, the angular velocity the body rates `[p, q, r]`.
+//!
+//! # Frame-id policy
+//!
+//! An incoming frame id is accepted when it equals the expected name or ends with
+//! `/` followed by it (a tf prefix for a namespaced vehicle: `uav1/odom`,
+//! `/base_link`). Anything else, **including an empty frame id**, is refused: the
+//! meaning of an odometry message's twist depends on `child_frame_id`, and a sender
+//! that leaves frames empty has not said what it sends.
+
+use nalgebra::{Quaternion as NaQuaternion, UnitQuaternion, Vector3 as NaVector3};
+use serde::{Deserialize, Serialize};
+
+use quad_control::{ControlOutput, ControllerKind, FlightState, Reference};
+
+use crate::quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
+use crate::std_types::{Header, Odometry, Pose, PoseWithCovariance, Time, Twist, TwistWithCovariance, Vector3};
+
+/// The world frame (REP-105 `odom`, ENU).
+pub const ODOM_FRAME: &str = "odom";
+/// The body frame (REP-105 `base_link`, FLU).
+pub const BASE_LINK_FRAME: &str = "base_link";
+
+/// Relative tolerance on the rotor limits in [`rotor_thrusts_from_command`]:
+/// a thrust up to `ROTOR_THRUST_TOLERANCE * max(1 N, max_thrust_n)` outside
+/// [0, max_thrust_n] counts as rounding and is clamped in.
+pub const ROTOR_THRUST_TOLERANCE: f64 = 1e-9;
+
+/// Why an incoming message (or a limit) was refused: the field and the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InputError {
+    /// A NaN or infinity.
+    #[error("`{field}` is not finite")]
+    NonFinite {
+        /// The message field, e.g. `pose.pose.position`.
+        field: &'static str,
+    },
+    /// A vector's magnitude (or a scalar's absolute value) above its limit.
+    #[error("`{field}` has magnitude {magnitude}, above the limit {limit}")]
+    TooLarge {
+        /// The message field.
+        field: &'static str,
+        /// Euclidean norm, or absolute value of a scalar.
+        magnitude: f64,
+        /// The largest accepted magnitude.
+        limit: f64,
+    },
+    /// A scalar outside its allowed interval.
+    #[error("`{field}` = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        /// The message field, e.g. `rotor_thrusts_n[2]`.
+        field: &'static str,
+        /// The value received.
+        value: f64,
+        /// Smallest allowed value.
+        min: f64,
+        /// Largest allowed value.
+        max: f64,
+    },
+    /// An orientation quaternion too far from unit norm to be trusted.
+    #[error("`{field}` has norm {norm}, not 1 within {tolerance}")]
+    NotUnitQuaternion {
+        /// The message field.
+        field: &'static str,
+        /// Its norm.
+        norm: f64,
+        /// The accepted deviation of the norm from 1.
+        tolerance: f64,
+    },
+    /// A frame id that is not the expected frame (see the module docs).
+    #[error("`{field}` is `{found}`, expected `{expected}` or a name ending in `/{expected}`")]
+    WrongFrame {
+        /// `header.frame_id` or `child_frame_id`.
+        field: &'static str,
+        /// The frame id received.
+        found: String,
+        /// The expected frame.
+        expected: &'static str,
+    },
+    /// A time in seconds that is negative, non-finite or beyond `i32::MAX` s.
+    #[error("time {seconds} s is not in [0, 2^31) s")]
+    InvalidTime {
+        /// The value given.
+        seconds: f64,
+    },
+    /// A stamp with a negative `sec` or with `nanosec` of a second or more.
+    #[error("stamp (sec {sec}, nanosec {nanosec}) is malformed: need sec >= 0 and nanosec < 1e9")]
+    InvalidStamp {
+        /// Seconds received.
+        sec: i32,
+        /// Nanoseconds received.
+        nanosec: u32,
+    },
+    /// A limit (configuration) that is not a positive finite number.
+    #[error("limit `{name}` = {value} must be positive and finite")]
+    InvalidLimit {
+        /// The limit's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// True when `frame_id` names the frame `expected`: equal to it, or ending in
+/// `/expected` (a tf prefix such as `uav1/odom` or `/odom`). An empty id is not.
+pub fn frame_matches(frame_id: &str, expected: &str) -> bool {
+    frame_id == expected
+        || frame_id
+            .strip_suffix(expected)
+            .is_some_and(|prefix| prefix.ends_with('/'))
+}
+
+fn check_frame(field: &'static str, found: &str, expected: &'static str) -> Result<(), InputError> {
+    if frame_matches(found, expected) {
+        Ok(())
+    } else {
+        Err(InputError::WrongFrame {
+            field,
+            found: found.to_owned(),
+            expected,
+        })
+    }
+}
+
+fn check_limit(name: &'static str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::InvalidLimit { name, value })
+    }
+}
+
+fn finite(field: &'static str, value: f64) -> Result<f64, InputError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(InputError::NonFinite { field })
+    }
+}
+
+fn finite_vector(field: &'static str, x: f64, y: f64, z: f64) -> Result<NaVector3<f64>, InputError> {
+    if x.is_finite() && y.is_finite() && z.is_finite() {
+        Ok(NaVector3::new(x, y, z))
+    } else {
+        Err(InputError::NonFinite { field })
+    }
+}
+
+/// Refuses a magnitude above `limit` (the comparison also refuses a NaN).
+fn at_most(field: &'static str, magnitude: f64, limit: f64) -> Result<(), InputError> {
+    if magnitude <= limit {
+        Ok(())
+    } else {
+        Err(InputError::TooLarge {
+            field,
+            magnitude,
+            limit,
+        })
+    }
+}
+
+/// The envelope of a believable measured state (odometry). Anything outside is a
+/// corrupted message or a vehicle already lost; the controller must not act on it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StateLimits {
+    /// Largest distance from the `odom` origin, m. Default: 10 000.
+    pub max_position_m: f64,
+    /// Largest speed, m/s. Default: 100.
+    pub max_speed_mps: f64,
+    /// Largest norm of the body angular velocity, rad/s. Default: 100.
+    pub max_body_rate_radps: f64,
+    /// Largest accepted `|norm - 1|` of the orientation quaternion (within it the
+    /// quaternion is normalised). Default: 1e-3.
+    pub quaternion_norm_tolerance: f64,
+}
+
+impl Default for StateLimits {
+    fn default() -> Self {
+        Self {
+            max_position_m: 10_000.0,
+            max_speed_mps: 100.0,
+            max_body_rate_radps: 100.0,
+            quaternion_norm_tolerance: 1e-3,
+        }
+    }
+}
+
+impl StateLimits {
+    /// Checks that every limit is positive and finite.
+    pub fn validate(&self) -> Result<(), InputError> {
+        check_limit("max_position_m", self.max_position_m)?;
+        check_limit("max_speed_mps", self.max_speed_mps)?;
+        check_limit("max_body_rate_radps", self.max_body_rate_radps)?;
+        check_limit("quaternion_norm_tolerance", self.quaternion_norm_tolerance)
+    }
+}
+
+/// The envelope of an acceptable reference: a reference outside it is refused
+/// (and the controller keeps its last good one).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReferenceLimits {
+    /// Largest distance of the reference position from the `odom` origin, m. Default: 1000.
+    pub max_position_m: f64,
+    /// Largest reference speed, m/s. Default: 20.
+    pub max_speed_mps: f64,
+    /// Largest reference acceleration, m/s^2. Default: 20.
+    pub max_acceleration_mps2: f64,
+    /// Largest reference jerk, m/s^3. Default: 200.
+    pub max_jerk_mps3: f64,
+    /// Largest |yaw rate|, rad/s. Default: 10.
+    pub max_yaw_rate_radps: f64,
+    /// Largest |yaw acceleration|, rad/s^2. Default: 100.
+    pub max_yaw_acceleration_radps2: f64,
+}
+
+impl Default for ReferenceLimits {
+    fn default() -> Self {
+        Self {
+            max_position_m: 1000.0,
+            max_speed_mps: 20.0,
+            max_acceleration_mps2: 20.0,
+            max_jerk_mps3: 200.0,
+            max_yaw_rate_radps: 10.0,
+            max_yaw_acceleration_radps2: 100.0,
+        }
+    }
+}
+
+impl ReferenceLimits {
+    /// Checks that every limit is positive and finite.
+    pub fn validate(&self) -> Result<(), InputError> {
+        check_limit("max_position_m", self.max_position_m)?;
+        check_limit("max_speed_mps", self.max_speed_mps)?;
+        check_limit("max_acceleration_mps2", self.max_acceleration_mps2)?;
+        check_limit("max_jerk_mps3", self.max_jerk_mps3)?;
+        check_limit("max_yaw_rate_radps", self.max_yaw_rate_radps)?;
+        check_limit("max_yaw_acceleration_radps2", self.max_yaw_acceleration_radps2)
+    }
+}
+
+/// The odometry message of a flight state, as REP-105 and `nav_msgs/Odometry` say:
+/// `header.frame_id = "odom"`, `child_frame_id = "base_link"`, the pose of
+/// `base_link` in `odom`, the twist in `base_link` (linear: `R^T v_world`; angular:
+/// the body rates).
+///
+/// Both covariances are zero: the simulator publishes its exact state (ground
+/// truth), and the controller does not read them.
+pub fn odometry_from_state(stamp: Time, state: &FlightState) -> Odometry {
+    let body_velocity = state.attitude.inverse_transform_vector(&state.velocity_mps);
+    Odometry {
+        header: Header::new(stamp, ODOM_FRAME),
+        child_frame_id: BASE_LINK_FRAME.to_owned(),
+        pose: PoseWithCovariance {
+            pose: Pose {
+                position: state.position_m.into(),
+                orientation: state.attitude.into(),
+            },
+            covariance: [0.0; 36],
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: body_velocity.into(),
+                angular: state.body_rates_radps.into(),
+            },
+            covariance: [0.0; 36],
+        },
+    }
+}
+
+/// The flight state of an odometry message, checked.
+///
+/// Refuses (in this order): frame ids other than `odom` / `base_link` (see the
+/// module docs); a non-finite position, orientation, linear or angular velocity;
+/// an orientation quaternion whose norm differs from 1 by more than
+/// `limits.quaternion_norm_tolerance` (within it the quaternion is normalised);
+/// a position, speed or body rate beyond `limits`; and invalid `limits`.
+/// The covariances are not read. The stamp is not checked here (see
+/// [`Time::checked_seconds`]).
+pub fn flight_state_from_odometry(odometry: &Odometry, limits: &StateLimits) -> Result<FlightState, InputError> {
+    limits.validate()?;
+    check_frame("header.frame_id", &odometry.header.frame_id, ODOM_FRAME)?;
+    check_frame("child_frame_id", &odometry.child_frame_id, BASE_LINK_FRAME)?;
+
+    let pose = &odometry.pose.pose;
+    let twist = &odometry.twist.twist;
+    let position_m = finite_vector("pose.pose.position", pose.position.x, pose.position.y, pose.position.z)?;
+    let o = pose.orientation;
+    if !(o.x.is_finite() && o.y.is_finite() && o.z.is_finite() && o.w.is_finite()) {
+        return Err(InputError::NonFinite {
+            field: "pose.pose.orientation",
+        });
+    }
+    let body_velocity = finite_vector("twist.twist.linear", twist.linear.x, twist.linear.y, twist.linear.z)?;
+    let body_rates_radps = finite_vector("twist.twist.angular", twist.angular.x, twist.angular.y, twist.angular.z)?;
+
+    let raw = NaQuaternion::new(o.w, o.x, o.y, o.z);
+    let norm = raw.norm();
+    // `norm` is not NaN here: every component was checked finite (an overflow gives +inf).
+    if (norm - 1.0).abs() > limits.quaternion_norm_tolerance {
+        return Err(InputError::NotUnitQuaternion {
+            field: "pose.pose.orientation",
+            norm,
+            tolerance: limits.quaternion_norm_tolerance,
+        });
+    }
+    let attitude = UnitQuaternion::from_quaternion(raw);
+
+    at_most("pose.pose.position", position_m.norm(), limits.max_position_m)?;
+    at_most("twist.twist.linear", body_velocity.norm(), limits.max_speed_mps)?;
+    at_most(
+        "twist.twist.angular",
+        body_rates_radps.norm(),
+        limits.max_body_rate_radps,
+    )?;
+
+    Ok(FlightState {
+        position_m,
+        velocity_mps: attitude.transform_vector(&body_velocity),
+        attitude,
+        body_rates_radps,
+    })
+}
+
+/// The message of a reference, in frame `odom`.
+pub fn reference_to_msg(stamp: Time, reference: &Reference) -> TrajectoryReference {
+    TrajectoryReference {
+        header: Header::new(stamp, ODOM_FRAME),
+        position: reference.position_m.into(),
+        velocity: reference.velocity_mps.into(),
+        acceleration: reference.acceleration_mps2.into(),
+        jerk: reference.jerk_mps3.into(),
+        yaw: reference.yaw_rad,
+        yaw_rate: reference.yaw_rate_radps,
+        yaw_acceleration: reference.yaw_acceleration_radps2,
+    }
+}
+
+/// The reference of a message, checked: `header.frame_id` must be `odom` (see the
+/// module docs), every field finite, and the position, speed, acceleration, jerk,
+/// yaw rate and yaw acceleration within `limits` (yaw itself may be any finite
+/// angle; the controllers wrap it). Invalid `limits` are refused too.
+pub fn reference_from_msg(msg: &TrajectoryReference, limits: &ReferenceLimits) -> Result<Reference, InputError> {
+    limits.validate()?;
+    check_frame("header.frame_id", &msg.header.frame_id, ODOM_FRAME)?;
+    let vector = |field, v: &Vector3| finite_vector(field, v.x, v.y, v.z);
+    let p = &msg.position;
+    let position_m = finite_vector("position", p.x, p.y, p.z)?;
+    let velocity_mps = vector("velocity", &msg.velocity)?;
+    let acceleration_mps2 = vector("acceleration", &msg.acceleration)?;
+    let jerk_mps3 = vector("jerk", &msg.jerk)?;
+    let yaw_rad = finite("yaw", msg.yaw)?;
+    let yaw_rate_radps = finite("yaw_rate", msg.yaw_rate)?;
+    let yaw_acceleration_radps2 = finite("yaw_acceleration", msg.yaw_acceleration)?;
+
+    at_most("position", position_m.norm(), limits.max_position_m)?;
+    at_most("velocity", velocity_mps.norm(), limits.max_speed_mps)?;
+    at_most("acceleration", acceleration_mps2.norm(), limits.max_acceleration_mps2)?;
+    at_most("jerk", jerk_mps3.norm(), limits.max_jerk_mps3)?;
+    at_most("yaw_rate", yaw_rate_radps.abs(), limits.max_yaw_rate_radps)?;
+    at_most(
+        "yaw_acceleration",
+        yaw_acceleration_radps2.abs(),
+        limits.max_yaw_acceleration_radps2,
+    )?;
+
+    Ok(Reference {
+        position_m,
+        velocity_mps,
+        acceleration_mps2,
+        jerk_mps3,
+        yaw_rad,
+        yaw_rate_radps,
+        yaw_acceleration_radps2,
+    })
+}
+
+/// The rotor command of a controller output, in frame `base_link`: the rotor
+/// thrusts of the allocation and the wrench they achieve (equal to the requested
+/// wrench unless `saturated`).
+pub fn rotor_command_from_output(stamp: Time, output: &ControlOutput) -> RotorCommand {
+    let allocation = &output.allocation;
+    RotorCommand {
+        header: Header::new(stamp, BASE_LINK_FRAME),
+        collective_thrust_n: allocation.achieved.thrust_n,
+        moment_nm: allocation.achieved.moment_nm.into(),
+        rotor_thrusts_n: allocation.rotor_thrusts_n,
+        saturated: allocation.saturated,
+    }
+}
+
+const ROTOR_FIELDS: [&str; 4] = [
+    "rotor_thrusts_n[0]",
+    "rotor_thrusts_n[1]",
+    "rotor_thrusts_n[2]",
+    "rotor_thrusts_n[3]",
+];
+
+/// The rotor thrusts of a command, checked: `header.frame_id` must be `base_link`
+/// (see the module docs), every number finite (the wrench fields too, though the
+/// plant acts on the rotor thrusts only), and each rotor thrust within
+/// [0, `max_thrust_n`] up to [`ROTOR_THRUST_TOLERANCE`] (such rounding is clamped
+/// away). `max_thrust_n` must be positive and finite.
+///
+/// `max_thrust_n` is the limit the sender allocates against: a plant whose real
+/// rotors are weaker than the controller's model should pass the controller's
+/// nominal limit here and let its own rotor model saturate.
+pub fn rotor_thrusts_from_command(command: &RotorCommand, max_thrust_n: f64) -> Result<[f64; 4], InputError> {
+    check_limit("max_thrust_n", max_thrust_n)?;
+    check_frame("header.frame_id", &command.header.frame_id, BASE_LINK_FRAME)?;
+    finite("collective_thrust_n", command.collective_thrust_n)?;
+    let m = &command.moment_nm;
+    finite_vector("moment_nm", m.x, m.y, m.z)?;
+    let tolerance = ROTOR_THRUST_TOLERANCE * max_thrust_n.max(1.0);
+    let mut thrusts = [0.0; 4];
+    for ((out, &value), field) in thrusts.iter_mut().zip(&command.rotor_thrusts_n).zip(ROTOR_FIELDS) {
+        let value = finite(field, value)?;
+        if !(-tolerance..=max_thrust_n + tolerance).contains(&value) {
+            return Err(InputError::OutOfRange {
+                field,
+                value,
+                min: 0.0,
+                max: max_thrust_n,
+            });
+        }
+        *out = value.clamp(0.0, max_thrust_n);
+    }
+    Ok(thrusts)
+}
+
+/// The controller node's counters and flags that go into the status message
+/// beside the controller's own telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StatusCounters {
+    /// Odometry messages rejected so far (non-finite or absurd).
+    pub rejected_odometry: u64,
+    /// References rejected so far.
+    pub rejected_references: u64,
+    /// True while the controller commands its failsafe output (stale odometry).
+    pub failsafe_active: bool,
+}
+
+/// The status message of a controller's telemetry, in frame `odom`. A controller
+/// without a Lyapunov function (PID) gets `has_lyapunov = false` and zeros.
+pub fn status_to_msg(
+    stamp: Time,
+    kind: ControllerKind,
+    status: &quad_control::ControllerStatus,
+    counters: &StatusCounters,
+) -> ControllerStatus {
+    ControllerStatus {
+        header: Header::new(stamp, ODOM_FRAME),
+        active_controller: kind.as_str().to_owned(),
+        position_error: status.position_error_m.into(),
+        attitude_error: status.attitude_error_rad.into(),
+        has_lyapunov: status.lyapunov.is_some(),
+        lyapunov: status.lyapunov.unwrap_or([0.0; 6]),
+        saturated: status.saturated,
+        desired_roll_pitch: status.desired_roll_pitch_rad,
+        rejected_odometry: counters.rejected_odometry,
+        rejected_references: counters.rejected_references,
+        failsafe_active: counters.failsafe_active,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_model::{Mixer, VehicleParams, Wrench};
+    use std::f64::consts::FRAC_PI_2;
+
+    /// A way to spoil a message, and the field the error must name.
+    type Corruption<T> = (fn(&mut T), &'static str);
+
+    fn stamp() -> Time {
+        Time {
+            sec: 3,
+            nanosec: 250_000_000,
+        }
+    }
+
+    fn tilted_state() -> FlightState {
+        FlightState {
+            position_m: NaVector3::new(1.0, -2.0, 3.5),
+            velocity_mps: NaVector3::new(0.4, 1.2, -0.3),
+            attitude: UnitQuaternion::from_euler_angles(0.1, -0.2, 2.5),
+            body_rates_radps: NaVector3::new(0.3, -0.1, 0.7),
+        }
+    }
+
+    fn close(a: &NaVector3<f64>, b: &NaVector3<f64>) -> bool {
+        (a - b).norm() < 1e-12
+    }
+
+    #[test]
+    fn odometry_round_trips_the_flight_state() {
+        let state = tilted_state();
+        let odometry = odometry_from_state(stamp(), &state);
+        assert_eq!(odometry.header.frame_id, "odom");
+        assert_eq!(odometry.child_frame_id, "base_link");
+        assert_eq!(odometry.header.stamp, stamp());
+        let back = flight_state_from_odometry(&odometry, &StateLimits::default()).expect("valid");
+        assert!(close(&back.position_m, &state.position_m));
+        assert!(close(&back.velocity_mps, &state.velocity_mps));
+        assert!(back.attitude.angle_to(&state.attitude) < 1e-12);
+        assert!(close(&back.body_rates_radps, &state.body_rates_radps));
+    }
+
+    #[test]
+    fn a_vehicle_yawed_90_degrees_flying_north_moves_forward_in_its_body_frame() {
+        // REP-103: odom is ENU; yaw +90 deg points base_link's x (forward) at world +y.
+        let v = 2.0;
+        let state = FlightState {
+            position_m: NaVector3::zeros(),
+            velocity_mps: NaVector3::new(0.0, v, 0.0),
+            attitude: UnitQuaternion::from_euler_angles(0.0, 0.0, FRAC_PI_2),
+            body_rates_radps: NaVector3::new(0.0, 0.0, 0.5),
+        };
+        let odometry = odometry_from_state(stamp(), &state);
+        let linear = odometry.twist.twist.linear;
+        assert!((linear.x - v).abs() < 1e-12, "{linear:?}");
+        assert!(linear.y.abs() < 1e-12 && linear.z.abs() < 1e-12, "{linear:?}");
+        assert_eq!(odometry.twist.twist.angular.z, 0.5);
+        let q = odometry.pose.pose.orientation;
+        let half = FRAC_PI_2 / 2.0;
+        assert!(
+            (q.z - half.sin()).abs() < 1e-12 && (q.w - half.cos()).abs() < 1e-12,
+            "{q:?}"
+        );
+    }
+
+    #[test]
+    fn a_slightly_denormalised_quaternion_is_normalised() {
+        let mut odometry = odometry_from_state(stamp(), &tilted_state());
+        let o = &mut odometry.pose.pose.orientation;
+        for c in [&mut o.x, &mut o.y, &mut o.z, &mut o.w] {
+            *c *= 1.0005;
+        }
+        let state = flight_state_from_odometry(&odometry, &StateLimits::default()).expect("within tolerance");
+        assert!((state.attitude.quaternion().norm() - 1.0).abs() < 1e-15);
+        assert!(state.attitude.angle_to(&tilted_state().attitude) < 1e-12);
+    }
+
+    #[test]
+    fn a_quaternion_far_from_unit_norm_is_refused() {
+        let mut odometry = odometry_from_state(stamp(), &tilted_state());
+        odometry.pose.pose.orientation = crate::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        assert!(matches!(
+            flight_state_from_odometry(&odometry, &StateLimits::default()),
+            Err(InputError::NotUnitQuaternion { .. })
+        ));
+        odometry.pose.pose.orientation.w = 1.01;
+        assert!(matches!(
+            flight_state_from_odometry(&odometry, &StateLimits::default()),
+            Err(InputError::NotUnitQuaternion { .. })
+        ));
+    }
+
+    #[test]
+    fn non_finite_odometry_is_refused_naming_the_field() {
+        let good = odometry_from_state(stamp(), &tilted_state());
+        let limits = StateLimits::default();
+        let cases: [Corruption<Odometry>; 4] = [
+            (|o| o.pose.pose.position.y = f64::NAN, "pose.pose.position"),
+            (|o| o.pose.pose.orientation.x = f64::INFINITY, "pose.pose.orientation"),
+            (|o| o.twist.twist.linear.z = f64::NAN, "twist.twist.linear"),
+            (|o| o.twist.twist.angular.x = f64::NEG_INFINITY, "twist.twist.angular"),
+        ];
+        for (corrupt, field) in cases {
+            let mut odometry = good.clone();
+            corrupt(&mut odometry);
+            assert_eq!(
+                flight_state_from_odometry(&odometry, &limits),
+                Err(InputError::NonFinite { field })
+            );
+        }
+    }
+
+    #[test]
+    fn absurd_odometry_is_refused() {
+        let good = odometry_from_state(stamp(), &tilted_state());
+        let limits = StateLimits::default();
+        let cases: [Corruption<Odometry>; 3] = [
+            (|o| o.pose.pose.position.x = 1e5, "pose.pose.position"),
+            (|o| o.twist.twist.linear.y = 101.0, "twist.twist.linear"),
+            (|o| o.twist.twist.angular.z = -1e3, "twist.twist.angular"),
+        ];
+        for (corrupt, field) in cases {
+            let mut odometry = good.clone();
+            corrupt(&mut odometry);
+            match flight_state_from_odometry(&odometry, &limits) {
+                Err(InputError::TooLarge { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn frame_ids_must_be_odom_and_base_link_possibly_prefixed() {
+        for (frame, expected, ok) in [
+            ("odom", "odom", true),
+            ("uav1/odom", "odom", true),
+            ("/odom", "odom", true),
+            ("base_link", "base_link", true),
+            ("ns/uav1/base_link", "base_link", true),
+            ("", "odom", false),
+            ("map", "odom", false),
+            ("world", "odom", false),
+            ("myodom", "odom", false),
+            ("odom/", "odom", false),
+            ("base_footprint", "base_link", false),
+            ("odom_base_link", "base_link", false),
+        ] {
+            assert_eq!(frame_matches(frame, expected), ok, "{frame:?} as {expected:?}");
+        }
+        let good = odometry_from_state(stamp(), &tilted_state());
+        let limits = StateLimits::default();
+        let mut wrong_parent = good.clone();
+        wrong_parent.header.frame_id = "map".into();
+        assert!(matches!(
+            flight_state_from_odometry(&wrong_parent, &limits),
+            Err(InputError::WrongFrame {
+                field: "header.frame_id",
+                ..
+            })
+        ));
+        let mut empty_child = good.clone();
+        empty_child.child_frame_id.clear();
+        assert!(matches!(
+            flight_state_from_odometry(&empty_child, &limits),
+            Err(InputError::WrongFrame {
+                field: "child_frame_id",
+                ..
+            })
+        ));
+        // A twist given in the world frame is refused, not misread as body-frame.
+        let mut world_twist = good;
+        world_twist.child_frame_id = "odom".into();
+        assert!(flight_state_from_odometry(&world_twist, &limits).is_err());
+    }
+
+    #[test]
+    fn invalid_limits_are_refused() {
+        let odometry = odometry_from_state(stamp(), &tilted_state());
+        let limits = StateLimits {
+            max_speed_mps: f64::NAN,
+            ..StateLimits::default()
+        };
+        assert!(matches!(
+            flight_state_from_odometry(&odometry, &limits),
+            Err(InputError::InvalidLimit {
+                name: "max_speed_mps",
+                ..
+            })
+        ));
+        let limits = ReferenceLimits {
+            max_jerk_mps3: 0.0,
+            ..ReferenceLimits::default()
+        };
+        assert!(limits.validate().is_err());
+        assert!(StateLimits::default().validate().is_ok());
+        assert!(ReferenceLimits::default().validate().is_ok());
+    }
+
+    fn moving_reference() -> Reference {
+        Reference {
+            position_m: NaVector3::new(2.0, 0.5, 1.2),
+            velocity_mps: NaVector3::new(-0.1, 0.6, 0.1),
+            acceleration_mps2: NaVector3::new(-0.2, -0.01, 0.0),
+            jerk_mps3: NaVector3::new(0.003, -0.06, 0.0),
+            yaw_rad: -0.7,
+            yaw_rate_radps: 0.2,
+            yaw_acceleration_radps2: -0.05,
+        }
+    }
+
+    #[test]
+    fn references_round_trip_exactly() {
+        let reference = moving_reference();
+        let msg = reference_to_msg(stamp(), &reference);
+        assert_eq!(msg.header.frame_id, "odom");
+        assert_eq!(reference_from_msg(&msg, &ReferenceLimits::default()), Ok(reference));
+    }
+
+    #[test]
+    fn the_paper_spiral_fits_the_default_reference_envelope() {
+        use quad_control::{Trajectory, TrajectoryParams};
+        let spiral = TrajectoryParams::paper_spiral();
+        for i in 0..=400 {
+            let reference = spiral.reference(f64::from(i) * 0.1);
+            let msg = reference_to_msg(stamp(), &reference);
+            assert_eq!(reference_from_msg(&msg, &ReferenceLimits::default()), Ok(reference));
+        }
+    }
+
+    #[test]
+    fn non_finite_huge_or_misframed_references_are_refused() {
+        let good = reference_to_msg(stamp(), &moving_reference());
+        let limits = ReferenceLimits::default();
+        let non_finite: [Corruption<TrajectoryReference>; 7] = [
+            (|m| m.position.z = f64::NAN, "position"),
+            (|m| m.velocity.x = f64::INFINITY, "velocity"),
+            (|m| m.acceleration.y = f64::NAN, "acceleration"),
+            (|m| m.jerk.z = f64::NAN, "jerk"),
+            (|m| m.yaw = f64::NAN, "yaw"),
+            (|m| m.yaw_rate = f64::INFINITY, "yaw_rate"),
+            (|m| m.yaw_acceleration = f64::NAN, "yaw_acceleration"),
+        ];
+        for (corrupt, field) in non_finite {
+            let mut msg = good.clone();
+            corrupt(&mut msg);
+            assert_eq!(reference_from_msg(&msg, &limits), Err(InputError::NonFinite { field }));
+        }
+        let huge: [Corruption<TrajectoryReference>; 6] = [
+            (|m| m.position.x = 1001.0, "position"),
+            (|m| m.velocity.z = -21.0, "velocity"),
+            (|m| m.acceleration.x = 25.0, "acceleration"),
+            (|m| m.jerk.y = 300.0, "jerk"),
+            (|m| m.yaw_rate = -11.0, "yaw_rate"),
+            (|m| m.yaw_acceleration = 101.0, "yaw_acceleration"),
+        ];
+        for (corrupt, field) in huge {
+            let mut msg = good.clone();
+            corrupt(&mut msg);
+            match reference_from_msg(&msg, &limits) {
+                Err(InputError::TooLarge { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        let mut body_frame = good;
+        body_frame.header.frame_id = "base_link".into();
+        assert!(matches!(
+            reference_from_msg(&body_frame, &limits),
+            Err(InputError::WrongFrame { .. })
+        ));
+    }
+
+    fn nominal_output(wrench: Wrench) -> (ControlOutput, f64) {
+        let params = VehicleParams::default();
+        let mixer = Mixer::new(&params);
+        let output = ControlOutput {
+            requested: wrench,
+            allocation: mixer.allocate(&wrench),
+        };
+        (output, mixer.max_thrust_n())
+    }
+
+    #[test]
+    fn rotor_commands_carry_the_achieved_wrench_and_round_trip() {
+        let params = VehicleParams::default();
+        let hover = Wrench {
+            thrust_n: params.mass_kg * params.gravity_mps2,
+            moment_nm: NaVector3::new(0.001, -0.002, 0.0005),
+        };
+        let (output, max) = nominal_output(hover);
+        assert!(!output.allocation.saturated);
+        let command = rotor_command_from_output(stamp(), &output);
+        assert_eq!(command.header, Header::new(stamp(), "base_link"));
+        assert_eq!(command.collective_thrust_n, output.allocation.achieved.thrust_n);
+        assert_eq!(command.rotor_thrusts_n, output.allocation.rotor_thrusts_n);
+        assert_eq!(
+            rotor_thrusts_from_command(&command, max),
+            Ok(output.allocation.rotor_thrusts_n)
+        );
+
+        // A request beyond the rotors: the command reports what the rotors give.
+        let (saturated, _) = nominal_output(Wrench {
+            thrust_n: 1e3,
+            moment_nm: NaVector3::new(0.0, 0.0, 5.0),
+        });
+        let command = rotor_command_from_output(stamp(), &saturated);
+        assert!(command.saturated);
+        assert_eq!(command.collective_thrust_n, saturated.allocation.achieved.thrust_n);
+        assert!(command.collective_thrust_n < 1e3);
+        assert_eq!(
+            nalgebra::Vector3::from(command.moment_nm),
+            saturated.allocation.achieved.moment_nm
+        );
+        assert!(rotor_thrusts_from_command(&command, max).is_ok());
+    }
+
+    #[test]
+    fn rotor_thrusts_outside_the_limits_or_non_finite_are_refused() {
+        let max = 4.0;
+        let mut command = RotorCommand {
+            header: Header::new(stamp(), "base_link"),
+            rotor_thrusts_n: [1.0, 2.0, 3.0, 4.0],
+            ..RotorCommand::default()
+        };
+        assert_eq!(rotor_thrusts_from_command(&command, max), Ok([1.0, 2.0, 3.0, 4.0]));
+        // Rounding residue is clamped in.
+        command.rotor_thrusts_n = [-1e-12, 2.0, 3.0, 4.0 + 1e-12];
+        assert_eq!(rotor_thrusts_from_command(&command, max), Ok([0.0, 2.0, 3.0, 4.0]));
+        command.rotor_thrusts_n = [1.0, 2.0, 4.1, 1.0];
+        assert!(matches!(
+            rotor_thrusts_from_command(&command, max),
+            Err(InputError::OutOfRange {
+                field: "rotor_thrusts_n[2]",
+                ..
+            })
+        ));
+        command.rotor_thrusts_n = [1.0, -0.5, 1.0, 1.0];
+        assert!(matches!(
+            rotor_thrusts_from_command(&command, max),
+            Err(InputError::OutOfRange {
+                field: "rotor_thrusts_n[1]",
+                ..
+            })
+        ));
+        command.rotor_thrusts_n = [1.0, 1.0, 1.0, f64::NAN];
+        assert_eq!(
+            rotor_thrusts_from_command(&command, max),
+            Err(InputError::NonFinite {
+                field: "rotor_thrusts_n[3]"
+            })
+        );
+        command.rotor_thrusts_n = [1.0; 4];
+        command.moment_nm.y = f64::NAN;
+        assert_eq!(
+            rotor_thrusts_from_command(&command, max),
+            Err(InputError::NonFinite { field: "moment_nm" })
+        );
+        command.moment_nm.y = 0.0;
+        command.header.frame_id = "odom".into();
+        assert!(matches!(
+            rotor_thrusts_from_command(&command, max),
+            Err(InputError::WrongFrame { .. })
+        ));
+        command.header.frame_id = "base_link".into();
+        assert!(matches!(
+            rotor_thrusts_from_command(&command, f64::NAN),
+            Err(InputError::InvalidLimit { .. })
+        ));
+    }
+
+    #[test]
+    fn status_messages_name_the_controller_and_zero_a_missing_lyapunov() {
+        let counters = StatusCounters {
+            rejected_odometry: 3,
+            rejected_references: 1,
+            failsafe_active: true,
+        };
+        let pid = quad_control::ControllerStatus {
+            position_error_m: NaVector3::new(0.1, -0.2, 0.3),
+            attitude_error_rad: NaVector3::new(0.01, 0.02, -0.03),
+            lyapunov: None,
+            saturated: true,
+            desired_roll_pitch_rad: [0.05, -0.04],
+        };
+        let msg = status_to_msg(stamp(), ControllerKind::Pid, &pid, &counters);
+        assert_eq!(msg.active_controller, "pid");
+        assert_eq!(msg.header, Header::new(stamp(), "odom"));
+        assert!(!msg.has_lyapunov);
+        assert_eq!(msg.lyapunov, [0.0; 6]);
+        assert_eq!(msg.position_error.y, -0.2);
+        assert_eq!(msg.attitude_error.z, -0.03);
+        assert!(msg.saturated);
+        assert_eq!(msg.desired_roll_pitch, [0.05, -0.04]);
+        assert_eq!((msg.rejected_odometry, msg.rejected_references), (3, 1));
+        assert!(msg.failsafe_active);
+
+        let backstepping = quad_control::ControllerStatus {
+            lyapunov: Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+            ..pid
+        };
+        let msg = status_to_msg(
+            stamp(),
+            ControllerKind::IntegralBackstepping,
+            &backstepping,
+            &StatusCounters::default(),
+        );
+        assert_eq!(msg.active_controller, "integral_backstepping");
+        assert!(msg.has_lyapunov);
+        assert_eq!(msg.lyapunov, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert!(!msg.failsafe_active);
+    }
+}

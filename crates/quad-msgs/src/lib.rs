@@ -1,0 +1,70 @@
+//! # quad-msgs
+//!
+//! The wire side of the quadrotor nodes, kept apart from the flight core's compute
+//! types:
+//!
+//! - [`std_types`]: serde mirrors of the standard ROS 2 messages the nodes use
+//!   (`builtin_interfaces/Time`, `std_msgs/Header`, the `geometry_msgs` they need,
+//!   `nav_msgs/Odometry`, `rosgraph_msgs/Clock`);
+//! - [`quadrotor`]: mirrors of this project's `msgs/quadrotor_msgs` package
+//!   ([`RotorCommand`], [`TrajectoryReference`], [`ControllerStatus`]);
+//! - [`convert`]: the conversions at the node boundary, which reject non-finite
+//!   values, absurd magnitudes and wrong frames ([`InputError`] names the field).
+//!
+//! Each mirror is a plain serde struct whose fields follow the `.msg` file's order
+//! and types exactly (that is how `ros2-client` serialises a message to CDR); the
+//! test `tests/msg_layout.rs` reads `msgs/quadrotor_msgs/msg/*.msg` and compares
+//! them with the structs, and checks the standard types against their ROS
+//! definitions. [`RosMessageType`] gives each type's ROS name (`nav_msgs/msg/Odometry`)
+//! and its DDS type name (`nav_msgs::msg::dds_::Odometry_`).
+//!
+//! Frames follow REP-103/105: `odom` is the world frame (ENU), `base_link` the body
+//! frame (FLU). This crate does not depend on `ros2-client`, `rustdds` or `tokio`.
+
+pub mod convert;
+pub mod quadrotor;
+pub mod std_types;
+
+pub use convert::{
+    flight_state_from_odometry, frame_matches, odometry_from_state, reference_from_msg, reference_to_msg,
+    rotor_command_from_output, rotor_thrusts_from_command, status_to_msg, InputError, ReferenceLimits, StateLimits,
+    StatusCounters, BASE_LINK_FRAME, ODOM_FRAME, ROTOR_THRUST_TOLERANCE,
+};
+pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
+pub use std_types::{
+    Clock, Header, Odometry, Point, Pose, PoseWithCovariance, Quaternion, Time, Twist, TwistWithCovariance, Vector3,
+};
+
+/// The ROS name of a message type: `PACKAGE/msg/NAME`.
+///
+/// `ros2-client` wants the package and the type name separately
+/// (`MessageTypeName::new(T::PACKAGE, T::NAME)`).
+pub trait RosMessageType {
+    /// The ROS package, e.g. `nav_msgs`.
+    const PACKAGE: &'static str;
+    /// The type name within the package, e.g. `Odometry`.
+    const NAME: &'static str;
+
+    /// `PACKAGE/msg/NAME`, e.g. `nav_msgs/msg/Odometry`.
+    fn ros_type_name() -> String {
+        format!("{}/msg/{}", Self::PACKAGE, Self::NAME)
+    }
+
+    /// The DDS type name, `PACKAGE::msg::dds_::NAME_`, e.g. `nav_msgs::msg::dds_::Odometry_`.
+    fn dds_type_name() -> String {
+        format!("{}::msg::dds_::{}_", Self::PACKAGE, Self::NAME)
+    }
+}
+
+/// Implements [`RosMessageType`] for a list of `Type => "package"`.
+macro_rules! ros_message_types {
+    ($($ty:ident => $package:literal),* $(,)?) => {
+        $(
+            impl $crate::RosMessageType for $ty {
+                const PACKAGE: &'static str = $package;
+                const NAME: &'static str = stringify!($ty);
+            }
+        )*
+    };
+}
+pub(crate) use ros_message_types;

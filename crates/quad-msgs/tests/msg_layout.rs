@@ -1,0 +1,513 @@
+//! Keeps each Rust mirror in step with its ROS definition.
+//!
+//! `ros2-client` serialises a message by walking its serde struct, so the Rust
+//! fields must have the `.msg` file's names, order and types exactly. This test
+//! reflects on each struct through serde (a recording `Serializer` run on a
+//! `Default` instance) and compares the result with
+//!
+//! - `msgs/quadrotor_msgs/msg/*.msg`, parsed here (every `.msg` file must have a
+//!   Rust mirror, and every Rust quadrotor_msgs type a `.msg` file);
+//! - the ROS 2 Jazzy definitions of the standard types, written out below.
+//!
+//! Renaming, reordering or retyping a field on either side fails the test.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::PathBuf;
+
+use serde::ser::{self, Serialize};
+
+use quad_msgs::*;
+
+// --- the shape of a Rust type, as serde sees it ------------------------------------
+
+/// The ROS-visible shape of a serialised value.
+#[derive(Debug, Clone, PartialEq)]
+enum Shape {
+    /// A ROS primitive type name: `float64`, `bool`, `string`, ...
+    Primitive(&'static str),
+    /// A fixed-size array `T[N]`.
+    Array(Box<Shape>, usize),
+    /// A variable-length sequence `T[]` (element shape unknown when empty).
+    Sequence(Option<Box<Shape>>),
+    /// A struct: its Rust name and its fields in order.
+    Struct(&'static str, Vec<(&'static str, Shape)>),
+}
+
+#[derive(Debug)]
+struct ReflectError(String);
+
+impl fmt::Display for ReflectError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ReflectError {}
+
+impl ser::Error for ReflectError {
+    fn custom<T: fmt::Display>(msg: T) -> Self {
+        Self(msg.to_string())
+    }
+}
+
+fn unsupported<T>(what: &str) -> Result<T, ReflectError> {
+    Err(ReflectError(format!("{what} has no ROS message equivalent here")))
+}
+
+/// A serde `Serializer` that records the shape of what it is given instead of
+/// encoding it.
+struct Reflect;
+
+struct CollectElements {
+    elements: Vec<Shape>,
+    fixed: bool,
+}
+
+struct CollectFields {
+    name: &'static str,
+    fields: Vec<(&'static str, Shape)>,
+}
+
+fn same_elements(elements: &[Shape]) -> Result<Option<Box<Shape>>, ReflectError> {
+    match elements.split_first() {
+        None => Ok(None),
+        Some((first, rest)) => {
+            if rest.iter().all(|e| e == first) {
+                Ok(Some(Box::new(first.clone())))
+            } else {
+                Err(ReflectError(format!("array with mixed element types {elements:?}")))
+            }
+        }
+    }
+}
+
+impl ser::SerializeTuple for CollectElements {
+    type Ok = Shape;
+    type Error = ReflectError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), ReflectError> {
+        self.elements.push(value.serialize(Reflect)?);
+        Ok(())
+    }
+    fn end(self) -> Result<Shape, ReflectError> {
+        let len = self.elements.len();
+        match same_elements(&self.elements)? {
+            Some(element) if self.fixed => Ok(Shape::Array(element, len)),
+            element if !self.fixed => Ok(Shape::Sequence(element)),
+            _ => unsupported("a zero-length fixed array"),
+        }
+    }
+}
+
+impl ser::SerializeSeq for CollectElements {
+    type Ok = Shape;
+    type Error = ReflectError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), ReflectError> {
+        ser::SerializeTuple::serialize_element(self, value)
+    }
+    fn end(self) -> Result<Shape, ReflectError> {
+        ser::SerializeTuple::end(self)
+    }
+}
+
+impl ser::SerializeStruct for CollectFields {
+    type Ok = Shape;
+    type Error = ReflectError;
+    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, value: &T) -> Result<(), ReflectError> {
+        self.fields.push((key, value.serialize(Reflect)?));
+        Ok(())
+    }
+    fn end(self) -> Result<Shape, ReflectError> {
+        Ok(Shape::Struct(self.name, self.fields))
+    }
+}
+
+impl ser::Serializer for Reflect {
+    type Ok = Shape;
+    type Error = ReflectError;
+    type SerializeSeq = CollectElements;
+    type SerializeTuple = CollectElements;
+    type SerializeTupleStruct = ser::Impossible<Shape, ReflectError>;
+    type SerializeTupleVariant = ser::Impossible<Shape, ReflectError>;
+    type SerializeMap = ser::Impossible<Shape, ReflectError>;
+    type SerializeStruct = CollectFields;
+    type SerializeStructVariant = ser::Impossible<Shape, ReflectError>;
+
+    fn serialize_bool(self, _: bool) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("bool"))
+    }
+    fn serialize_i8(self, _: i8) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("int8"))
+    }
+    fn serialize_i16(self, _: i16) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("int16"))
+    }
+    fn serialize_i32(self, _: i32) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("int32"))
+    }
+    fn serialize_i64(self, _: i64) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("int64"))
+    }
+    fn serialize_u8(self, _: u8) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("uint8"))
+    }
+    fn serialize_u16(self, _: u16) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("uint16"))
+    }
+    fn serialize_u32(self, _: u32) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("uint32"))
+    }
+    fn serialize_u64(self, _: u64) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("uint64"))
+    }
+    fn serialize_f32(self, _: f32) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("float32"))
+    }
+    fn serialize_f64(self, _: f64) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("float64"))
+    }
+    fn serialize_char(self, _: char) -> Result<Shape, ReflectError> {
+        unsupported("char")
+    }
+    fn serialize_str(self, _: &str) -> Result<Shape, ReflectError> {
+        Ok(Shape::Primitive("string"))
+    }
+    fn serialize_bytes(self, _: &[u8]) -> Result<Shape, ReflectError> {
+        Ok(Shape::Sequence(Some(Box::new(Shape::Primitive("uint8")))))
+    }
+    fn serialize_none(self) -> Result<Shape, ReflectError> {
+        unsupported("Option")
+    }
+    fn serialize_some<T: ?Sized + Serialize>(self, _: &T) -> Result<Shape, ReflectError> {
+        unsupported("Option")
+    }
+    fn serialize_unit(self) -> Result<Shape, ReflectError> {
+        unsupported("()")
+    }
+    fn serialize_unit_struct(self, name: &'static str) -> Result<Shape, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_unit_variant(self, name: &'static str, _: u32, _: &'static str) -> Result<Shape, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, name: &'static str, _: &T) -> Result<Shape, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        name: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<Shape, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_seq(self, len: Option<usize>) -> Result<CollectElements, ReflectError> {
+        Ok(CollectElements {
+            elements: Vec::with_capacity(len.unwrap_or(0)),
+            fixed: false,
+        })
+    }
+    fn serialize_tuple(self, len: usize) -> Result<CollectElements, ReflectError> {
+        Ok(CollectElements {
+            elements: Vec::with_capacity(len),
+            fixed: true,
+        })
+    }
+    fn serialize_tuple_struct(
+        self,
+        name: &'static str,
+        _: usize,
+    ) -> Result<ser::Impossible<Shape, ReflectError>, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_tuple_variant(
+        self,
+        name: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<ser::Impossible<Shape, ReflectError>, ReflectError> {
+        unsupported(name)
+    }
+    fn serialize_map(self, _: Option<usize>) -> Result<ser::Impossible<Shape, ReflectError>, ReflectError> {
+        unsupported("a map")
+    }
+    fn serialize_struct(self, name: &'static str, len: usize) -> Result<CollectFields, ReflectError> {
+        Ok(CollectFields {
+            name,
+            fields: Vec::with_capacity(len),
+        })
+    }
+    fn serialize_struct_variant(
+        self,
+        name: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<ser::Impossible<Shape, ReflectError>, ReflectError> {
+        unsupported(name)
+    }
+}
+
+// --- Rust types and their ROS names ------------------------------------------------
+
+/// A Rust mirror: its ROS name and the fields serde gives, as `(ROS type, name)`.
+struct Mirror {
+    ros_name: String,
+    rust_name: &'static str,
+    shape: Shape,
+}
+
+fn mirror<T: RosMessageType + Serialize + Default>() -> Mirror {
+    let shape = T::default().serialize(Reflect).expect("a ROS-shaped type");
+    let Shape::Struct(rust_name, _) = shape else {
+        panic!("{} does not serialise as a struct", T::NAME);
+    };
+    Mirror {
+        ros_name: format!("{}/{}", T::PACKAGE, T::NAME),
+        rust_name,
+        shape,
+    }
+}
+
+fn all_mirrors() -> Vec<Mirror> {
+    vec![
+        mirror::<Time>(),
+        mirror::<Header>(),
+        mirror::<Vector3>(),
+        mirror::<Point>(),
+        mirror::<Quaternion>(),
+        mirror::<Pose>(),
+        mirror::<PoseWithCovariance>(),
+        mirror::<Twist>(),
+        mirror::<TwistWithCovariance>(),
+        mirror::<Odometry>(),
+        mirror::<Clock>(),
+        mirror::<RotorCommand>(),
+        mirror::<TrajectoryReference>(),
+        mirror::<ControllerStatus>(),
+    ]
+}
+
+/// Rust struct name -> ROS name (`pkg/Type`), from the `RosMessageType` impls.
+fn ros_names(mirrors: &[Mirror]) -> BTreeMap<&'static str, String> {
+    let mut names = BTreeMap::new();
+    for m in mirrors {
+        // The struct name serde reports must be the ROS type name (no renames).
+        assert_eq!(
+            m.rust_name,
+            m.ros_name.rsplit('/').next().expect("has a name"),
+            "Rust struct vs RosMessageType::NAME"
+        );
+        assert!(
+            names.insert(m.rust_name, m.ros_name.clone()).is_none(),
+            "{} twice",
+            m.rust_name
+        );
+    }
+    names
+}
+
+fn ros_type(shape: &Shape, names: &BTreeMap<&'static str, String>) -> String {
+    match shape {
+        Shape::Primitive(p) => (*p).to_owned(),
+        Shape::Array(element, n) => format!("{}[{n}]", ros_type(element, names)),
+        Shape::Sequence(Some(element)) => format!("{}[]", ros_type(element, names)),
+        Shape::Sequence(None) => panic!("cannot tell the element type of an empty sequence"),
+        Shape::Struct(rust_name, _) => names
+            .get(rust_name)
+            .unwrap_or_else(|| panic!("nested struct {rust_name} has no RosMessageType impl"))
+            .clone(),
+    }
+}
+
+fn rust_fields(m: &Mirror, names: &BTreeMap<&'static str, String>) -> Vec<(String, String)> {
+    let Shape::Struct(_, fields) = &m.shape else {
+        unreachable!("checked in mirror()")
+    };
+    fields
+        .iter()
+        .map(|(name, shape)| (ros_type(shape, names), (*name).to_owned()))
+        .collect()
+}
+
+// --- .msg files ------------------------------------------------------------------
+
+const PRIMITIVES: [&str; 17] = [
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
+    "uint64", "string", "wstring", "octet", "duration",
+];
+
+/// The fields of a `.msg` text as `(type, name)`, types fully qualified
+/// (`pkg/Type`); comments, blank lines, constants and default values are dropped.
+fn parse_msg(package: &str, text: &str) -> Vec<(String, String)> {
+    let mut fields = Vec::new();
+    for line in text.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let mut tokens = line.split_whitespace();
+        let (Some(ty), Some(name)) = (tokens.next(), tokens.next()) else {
+            panic!("malformed .msg line {line:?}");
+        };
+        if name.contains('=') || tokens.clone().next().is_some_and(|t| t.starts_with('=')) {
+            continue; // a constant: `TYPE NAME=VALUE`
+        }
+        let (base, suffix) = match ty.find('[') {
+            Some(i) => ty.split_at(i),
+            None => (ty, ""),
+        };
+        let base = if PRIMITIVES.contains(&base) || base.contains('/') {
+            base.to_owned()
+        } else if base == "Header" {
+            "std_msgs/Header".to_owned()
+        } else {
+            format!("{package}/{base}")
+        };
+        // ROS 2 spells bool `bool` and float arrays like `float64[4]`.
+        fields.push((format!("{base}{suffix}"), name.to_owned()));
+    }
+    fields
+}
+
+/// The ROS 2 Jazzy definitions of the standard types (fields only; the comments
+/// of the originals are left out). Checked against the installed wheels' `share/`
+/// `.msg` files when this test was written.
+const STANDARD_DEFINITIONS: [(&str, &str); 11] = [
+    ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
+    ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
+    ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
+    ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
+    ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
+    ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n"),
+    ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n"),
+    ("geometry_msgs/Twist", "Vector3  linear\nVector3  angular\n"),
+    ("geometry_msgs/TwistWithCovariance", "Twist twist\nfloat64[36] covariance\n"),
+    (
+        "nav_msgs/Odometry",
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
+    ),
+    ("rosgraph_msgs/Clock", "builtin_interfaces/Time clock\n"),
+];
+
+fn quadrotor_msg_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../msgs/quadrotor_msgs/msg")
+}
+
+fn quadrotor_msg_files() -> BTreeMap<String, String> {
+    let dir = quadrotor_msg_dir();
+    let mut files = BTreeMap::new();
+    for entry in std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let path = entry.expect("readable directory").path();
+        if path.extension().is_some_and(|e| e == "msg") {
+            let stem = path.file_stem().expect("a file name").to_string_lossy().into_owned();
+            let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            files.insert(stem, text);
+        }
+    }
+    files
+}
+
+// --- the tests --------------------------------------------------------------------
+
+#[test]
+fn every_quadrotor_msg_file_matches_its_rust_mirror_field_by_field() {
+    let mirrors = all_mirrors();
+    let names = ros_names(&mirrors);
+    let files = quadrotor_msg_files();
+    let rust_types: Vec<&Mirror> = mirrors
+        .iter()
+        .filter(|m| m.ros_name.starts_with("quadrotor_msgs/"))
+        .collect();
+    let rust_names: Vec<&str> = rust_types
+        .iter()
+        .map(|m| m.ros_name.trim_start_matches("quadrotor_msgs/"))
+        .collect();
+    let file_names: Vec<&str> = files.keys().map(String::as_str).collect();
+    let mut sorted_rust = rust_names.clone();
+    sorted_rust.sort_unstable();
+    assert_eq!(file_names, sorted_rust, ".msg files vs Rust quadrotor_msgs types");
+
+    for m in rust_types {
+        let name = m.ros_name.trim_start_matches("quadrotor_msgs/");
+        let expected = parse_msg("quadrotor_msgs", &files[name]);
+        assert!(!expected.is_empty(), "{name}.msg has no fields");
+        assert_eq!(rust_fields(m, &names), expected, "{name}: Rust fields vs {name}.msg");
+    }
+}
+
+#[test]
+fn the_standard_types_match_their_ros_definitions() {
+    let mirrors = all_mirrors();
+    let names = ros_names(&mirrors);
+    let standard: Vec<&Mirror> = mirrors
+        .iter()
+        .filter(|m| !m.ros_name.starts_with("quadrotor_msgs/"))
+        .collect();
+    assert_eq!(standard.len(), STANDARD_DEFINITIONS.len());
+    for (ros_name, text) in STANDARD_DEFINITIONS {
+        let m = standard
+            .iter()
+            .find(|m| m.ros_name == ros_name)
+            .unwrap_or_else(|| panic!("no Rust mirror of {ros_name}"));
+        let package = ros_name.split('/').next().expect("pkg/Type");
+        assert_eq!(rust_fields(m, &names), parse_msg(package, text), "{ros_name}");
+    }
+}
+
+#[test]
+fn the_reflection_sees_renames_reorders_and_retypes() {
+    // The comparison above is only as good as the reflection: check that it tells
+    // apart structs that differ in each of the three ways.
+    #[derive(serde::Serialize, Default)]
+    struct Original {
+        a: f64,
+        b: u64,
+    }
+    #[derive(serde::Serialize, Default)]
+    struct Renamed {
+        a: f64,
+        c: u64,
+    }
+    #[derive(serde::Serialize, Default)]
+    struct Reordered {
+        b: u64,
+        a: f64,
+    }
+    #[derive(serde::Serialize, Default)]
+    struct Retyped {
+        a: f64,
+        b: u32,
+    }
+    #[derive(serde::Serialize, Default)]
+    struct Resized {
+        a: [f64; 3],
+    }
+    let names = BTreeMap::new();
+    let fields = |shape: Shape| match shape {
+        Shape::Struct(_, f) => f
+            .iter()
+            .map(|(n, s)| (ros_type(s, &names), (*n).to_owned()))
+            .collect::<Vec<_>>(),
+        other => panic!("{other:?}"),
+    };
+    let original = fields(Original::default().serialize(Reflect).expect("ok"));
+    assert_eq!(original, parse_msg("p", "float64 a\nuint64 b # comment\nint32 K=3\n"));
+    for other in [
+        Renamed::default().serialize(Reflect),
+        Reordered::default().serialize(Reflect),
+        Retyped::default().serialize(Reflect),
+    ] {
+        assert_ne!(fields(other.expect("ok")), original);
+    }
+    assert_eq!(
+        fields(Resized::default().serialize(Reflect).expect("ok")),
+        parse_msg("p", "float64[3] a")
+    );
+    assert_ne!(
+        fields(Resized::default().serialize(Reflect).expect("ok")),
+        parse_msg("p", "float64[4] a")
+    );
+}

@@ -1,0 +1,451 @@
+//! `controller`: flies the plant with PID, backstepping or integral backstepping.
+//!
+//! Subscribes `odom` (nav_msgs/Odometry) and `reference`
+//! (quadrotor_msgs/TrajectoryReference); publishes `command`
+//! (quadrotor_msgs/RotorCommand) and `status` (quadrotor_msgs/ControllerStatus).
+//!
+//! Each odometry message is answered by one command stamped with the odometry's
+//! stamp, computed with the reference of the same stamp (the `reference` node
+//! publishes ahead, so it is normally there; otherwise the controller waits up to
+//! `reference_wait_s` and then uses the newest earlier reference). A repeated
+//! odometry (the lock-step plant re-sending while it waits) is answered with the
+//! same command again, never computed twice.
+//!
+//! Parameters `controller_type` and `gains.*` can be set live through the standard
+//! parameter services; a change is validated first (invalid values are refused
+//! with a reason and change nothing) and applied between two steps, handing the
+//! integrators over so the switch is bumpless.
+//!
+//! Failsafe: when no valid odometry has arrived for `odom_timeout_s` (wall time),
+//! the controller cannot close the loop, so it commands all four rotors at hover
+//! thrust with zero moments (level, no attitude or position correction: the least
+//! harmful blind output), every 10 ms, with `status.failsafe_active`. When
+//! odometry returns, it restarts its law from the current state.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context as _};
+use futures::StreamExt;
+use nalgebra::Vector3;
+use ros2_client::log::LogLevel;
+use ros2_client::{Node, ParameterValue, Publisher};
+
+use quad_control::{build_controller, Controller, ControllerGains, ControllerKind, FlightState, Reference};
+use quad_model::{Mixer, VehicleParams, Wrench};
+use quad_msgs::{
+    flight_state_from_odometry, reference_from_msg, rotor_command_from_output, status_to_msg, ControllerStatus, Header,
+    Odometry, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time, TrajectoryReference,
+};
+use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, topic_for};
+use quad_nodes::{data_qos, params, shutdown_signal, NodeSetup};
+
+const USAGE: &str = "controller: flies the plant with pid, backstepping or integral_backstepping
+
+USAGE: controller [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME]]
+
+Parameters:
+  controller_type    string  pid | backstepping | integral_backstepping (default backstepping); live
+  gains.*                    all gains (default: the scenario's gains file); live
+  scenario_file      string  scenario YAML (start-up only; default config/scenarios/paper.yaml)
+  vehicle.*                  the nominal vehicle model (start-up only; default: the scenario's)
+  odom_timeout_s     double  odometry age (wall s) that triggers the failsafe (default 0.5)
+  reference_wait_s   double  how long to wait for the reference of an odometry's stamp (default 0.05)
+  status_period_s    double  simulated seconds between status messages (default 0.02)
+
+Topics: subscribes odom, reference; publishes command, status.
+Environment: ROS_DOMAIN_ID selects the DDS domain.";
+
+/// A parameter change, forwarded from the parameter services to the loop.
+type ParamChange = (String, ParameterValue);
+
+fn validate_change(
+    shadow: &Mutex<BTreeMap<String, ParameterValue>>,
+    name: &str,
+    value: &ParameterValue,
+) -> Result<(), String> {
+    if name == "controller_type" {
+        return match value {
+            ParameterValue::String(s) => s.parse::<ControllerKind>().map(|_| ()).map_err(|e| e.to_string()),
+            _ => Err("controller_type must be a string".into()),
+        };
+    }
+    if name.starts_with("gains.") {
+        let mut trial = shadow
+            .lock()
+            .map_err(|_| "parameter store poisoned".to_owned())?
+            .clone();
+        let Some(current) = trial.get(name).cloned() else {
+            return Err(format!("no such gain `{name}`"));
+        };
+        let coerced = params::coerce(name, &current, value.clone()).map_err(|e| e.to_string())?;
+        if let (ParameterValue::DoubleArray(old), ParameterValue::DoubleArray(new)) = (&current, &coerced) {
+            if old.len() != new.len() {
+                return Err(format!("`{name}` needs {} values, got {}", old.len(), new.len()));
+            }
+        }
+        trial.insert(name.to_owned(), coerced);
+        let gains: ControllerGains = params::unflatten("gains", &trial).map_err(|e| e.to_string())?;
+        return gains.validate().map_err(|e| format!("gains.{e}"));
+    }
+    Err(format!("`{name}` cannot change at run time: it is read at start-up"))
+}
+
+struct ControllerNode<'a> {
+    node: &'a Node,
+    command_pub: Publisher<RotorCommand>,
+    status_pub: Publisher<ControllerStatus>,
+    kind: ControllerKind,
+    gains: ControllerGains,
+    gain_params: BTreeMap<String, ParameterValue>,
+    vehicle: VehicleParams,
+    mixer: Mixer,
+    law: Box<dyn Controller + Send>,
+    dt_s: f64,
+    references: BTreeMap<(i32, u32), Reference>,
+    pending: Option<(Time, FlightState, Instant)>,
+    last_answer: Option<RotorCommand>,
+    last_stamp_s: Option<f64>,
+    last_odom_wall: Option<Instant>,
+    failsafe: bool,
+    counters: StatusCounters,
+    last_status_s: f64,
+    status_period_s: f64,
+    state_limits: StateLimits,
+    reference_limits: ReferenceLimits,
+}
+
+fn key(t: &Time) -> (i32, u32) {
+    (t.sec, t.nanosec)
+}
+
+impl ControllerNode<'_> {
+    fn on_odometry(&mut self, odom: &Odometry) {
+        let state = match flight_state_from_odometry(odom, &self.state_limits) {
+            Ok(s) => s,
+            Err(e) => {
+                self.counters.rejected_odometry += 1;
+                log(
+                    self.node,
+                    LogLevel::Warn,
+                    &format!("rejected odometry #{}: {e}", self.counters.rejected_odometry),
+                );
+                return;
+            }
+        };
+        self.last_odom_wall = Some(Instant::now());
+        if self.failsafe {
+            self.failsafe = false;
+            self.law.reset();
+            self.last_stamp_s = None;
+            log(
+                self.node,
+                LogLevel::Info,
+                "odometry is back: failsafe off, control law restarted",
+            );
+        }
+        let stamp = odom.header.stamp;
+        if let Some(answer) = &self.last_answer {
+            if stamp == answer.header.stamp {
+                // The plant re-sent its odometry: answer again, do not step twice.
+                let _ = self.command_pub.publish(answer.clone());
+                return;
+            }
+            if key(&stamp) < key(&answer.header.stamp) {
+                return;
+            }
+        }
+        self.pending = Some((stamp, state, Instant::now()));
+        self.try_answer(false);
+    }
+
+    fn on_reference(&mut self, msg: &TrajectoryReference) {
+        match reference_from_msg(msg, &self.reference_limits) {
+            Ok(r) => {
+                self.references.insert(key(&msg.header.stamp), r);
+                self.try_answer(false);
+            }
+            Err(e) => {
+                self.counters.rejected_references += 1;
+                log(
+                    self.node,
+                    LogLevel::Warn,
+                    &format!("rejected reference #{}: {e}", self.counters.rejected_references),
+                );
+            }
+        }
+    }
+
+    /// Answers the pending odometry if its reference is there (or, with `give_up`,
+    /// with the newest earlier reference).
+    fn try_answer(&mut self, give_up: bool) {
+        let Some((stamp, state, _)) = self.pending else { return };
+        let reference = match self.references.get(&key(&stamp)) {
+            Some(r) => *r,
+            None if give_up => match self.references.range(..key(&stamp)).next_back() {
+                Some((_, r)) => *r,
+                None => return,
+            },
+            None => return,
+        };
+        self.pending = None;
+        let t = stamp.as_seconds();
+        // The step the plant took; snapped to the scenario's dt when it is that one,
+        // so a lock-step run computes exactly what the in-process loop computes.
+        let dt = match self.last_stamp_s {
+            Some(prev) if (t - prev - self.dt_s).abs() < 1e-9 => self.dt_s,
+            Some(prev) if t > prev => t - prev,
+            _ => self.dt_s,
+        };
+        self.last_stamp_s = Some(t);
+        match self.law.update(&state, &reference, dt) {
+            Ok(out) => {
+                let command = rotor_command_from_output(stamp, &out);
+                let _ = self.command_pub.publish(command.clone());
+                self.last_answer = Some(command);
+                if t - self.last_status_s >= self.status_period_s - 1e-9 || t < self.last_status_s {
+                    self.last_status_s = t;
+                    self.publish_status(stamp);
+                }
+            }
+            Err(e) => log(self.node, LogLevel::Warn, &format!("no command at t = {t:.3} s: {e}")),
+        }
+        // References older than the one just used are no longer needed.
+        self.references = self.references.split_off(&key(&stamp));
+    }
+
+    fn publish_status(&self, stamp: Time) {
+        let counters = StatusCounters {
+            failsafe_active: self.failsafe,
+            ..self.counters
+        };
+        let msg = status_to_msg(stamp, self.kind, &self.law.status(), &counters);
+        let _ = self.status_pub.publish(msg);
+    }
+
+    fn on_tick(&mut self, odom_timeout_s: f64, reference_wait_s: f64) {
+        if let Some((_, _, since)) = self.pending {
+            if since.elapsed().as_secs_f64() > reference_wait_s {
+                self.try_answer(true);
+            }
+        }
+        let stale = self
+            .last_odom_wall
+            .is_none_or(|t| t.elapsed().as_secs_f64() > odom_timeout_s);
+        if !stale || self.last_odom_wall.is_none() {
+            return;
+        }
+        if !self.failsafe {
+            self.failsafe = true;
+            log(
+                self.node,
+                LogLevel::Warn,
+                &format!("no odometry for {odom_timeout_s} s: failsafe (level, hover thrust)"),
+            );
+        }
+        let hover = Wrench {
+            thrust_n: self.vehicle.mass_kg * self.vehicle.gravity_mps2,
+            moment_nm: Vector3::zeros(),
+        };
+        let allocation = self.mixer.allocate(&hover);
+        let stamp = self.last_answer.as_ref().map(|a| a.header.stamp).unwrap_or_default();
+        let command = RotorCommand {
+            header: Header::new(stamp, quad_msgs::BASE_LINK_FRAME),
+            collective_thrust_n: allocation.achieved.thrust_n,
+            moment_nm: allocation.achieved.moment_nm.into(),
+            rotor_thrusts_n: allocation.rotor_thrusts_n,
+            saturated: allocation.saturated,
+        };
+        let _ = self.command_pub.publish(command);
+        self.publish_status(stamp);
+    }
+
+    fn on_parameter(&mut self, (name, value): ParamChange) {
+        let handover = self.law.handover();
+        if name == "controller_type" {
+            let ParameterValue::String(s) = &value else { return };
+            let Ok(kind) = s.parse::<ControllerKind>() else { return };
+            self.kind = kind;
+        } else if name.starts_with("gains.") {
+            self.gain_params.insert(name.clone(), value.clone());
+            match params::unflatten::<ControllerGains>("gains", &self.gain_params) {
+                Ok(g) => self.gains = g,
+                Err(e) => {
+                    log(
+                        self.node,
+                        LogLevel::Error,
+                        &format!("accepted `{name}` but cannot apply it: {e}"),
+                    );
+                    return;
+                }
+            }
+        } else {
+            return;
+        }
+        match build_controller(self.kind, &self.gains, &self.vehicle) {
+            Ok(mut law) => {
+                law.take_over(&handover);
+                self.law = law;
+                self.last_stamp_s = None;
+                log(
+                    self.node,
+                    LogLevel::Info,
+                    &format!("`{name}` = {value:?}: now flying {}", self.kind),
+                );
+            }
+            Err(e) => log(self.node, LogLevel::Error, &format!("`{name}` = {value:?}: {e}")),
+        }
+    }
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    if let Err(e) = run().await {
+        eprintln!("controller: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+async fn run() -> anyhow::Result<()> {
+    let setup = NodeSetup::from_command_line("controller", USAGE)?;
+    let (scenario_path, scenario) = scenario_from_setup(&setup)?;
+    let mut declared = params::flatten("vehicle", &scenario.vehicle);
+    let gain_defaults = params::flatten("gains", &scenario.gains);
+    declared.extend(gain_defaults);
+    declared.insert("scenario_file".into(), ParameterValue::String(scenario_path));
+    declared.insert("controller_type".into(), ParameterValue::String("backstepping".into()));
+    declared.insert("odom_timeout_s".into(), ParameterValue::Double(0.5));
+    declared.insert("reference_wait_s".into(), ParameterValue::Double(0.05));
+    declared.insert("status_period_s".into(), ParameterValue::Double(0.02));
+    let values = resolve_parameters(&setup, declared)?;
+
+    let kind: ControllerKind = get_string(&values, "controller_type")?.parse()?;
+    let gains: ControllerGains = get_struct(&values, "gains")?;
+    gains.validate().context("invalid gains")?;
+    let vehicle: VehicleParams = get_struct(&values, "vehicle")?;
+    vehicle.validate().context("invalid vehicle")?;
+    let odom_timeout_s = get_f64(&values, "odom_timeout_s")?;
+    let reference_wait_s = get_f64(&values, "reference_wait_s")?;
+    let status_period_s = get_f64(&values, "status_period_s")?;
+    for (name, v, max) in [
+        ("odom_timeout_s", odom_timeout_s, 60.0),
+        ("reference_wait_s", reference_wait_s, 10.0),
+        ("status_period_s", status_period_s, 60.0),
+    ] {
+        if !(v > 0.0 && v <= max) {
+            anyhow::bail!("{name} = {v}: allowed (0, {max}]");
+        }
+    }
+    let law = build_controller(kind, &gains, &vehicle)?;
+
+    let started = Arc::new(AtomicBool::new(false));
+    let shadow = Arc::new(Mutex::new(values.clone()));
+    let (change_tx, mut change_rx) = tokio::sync::mpsc::unbounded_channel::<ParamChange>();
+    let validator = {
+        let (started, shadow) = (started.clone(), shadow.clone());
+        Box::new(move |name: &str, value: &ParameterValue| {
+            if !started.load(Ordering::SeqCst) {
+                return Ok(());
+            }
+            validate_change(&shadow, name, value)
+        })
+    };
+    let set_action = {
+        let (started, shadow) = (started.clone(), shadow.clone());
+        Box::new(move |name: &str, value: &ParameterValue| {
+            if started.load(Ordering::SeqCst) {
+                if let Ok(mut s) = shadow.lock() {
+                    s.insert(name.to_owned(), value.clone());
+                }
+                let _ = change_tx.send((name.to_owned(), value.clone()));
+            }
+            Ok(())
+        })
+    };
+    let (_context, mut node) = setup.create_node(&values, Some(validator), Some(set_action))?;
+    started.store(true, Ordering::SeqCst);
+    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+    let spin_task = tokio::spawn(spinner.spin());
+
+    let command_pub = node
+        .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
+        .map_err(|e| anyhow!("command publisher: {e:?}"))?;
+    let status_pub = node
+        .create_publisher::<ControllerStatus>(&topic_for::<ControllerStatus>(&node, "status")?, Some(data_qos()))
+        .map_err(|e| anyhow!("status publisher: {e:?}"))?;
+    let odom_sub = node
+        .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "odom")?, Some(data_qos()))
+        .map_err(|e| anyhow!("odom subscription: {e:?}"))?;
+    let reference_sub = node
+        .create_subscription::<TrajectoryReference>(
+            &topic_for::<TrajectoryReference>(&node, "reference")?,
+            Some(data_qos()),
+        )
+        .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
+
+    let gain_params = values
+        .iter()
+        .filter(|(k, _)| k.starts_with("gains."))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    let mut me = ControllerNode {
+        node: &node,
+        command_pub,
+        status_pub,
+        kind,
+        gains,
+        gain_params,
+        mixer: Mixer::new(&vehicle),
+        vehicle,
+        law,
+        dt_s: scenario.dt_s,
+        references: BTreeMap::new(),
+        pending: None,
+        last_answer: None,
+        last_stamp_s: None,
+        last_odom_wall: None,
+        failsafe: false,
+        counters: StatusCounters::default(),
+        last_status_s: f64::NEG_INFINITY,
+        status_period_s,
+        state_limits: StateLimits::default(),
+        reference_limits: ReferenceLimits::default(),
+    };
+    log(&node, LogLevel::Info, &format!("flying {kind}"));
+
+    {
+        let shutdown = shutdown_signal();
+        tokio::pin!(shutdown);
+        let odometry = odom_sub.async_stream();
+        tokio::pin!(odometry);
+        let references = reference_sub.async_stream();
+        tokio::pin!(references);
+        let mut tick = tokio::time::interval(Duration::from_millis(10));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            tokio::select! {
+                biased;
+                () = &mut shutdown => break,
+                Some(change) = change_rx.recv() => me.on_parameter(change),
+                Some(received) = odometry.next() => {
+                    if let Ok((odom, _)) = received {
+                        me.on_odometry(&odom);
+                    }
+                }
+                Some(received) = references.next() => {
+                    if let Ok((r, _)) = received {
+                        me.on_reference(&r);
+                    }
+                }
+                _ = tick.tick() => me.on_tick(odom_timeout_s, reference_wait_s),
+            }
+        }
+    }
+    drop(me);
+    drop((odom_sub, reference_sub));
+    node.stop_spinner();
+    let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
+    Ok(())
+}

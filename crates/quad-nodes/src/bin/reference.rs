@@ -1,0 +1,124 @@
+//! `reference`: publishes the scenario's trajectory on `reference`
+//! (quadrotor_msgs/TrajectoryReference, frame `odom`), driven by `/clock`.
+//!
+//! For each clock tick at step k it publishes the references of steps up to
+//! k + `lookahead_steps`, each stamped with its own step time, so the controller
+//! normally holds the reference for an odometry stamp before the odometry arrives
+//! (the lock-step loop then never waits on this node). A repeated tick (the
+//! lock-step plant waiting) re-sends the window, so a restarted controller gets
+//! what it missed.
+
+use std::time::Duration;
+
+use anyhow::anyhow;
+use futures::StreamExt;
+use ros2_client::log::LogLevel;
+use ros2_client::ParameterValue;
+
+use quad_control::Trajectory;
+use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
+use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only, topic_for};
+use quad_nodes::{absolute_topic, data_qos, shutdown_signal, NodeSetup};
+
+const USAGE: &str = "reference: publishes the scenario's trajectory, driven by /clock
+
+USAGE: reference [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME]]
+
+Parameters (start-up only):
+  scenario_file     string   scenario YAML (default config/scenarios/paper.yaml)
+  lookahead_steps   integer  publish this many steps ahead of /clock (default 2)
+
+Topics: subscribes /clock (rosgraph_msgs/Clock); publishes reference (quadrotor_msgs/TrajectoryReference).
+Environment: ROS_DOMAIN_ID selects the DDS domain.";
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    if let Err(e) = run().await {
+        eprintln!("reference: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+async fn run() -> anyhow::Result<()> {
+    let setup = NodeSetup::from_command_line("reference", USAGE)?;
+    let (scenario_path, scenario) = scenario_from_setup(&setup)?;
+    let declared = [
+        ("scenario_file".to_owned(), ParameterValue::String(scenario_path)),
+        ("lookahead_steps".to_owned(), ParameterValue::Integer(2)),
+    ]
+    .into_iter()
+    .collect();
+    let values = resolve_parameters(&setup, declared)?;
+    let lookahead = match values.get("lookahead_steps") {
+        Some(ParameterValue::Integer(n)) if (0..=1000).contains(n) => *n as usize,
+        other => anyhow::bail!("lookahead_steps must be an integer in 0..=1000, got {other:?}"),
+    };
+    let started = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (_context, mut node) =
+        setup.create_node(&values, Some(startup_only(started.clone(), "read at start-up")), None)?;
+    started.store(true, std::sync::atomic::Ordering::SeqCst);
+    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+    let spin_task = tokio::spawn(spinner.spin());
+    let reference_pub = node
+        .create_publisher::<TrajectoryReference>(
+            &topic_for::<TrajectoryReference>(&node, "reference")?,
+            Some(data_qos()),
+        )
+        .map_err(|e| anyhow!("reference publisher: {e:?}"))?;
+    let clock_sub = node
+        .create_subscription::<Clock>(
+            &absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?,
+            Some(data_qos()),
+        )
+        .map_err(|e| anyhow!("clock subscription: {e:?}"))?;
+    log(
+        &node,
+        LogLevel::Info,
+        &format!("publishing `{}` ahead of /clock by {lookahead} steps", scenario.name),
+    );
+
+    let dt = scenario.dt_s;
+    let mut published_up_to: Option<usize> = None;
+    let mut last_tick: Option<usize> = None;
+    {
+        let shutdown = shutdown_signal();
+        tokio::pin!(shutdown);
+        let clock = clock_sub.async_stream();
+        tokio::pin!(clock);
+        loop {
+            tokio::select! {
+                biased;
+                () = &mut shutdown => break,
+                Some(received) = clock.next() => {
+                    let Ok((tick, _)) = received else { continue };
+                    let t = tick.clock.as_seconds();
+                    if !(t.is_finite() && t >= 0.0) {
+                        continue;
+                    }
+                    let k = (t / dt).round() as usize;
+                    // A repeated or earlier tick: the plant is waiting or restarted; re-send.
+                    let from = match (last_tick, published_up_to) {
+                        (Some(prev), _) if k <= prev => k,
+                        (_, Some(up_to)) => up_to + 1,
+                        (_, None) => k,
+                    }
+                    .min(k);
+                    last_tick = Some(k);
+                    for j in from..=k + lookahead {
+                        let tj = j as f64 * dt;
+                        let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
+                        let msg = reference_to_msg(stamp, &scenario.trajectory.reference(tj));
+                        if let Err(e) = reference_pub.publish(msg) {
+                            log(&node, LogLevel::Warn, &format!("publish reference: {e:?}"));
+                        }
+                    }
+                    published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
+                }
+            }
+        }
+    }
+    drop((reference_pub, clock_sub));
+    node.stop_spinner();
+    let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
+    Ok(())
+}

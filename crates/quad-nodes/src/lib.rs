@@ -1,0 +1,206 @@
+//! # quad-nodes
+//!
+//! The ROS 2 face of the flight core: `plant`, `controller` and `reference`
+//! binaries on ros2-client + rustdds. They only subscribe, convert at the
+//! boundary (`quad-msgs`), call the core (`quad-model`, `quad-control`,
+//! `quad-sim`) and publish: no physics or control law lives here.
+//!
+//! What ros2-client leaves to its users is done here: `--ros-args` parsing
+//! ([`ros_args`]), parameter files and dotted parameter names ([`params`]),
+//! `ROS_DOMAIN_ID`, and shutdown on Ctrl-C or SIGTERM.
+
+pub mod common;
+pub mod output;
+pub mod params;
+pub mod ros_args;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, Context as _};
+use ros2_client::dds::rustdds::Topic;
+use ros2_client::{
+    qos::{Durability, History, WhenFull},
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, QosProfile,
+};
+
+/// A parameter validator or set action, as ros2-client takes them.
+pub type ParameterFunc = dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync;
+
+use params::{coerce, from_cli, load_params_file};
+use ros_args::RosArgs;
+
+/// Reliable, keep-last 10, volatile: what rclpy's default publisher and
+/// subscriber use, so rclpy tools match the nodes with no QoS arguments.
+/// (ros2-client's own subscription default is best-effort with depth 1.)
+pub fn data_qos() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::Wait(Duration::from_millis(100)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// `ROS_DOMAIN_ID` from the environment (ros2-client does not read it): 0 when
+/// unset, an error when it is not a number in 0..=232.
+pub fn domain_id_from_env() -> anyhow::Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => {
+            let id: u16 = s
+                .trim()
+                .parse()
+                .with_context(|| format!("ROS_DOMAIN_ID={s:?} is not a number"))?;
+            if id > 232 {
+                bail!("ROS_DOMAIN_ID={id} is outside 0..=232");
+            }
+            Ok(id)
+        }
+    }
+}
+
+/// Who this node is and what it was told at start-up.
+#[derive(Debug, Clone)]
+pub struct NodeSetup {
+    /// Node name (default, or `-r __node:=`).
+    pub name: String,
+    /// Namespace (`/` by default, or `-r __ns:=`).
+    pub namespace: String,
+    /// DDS domain.
+    pub domain_id: u16,
+    /// Parameter values from `--params-file` files and `-p`, `-p` winning.
+    pub overrides: BTreeMap<String, ParameterValue>,
+}
+
+impl NodeSetup {
+    /// Parses the command line; prints `usage` and exits on `--help`.
+    pub fn from_command_line(default_name: &str, usage: &str) -> anyhow::Result<Self> {
+        let args = RosArgs::parse(std::env::args().skip(1)).context("bad command line")?;
+        if args.help {
+            println!("{usage}");
+            std::process::exit(0);
+        }
+        Self::from_args(default_name, args)
+    }
+
+    /// Resolves names and collects overrides from parsed arguments.
+    pub fn from_args(default_name: &str, args: RosArgs) -> anyhow::Result<Self> {
+        let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
+        let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());
+        NodeName::new(&namespace, &name).map_err(|e| anyhow!("invalid node name {namespace}/{name}: {e:?}"))?;
+        let mut overrides = BTreeMap::new();
+        for file in &args.params_files {
+            overrides.extend(load_params_file(file, &namespace, &name)?);
+        }
+        for (param, text) in &args.overrides {
+            let value = from_cli(text).map_err(|e| anyhow!("-p {param}:={text}: {e}"))?;
+            overrides.insert(param.clone(), value);
+        }
+        Ok(Self {
+            name,
+            namespace,
+            domain_id: domain_id_from_env()?,
+            overrides,
+        })
+    }
+
+    /// A string parameter from the overrides, or `default`.
+    pub fn string_override(&self, name: &str, default: &str) -> anyhow::Result<String> {
+        match self.overrides.get(name) {
+            None => Ok(default.to_owned()),
+            Some(ParameterValue::String(s)) => Ok(s.clone()),
+            Some(other) => bail!("parameter `{name}` must be a string, got {}", params::type_name(other)),
+        }
+    }
+
+    /// The declared parameters with the overrides applied (type-checked).
+    /// Overrides that this node does not declare are returned separately, so the
+    /// caller can warn (a `/**` file may hold another node's parameters).
+    pub fn resolve(
+        &self,
+        declared: BTreeMap<String, ParameterValue>,
+    ) -> anyhow::Result<(BTreeMap<String, ParameterValue>, Vec<String>)> {
+        let mut values = declared;
+        let mut unknown = Vec::new();
+        for (name, value) in &self.overrides {
+            match values.get(name) {
+                Some(current) => {
+                    let v = coerce(name, current, value.clone())?;
+                    values.insert(name.clone(), v);
+                }
+                None => unknown.push(name.clone()),
+            }
+        }
+        Ok((values, unknown))
+    }
+
+    /// Creates the DDS context and the node, with rosout, the parameter services
+    /// and the given parameters, validator and set action.
+    pub fn create_node(
+        &self,
+        parameters: &BTreeMap<String, ParameterValue>,
+        validator: Option<Box<ParameterFunc>>,
+        set_action: Option<Box<ParameterFunc>>,
+    ) -> anyhow::Result<(Context, Node)> {
+        let context = Context::with_options(ContextOptions::new().domain_id(self.domain_id))
+            .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", self.domain_id))?;
+        let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
+        for (name, value) in parameters {
+            options = options.declare_parameter(name, value.clone());
+        }
+        if let Some(v) = validator {
+            options = options.parameter_validator(v);
+        }
+        if let Some(a) = set_action {
+            options = options.parameter_set_action(a);
+        }
+        let node_name = NodeName::new(&self.namespace, &self.name).map_err(|e| anyhow!("invalid node name: {e:?}"))?;
+        let node = context
+            .new_node(node_name, options)
+            .map_err(|e| anyhow!("cannot create node {}/{}: {e:?}", self.namespace, self.name))?;
+        Ok((context, node))
+    }
+}
+
+/// A topic relative to the node's namespace (so `-r __ns:=/uav1` moves it).
+pub fn relative_topic(node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
+    let topic_name = Name::new("", name).map_err(|e| anyhow!("bad topic name {name}: {e:?}"))?;
+    node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
+        .map_err(|e| anyhow!("cannot create topic {name}: {e:?}"))
+}
+
+/// An absolute topic (for `/clock`, which is global in ROS 2).
+pub fn absolute_topic(node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
+    let topic_name = Name::new("/", name).map_err(|e| anyhow!("bad topic name {name}: {e:?}"))?;
+    node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
+        .map_err(|e| anyhow!("cannot create topic /{name}: {e:?}"))
+}
+
+/// Resolves a path parameter relative to the current directory.
+pub fn path_param(value: &str) -> PathBuf {
+    PathBuf::from(value)
+}
+
+/// Completes on Ctrl-C or SIGTERM (what `docker stop` and test harnesses send).
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}

@@ -1,0 +1,14 @@
+# Telemetry of the controller's last step.
+#
+# header.stamp: the stamp of the odometry message the step answered; header.frame_id: odom
+std_msgs/Header header
+string active_controller             # pid | backstepping | integral_backstepping
+geometry_msgs/Vector3 position_error     # reference minus measured, world ENU, m
+geometry_msgs/Vector3 attitude_error     # reference minus measured roll, pitch, yaw, rad (yaw wrapped to [-pi, pi])
+bool has_lyapunov                    # false for pid
+float64[6] lyapunov                  # V of the x, y, z, roll, pitch, yaw subsystems (0 when has_lyapunov is false)
+bool saturated                       # true when the last command had to be changed to fit the rotor limits
+float64[2] desired_roll_pitch        # from the position loop, rad
+uint64 rejected_odometry             # count of odometry messages rejected (non-finite or absurd)
+uint64 rejected_references           # count of references rejected
+bool failsafe_active                 # true while the controller commands its failsafe output (stale odometry)

@@ -216,6 +216,10 @@ struct Run {
     wall_time_s: f64,
     onset_s: Option<f64>,
     final_state: Option<VehicleState>,
+    /// Wall time from publishing an odometry to receiving the command with its stamp, s.
+    latencies_s: Vec<f64>,
+    /// Real time: steps that started more than one period late.
+    missed_periods: usize,
 }
 
 #[allow(clippy::too_many_lines)] // One loop with two pacing modes reads best in one place.
@@ -254,7 +258,10 @@ async fn fly(
         wall_time_s: 0.0,
         onset_s: wind.onset_s(),
         final_state: None,
+        latencies_s: Vec::with_capacity(steps),
+        missed_periods: 0,
     };
+    let mut published_at: BTreeMap<(i32, u32), Instant> = BTreeMap::new();
     log(
         node,
         LogLevel::Info,
@@ -273,15 +280,17 @@ async fn fly(
     let mut k = 0usize;
     let mut wind_mps = wind.velocity_mps(0.0, dt);
     let mut current_stamp = stamp(0, dt)?;
-    let publish = |state: &VehicleState, t: Time| -> anyhow::Result<()> {
-        clock_pub
-            .publish(Clock { clock: t })
-            .map_err(|e| anyhow!("publish /clock: {e:?}"))?;
-        odom_pub
-            .publish(odometry_from_state(t, &FlightState::from(state)))
-            .map_err(|e| anyhow!("publish odom: {e:?}"))
-    };
-    publish(&state, current_stamp)?;
+    let publish =
+        |state: &VehicleState, t: Time, published_at: &mut BTreeMap<(i32, u32), Instant>| -> anyhow::Result<()> {
+            published_at.entry((t.sec, t.nanosec)).or_insert_with(Instant::now);
+            clock_pub
+                .publish(Clock { clock: t })
+                .map_err(|e| anyhow!("publish /clock: {e:?}"))?;
+            odom_pub
+                .publish(odometry_from_state(t, &FlightState::from(state)))
+                .map_err(|e| anyhow!("publish odom: {e:?}"))
+        };
+    publish(&state, current_stamp, &mut published_at)?;
     let mut last_publish = Instant::now();
     let mut latest_command: Option<([f64; 4], RotorCommand, f64)> = None;
     let mut in_failsafe = false;
@@ -301,6 +310,12 @@ async fn fly(
             }
             Some(received) = commands.next() => {
                 let Ok((command, _info)) = received else { continue };
+                let key = (command.header.stamp.sec, command.header.stamp.nanosec);
+                if let Some(sent) = published_at.remove(&key) {
+                    run.latencies_s.push(sent.elapsed().as_secs_f64());
+                    // Forget odometry that was never answered (real time moves on).
+                    published_at = published_at.split_off(&key);
+                }
                 match rotor_thrusts_from_command(&command, max_thrust) {
                     Ok(thrusts) => match config.mode {
                         TimingMode::LockStep if command.header.stamp == current_stamp => apply = Some((thrusts, command)),
@@ -319,10 +334,13 @@ async fn fly(
                 }
             }
             _ = tokio::time::sleep_until((last_publish + republish).into()), if config.mode == TimingMode::LockStep => {
-                publish(&state, current_stamp)?;
+                publish(&state, current_stamp, &mut published_at)?;
                 last_publish = Instant::now();
             }
-            _ = ticker.tick(), if config.mode == TimingMode::RealTime => {
+            deadline = ticker.tick(), if config.mode == TimingMode::RealTime => {
+                if deadline.elapsed().as_secs_f64() > dt {
+                    run.missed_periods += 1;
+                }
                 let fresh = latest_command.as_ref().filter(|(_, _, received_t)| t - received_t <= config.command_timeout_s);
                 match fresh {
                     Some((thrusts, command, _)) => {
@@ -378,7 +396,7 @@ async fn fly(
         }
         wind_mps = wind.velocity_mps(k as f64 * dt, dt);
         current_stamp = stamp(k, dt)?;
-        publish(&state, current_stamp)?;
+        publish(&state, current_stamp, &mut published_at)?;
         last_publish = Instant::now();
     }
     // Drain the references still in flight for the last steps.
@@ -440,6 +458,19 @@ fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {
         "plant: rejected commands {}, failsafe steps {}, steps without a received reference {missing}",
         run.rejected_commands, run.failsafe_steps
     );
+    if !run.latencies_s.is_empty() {
+        let mut l = run.latencies_s.clone();
+        l.sort_by(f64::total_cmp);
+        let at = |q: f64| l[((l.len() - 1) as f64 * q).round() as usize] * 1e6;
+        println!(
+            "plant: odometry-to-command latency over {} answers: p50 {:.0} us, p99 {:.0} us, max {:.0} us; missed periods {}",
+            l.len(),
+            at(0.5),
+            at(0.99),
+            at(1.0),
+            run.missed_periods
+        );
+    }
     println!("plant: tracking figures: {}", serde_json::to_string(&metrics)?);
     if let Some(dir) = &config.output_dir {
         let final_state = run.final_state.context("no final state")?;

@@ -1,0 +1,265 @@
+//! The three nodes over real DDS (rustdds on loopback), each test on its own
+//! `ROS_DOMAIN_ID`, every process stopped when the test ends, also on failure.
+//!
+//! These fly whole scenarios: run them in release (`cargo test --release -p
+//! quad-nodes`); a debug build flies about 7 times slower.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU16, Ordering};
+use std::time::{Duration, Instant};
+
+use quad_control::ControllerKind;
+use quad_sim::{load_scenario, simulate, RecordOptions};
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A domain id no other test of this run uses: 10..=99, spread by process id so
+/// two test runs on one machine are unlikely to meet.
+fn fresh_domain_id() -> u16 {
+    static NEXT: AtomicU16 = AtomicU16::new(0);
+    let base = (std::process::id() % 9) as u16 * 10;
+    10 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 90
+}
+
+/// Child processes that are killed when this guard drops.
+struct Nodes {
+    children: Vec<(String, Child)>,
+    domain_id: u16,
+}
+
+impl Nodes {
+    fn new() -> Self {
+        Self {
+            children: Vec::new(),
+            domain_id: fresh_domain_id(),
+        }
+    }
+
+    fn spawn(&mut self, binary: &str, args: &[&str]) {
+        let child = Command::new(binary)
+            .args(args)
+            .current_dir(repo_root())
+            .env("ROS_DOMAIN_ID", self.domain_id.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {binary}: {e}"));
+        self.children.push((binary.to_owned(), child));
+    }
+
+    /// Waits for the child started from `binary` to exit, returning its stdout
+    /// and stderr; panics after `timeout`.
+    fn wait_for(&mut self, binary: &str, timeout: Duration) -> (String, String) {
+        let index = self.children.iter().position(|(b, _)| b == binary).expect("started");
+        let (_, mut child) = self.children.remove(index);
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = child.try_wait().expect("wait") {
+                let mut out = String::new();
+                let mut err = String::new();
+                if let Some(mut s) = child.stdout.take() {
+                    let _ = s.read_to_string(&mut out);
+                }
+                if let Some(mut s) = child.stderr.take() {
+                    let _ = s.read_to_string(&mut err);
+                }
+                assert!(status.success(), "{binary} failed ({status}):\n{out}\n{err}");
+                return (out, err);
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{binary} did not finish within {timeout:?}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Nodes {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.children {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+const PLANT: &str = env!("CARGO_BIN_EXE_plant");
+const CONTROLLER: &str = env!("CARGO_BIN_EXE_controller");
+const REFERENCE: &str = env!("CARGO_BIN_EXE_reference");
+
+fn tracking_figures(stdout: &str) -> serde_json::Value {
+    let line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
+        .unwrap_or_else(|| panic!("no tracking figures in:\n{stdout}"));
+    serde_json::from_str(line).expect("figures are JSON")
+}
+
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines.next().expect("header").split(',').map(str::to_owned).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .collect();
+    (header, rows)
+}
+
+/// The paper scenario flown over DDS in lock-step gives the in-process run's
+/// trajectory: every position of every step within 1e-9 m, and the same
+/// tracking figures within 1e-9. (Not bit for bit: the odometry carries the
+/// velocity in the body frame, so it is rotated there and back.)
+#[test]
+fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
+    let kind = ControllerKind::IntegralBackstepping;
+    let out = std::env::temp_dir().join(format!("quad-nodes-dds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut nodes = Nodes::new();
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", &format!("controller_type:={kind}")]);
+    let out_arg = format!("output_dir:={}", out.display());
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
+    );
+    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(600));
+    let figures = tracking_figures(&stdout);
+
+    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+    let m = in_process.metrics;
+    for (name, ours) in [
+        ("rmse_m", Some(m.rmse_m)),
+        ("rmse_before_disturbance_m", m.rmse_before_disturbance_m),
+        ("rmse_after_disturbance_m", m.rmse_after_disturbance_m),
+        ("max_error_after_disturbance_m", m.max_error_after_disturbance_m),
+        ("recovery_time_s", m.recovery_time_s),
+        ("steady_state_error_m", Some(m.steady_state_error_m)),
+        ("max_tilt_rad", Some(m.max_tilt_rad)),
+    ] {
+        let dds = figures[name].as_f64();
+        match (dds, ours) {
+            (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{name}: DDS {a} vs in-process {b}"),
+            (a, b) => assert_eq!(a, b, "{name}"),
+        }
+    }
+    assert_eq!(figures["steps"].as_u64(), Some(60_000));
+    assert_eq!(figures["diverged"].as_bool(), Some(false));
+
+    let (header, rows) = read_csv(&out.join(format!("{kind}.csv")));
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} in {header:?}"))
+    };
+    let (x, y, z) = (col("x_m"), col("y_m"), col("z_m"));
+    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
+    let mut worst: f64 = 0.0;
+    for (row, sample) in rows.iter().zip(&in_process.samples) {
+        for (c, v) in [
+            (x, sample.position_m[0]),
+            (y, sample.position_m[1]),
+            (z, sample.position_m[2]),
+        ] {
+            worst = worst.max((row[c] - v).abs());
+        }
+    }
+    println!("largest position difference DDS vs in-process over 60,000 steps: {worst:.3e} m");
+    assert!(worst <= 1e-9, "positions differ by up to {worst} m");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `-r __ns:=/uav1` moves every topic of every node; a vehicle in another
+/// namespace on the same domain does not interfere.
+#[test]
+fn a_namespace_moves_the_whole_vehicle() {
+    let mut nodes = Nodes::new();
+    let ns = ["--ros-args", "-r", "__ns:=/uav1"];
+    nodes.spawn(REFERENCE, &ns);
+    nodes.spawn(CONTROLLER, &ns);
+    // A second, lone controller at the root namespace must not answer /uav1's plant.
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    nodes.spawn(PLANT, &["--ros-args", "-r", "__ns:=/uav1", "-p", "duration_s:=6.0"]);
+    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let figures = tracking_figures(&stdout);
+    assert_eq!(figures["steps"].as_u64(), Some(6000));
+    assert!(stdout.contains("rejected commands 0"), "{stdout}");
+    let rmse = figures["rmse_m"].as_f64().expect("rmse after 5 s");
+    assert!(rmse < 0.05, "rmse {rmse}");
+}
+
+/// In real time with no controller at all, the plant's failsafe holds the
+/// vehicle where it is instead of letting it fall.
+#[test]
+fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
+    let mut nodes = Nodes::new();
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=3.0",
+            "-p",
+            "command_timeout_s:=0.05",
+        ],
+    );
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    assert!(stderr.contains("failsafe position hold"), "{stderr}");
+    let failsafe_steps: usize = stdout
+        .lines()
+        .find_map(|l| l.split("failsafe steps ").nth(1))
+        .and_then(|rest| rest.split(',').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no failsafe count in {stdout}"));
+    assert_eq!(failsafe_steps, 3000, "every step flew on the failsafe");
+    let figures = tracking_figures(&stdout);
+    assert_eq!(figures["diverged"].as_bool(), Some(false));
+    assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.05, "{figures}");
+}
+
+/// Bad start-up configuration is refused with a message, before anything flies.
+#[test]
+fn bad_startup_parameters_are_refused_with_a_reason() {
+    for (binary, args, expected) in [
+        (
+            CONTROLLER,
+            vec!["--ros-args", "-p", "controller_type:=lqr"],
+            "unknown controller `lqr`",
+        ),
+        (
+            CONTROLLER,
+            vec!["--ros-args", "-p", "gains.pid.position_kp:=[1.0, 2.0]"],
+            "gains",
+        ),
+        (PLANT, vec!["--ros-args", "-p", "vehicle.mass_kg:=-1.0"], "mass_kg"),
+        (PLANT, vec!["--ros-args", "-p", "timing_mode:=fast"], "timing_mode"),
+        (PLANT, vec!["--ros-args", "-p", "duration_s:=abc"], "duration_s"),
+        (
+            REFERENCE,
+            vec!["--ros-args", "-p", "scenario_file:=/nonexistent.yaml"],
+            "/nonexistent.yaml",
+        ),
+        (REFERENCE, vec!["--frobnicate"], "unknown argument"),
+    ] {
+        let output = Command::new(binary)
+            .args(&args)
+            .current_dir(repo_root())
+            .env("ROS_DOMAIN_ID", fresh_domain_id().to_string())
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{binary} {args:?} should fail");
+        assert!(stderr.contains(expected), "{binary} {args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{binary} {args:?} panicked: {stderr}");
+    }
+}

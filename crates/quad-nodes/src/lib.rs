@@ -35,11 +35,21 @@ use ros_args::RosArgs;
 /// subscriber use, so rclpy tools match the nodes with no QoS arguments.
 /// (ros2-client's own subscription default is best-effort with depth 1.)
 pub fn data_qos() -> QosProfile {
+    deep_qos(10)
+}
+
+/// As [`data_qos`] with a deeper history, for streams published in bursts (the
+/// reference node sends many steps ahead at once; with depth 10 a burst longer
+/// than 10 would overwrite samples before a reliable reader has them).
+pub fn deep_qos(depth: usize) -> QosProfile {
     QosProfile::subscription_default()
         .reliability_reliable(WhenFull::Wait(Duration::from_millis(100)))
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
+        .history(History::KeepLast { depth })
 }
+
+/// History depth of the `reference` topic: above any lookahead burst.
+pub const REFERENCE_DEPTH: usize = 2000;
 
 /// `ROS_DOMAIN_ID` from the environment (ros2-client does not read it): 0 when
 /// unset, an error when it is not a number in 0..=232.
@@ -163,9 +173,23 @@ impl NodeSetup {
     }
 }
 
+/// The relative topic name `name` resolved against the node namespace `namespace`
+/// (`/` or `/uav1`), as an absolute name: `/odom` or `/uav1/odom`.
+///
+/// Resolved here because ros2-client 0.12 resolves a relative name by gluing
+/// `namespace + "/" + name`, which in the root namespace gives `//odom` (DDS topic
+/// `rt//odom`): a name that is invalid in ROS 2, so no rclpy node can subscribe to it.
+pub fn resolve_relative_name(namespace: &str, name: &str) -> anyhow::Result<Name> {
+    let namespace = if namespace.is_empty() { "/" } else { namespace };
+    if !namespace.starts_with('/') {
+        bail!("namespace `{namespace}` must be absolute");
+    }
+    Name::new(namespace, name).map_err(|e| anyhow!("bad topic name {name} in namespace {namespace}: {e:?}"))
+}
+
 /// A topic relative to the node's namespace (so `-r __ns:=/uav1` moves it).
 pub fn relative_topic(node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
-    let topic_name = Name::new("", name).map_err(|e| anyhow!("bad topic name {name}: {e:?}"))?;
+    let topic_name = resolve_relative_name(node.namespace(), name)?;
     node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
         .map_err(|e| anyhow!("cannot create topic {name}: {e:?}"))
 }
@@ -202,5 +226,26 @@ pub async fn shutdown_signal() {
     #[cfg(not(unix))]
     {
         let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_topics_resolve_to_valid_ros_2_names() {
+        for (namespace, dds_name) in [
+            ("/", "rt/odom"),
+            ("", "rt/odom"),
+            ("/uav1", "rt/uav1/odom"),
+            ("/a/b", "rt/a/b/odom"),
+        ] {
+            let name = resolve_relative_name(namespace, "odom").expect("valid");
+            let node = NodeName::new(if namespace.is_empty() { "/" } else { namespace }, "controller").expect("valid");
+            assert_eq!(name.to_dds_name("rt", &node, ""), dds_name, "namespace {namespace:?}");
+        }
+        assert!(resolve_relative_name("uav1", "odom").is_err());
+        assert!(resolve_relative_name("/", "bad name").is_err());
     }
 }

@@ -185,7 +185,17 @@ impl ControllerNode<'_> {
         let reference = match self.references.get(&key(&stamp)) {
             Some(r) => *r,
             None if give_up => match self.references.range(..key(&stamp)).next_back() {
-                Some((_, r)) => *r,
+                Some((_, r)) => {
+                    log(
+                        self.node,
+                        LogLevel::Warn,
+                        &format!(
+                            "no reference for t = {:.3} s in time: using the newest earlier one",
+                            stamp.as_seconds()
+                        ),
+                    );
+                    *r
+                }
                 None => return,
             },
             None => return,
@@ -381,7 +391,7 @@ async fn run() -> anyhow::Result<()> {
     let reference_sub = node
         .create_subscription::<TrajectoryReference>(
             &topic_for::<TrajectoryReference>(&node, "reference")?,
-            Some(data_qos()),
+            Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
         )
         .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
 

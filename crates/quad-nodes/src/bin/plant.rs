@@ -54,6 +54,8 @@ Parameters (start-up only):
   republish_period_s  double  lockstep: re-send odometry this often while waiting, wall s (default 0.2)
   output_dir          string  write metrics.json, the CSV time series and the plots here at the end (default: none)
   run_label           string  controller name to file the outputs under (default backstepping)
+  clock_every_steps   integer publish /clock every this many steps (default 10: 100 Hz at dt 1 ms)
+  record_reference    bool    subscribe `reference` to compute the tracking figures (default true)
   vehicle.*                   the vehicle (default: the scenario's vehicle file)
 
 Topics: publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock);
@@ -74,6 +76,8 @@ struct PlantConfig {
     republish_period_s: f64,
     output_dir: Option<std::path::PathBuf>,
     run_label: ControllerKind,
+    clock_every_steps: usize,
+    record_reference: bool,
 }
 
 fn declared_parameters(scenario_path: &str, scenario: &Scenario) -> BTreeMap<String, ParameterValue> {
@@ -85,6 +89,8 @@ fn declared_parameters(scenario_path: &str, scenario: &Scenario) -> BTreeMap<Str
     p.insert("republish_period_s".into(), ParameterValue::Double(0.2));
     p.insert("output_dir".into(), ParameterValue::String(String::new()));
     p.insert("run_label".into(), ParameterValue::String("backstepping".into()));
+    p.insert("clock_every_steps".into(), ParameterValue::Integer(10));
+    p.insert("record_reference".into(), ParameterValue::Boolean(true));
     p
 }
 
@@ -109,7 +115,14 @@ fn config_from(values: &BTreeMap<String, ParameterValue>, mut scenario: Scenario
         .filter(|s| !s.is_empty())
         .map(Into::into);
     let run_label = get_string(values, "run_label")?.parse().context("run_label")?;
+    let clock_every_steps = match values.get("clock_every_steps") {
+        Some(ParameterValue::Integer(n)) if (1..=1000).contains(n) => *n as usize,
+        other => bail!("clock_every_steps must be an integer in 1..=1000, got {other:?}"),
+    };
+    let record_reference = quad_nodes::common::get_bool(values, "record_reference")?;
     Ok(PlantConfig {
+        clock_every_steps,
+        record_reference,
         run_label,
         scenario,
         mode,
@@ -191,7 +204,7 @@ async fn run() -> anyhow::Result<()> {
     let reference_sub = node
         .create_subscription::<TrajectoryReference>(
             &topic_for::<TrajectoryReference>(&node, "reference")?,
-            Some(data_qos()),
+            Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
         )
         .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
 
@@ -220,6 +233,8 @@ struct Run {
     latencies_s: Vec<f64>,
     /// Real time: steps that started more than one period late.
     missed_periods: usize,
+    /// Wall time from the first applied command to the end, s (leaves out discovery).
+    flight_wall_time_s: f64,
 }
 
 #[allow(clippy::too_many_lines)] // One loop with two pacing modes reads best in one place.
@@ -260,7 +275,9 @@ async fn fly(
         final_state: None,
         latencies_s: Vec::with_capacity(steps),
         missed_periods: 0,
+        flight_wall_time_s: 0.0,
     };
+    let mut first_step_wall: Option<Instant> = None;
     let mut published_at: BTreeMap<(i32, u32), Instant> = BTreeMap::new();
     log(
         node,
@@ -280,17 +297,23 @@ async fn fly(
     let mut k = 0usize;
     let mut wind_mps = wind.velocity_mps(0.0, dt);
     let mut current_stamp = stamp(0, dt)?;
-    let publish =
-        |state: &VehicleState, t: Time, published_at: &mut BTreeMap<(i32, u32), Instant>| -> anyhow::Result<()> {
-            published_at.entry((t.sec, t.nanosec)).or_insert_with(Instant::now);
+    let clock_every = config.clock_every_steps;
+    let publish = |state: &VehicleState,
+                   t: Time,
+                   published_at: &mut BTreeMap<(i32, u32), Instant>,
+                   k: usize|
+     -> anyhow::Result<()> {
+        published_at.entry((t.sec, t.nanosec)).or_insert_with(Instant::now);
+        if k.is_multiple_of(clock_every) {
             clock_pub
                 .publish(Clock { clock: t })
                 .map_err(|e| anyhow!("publish /clock: {e:?}"))?;
-            odom_pub
-                .publish(odometry_from_state(t, &FlightState::from(state)))
-                .map_err(|e| anyhow!("publish odom: {e:?}"))
-        };
-    publish(&state, current_stamp, &mut published_at)?;
+        }
+        odom_pub
+            .publish(odometry_from_state(t, &FlightState::from(state)))
+            .map_err(|e| anyhow!("publish odom: {e:?}"))
+    };
+    publish(&state, current_stamp, &mut published_at, 0)?;
     let mut last_publish = Instant::now();
     let mut latest_command: Option<([f64; 4], RotorCommand, f64)> = None;
     let mut in_failsafe = false;
@@ -328,13 +351,15 @@ async fn fly(
                     }
                 }
             }
-            Some(received) = references.next() => {
+            Some(received) = references.next(), if config.record_reference => {
                 if let Ok((r, _)) = received {
                     run.references.insert((r.header.stamp.sec, r.header.stamp.nanosec), [r.position.x, r.position.y, r.position.z]);
                 }
             }
             _ = tokio::time::sleep_until((last_publish + republish).into()), if config.mode == TimingMode::LockStep => {
-                publish(&state, current_stamp, &mut published_at)?;
+                // Waiting: re-send odometry, and /clock too, so a restarted reference node catches up.
+                clock_pub.publish(Clock { clock: current_stamp }).map_err(|e| anyhow!("publish /clock: {e:?}"))?;
+                publish(&state, current_stamp, &mut published_at, 1)?;
                 last_publish = Instant::now();
             }
             deadline = ticker.tick(), if config.mode == TimingMode::RealTime => {
@@ -383,6 +408,7 @@ async fn fly(
             lyapunov: None,
         });
         state = model.step(&state, &thrusts, &wind_mps, dt);
+        first_step_wall.get_or_insert_with(Instant::now);
         k += 1;
         run.steps = k;
         if !state.is_finite() || tilt_rad(&state.attitude) > std::f64::consts::FRAC_PI_2 {
@@ -396,7 +422,7 @@ async fn fly(
         }
         wind_mps = wind.velocity_mps(k as f64 * dt, dt);
         current_stamp = stamp(k, dt)?;
-        publish(&state, current_stamp, &mut published_at)?;
+        publish(&state, current_stamp, &mut published_at, k)?;
         last_publish = Instant::now();
     }
     // Drain the references still in flight for the last steps.
@@ -413,6 +439,7 @@ async fn fly(
         }
     }
     run.wall_time_s = wall_start.elapsed().as_secs_f64();
+    run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
     run.final_state = Some(state);
     Ok(run)
 }
@@ -454,6 +481,12 @@ fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {
         run.steps as f64 / run.wall_time_s.max(1e-9),
         if run.interrupted { ", interrupted" } else { "" }
     );
+    if run.steps > 1 && run.flight_wall_time_s > 0.0 {
+        println!(
+            "plant: closed-loop rate after the first step: {:.0} steps/s",
+            (run.steps - 1) as f64 / run.flight_wall_time_s
+        );
+    }
     println!(
         "plant: rejected commands {}, failsafe steps {}, steps without a received reference {missing}",
         run.rejected_commands, run.failsafe_steps

@@ -26,7 +26,7 @@ USAGE: reference [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __n
 
 Parameters (start-up only):
   scenario_file     string   scenario YAML (default config/scenarios/paper.yaml)
-  lookahead_steps   integer  publish this many steps ahead of /clock (default 2)
+  lookahead_steps   integer  publish this many steps ahead of /clock (default 100; keep it above the plant's clock_every_steps)
 
 Topics: subscribes /clock (rosgraph_msgs/Clock); publishes reference (quadrotor_msgs/TrajectoryReference).
 Environment: ROS_DOMAIN_ID selects the DDS domain.";
@@ -44,7 +44,7 @@ async fn run() -> anyhow::Result<()> {
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let declared = [
         ("scenario_file".to_owned(), ParameterValue::String(scenario_path)),
-        ("lookahead_steps".to_owned(), ParameterValue::Integer(2)),
+        ("lookahead_steps".to_owned(), ParameterValue::Integer(100)),
     ]
     .into_iter()
     .collect();
@@ -62,7 +62,7 @@ async fn run() -> anyhow::Result<()> {
     let reference_pub = node
         .create_publisher::<TrajectoryReference>(
             &topic_for::<TrajectoryReference>(&node, "reference")?,
-            Some(data_qos()),
+            Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
         )
         .map_err(|e| anyhow!("reference publisher: {e:?}"))?;
     let clock_sub = node

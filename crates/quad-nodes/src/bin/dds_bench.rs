@@ -1,0 +1,350 @@
+//! `dds_bench`: the figures of docs/benchmarks.md for the nodes over DDS.
+//!
+//! ```text
+//! dds_bench compare  [--round-trips N] [--duration-s S]   # raw ping-pong and lock-step loop, same run, ratio
+//! dds_bench realtime [--duration-s S]                      # real-time mode at 1 kHz: latency, missed periods, CPU, RSS
+//! ```
+//!
+//! The raw ping-pong sends the loop's own messages (an Odometry out, a
+//! RotorCommand back, same QoS), between two processes, so the ratio says how
+//! much of the stack's limit the lock-step loop reaches. Each part runs on its own
+//! ROS_DOMAIN_ID (default base 60, `--domain-base` to change it).
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context as _};
+use futures::StreamExt;
+use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+
+use quad_msgs::{Odometry, RotorCommand, Time};
+use quad_nodes::common::topic_for;
+use quad_nodes::data_qos;
+
+struct Options {
+    round_trips: usize,
+    duration_s: f64,
+    domain_base: u16,
+}
+
+fn parse_options(args: &[String]) -> anyhow::Result<Options> {
+    let mut o = Options {
+        round_trips: 20_000,
+        duration_s: 20.0,
+        domain_base: 60,
+    };
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut value = || it.next().ok_or_else(|| anyhow!("{a} needs a value"));
+        match a.as_str() {
+            "--round-trips" => o.round_trips = value()?.parse().context("--round-trips")?,
+            "--duration-s" => o.duration_s = value()?.parse().context("--duration-s")?,
+            "--domain-base" => o.domain_base = value()?.parse().context("--domain-base")?,
+            other => bail!("unknown option {other}"),
+        }
+    }
+    if o.round_trips < 100 || o.duration_s.is_nan() || o.duration_s <= 0.0 || o.domain_base > 230 {
+        bail!("need --round-trips >= 100, --duration-s > 0, --domain-base <= 230");
+    }
+    Ok(o)
+}
+
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let dir = exe.parent().ok_or_else(|| anyhow!("no parent of {}", exe.display()))?;
+    Ok(dir.join(name))
+}
+
+/// Children killed on drop.
+struct Procs(Vec<(String, Child)>);
+
+impl Procs {
+    fn spawn(&mut self, name: &str, args: &[&str], domain: u16) -> anyhow::Result<u32> {
+        let child = Command::new(sibling(name)?)
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .with_context(|| format!("start {name}"))?;
+        let pid = child.id();
+        self.0.push((name.to_owned(), child));
+        Ok(pid)
+    }
+
+    fn wait_stdout(&mut self, name: &str, timeout: Duration) -> anyhow::Result<String> {
+        let i = self
+            .0
+            .iter()
+            .position(|(n, _)| n == name)
+            .ok_or_else(|| anyhow!("{name} not started"))?;
+        let (_, mut child) = self.0.remove(i);
+        let deadline = Instant::now() + timeout;
+        while child.try_wait()?.is_none() {
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                bail!("{name} did not finish in {timeout:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut out = String::new();
+        if let Some(mut s) = child.stdout.take() {
+            s.read_to_string(&mut out)?;
+        }
+        Ok(out)
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The echo side of the ping-pong: answers each Odometry with a RotorCommand of
+/// the same stamp.
+async fn echo() -> anyhow::Result<()> {
+    let domain = quad_nodes::domain_id_from_env()?;
+    let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| anyhow!("{e:?}"))?;
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "bench_echo").map_err(|e| anyhow!("{e:?}"))?,
+            NodeOptions::new(),
+        )
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+    let ping = node
+        .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "bench_ping")?, Some(data_qos()))
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let pong = node
+        .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "bench_pong")?, Some(data_qos()))
+        .map_err(|e| anyhow!("{e:?}"))?;
+    {
+        let stream = ping.async_stream();
+        tokio::pin!(stream);
+        while let Some(Ok((odom, _))) = stream.next().await {
+            if odom.child_frame_id == "stop" {
+                break;
+            }
+            let mut answer = RotorCommand::default();
+            answer.header.stamp = odom.header.stamp;
+            answer.header.frame_id = quad_msgs::BASE_LINK_FRAME.into();
+            pong.publish(answer).map_err(|e| anyhow!("{e:?}"))?;
+        }
+    }
+    drop((ping, pong));
+    node.stop_spinner();
+    let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
+    Ok(())
+}
+
+/// Raw ros2-client ping-pong: round trips per second and latency percentiles.
+async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f64, f64)> {
+    let mut procs = Procs(Vec::new());
+    procs.spawn("dds_bench", &["echo"], domain)?;
+    let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| anyhow!("{e:?}"))?;
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "bench_ping").map_err(|e| anyhow!("{e:?}"))?,
+            NodeOptions::new(),
+        )
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+    let ping = node
+        .create_publisher::<Odometry>(&topic_for::<Odometry>(&node, "bench_ping")?, Some(data_qos()))
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let pong = node
+        .create_subscription::<RotorCommand>(&topic_for::<RotorCommand>(&node, "bench_pong")?, Some(data_qos()))
+        .map_err(|e| anyhow!("{e:?}"))?;
+    tokio::time::timeout(Duration::from_secs(20), ping.wait_for_subscription(&node))
+        .await
+        .context("echo never subscribed")?;
+    tokio::time::timeout(Duration::from_secs(20), pong.wait_for_publisher(&node))
+        .await
+        .context("echo never published")?;
+    let mut latencies = Vec::with_capacity(round_trips);
+    let warmup = 500;
+    let mut started = Instant::now();
+    {
+        let stream = pong.async_stream();
+        tokio::pin!(stream);
+        for k in 0..round_trips + warmup {
+            if k == warmup {
+                started = Instant::now();
+            }
+            let stamp = Time::from_seconds(k as f64 * 1e-3).map_err(|e| anyhow!("{e}"))?;
+            // Same strings as the plant's, so the same size on the wire.
+            let mut odom = Odometry::default();
+            odom.header.stamp = stamp;
+            odom.header.frame_id = quad_msgs::ODOM_FRAME.into();
+            odom.child_frame_id = quad_msgs::BASE_LINK_FRAME.into();
+            let sent = Instant::now();
+            ping.publish(odom).map_err(|e| anyhow!("{e:?}"))?;
+            loop {
+                let got = tokio::time::timeout(Duration::from_secs(5), stream.next())
+                    .await
+                    .context("echo stopped answering")?;
+                match got {
+                    Some(Ok((answer, _))) if answer.header.stamp == stamp => break,
+                    Some(_) => {}
+                    None => bail!("pong stream ended"),
+                }
+            }
+            if k >= warmup {
+                latencies.push(sent.elapsed().as_secs_f64());
+            }
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let stop = Odometry {
+        child_frame_id: "stop".into(),
+        ..Odometry::default()
+    };
+    let _ = ping.publish(stop);
+    latencies.sort_by(f64::total_cmp);
+    let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize] * 1e6;
+    let rate = round_trips as f64 / elapsed;
+    let (p50, p99) = (p(0.5), p(0.99));
+    drop((ping, pong));
+    node.stop_spinner();
+    let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
+    Ok((rate, p50, p99))
+}
+
+fn field_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.split(key)
+        .nth(1)
+        .map(|rest| rest.split([' ', ',', ';']).find(|s| !s.is_empty()).unwrap_or(""))
+}
+
+/// The lock-step flight: closed-loop steps per second.
+fn lockstep(duration_s: f64, domain: u16) -> anyhow::Result<f64> {
+    let mut procs = Procs(Vec::new());
+    let d = format!("duration_s:={duration_s}");
+    procs.spawn("reference", &[], domain)?;
+    procs.spawn("controller", &[], domain)?;
+    procs.spawn("plant", &["--ros-args", "-p", &d], domain)?;
+    let out = procs.wait_stdout("plant", Duration::from_secs_f64(duration_s * 10.0 + 60.0))?;
+    // The rate after the first step leaves discovery out.
+    field_after(&out, "rate after the first step: ")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| anyhow!("no closed-loop rate in {out}"))
+}
+
+/// CPU seconds (user + system) and resident memory (kB) of a process.
+fn proc_usage(pid: u32) -> Option<(f64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = stat.rsplit(')').next()?;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 of stat (utime, stime) are at 11 and 12 after the command name.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some((ticks / 100.0, rss))
+}
+
+fn realtime(duration_s: f64, domain: u16) -> anyhow::Result<()> {
+    let mut procs = Procs(Vec::new());
+    let d = format!("duration_s:={duration_s}");
+    let pids = [
+        ("reference", procs.spawn("reference", &[], domain)?),
+        (
+            "controller",
+            procs.spawn("controller", &["--ros-args", "-p", "odom_timeout_s:=1.0"], domain)?,
+        ),
+        (
+            "plant",
+            procs.spawn(
+                "plant",
+                &["--ros-args", "-p", "timing_mode:=realtime", "-p", &d],
+                domain,
+            )?,
+        ),
+    ];
+    let start = Instant::now();
+    let mut first: Vec<Option<(f64, u64)>> = vec![None; 3];
+    let mut last: Vec<(f64, u64)> = vec![(0.0, 0); 3];
+    let mut max_rss = [0u64; 3];
+    let mut t_first = start;
+    // Sample every 0.5 s while the plant runs; CPU is measured from the first
+    // sample after 2 s (discovery done) to the last.
+    while start.elapsed().as_secs_f64() < duration_s + 30.0 {
+        std::thread::sleep(Duration::from_millis(500));
+        if proc_usage(pids[2].1).is_none() {
+            break;
+        }
+        for (i, (_, pid)) in pids.iter().enumerate() {
+            if let Some(u) = proc_usage(*pid) {
+                if first[i].is_none() && start.elapsed().as_secs_f64() > 2.0 {
+                    first[i] = Some(u);
+                    t_first = Instant::now();
+                }
+                last[i] = u;
+                max_rss[i] = max_rss[i].max(u.1);
+            }
+        }
+    }
+    let window = t_first.elapsed().as_secs_f64();
+    let out = procs.wait_stdout("plant", Duration::from_secs(30))?;
+    println!("\nreal-time mode, {duration_s} s at 1 kHz:");
+    for line in out
+        .lines()
+        .filter(|l| l.starts_with("plant:") && !l.contains("tracking figures"))
+    {
+        println!("  {line}");
+    }
+    println!("| node | CPU (% of one core) | max resident memory (MiB) |");
+    println!("|---|---|---|");
+    for (i, (name, _)) in pids.iter().enumerate() {
+        let cpu = first[i]
+            .map(|f| (last[i].0 - f.0) / window.max(1e-9) * 100.0)
+            .unwrap_or(f64::NAN);
+        println!("| {name} | {cpu:.1} | {:.1} |", max_rss[i] as f64 / 1024.0);
+    }
+    Ok(())
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    if let Err(e) = run().await {
+        eprintln!("dds_bench: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+async fn run() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(command) = args.first() else {
+        bail!("usage: dds_bench compare|realtime [--round-trips N] [--duration-s S] [--domain-base D]");
+    };
+    match command.as_str() {
+        "echo" => echo().await,
+        "compare" => {
+            let o = parse_options(&args[1..])?;
+            let (raw, p50, p99) = pingpong(o.round_trips, o.domain_base).await?;
+            let loop_rate = lockstep(o.duration_s, o.domain_base + 1)?;
+            println!("| measurement | round trips per second | notes |");
+            println!("|---|---|---|");
+            println!("| raw ros2-client ping-pong (Odometry -> RotorCommand, 2 processes) | {raw:.0} | p50 {p50:.0} us, p99 {p99:.0} us, {} round trips |", o.round_trips);
+            println!("| lock-step closed loop (plant, controller, reference) | {loop_rate:.0} | {} s of simulated flight, discovery included |", o.duration_s);
+            println!("| ratio | {:.2} | target >= 0.85 |", loop_rate / raw);
+            Ok(())
+        }
+        "realtime" => {
+            let o = parse_options(&args[1..])?;
+            realtime(o.duration_s, o.domain_base + 2)
+        }
+        other => bail!("unknown command {other}"),
+    }
+}

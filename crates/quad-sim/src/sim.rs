@@ -2,7 +2,7 @@
 //! steps, with the tracking metrics computed as it runs.
 
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use quad_control::{build_controller, ControlError, Controller, ControllerKind, FlightState, Trajectory};
 use quad_model::attitude::tilt_rad;
@@ -42,7 +42,7 @@ pub struct Sample {
 }
 
 /// The tracking figures of one run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// RMS position error after the initial transient, m.
     pub rmse_m: f64,

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# The main job: the three ROS 2 nodes (plant, controller, reference) fly a
+# scenario over DDS in lock-step, once per controller; prints the tracking
+# figures and writes the same outputs as `quadsim compare` (metrics.json, one CSV
+# per controller, PNG plots with the controllers overlaid).
+#
+# Usage: scripts/fly-dds.sh [--scenario FILE] [--controllers a,b,c] [--out DIR] [--realtime]
+#   defaults: config/scenarios/paper.yaml, pid,backstepping,integral_backstepping, out/dds
+# Environment: ROS_DOMAIN_ID (default: a free-ish one from the process id, 1..100).
+# Ctrl-C stops every node this script started.
+set -euo pipefail
+
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$repo"
+
+scenario=config/scenarios/paper.yaml
+controllers=pid,backstepping,integral_backstepping
+out=out/dds
+timing=lockstep
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --scenario) scenario="$2"; shift 2 ;;
+    --controllers) controllers="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --realtime) timing=realtime; shift ;;
+    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    *) echo "fly-dds.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+[[ -f "$scenario" ]] || { echo "fly-dds.sh: no scenario file $scenario" >&2; exit 2; }
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+
+echo "==> building the nodes (release)"
+cargo build --release --locked -q -p quad-nodes
+bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
+
+pids=()
+stop_nodes() {
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
+  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+  pids=()
+}
+trap 'stop_nodes' EXIT
+trap 'echo; echo "fly-dds.sh: interrupted, stopping the nodes"; stop_nodes; exit 130' INT TERM
+
+mkdir -p "$out"
+IFS=',' read -r -a list <<<"$controllers"
+for controller in "${list[@]}"; do
+  dir="$out/$controller"
+  rm -rf "$dir"; mkdir -p "$dir"
+  echo "==> $controller: plant, controller and reference on ROS_DOMAIN_ID=$ROS_DOMAIN_ID ($timing)"
+  "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & pids+=($!)
+  "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & pids+=($!)
+  "$bin/plant" --ros-args -p "scenario_file:=$scenario" -p "timing_mode:=$timing" \
+      -p "output_dir:=$dir" -p "run_label:=$controller" 2>"$dir/plant.log" | tee "$dir/plant.out" | grep -E '^plant: (.* steps in|closed-loop|tracking)' &
+  plant=$!
+  pids+=($plant)
+  wait "$plant"
+  stop_nodes
+done
+
+echo "==> tracking figures (computed by the plant from the odometry and the received references)"
+"$bin/flight_report" --scenario "$scenario" --out "$out"

@@ -52,11 +52,18 @@ for controller in "${list[@]}"; do
   "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & pids+=($!)
   "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & pids+=($!)
   "$bin/plant" --ros-args -p "scenario_file:=$scenario" -p "timing_mode:=$timing" \
-      -p "output_dir:=$dir" -p "run_label:=$controller" 2>"$dir/plant.log" | tee "$dir/plant.out" | grep -E '^plant: (.* steps in|closed-loop|tracking)' &
+      -p "output_dir:=$dir" -p "run_label:=$controller" >"$dir/plant.out" 2>"$dir/plant.log" &
   plant=$!
   pids+=($plant)
-  wait "$plant"
+  status=0
+  wait "$plant" || status=$?
+  grep -E '^plant: (.* steps in|closed-loop|rejected|tracking)' "$dir/plant.out" || true
   stop_nodes
+  if [[ $status -ne 0 ]]; then
+    echo "fly-dds.sh: the plant failed ($status); its log:" >&2
+    tail -n 20 "$dir/plant.log" >&2
+    exit 1
+  fi
 done
 
 echo "==> tracking figures (computed by the plant from the odometry and the received references)"

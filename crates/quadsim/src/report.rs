@@ -25,31 +25,15 @@ pub struct ControllerRun {
     pub wall_time_s: f64,
 }
 
-/// One controller's entry in `metrics.json`: exactly these keys, in this order.
-/// Non-finite numbers (e.g. an RMSE with no sample after the transient) are written
-/// as `null`, as are the `Option`s that are `None`.
+/// One controller's entry in `metrics.json`: the core's [`Metrics`] (its keys, in
+/// its order) followed by `wall_time_s`. Non-finite numbers (e.g. an RMSE with no
+/// sample after the transient) are written as `null`, as are the `Option`s that
+/// are `None`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ControllerMetrics {
-    /// RMS position error after the initial transient, m.
-    pub rmse_m: f64,
-    /// RMS position error from the transient to the disturbance onset, m.
-    pub rmse_before_disturbance_m: Option<f64>,
-    /// RMS position error after the onset, m.
-    pub rmse_after_disturbance_m: Option<f64>,
-    /// Largest position error after the onset, m.
-    pub max_error_after_disturbance_m: Option<f64>,
-    /// Time from the onset until the error stays in the recovery band, s (`null` if never).
-    pub recovery_time_s: Option<f64>,
-    /// Mean position error over the final steady-state window, m.
-    pub steady_state_error_m: f64,
-    /// Largest tilt of the body z axis from vertical, rad.
-    pub max_tilt_rad: f64,
-    /// Fraction of steps on which the allocation saturated a rotor.
-    pub saturation_fraction: f64,
-    /// Whether the run diverged (and stopped there).
-    pub diverged: bool,
-    /// Number of steps simulated.
-    pub steps: usize,
+    /// The tracking figures, as the core computed them.
+    #[serde(flatten)]
+    pub metrics: Metrics,
     /// Wall time of the `simulate` call, s.
     pub wall_time_s: f64,
 }
@@ -58,18 +42,16 @@ impl ControllerMetrics {
     /// The core's metrics plus the wall time measured around the call.
     pub fn new(m: &Metrics, wall_time_s: f64) -> Self {
         Self {
-            rmse_m: m.rmse_m,
-            rmse_before_disturbance_m: m.rmse_before_disturbance_m,
-            rmse_after_disturbance_m: m.rmse_after_disturbance_m,
-            max_error_after_disturbance_m: m.max_error_after_disturbance_m,
-            recovery_time_s: m.recovery_time_s,
-            steady_state_error_m: m.steady_state_error_m,
-            max_tilt_rad: m.max_tilt_rad,
-            saturation_fraction: m.saturation_fraction,
-            diverged: m.diverged,
-            steps: m.steps,
+            metrics: *m,
             wall_time_s,
         }
+    }
+}
+
+impl std::ops::Deref for ControllerMetrics {
+    type Target = Metrics;
+    fn deref(&self) -> &Metrics {
+        &self.metrics
     }
 }
 

@@ -2,8 +2,8 @@
 fields the Rust mirrors (crate quad-msgs) have, and a RotorCommand crosses DDS
 between a publisher and a subscriber in one process.
 
-Run:  VENV="$(bash tests/harness/setup_env.sh)"
-      ROS_PYTHON_CHECK_FIELDS=1 "$VENV/bin/python" -m pytest tests/harness -q
+Run:  tests/harness/run.sh (or, with the venv and the binaries in place,
+      ROS_PYTHON_CHECK_FIELDS=1 "$VENV/bin/python" -m pytest tests/harness -q)
 """
 
 import os
@@ -26,14 +26,6 @@ from quadrotor_msgs.msg import ControllerStatus, RotorCommand, TrajectoryReferen
 
 # rosidl_parser's lark (0.12) imports the deprecated sre_parse module: not ours to fix.
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
-
-
-def unique_domain_id() -> int:
-    """A domain of our own (QUAD_TEST_DOMAIN_ID overrides), so parallel runs and
-    stale endpoints of earlier runs do not meet this one. Fast DDS on Linux accepts 0..232."""
-    if "QUAD_TEST_DOMAIN_ID" in os.environ:
-        return int(os.environ["QUAD_TEST_DOMAIN_ID"])
-    return 100 + os.getpid() % 100
 
 
 def test_the_custom_messages_have_the_fields_of_the_msg_files():
@@ -67,9 +59,11 @@ def test_field_checks_are_on():
         RotorCommand(rotor_thrusts_n=[1.0, 2.0, 3.0])
 
 
-def test_a_rotor_command_crosses_dds_in_one_process():
+def test_a_rotor_command_crosses_dds_in_one_process(domain_id):
+    # domain_id (conftest.py): a domain of this test's own, so parallel runs and
+    # stale endpoints of earlier runs do not meet this one.
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=unique_domain_id())
+    rclpy.init(context=context, domain_id=domain_id)
     try:
         node = rclpy.create_node("quadrotor_msgs_harness_check", context=context)
         qos = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)

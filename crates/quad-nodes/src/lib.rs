@@ -169,8 +169,71 @@ impl NodeSetup {
         let node = context
             .new_node(node_name, options)
             .map_err(|e| anyhow!("cannot create node {}/{}: {e:?}", self.namespace, self.name))?;
+        announce_nodes_periodically(&context, NODE_ANNOUNCE_DELAY, NODE_ANNOUNCE_PERIOD);
         Ok((context, node))
     }
+}
+
+/// How often [`announce_nodes_periodically`] re-sends the node list.
+pub const NODE_ANNOUNCE_PERIOD: Duration = Duration::from_secs(1);
+/// How long after start-up [`announce_nodes_periodically`] creates its writer.
+pub const NODE_ANNOUNCE_DELAY: Duration = Duration::from_secs(2);
+
+/// Re-sends this participant's node list on `ros_discovery_info` every `period`,
+/// from a writer created `delay` after start-up (a task on the current tokio
+/// runtime; nothing when there is none).
+///
+/// ROS 2 tools learn which node owns which endpoint from `ros_discovery_info`
+/// (rmw_dds_common's ParticipantEntitiesInfo), which ros2-client publishes only when
+/// a node or an endpoint is created. When an rclpy (Fast DDS) participant starts at
+/// the same moment as the node (within about a second, as a launch file or a test
+/// does), rustdds 0.15 was seen, in about one start in three, never to announce its
+/// first endpoints to it: ros2-client's `ros_discovery_info` writer, `/rosout` and
+/// `/parameter_events`. The rclpy graph then shows the node's other endpoints as
+/// `_CREATED_BY_BARE_DDS_APP_` and never the node (tests/harness/test_graph.py). An
+/// rclpy participant started a second or more before or after the node saw
+/// everything. So this writer is created once start-up is over, and it re-sends the
+/// node list (pushed like any new sample) so every matched reader has it within
+/// `period`.
+pub fn announce_nodes_periodically(context: &Context, delay: Duration, period: Duration) {
+    use ros2_client::builtin_topics::ros_discovery;
+    use ros2_client::dds::rustdds::TopicKind;
+    use ros2_client::entities_info::ParticipantEntitiesInfo;
+
+    let Ok(runtime) = tokio::runtime::Handle::try_current() else {
+        return;
+    };
+    let context = context.clone();
+    runtime.spawn(async move {
+        tokio::time::sleep(delay).await;
+        let participant = context.domain_participant();
+        let writer = participant
+            .create_topic(
+                ros_discovery::TOPIC_NAME.to_owned(),
+                ros_discovery::TYPE_NAME.to_owned(),
+                &ros_discovery::QOS_PUB,
+                TopicKind::NoKey,
+            )
+            .and_then(|topic| {
+                participant
+                    .create_publisher(&ros_discovery::QOS_PUB)?
+                    .create_datawriter_no_key_cdr::<ParticipantEntitiesInfo>(&topic, None)
+            });
+        let writer = match writer {
+            Ok(w) => w,
+            Err(e) => {
+                eprintln!("[Warn] cannot create the ros_discovery_info re-announcer: {e:?}");
+                return;
+            }
+        };
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tick.tick().await;
+            // Best effort: a failed announcement is retried at the next tick.
+            let _ = writer.write(context.participant_entities_info(), None);
+        }
+    });
 }
 
 /// The relative topic name `name` resolved against the node namespace `namespace`

@@ -140,6 +140,11 @@ impl ControllerNode<'_> {
             self.failsafe = false;
             self.law.reset();
             self.last_stamp_s = None;
+            // The odometry may come from a restarted plant, whose time starts again
+            // at 0: forget the last answer, or every stamp before it would be taken
+            // for a stale repeat and never answered (the lock-step flight would hang).
+            self.last_answer = None;
+            self.pending = None;
             log(
                 self.node,
                 LogLevel::Info,

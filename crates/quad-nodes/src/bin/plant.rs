@@ -34,7 +34,8 @@ use quad_control::{build_controller, ControllerKind, FlightState, Reference, Tra
 use quad_model::attitude::tilt_rad;
 use quad_model::{EulerAngles, Quadrotor, VehicleState, Wind, WindModel};
 use quad_msgs::{
-    odometry_from_state, rotor_thrusts_from_command, Clock, Odometry, RotorCommand, Time, TrajectoryReference,
+    odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Clock, Odometry, ReferenceLimits,
+    RotorCommand, Time, TrajectoryReference,
 };
 use quad_nodes::common::{
     get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, startup_only, topic_for,
@@ -353,7 +354,7 @@ async fn fly(
             }
             Some(received) = references.next(), if config.record_reference => {
                 if let Ok((r, _)) = received {
-                    run.references.insert((r.header.stamp.sec, r.header.stamp.nanosec), [r.position.x, r.position.y, r.position.z]);
+                    record_reference(&mut run.references, &r);
                 }
             }
             _ = tokio::time::sleep_until((last_publish + republish).into()), if config.mode == TimingMode::LockStep => {
@@ -429,12 +430,7 @@ async fn fly(
     let drain_until = Instant::now() + Duration::from_millis(300);
     while Instant::now() < drain_until && !run.interrupted {
         match tokio::time::timeout_at(drain_until.into(), references.next()).await {
-            Ok(Some(Ok((r, _)))) => {
-                run.references.insert(
-                    (r.header.stamp.sec, r.header.stamp.nanosec),
-                    [r.position.x, r.position.y, r.position.z],
-                );
-            }
+            Ok(Some(Ok((r, _)))) => record_reference(&mut run.references, &r),
             _ => break,
         }
     }
@@ -442,6 +438,18 @@ async fn fly(
     run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
     run.final_state = Some(state);
     Ok(run)
+}
+
+/// Keeps a reference for the tracking figures, if the controller would accept it
+/// (a non-finite, out-of-envelope or misframed reference on the topic, which the
+/// controller refuses, must not count as the reference the vehicle was flying).
+fn record_reference(references: &mut BTreeMap<(i32, u32), [f64; 3]>, r: &TrajectoryReference) {
+    if reference_from_msg(r, &ReferenceLimits::default()).is_ok() {
+        references.insert(
+            (r.header.stamp.sec, r.header.stamp.nanosec),
+            [r.position.x, r.position.y, r.position.z],
+        );
+    }
 }
 
 fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {

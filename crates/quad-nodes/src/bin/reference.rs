@@ -96,13 +96,16 @@ async fn run() -> anyhow::Result<()> {
                         continue;
                     }
                     let k = (t / dt).round() as usize;
-                    // A repeated or earlier tick: the plant is waiting or restarted; re-send.
-                    let from = match (last_tick, published_up_to) {
-                        (Some(prev), _) if k <= prev => k,
-                        (_, Some(up_to)) => up_to + 1,
-                        (_, None) => k,
+                    // A repeated or earlier tick: the plant is waiting or restarted; re-send
+                    // the whole window and start counting from it again. A new tick: only
+                    // the steps not sent yet (the window `k..=k + lookahead` minus what
+                    // earlier ticks covered), so each reference goes out once in a steady
+                    // flight.
+                    let again = last_tick.is_some_and(|prev| k <= prev);
+                    if again {
+                        published_up_to = None;
                     }
-                    .min(k);
+                    let from = published_up_to.map_or(k, |up_to| (up_to + 1).max(k));
                     last_tick = Some(k);
                     for j in from..=k + lookahead {
                         let tj = j as f64 * dt;

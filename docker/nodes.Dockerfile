@@ -1,0 +1,57 @@
+# The three ROS 2 nodes (plant, controller, reference) in one image.
+#
+#   docker build -f docker/nodes.Dockerfile -t quadrotor-nodes .     (from the repository root)
+#
+# Stage 1 builds the release binaries on the official Rust image; stage 2 is a
+# slim Debian with only the binaries and config/. The binaries need nothing but
+# glibc and libgcc_s (ros2-client + rustdds are pure Rust: no ROS installation).
+#
+# Offline builds (what docker/run.sh does on machines with no container
+# registry and no crates.io inside `docker build`): put `cargo vendor` output in
+# docker/offline/cargo/vendor and the build uses it instead of crates.io; or put
+# ready binaries in docker/offline/cargo/bin and the build only copies them
+# (docker/run.sh --prebuilt). Both folders are filled at build time, never committed.
+
+ARG BUILD_IMAGE=rust:1.95-slim-bookworm
+ARG RUNTIME_IMAGE=debian:bookworm-slim
+
+FROM ${BUILD_IMAGE} AS build
+WORKDIR /src
+COPY Cargo.toml Cargo.lock ./
+COPY crates crates
+COPY docker/offline/cargo docker/offline/cargo
+# Release build without debug info (the workspace profile keeps line tables,
+# which only make the image larger).
+ENV CARGO_PROFILE_RELEASE_DEBUG=false \
+    CARGO_PROFILE_RELEASE_STRIP=debuginfo
+RUN set -eu; \
+    if [ -d docker/offline/cargo/vendor ]; then \
+        echo "using the vendored crates of docker/offline/cargo/vendor"; \
+        mkdir -p .cargo; \
+        printf '[source.crates-io]\nreplace-with = "vendored"\n[source.vendored]\ndirectory = "%s"\n[net]\noffline = true\n' \
+            "$PWD/docker/offline/cargo/vendor" > .cargo/config.toml; \
+    fi; \
+    if [ -x docker/offline/cargo/bin/plant ]; then \
+        echo "using the prebuilt binaries of docker/offline/cargo/bin"; \
+        mkdir -p target/release; \
+        cp docker/offline/cargo/bin/plant docker/offline/cargo/bin/controller docker/offline/cargo/bin/reference target/release/; \
+    else \
+        cargo build --release --locked -p quad-nodes --bin plant --bin controller --bin reference; \
+    fi; \
+    mkdir -p /out; \
+    cp target/release/plant target/release/controller target/release/reference /out/; \
+    /out/plant --help >/dev/null
+
+FROM ${RUNTIME_IMAGE}
+RUN groupadd --system --gid 10001 quad \
+    && useradd --system --uid 10001 --gid 10001 --home-dir /app --shell /usr/sbin/nologin quad \
+    && mkdir -p /out \
+    && chown 10001:10001 /out
+COPY --from=build /out/ /usr/local/bin/
+WORKDIR /app
+COPY config config
+# ROS_DISTRO: the nodes warn when it is unset. ROS_DOMAIN_ID: override per run.
+ENV ROS_DISTRO=jazzy \
+    ROS_DOMAIN_ID=0
+USER 10001:10001
+CMD ["plant", "--help"]

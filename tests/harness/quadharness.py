@@ -1,0 +1,731 @@
+"""Helpers of the rclpy harness: the processes, the ROS 2 side, graph waits,
+recorders, parameter calls and the tracking figures computed from the messages.
+
+Everything here talks to the nodes the way any ROS 2 user would: over DDS, with
+rclpy, knowing only the topics, types, parameters and services the nodes document.
+The fixtures that use these helpers live in conftest.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable, Optional
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+
+from nav_msgs.msg import Odometry
+from quadrotor_msgs.msg import ControllerStatus, TrajectoryReference
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+
+REPO = Path(__file__).resolve().parents[2]
+
+#: The paper scenario's step (config/scenarios/paper.yaml): stamps are k * DT.
+DT_S = 0.001
+#: Stamps in nanoseconds are whole steps: k * STEP_NS.
+STEP_NS = 1_000_000
+
+#: Topics the harness records; the depth holds a whole 60 s flight at 1 kHz, so a
+#: Python side that falls behind for a while loses nothing (the recorders only
+#: append raw bytes in the callback; decoding happens after the flight).
+RECORD_DEPTH = 70_000
+
+
+def qos(depth: int = 10) -> QoSProfile:
+    """Reliable, keep-last, volatile: what the nodes use (their history is 10)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def stamp_ns(header_or_time) -> int:
+    """A header's (or a builtin_interfaces/Time's) stamp in nanoseconds."""
+    t = getattr(header_or_time, "stamp", header_or_time)
+    return t.sec * 1_000_000_000 + t.nanosec
+
+
+def step_of(ns: int) -> int:
+    """The step index of a stamp (stamps are exact multiples of the step)."""
+    k, rest = divmod(ns, STEP_NS)
+    assert rest == 0, f"stamp {ns} ns is not on the {STEP_NS} ns step grid"
+    return k
+
+
+# --------------------------------------------------------------------------------
+# waiting on conditions (never a fixed sleep: every wait polls a condition with a
+# deadline and says what it waited for when it gives up)
+# --------------------------------------------------------------------------------
+
+
+class WaitTimeout(AssertionError):
+    pass
+
+
+def wait_until(predicate: Callable[[], object], timeout: float, what: str, poll: float = 0.01,
+               context: Callable[[], str] | None = None):
+    """Polls `predicate` until it returns something truthy (returned) or `timeout`
+    seconds pass (WaitTimeout naming `what`, plus `context()` when given)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            extra = f"\n{context()}" if context else ""
+            raise WaitTimeout(f"timed out after {timeout:.1f} s waiting for {what}{extra}")
+        time.sleep(poll)
+
+
+# --------------------------------------------------------------------------------
+# processes
+# --------------------------------------------------------------------------------
+
+
+class NodeProcess:
+    """One node binary in its own process group (its own session), with stdout
+    and stderr captured to files in the test's log directory."""
+
+    def __init__(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path):
+        self.name = name
+        self.argv = argv
+        self.out_path = log_dir / f"{name}.out.log"
+        self.err_path = log_dir / f"{name}.err.log"
+        with open(self.out_path, "wb") as out, open(self.err_path, "wb") as err:
+            out.write(("$ " + " ".join(argv) + "\n").encode())
+            out.flush()
+            self.popen = subprocess.Popen(
+                argv, cwd=REPO, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
+                start_new_session=True,  # own session => own process group, pgid == pid
+            )
+        self.pgid = self.popen.pid
+        self.started_at = time.monotonic()
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def _signal_group(self, sig: int) -> None:
+        # Only while the leader is not reaped: after that the group id may be reused.
+        if self.popen.poll() is None:
+            try:
+                os.killpg(self.pgid, sig)
+            except ProcessLookupError:
+                pass
+
+    def pause(self) -> None:
+        self._signal_group(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        self._signal_group(signal.SIGCONT)
+
+    def kill(self) -> int:
+        """SIGKILL to the whole group (a crash, as far as the others can tell)."""
+        self._signal_group(signal.SIGKILL)
+        return self.popen.wait(10)
+
+    def stop(self, grace: float = 5.0) -> Optional[int]:
+        """SIGTERM to the group (the nodes shut down cleanly on it), SIGKILL after `grace` s."""
+        if self.popen.poll() is not None:
+            return self.popen.returncode
+        self._signal_group(signal.SIGCONT)  # a paused group cannot handle SIGTERM
+        self._signal_group(signal.SIGTERM)
+        try:
+            return self.popen.wait(grace)
+        except subprocess.TimeoutExpired:
+            self._signal_group(signal.SIGKILL)
+            return self.popen.wait(10)
+
+    def wait(self, timeout: float) -> int:
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise WaitTimeout(f"{self.name} did not exit within {timeout:.0f} s\n{self.tail()}") from None
+
+    def stdout(self) -> str:
+        return self.out_path.read_text(errors="replace")
+
+    def stderr(self) -> str:
+        return self.err_path.read_text(errors="replace")
+
+    def tail(self, lines: int = 25) -> str:
+        parts = []
+        for label, path in (("stdout", self.out_path), ("stderr", self.err_path)):
+            text = path.read_text(errors="replace").splitlines()
+            if text:
+                parts.append(f"--- {self.name} {label} (last {min(lines, len(text))} of {len(text)} lines, "
+                             f"{path}) ---\n" + "\n".join(text[-lines:]))
+        return "\n".join(parts) or f"--- {self.name}: no output ---"
+
+
+class Launcher:
+    """Starts the node binaries on one domain; `stop_all` ends every group it started."""
+
+    def __init__(self, bin_dir: Path, domain_id: int, log_dir: Path):
+        self.bin_dir = bin_dir
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.processes: list[NodeProcess] = []
+        self._names: dict[str, int] = {}
+
+    def env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("ROS_DISTRO", "jazzy")
+        env.setdefault("RUST_BACKTRACE", "1")
+        return env
+
+    def start(self, binary: str, *ros_args: str, label: str | None = None) -> NodeProcess:
+        """`binary` (plant, controller, reference) with `--ros-args ros_args...`."""
+        path = self.bin_dir / binary
+        assert path.is_file(), f"{path} not built (tests/harness/run.sh builds it)"
+        label = label or binary
+        n = self._names.get(label, 0)
+        self._names[label] = n + 1
+        name = label if n == 0 else f"{label}-{n + 1}"
+        argv = [str(path)] + (["--ros-args", *ros_args] if ros_args else [])
+        process = NodeProcess(name, argv, self.env(), self.log_dir)
+        self.processes.append(process)
+        return process
+
+    def stop_all(self) -> None:
+        for p in reversed(self.processes):
+            try:
+                p.stop()
+            except Exception:  # noqa: BLE001 - keep stopping the others
+                p._signal_group(signal.SIGKILL)
+
+    def tails(self) -> str:
+        return "\n".join(p.tail() for p in self.processes)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop_all()
+
+
+# --------------------------------------------------------------------------------
+# the ROS 2 side
+# --------------------------------------------------------------------------------
+
+
+class RosSide:
+    """An rclpy context on one domain with one node, spun by a single-threaded
+    executor in a background thread (callbacks only append; tests wait on the
+    recorded data from the main thread)."""
+
+    def __init__(self, domain_id: int, node_name: str = "harness"):
+        self.domain_id = domain_id
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(node_name, context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name=f"rclpy-spin-{domain_id}", daemon=True)
+        self._spin_error: BaseException | None = None
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except BaseException as e:  # noqa: BLE001 - reported by check()
+            if self.context.ok():
+                self._spin_error = e
+
+    def check(self):
+        if self._spin_error is not None:
+            raise self._spin_error
+
+    def close(self):
+        try:
+            self.executor.shutdown(timeout_sec=5)
+        finally:
+            self._thread.join(5)
+            try:
+                self.node.destroy_node()
+            finally:
+                rclpy.shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- recorders ---------------------------------------------------------------
+
+    def record(self, msg_type, topic: str, depth: int = RECORD_DEPTH) -> "Recorder":
+        return Recorder(self, msg_type, topic, depth)
+
+    # --- graph -------------------------------------------------------------------
+
+    def nodes(self) -> set[tuple[str, str]]:
+        return set(self.node.get_node_names_and_namespaces())
+
+    def wait_for_nodes(self, names: Iterable[str], namespace: str = "/", timeout: float = 30.0):
+        want = {(n, namespace) for n in names}
+        return wait_until(lambda: want <= self.nodes(), timeout, f"nodes {sorted(want)} in the graph",
+                          context=lambda: f"graph has {sorted(self.nodes())}")
+
+    def endpoints_by_node(self, name: str, namespace: str = "/") -> dict[str, dict[str, set[str]]]:
+        """{'pub': {topic: {types}}, 'sub': ..., 'srv': ...} of one node, as the graph shows them."""
+        out: dict[str, dict[str, set[str]]] = {"pub": {}, "sub": {}, "srv": {}}
+        getters = {
+            "pub": self.node.get_publisher_names_and_types_by_node,
+            "sub": self.node.get_subscriber_names_and_types_by_node,
+            "srv": self.node.get_service_names_and_types_by_node,
+        }
+        for kind, get in getters.items():
+            try:
+                for topic, types in get(name, namespace):
+                    out[kind].setdefault(topic, set()).update(types)
+            except Exception:  # noqa: BLE001 - the node is not (yet) in the graph
+                pass
+        return out
+
+    def wait_for_endpoints(self, name: str, namespace: str, expected: dict[str, dict[str, str]],
+                           timeout: float = 30.0):
+        """Waits until node `name` shows every `expected[kind][topic] = type`."""
+
+        def missing():
+            have = self.endpoints_by_node(name, namespace)
+            return [(k, t, ty) for k, topics in expected.items() for t, ty in topics.items()
+                    if ty not in have[k].get(t, set())]
+
+        wait_until(lambda: not missing(), timeout, f"the endpoints of {namespace.rstrip('/')}/{name}",
+                   context=lambda: f"missing {missing()}; node shows {self.endpoints_by_node(name, namespace)}")
+        return self.endpoints_by_node(name, namespace)
+
+    def publisher(self, msg_type, topic: str, depth: int = 10):
+        return self.node.create_publisher(msg_type, topic, qos(depth))
+
+    def wait_matched(self, publisher, node_name: str, timeout: float = 30.0):
+        """Waits until `node_name` subscribes `publisher`'s topic in the graph and the
+        publisher is matched with every subscription the graph shows."""
+        topic = publisher.topic_name
+
+        def ready():
+            subs = self.node.get_subscriptions_info_by_topic(topic)
+            return (any(s.node_name == node_name for s in subs)
+                    and publisher.get_subscription_count() >= len(subs))
+
+        wait_until(ready, timeout, f"{topic} matched with {node_name}")
+
+
+class Recorder:
+    """Every message of one topic with its DDS reception time, stored raw in the
+    callback (cheap enough for 1 kHz streams) and decoded on demand."""
+
+    def __init__(self, ros: RosSide, msg_type, topic: str, depth: int):
+        self.msg_type = msg_type
+        self.topic = topic
+        self._raw: list[tuple[bytes, int]] = []
+        self._decoded: list[tuple[object, int]] = []
+        self._lock = threading.Lock()
+        self.subscription = ros.node.create_subscription(msg_type, topic, self._on_message, qos(depth), raw=True)
+
+    def _on_message(self, raw, info):
+        self._raw.append((raw, info["received_timestamp"]))
+
+    def count(self) -> int:
+        return len(self._raw)
+
+    def matched(self) -> int:
+        return self.subscription.get_publisher_count()
+
+    def _decode(self) -> list[tuple[object, int]]:
+        with self._lock:
+            n = len(self._raw)
+            for raw, rx in self._raw[len(self._decoded):n]:
+                self._decoded.append((deserialize_message(raw, self.msg_type), rx))
+            return self._decoded[:n]
+
+    def messages(self, exclude: Iterable[object] = ()) -> list[tuple[object, int]]:
+        """(message, reception time in ns) in arrival order; `exclude` drops the
+        messages equal to one of these (our own injections, which our own
+        subscriptions receive too)."""
+        excluded = {message_key(m) for m in exclude}
+        decoded = self._decode()
+        if not excluded:
+            return decoded
+        return [d for d in decoded if message_key(d[0]) not in excluded]
+
+    def latest(self):
+        """The newest message, decoded (None before the first)."""
+        if not self._raw:
+            return None
+        raw, _ = self._raw[-1]
+        return deserialize_message(raw, self.msg_type)
+
+    def latest_stamp_ns(self) -> int:
+        m = self.latest()
+        return -1 if m is None else stamp_ns(m.header)
+
+    def wait_for_count(self, n: int, timeout: float, what: str | None = None):
+        return wait_until(lambda: self.count() >= n, timeout, what or f"{n} messages on {self.topic}")
+
+
+def message_key(msg) -> tuple:
+    """Every field of a message, flattened, NaN-aware (NaN != NaN otherwise), for
+    telling messages apart. (Comparing serialized bytes does not work: the CDR
+    padding bytes are not initialised.)"""
+    out = []
+
+    def walk(v):
+        if hasattr(v, "get_fields_and_field_types"):
+            for name in v.get_fields_and_field_types():
+                walk(getattr(v, name))
+        elif isinstance(v, (list, tuple, np.ndarray)):
+            out.append(len(v))
+            for x in v:
+                walk(x)
+        elif isinstance(v, float) and math.isnan(v):
+            out.append("nan")
+        else:
+            out.append(v.item() if isinstance(v, np.generic) else v)
+
+    walk(msg)
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------------
+# parameters
+# --------------------------------------------------------------------------------
+
+
+def parameter(name: str, value) -> Parameter:
+    """An rcl_interfaces/Parameter of the type Python's `value` has (lists of
+    floats are double arrays)."""
+    v = ParameterValue()
+    if isinstance(value, bool):
+        v.type, v.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, str):
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+    elif isinstance(value, (list, tuple)) and all(isinstance(x, float) for x in value):
+        v.type, v.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, list(value)
+    elif isinstance(value, (list, tuple)) and all(isinstance(x, str) for x in value):
+        v.type, v.string_array_value = ParameterType.PARAMETER_STRING_ARRAY, list(value)
+    else:
+        raise TypeError(f"no parameter type for {value!r}")
+    return Parameter(name=name, value=v)
+
+
+def python_value(v: ParameterValue):
+    """The Python value of an rcl_interfaces/ParameterValue."""
+    t = v.type
+    if t == ParameterType.PARAMETER_NOT_SET:
+        return None
+    if t == ParameterType.PARAMETER_BOOL:
+        return v.bool_value
+    if t == ParameterType.PARAMETER_INTEGER:
+        return v.integer_value
+    if t == ParameterType.PARAMETER_DOUBLE:
+        return v.double_value
+    if t == ParameterType.PARAMETER_STRING:
+        return v.string_value
+    if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return [float(x) for x in v.double_array_value]
+    if t == ParameterType.PARAMETER_INTEGER_ARRAY:
+        return [int(x) for x in v.integer_array_value]
+    if t == ParameterType.PARAMETER_STRING_ARRAY:
+        return list(v.string_array_value)
+    if t == ParameterType.PARAMETER_BOOL_ARRAY:
+        return [bool(x) for x in v.bool_array_value]
+    return bytes(v.byte_array_value)
+
+
+class ParameterClient:
+    """The standard parameter services of one node (`/ns/name/get_parameters`, ...)."""
+
+    def __init__(self, ros: RosSide, node_fqn: str):
+        self.node_fqn = node_fqn.rstrip("/")
+        self._get = ros.node.create_client(GetParameters, f"{self.node_fqn}/get_parameters")
+        self._set = ros.node.create_client(SetParameters, f"{self.node_fqn}/set_parameters")
+
+    def wait(self, timeout: float = 30.0):
+        for client in (self._get, self._set):
+            assert client.wait_for_service(timeout_sec=timeout), \
+                f"service {client.srv_name} not in the graph after {timeout} s"
+
+    @staticmethod
+    def _call(client, request, timeout: float = 5.0, attempts: int = 3):
+        # The graph can show a service a moment before its request reader is
+        # matched with ours, and the first request of a client is then lost: retry
+        # (the calls made here are idempotent).
+        for _ in range(attempts):
+            response = client.call(request, timeout_sec=timeout)
+            if response is not None:
+                return response
+        raise WaitTimeout(f"no response from {client.srv_name} to {attempts} requests of {timeout} s")
+
+    def get(self, *names: str) -> dict[str, object]:
+        response = self._call(self._get, GetParameters.Request(names=list(names)))
+        assert len(response.values) == len(names), f"asked for {names}, got {len(response.values)} values"
+        return {n: python_value(v) for n, v in zip(names, response.values)}
+
+    def set(self, name: str, value=None, *, raw: Parameter | None = None):
+        """Sets one parameter; returns its SetParametersResult (successful, reason)."""
+        p = raw if raw is not None else parameter(name, value)
+        response = self._call(self._set, SetParameters.Request(parameters=[p]))
+        assert len(response.results) == 1
+        return response.results[0]
+
+
+# --------------------------------------------------------------------------------
+# a flight
+# --------------------------------------------------------------------------------
+
+
+PLANT_STEPS_RE = re.compile(r"^plant: (\d+) of (\d+) steps in ([0-9.]+) s of wall time")
+PLANT_FIGURES_RE = re.compile(r"^plant: tracking figures: (\{.*\})$", re.M)
+
+
+@dataclass
+class PlantReport:
+    steps: int
+    planned_steps: int
+    wall_time_s: float
+    interrupted: bool
+    figures: dict
+    text: str
+
+
+def parse_plant_report(stdout: str) -> PlantReport:
+    steps = planned = None
+    wall = math.nan
+    interrupted = False
+    for line in stdout.splitlines():
+        m = PLANT_STEPS_RE.match(line)
+        if m:
+            steps, planned, wall = int(m.group(1)), int(m.group(2)), float(m.group(3))
+            interrupted = "interrupted" in line
+    m = PLANT_FIGURES_RE.search(stdout)
+    assert steps is not None and m, f"the plant printed no report:\n{stdout[-2000:]}"
+    return PlantReport(steps, planned, wall, interrupted, json.loads(m.group(1)),
+                       "\n".join(l for l in stdout.splitlines() if l.startswith("plant:")))
+
+
+@dataclass
+class Flight:
+    """A lock-step flight: the three nodes, and recorders that were matched with the
+    plant and the reference node before the first step, so they see every step."""
+
+    ros: RosSide
+    launcher: Launcher
+    plant: NodeProcess
+    reference: NodeProcess
+    controller: Optional[NodeProcess]
+    odom: Recorder
+    references: Recorder
+    status: Optional[Recorder]
+    report: Optional[PlantReport] = None
+
+    def sim_time_s(self) -> float:
+        """The newest simulated time seen here: from the odometry, or from `status`
+        (50 Hz of simulated time, so it reaches Python promptly even when the 1 kHz
+        streams queue up in the executor)."""
+        latest = self.odom.latest_stamp_ns()
+        if self.status is not None:
+            latest = max(latest, self.status.latest_stamp_ns())
+        return latest / 1e9
+
+    def wait_sim_time(self, t_s: float, timeout: float = 60.0):
+        wait_until(lambda: self.sim_time_s() >= t_s or not self.plant.running(), timeout,
+                   f"simulated time {t_s} s", context=self.launcher.tails)
+        assert self.sim_time_s() >= t_s, f"the plant ended at {self.sim_time_s()} s before {t_s} s\n" \
+                                         + self.launcher.tails()
+
+    def finish(self, timeout: float = 120.0) -> PlantReport:
+        if os.environ.get("QUAD_HARNESS_PROGRESS"):
+            # Once a second: messages received in Python, and the newest odometry stamp.
+            deadline = time.monotonic() + timeout
+            while self.plant.running() and time.monotonic() < deadline:
+                try:
+                    self.plant.popen.wait(1.0)
+                except subprocess.TimeoutExpired:
+                    print(f"progress: odom {self.odom.count()} references {self.references.count()} "
+                          f"t {self.sim_time_s():.3f} s", flush=True)
+        rc = self.plant.wait(timeout)
+        assert rc == 0, f"plant exited with {rc}\n{self.launcher.tails()}"
+        self.report = parse_plant_report(self.plant.stdout())
+        last_ns = self.report.steps * STEP_NS
+        # The last odometry is the state after the last step. Everything before it
+        # was delivered first (reliable, in order), so this waits for the tail.
+        wait_until(lambda: self.odom.latest_stamp_ns() >= last_ns, 10.0,
+                   f"the last odometry (stamp {last_ns} ns) in Python")
+        return self.report
+
+
+def start_lockstep_flight(ros: RosSide, launcher: Launcher, *, plant_args: Iterable[str] = (),
+                          controller_args: Iterable[str] | None = (), reference_args: Iterable[str] = (),
+                          status: bool = True, timeout: float = 30.0) -> Flight:
+    """Starts reference and plant, waits (on the graph and the first messages) until
+    Python is matched with both, then starts the controller (None: no controller).
+    The lock-step plant does not step before a controller answers, and re-sends its
+    first odometry and /clock until then, so Python misses nothing of the flight."""
+    odom = ros.record(Odometry, "odom")
+    references = ros.record(TrajectoryReference, "reference")
+    status_rec = ros.record(ControllerStatus, "status") if status else None
+    reference = launcher.start("reference", *reference_args)
+    plant = launcher.start("plant", *plant_args)
+
+    def both_seen():
+        # Matched in the graph, and the re-sent first odometry and references arrived.
+        return odom.matched() and references.matched() and odom.count() and references.count()
+
+    wait_until(both_seen, timeout, "the plant's odometry and the reference node's references in Python",
+               context=launcher.tails)
+    first = odom.messages()[0][0]
+    assert stamp_ns(first.header) == 0, "the flight started before Python was matched"
+    controller = launcher.start("controller", *controller_args) if controller_args is not None else None
+    return Flight(ros, launcher, plant, reference, controller, odom, references, status_rec)
+
+
+# --------------------------------------------------------------------------------
+# tracking figures, from the messages
+# --------------------------------------------------------------------------------
+
+
+@dataclass
+class Track:
+    """Position and reference at every step 0..steps-1 (stamp k * DT), from the
+    odometry and reference messages received."""
+
+    t_s: np.ndarray
+    position_m: np.ndarray
+    reference_m: np.ndarray
+    tilt_rad: np.ndarray
+
+    @property
+    def error_m(self) -> np.ndarray:
+        return np.linalg.norm(self.reference_m - self.position_m, axis=1)
+
+
+def tilt_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Angle between body z and world z: acos(R[2,2]), R[2,2] = 1 - 2 (x^2 + y^2)."""
+    n2 = x * x + y * y + z * z + w * w
+    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y) / n2)))
+
+
+def build_track(odom_msgs, ref_msgs, steps: int) -> Track:
+    """Pairs odometry and reference by stamp for every step 0..steps-1. Repeated
+    messages (the lock-step plant re-sends while it waits; the reference node
+    re-sends its window) must be identical; a missing step is an error."""
+    positions: dict[int, tuple] = {}
+    tilts: dict[int, float] = {}
+    for msg, _rx in odom_msgs:
+        k = step_of(stamp_ns(msg.header))
+        p = msg.pose.pose.position
+        o = msg.pose.pose.orientation
+        value = (p.x, p.y, p.z)
+        if k in positions:
+            assert positions[k] == value, f"two different odometry messages for step {k}"
+            continue
+        positions[k] = value
+        tilts[k] = tilt_from_quaternion(o.x, o.y, o.z, o.w)
+    refs: dict[int, tuple] = {}
+    for msg, _rx in ref_msgs:
+        k = step_of(stamp_ns(msg.header))
+        value = (msg.position.x, msg.position.y, msg.position.z)
+        if k in refs:
+            assert refs[k] == value, f"two different references for step {k}"
+            continue
+        refs[k] = value
+    missing_odom = [k for k in range(steps) if k not in positions]
+    missing_ref = [k for k in range(steps) if k not in refs]
+    assert not missing_odom and not missing_ref, (
+        f"Python did not receive every step: {len(missing_odom)} odometry steps missing "
+        f"(first {missing_odom[:5]}), {len(missing_ref)} reference steps missing (first {missing_ref[:5]})")
+    ks = range(steps)
+    return Track(
+        t_s=np.array([k * DT_S for k in ks]),
+        position_m=np.array([positions[k] for k in ks]),
+        reference_m=np.array([refs[k] for k in ks]),
+        tilt_rad=np.array([tilts[k] for k in ks]),
+    )
+
+
+def tracking_figures(track: Track, *, onset_s: float = 25.0, transient_s: float = 5.0,
+                     recovery_band_m: float = 0.1, steady_window_s: float = 5.0,
+                     duration_s: float | None = None) -> dict:
+    """The paper scenario's figures, with the definitions of the in-process
+    metrics (config/scenarios/paper.yaml `metrics`, docs/flight-core-results.md):
+    RMSE over t >= transient; before = transient <= t < onset; after = t >= onset;
+    max error after onset; recovery = from the onset until the error stays inside
+    the band (None: still outside at the end); steady state = mean error over the
+    last `steady_window_s`; max tilt over the whole flight."""
+    t, e = track.t_s, track.error_m
+    duration_s = duration_s if duration_s is not None else len(t) * DT_S
+    # Same comparisons as the Rust recorder, on the same f64 step times.
+    steady = t >= duration_s - steady_window_s
+    after = t >= onset_s
+    used = t >= transient_s
+    before = used & ~after
+
+    def rms(mask):
+        return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else None
+
+    recovery = None
+    if after.any():
+        outside = np.nonzero(after & (e > recovery_band_m))[0]
+        if len(outside) == 0:
+            recovery = 0.0
+        else:
+            last = t[outside[-1]]
+            recovery = None if last + DT_S >= duration_s - 0.5 * DT_S else float(last + DT_S - onset_s)
+    return {
+        "rmse_m": rms(used),
+        "rmse_before_disturbance_m": rms(before),
+        "rmse_after_disturbance_m": rms(after),
+        "max_error_after_disturbance_m": float(e[after].max()) if after.any() else None,
+        "recovery_time_s": recovery,
+        "steady_state_error_m": float(e[steady].mean()) if steady.any() else None,
+        "max_tilt_rad": float(track.tilt_rad.max()),
+        "steps": int(len(t)),
+    }
+
+
+def load_in_process_csv(path: Path) -> dict[int, tuple[float, float, float]]:
+    """quadsim's CSV time series (every 10 ms): {step: (x, y, z)}."""
+    import csv
+
+    out = {}
+    with open(path) as f:
+        for row in csv.DictReader(f):
+            k = round(float(row["t_s"]) / DT_S)
+            out[k] = (float(row["x_m"]), float(row["y_m"]), float(row["z_m"]))
+    return out
+
+
+def max_deviation_from(track: Track, in_process: dict[int, tuple[float, float, float]],
+                       first_step: int = 0) -> float:
+    """Largest distance between the flight's positions and the in-process run's,
+    over the steps both have (the CSV holds every 10th step)."""
+    ks = [k for k in in_process if first_step <= k < len(track.t_s)]
+    assert ks, "no common steps"
+    a = np.array([track.position_m[k] for k in ks])
+    b = np.array([in_process[k] for k in ks])
+    return float(np.linalg.norm(a - b, axis=1).max())

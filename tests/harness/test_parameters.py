@@ -1,0 +1,123 @@
+"""Live parameters of the controller, through the standard parameter services
+(what `ros2 param set` uses): a mid-flight swap of `controller_type`, and values
+the controller must refuse with a reason, changing nothing."""
+
+import numpy as np
+
+import quadharness as qh
+
+#: The swap happens in the wind (the step to 6 m/s is at 25 s), where the
+#: integrators matter: both integral controllers hold the vehicle inside the
+#: scenario's 0.1 m recovery band from 26.7 s on in-process
+#: (docs/flight-core-results.md: recovery 1.37 s pid, 1.71 s integral backstepping).
+SWAP_TO_PID_AT_S = 27.0
+SWAP_BACK_AT_S = 28.5
+#: Long enough for both swaps to land mid-flight even when Python sees the flight
+#: late (the lock-step loop runs at 2 to 3 kHz of simulated steps per wall second).
+SWAP_FLIGHT_S = 34.0
+#: Bound on the error from the first swap to the end of the flight: the recovery
+#: band (in-process, integral backstepping is inside it from 26.7 s and at 0.08 m
+#: by 27 s, still falling).
+SWAP_BOUND_M = 0.1
+#: Bound on how much the error may grow in the 0.5 s after a swap, above its value
+#: at the swap. The swap is bumpless (the new law takes over the integrators; in
+#: process the vehicle moves by less than 1 um, docs/nodes.md); without the
+#: handover the same swap moves it by 0.12 m. 5 mm tells the two apart with margin.
+SWAP_KICK_BOUND_M = 0.005
+
+
+def status_changes(status_msgs):
+    """[(stamp ns, controller)] each time `active_controller` changes, in stamp order."""
+    changes = []
+    for msg, _rx in sorted(status_msgs, key=lambda m: qh.stamp_ns(m[0].header)):
+        if not changes or changes[-1][1] != msg.active_controller:
+            changes.append((qh.stamp_ns(msg.header), msg.active_controller))
+    return changes
+
+
+def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher):
+    flight = qh.start_lockstep_flight(
+        ros, launcher,
+        plant_args=["-p", f"duration_s:={SWAP_FLIGHT_S}"],
+        controller_args=["-p", "controller_type:=integral_backstepping"])
+    params = qh.ParameterClient(ros, "/controller")
+    params.wait()
+    assert params.get("controller_type") == {"controller_type": "integral_backstepping"}
+
+    swaps = []
+    for at_s, kind in ((SWAP_TO_PID_AT_S, "pid"), (SWAP_BACK_AT_S, "integral_backstepping")):
+        flight.wait_sim_time(at_s)
+        result = params.set("controller_type", kind)
+        assert result.successful, f"swap to {kind} refused: {result.reason}"
+        assert params.get("controller_type") == {"controller_type": kind}
+        # `status` reports the new controller (it is applied between two steps).
+        qh.wait_until(lambda: any(m.active_controller == kind and qh.stamp_ns(m.header) > at_s * 1e9
+                                  for m, _ in flight.status.messages()),
+                      10.0, f"a status message reporting {kind}")
+        swaps.append(kind)
+
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
+    changes = status_changes(flight.status.messages())
+    assert [c for _, c in changes] == ["integral_backstepping", "pid", "integral_backstepping"], changes
+    assert changes[-1][0] / 1e9 <= SWAP_FLIGHT_S - 1.0, f"the last swap came too late to be judged: {changes}"
+
+    error = track.error_m
+    t = track.t_s
+    first_swap_s = changes[1][0] / 1e9
+    window = t >= SWAP_TO_PID_AT_S
+    peak = float(error[window].max())
+    print(f"\nswaps at {[c[0] / 1e9 for c in changes[1:]]} s; max error from "
+          f"{SWAP_TO_PID_AT_S} s to the end: {peak:.4f} m")
+    assert first_swap_s >= SWAP_TO_PID_AT_S
+    assert peak <= SWAP_BOUND_M, f"max error {peak:.4f} m after the swaps"
+    for stamp, kind in changes[1:]:
+        # The status with the new name answers the first odometry after the swap,
+        # at most one status period (0.02 s) after the swap itself.
+        at = np.searchsorted(t, stamp / 1e9 - 0.02)
+        after = (t >= t[at]) & (t <= t[at] + 0.5)
+        kick = float(error[after].max() - error[at])
+        print(f"swap to {kind} near {t[at]:.3f} s: error {error[at]:.4f} m, "
+              f"largest rise in the next 0.5 s {kick * 1e3:.3f} mm")
+        assert kick <= SWAP_KICK_BOUND_M, f"the swap to {kind} kicked the vehicle by {kick:.4f} m"
+
+
+def test_invalid_values_are_refused_with_a_reason_and_change_nothing(ros, launcher, in_process):
+    duration_s = 6.0
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"])
+    params = qh.ParameterClient(ros, "/controller")
+    params.wait()
+    watched = ("controller_type", "gains.backstepping.position", "gains.pid.position_kp")
+    before = params.get(*watched)
+    assert before == {"controller_type": "backstepping", "gains.backstepping.position": [2.5, 2.5, 3.0],
+                      "gains.pid.position_kp": [9.25, 9.25, 13.0]}
+
+    flight.wait_sim_time(2.0)
+    attempts = [
+        ("controller_type", "lqr"),                          # not a controller
+        ("controller_type", 3),                              # wrong type
+        ("gains.backstepping.position", "fast"),             # wrong type for a gain of the active law
+        ("gains.backstepping.position", 2.5),                # a double where an array of 3 is declared
+        ("gains.backstepping.position", [2.5, 2.5]),         # wrong length
+        ("gains.backstepping.position", [-1.0, 2.5, 3.0]),   # fails the gains' validation
+        ("gains.pid.position_kp", [float("nan"), 9.25, 13.0]),
+    ]
+    refused = {}
+    for name, value in attempts:
+        result = params.set(name, value)
+        assert not result.successful, f"{name} = {value!r} was accepted"
+        assert result.reason.strip(), f"{name} = {value!r} refused without a reason"
+        refused[f"{name} = {value!r}"] = result.reason
+    print("\n" + "\n".join(f"refused {k}: {v}" for k, v in refused.items()))
+    assert params.get(*watched) == before
+
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    assert {m.active_controller for m, _ in flight.status.messages()} == {"backstepping"}
+    # Nothing changed: the flight is the in-process backstepping flight, step for
+    # step (10 um: far below what any changed gain would do within 4 s).
+    track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
+    deviation = qh.max_deviation_from(track, qh.load_in_process_csv(in_process["dir"] / "backstepping.csv"))
+    print(f"max distance from the in-process backstepping flight: {deviation:.3g} m")
+    assert deviation <= 1e-5

@@ -1,0 +1,128 @@
+"""Start-up configuration, as `ros2 run ... --ros-args` gives it: a ROS 2 params
+YAML (`--params-file`), `-p name:=value` (which wins over the file), and the
+`__ns` / `__node` remaps. Checked through the parameter services and through
+behaviour (the controller `status` reports, when the plant stops, how far ahead
+the reference node publishes)."""
+
+import textwrap
+
+import quadharness as qh
+from rosgraph_msgs.msg import Clock
+
+PARAMS_YAML = """\
+# Start-up configuration of a harness test, in the ROS 2 params layout.
+/**:
+  ros__parameters:
+    odom_timeout_s: 0.75
+controller:
+  ros__parameters:
+    controller_type: pid
+    gains:
+      pid:
+        position_kp: [8.0, 8.0, 12.0]
+plant:
+  ros__parameters:
+    duration_s: 1.5
+    clock_every_steps: 1
+reference:
+  ros__parameters:
+    lookahead_steps: 30
+"""
+
+
+def write_params(test_log_dir, text=PARAMS_YAML):
+    path = test_log_dir / "params.yaml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def fly_short(ros, launcher, *, plant_args, controller_args, reference_args, node="/controller"):
+    clock = ros.record(Clock, "/clock")
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=plant_args, controller_args=controller_args,
+                                      reference_args=reference_args)
+    params = qh.ParameterClient(ros, node)
+    params.wait()
+    values = params.get("controller_type", "gains.pid.position_kp", "gains.pid.position_kd",
+                        "odom_timeout_s", "reference_wait_s")
+    report = flight.finish()
+    return flight, values, report, clock
+
+
+def lookahead_seen(flight, clock) -> int:
+    """How many steps ahead of the last /clock the reference node published."""
+    last_clock = max(qh.stamp_ns(m.clock) for m, _ in clock.messages())
+    last_reference = max(qh.stamp_ns(m.header) for m, _ in flight.references.messages())
+    return (last_reference - last_clock) // qh.STEP_NS
+
+
+def test_a_params_file_configures_the_nodes(ros, launcher, test_log_dir):
+    path = str(write_params(test_log_dir))
+    flight, values, report, clock = fly_short(
+        ros, launcher, plant_args=["--params-file", path], controller_args=["--params-file", path],
+        reference_args=["--params-file", path])
+    assert values == {
+        "controller_type": "pid",                       # node entry
+        "gains.pid.position_kp": [8.0, 8.0, 12.0],      # node entry, nested
+        "gains.pid.position_kd": [5.0, 5.0, 6.0],       # not in the file: the gains file's default
+        "odom_timeout_s": 0.75,                         # the /** wildcard entry
+        "reference_wait_s": 0.05,                       # not in the file: the default
+    }
+    assert {m.active_controller for m, _ in flight.status.messages()} == {"pid"}
+    assert report.steps == report.planned_steps == 1500, report.text      # plant: duration_s 1.5
+    assert flight.odom.latest_stamp_ns() == 1500 * qh.STEP_NS
+    assert lookahead_seen(flight, clock) == 30                              # reference: lookahead_steps 30
+
+
+def test_command_line_parameters_win_over_the_file(ros, launcher, test_log_dir):
+    path = str(write_params(test_log_dir))
+    flight, values, report, clock = fly_short(
+        ros, launcher,
+        plant_args=["--params-file", path, "-p", "duration_s:=1.0"],
+        controller_args=["--params-file", path, "-p", "controller_type:=integral_backstepping",
+                         "-p", "gains.pid.position_kp:=[7.0, 7.0, 11.0]", "-p", "reference_wait_s:=0.08"],
+        reference_args=["--params-file", path, "-p", "lookahead_steps:=12"])
+    assert values == {
+        "controller_type": "integral_backstepping",
+        "gains.pid.position_kp": [7.0, 7.0, 11.0],
+        "gains.pid.position_kd": [5.0, 5.0, 6.0],
+        "odom_timeout_s": 0.75,                         # still from the file
+        "reference_wait_s": 0.08,
+    }
+    assert {m.active_controller for m, _ in flight.status.messages()} == {"integral_backstepping"}
+    assert report.steps == report.planned_steps == 1000, report.text
+    assert lookahead_seen(flight, clock) == 12
+
+
+def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, test_log_dir):
+    path = str(write_params(test_log_dir, """\
+        /uav1/fc:
+          ros__parameters:
+            controller_type: pid
+        """))
+    ns = ["-r", "__ns:=/uav1"]
+    odom = ros.record(qh.Odometry, "/uav1/odom")
+    status = ros.record(qh.ControllerStatus, "/uav1/status")
+    launcher.start("reference", *ns)
+    plant = launcher.start("plant", *ns, "-p", "duration_s:=1.0")
+    launcher.start("controller", *ns, "-r", "__node:=fc", "--params-file", path)
+
+    ros.wait_for_nodes(["plant", "fc", "reference"], namespace="/uav1")
+    endpoints = ros.wait_for_endpoints("fc", "/uav1", {
+        "pub": {"/uav1/command": "quadrotor_msgs/msg/RotorCommand", "/uav1/status": "quadrotor_msgs/msg/ControllerStatus"},
+        "sub": {"/uav1/odom": "nav_msgs/msg/Odometry", "/uav1/reference": "quadrotor_msgs/msg/TrajectoryReference"},
+        "srv": {"/uav1/fc/set_parameters": "rcl_interfaces/srv/SetParameters"},
+    })
+    assert "/uav1/clock" not in endpoints["sub"], "/clock is global, not namespaced"
+    params = qh.ParameterClient(ros, "/uav1/fc")
+    params.wait()
+    assert params.get("controller_type") == {"controller_type": "pid"}
+
+    assert plant.wait(60) == 0, plant.tail()
+    report = qh.parse_plant_report(plant.stdout())
+    assert report.steps == report.planned_steps == 1000, report.text
+    qh.wait_until(lambda: odom.latest_stamp_ns() == 1000 * qh.STEP_NS, 10.0, "the last /uav1/odom")
+    statuses = [m for m, _ in status.messages()]
+    assert statuses and {m.active_controller for m in statuses} == {"pid"}
+    # Nothing of this vehicle is on the root namespace's topics.
+    topics = dict(ros.node.get_topic_names_and_types())
+    assert not {"/odom", "/command", "/status", "/reference"} & set(topics), sorted(topics)

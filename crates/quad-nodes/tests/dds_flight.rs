@@ -122,13 +122,25 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
     let _ = std::fs::remove_dir_all(&out);
     let mut nodes = Nodes::new();
     nodes.spawn(REFERENCE, &[]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", &format!("controller_type:={kind}")]);
+    // A long reference wait: on a loaded machine a late reference must be waited
+    // for, never replaced by an older one, or the run is no longer deterministic.
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &format!("controller_type:={kind}"),
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
+    );
     let out_arg = format!("output_dir:={}", out.display());
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
     );
     let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(600));
+    assert!(stdout.contains("steps without a received reference 0"), "{stdout}");
     let figures = tracking_figures(&stdout);
 
     let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");

@@ -7,7 +7,7 @@
 //! Each odometry message is answered by one command stamped with the odometry's
 //! stamp, computed with the reference of the same stamp (the `reference` node
 //! publishes ahead, so it is normally there; otherwise the controller waits up to
-//! `reference_wait_s` and then uses the newest earlier reference). A repeated
+//! `reference_wait_s` and then uses the newest earlier reference, with a warning). A repeated
 //! odometry (the lock-step plant re-sending while it waits) is answered with the
 //! same command again, never computed twice.
 //!
@@ -52,7 +52,7 @@ Parameters:
   scenario_file      string  scenario YAML (start-up only; default config/scenarios/paper.yaml)
   vehicle.*                  the nominal vehicle model (start-up only; default: the scenario's)
   odom_timeout_s     double  odometry age (wall s) that triggers the failsafe (default 0.5)
-  reference_wait_s   double  how long to wait for the reference of an odometry's stamp (default 0.05)
+  reference_wait_s   double  how long to wait (wall s) for the reference of an odometry's stamp before using the newest earlier one (default 0.5)
   status_period_s    double  simulated seconds between status messages (default 0.02)
 
 Topics: subscribes odom, reference; publishes command, status.
@@ -332,7 +332,7 @@ async fn run() -> anyhow::Result<()> {
     declared.insert("scenario_file".into(), ParameterValue::String(scenario_path));
     declared.insert("controller_type".into(), ParameterValue::String("backstepping".into()));
     declared.insert("odom_timeout_s".into(), ParameterValue::Double(0.5));
-    declared.insert("reference_wait_s".into(), ParameterValue::Double(0.05));
+    declared.insert("reference_wait_s".into(), ParameterValue::Double(0.5));
     declared.insert("status_period_s".into(), ParameterValue::Double(0.02));
     let values = resolve_parameters(&setup, declared)?;
 

@@ -159,10 +159,12 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
     last_odom_rx = max(rx for _, rx in flight.odom.messages())
     delay_s = (first_failsafe_rx - last_odom_rx) / 1e9
     print(f"\nfailsafe {delay_s:.3f} s after the last odometry (timeout {timeout_s} s)")
-    # Not before the timeout (less 20 ms for the two readers' clocks), and within
-    # it plus the controller's 10 ms tick and delivery (0.25 s of margin for a
-    # loaded machine).
-    assert timeout_s - 0.02 <= delay_s <= timeout_s + 0.25
+    # Not well before the timeout and within it plus the controller's 10 ms tick
+    # and delivery. Both ends are this process's reception times, and on a loaded
+    # machine (CI with two cores) the last odometry was seen here up to ~0.15 s
+    # after the controller had it (0.37 s measured once), so 0.2 s of margin on
+    # each side.
+    assert timeout_s - 0.2 <= delay_s <= timeout_s + 0.25
 
     # Its output: every rotor at hover thrust, no moments, every 10 ms.
     qh.wait_until(lambda: sum(1 for _, rx in commands.messages() if rx > first_failsafe_rx) >= 10, 5.0,

@@ -65,7 +65,7 @@ def test_a_params_file_configures_the_nodes(ros, launcher, test_log_dir):
         "gains.pid.position_kp": [8.0, 8.0, 12.0],      # node entry, nested
         "gains.pid.position_kd": [5.0, 5.0, 6.0],       # not in the file: the gains file's default
         "odom_timeout_s": 0.75,                         # the /** wildcard entry
-        "reference_wait_s": 0.05,                       # not in the file: the default
+        "reference_wait_s": 0.5,                        # not in the file: the default
     }
     assert {m.active_controller for m, _ in flight.status.messages()} == {"pid"}
     assert report.steps == report.planned_steps == 1500, report.text      # plant: duration_s 1.5

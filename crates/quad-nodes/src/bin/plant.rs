@@ -310,9 +310,19 @@ async fn fly(
                 .publish(Clock { clock: t })
                 .map_err(|e| anyhow!("publish /clock: {e:?}"))?;
         }
-        odom_pub
-            .publish(odometry_from_state(t, &FlightState::from(state)))
-            .map_err(|e| anyhow!("publish odom: {e:?}"))
+        // A slow reader can fill the reliable writer's window (WouldBlock after
+        // 100 ms): wait and retry for up to 10 s rather than end the flight.
+        let mut message = odometry_from_state(t, &FlightState::from(state));
+        for _ in 0..100 {
+            match odom_pub.publish(message) {
+                Ok(()) => return Ok(()),
+                Err(ros2_client::WriteError::WouldBlock { data }) => message = data,
+                Err(e) => return Err(anyhow!("publish odom: {e:?}")),
+            }
+        }
+        Err(anyhow!(
+            "publish odom: a subscriber has not taken any odometry for 10 s"
+        ))
     };
     publish(&state, current_stamp, &mut published_at, 0)?;
     let mut last_publish = Instant::now();

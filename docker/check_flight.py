@@ -43,6 +43,10 @@ import sys
 import threading
 import time
 
+# SIGTERM and SIGINT are taken by a watchdog thread (main() says why): block them
+# before anything starts a thread, so that every thread inherits the mask.
+signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+
 # Jazzy's generated classes check field types only with this set.
 os.environ.setdefault("ROS_PYTHON_CHECK_FIELDS", "1")
 
@@ -50,6 +54,7 @@ import rclpy  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rclpy.task import Future  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 import yaml  # noqa: E402
 
@@ -340,17 +345,9 @@ def figures(listener: Listener, sc: dict) -> dict:
 STOP = []
 
 
-def on_sigterm(_signum, _frame) -> None:
-    """`docker stop`: stop waiting, report what arrived."""
-    STOP.append(True)
-
-
 def main() -> int:
     # `docker kill -s USR1 <harness>` prints where every thread is.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    # Our own handlers: rclpy's shut the context down under the executor.
-    signal.signal(signal.SIGTERM, on_sigterm)
-    signal.signal(signal.SIGINT, on_sigterm)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="config/scenarios/paper.yaml", help="scenario YAML (or a name under config/scenarios)")
     ap.add_argument("--controller", default="integral_backstepping")
@@ -378,26 +375,49 @@ def main() -> int:
         return 2
     steps = int(round(sc["duration_s"] / sc["dt_s"]))
 
+    # SIGTERM and SIGINT go to a watchdog thread (sigwait; blocked in every other
+    # thread, see the top of the file): the main thread
+    # spins rclpy's C++ events executor, which was seen stuck, never returning to
+    # Python, after a plant's participant vanished; the watchdog then reports what
+    # arrived. (rclpy's Python executors cost too much a message for the thousands
+    # of messages a second of a lock-step flight, and a reliable reader that falls
+    # behind slows the writers down.)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("check_flight")
     listener = Listener(node, sc["dt_s"], args.commands or args.mode == "realtime")
     log(f"domain {os.environ.get('ROS_DOMAIN_ID', '0')}, scenario {sc['name']}, {steps} steps, {args.mode}")
-    # rclpy's C++ events executor, in a thread of its own: rclpy's Python executors
-    # cost too much a message for the thousands of messages a second of a lock-step
-    # flight (and a reliable reader that falls behind slows the writers down). The
-    # main thread stays in Python, so SIGTERM (`docker stop`) is handled even when
-    # the executor is stuck (seen after a plant's participant vanished uncleanly),
-    # and the process ends with os._exit: the executor's shutdown can hang too.
     executor = EventsExecutor()
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    never = Future()
+    start = time.monotonic()
+    reporting = threading.Lock()
+
+    def finish(ready: bool) -> None:
+        """Report and end the process (os._exit: rclpy's shutdown can hang too)."""
+        with reporting:
+            if not ready:
+                log(f"not ready (odometry {len(listener.odom)}, references {len(listener.reference)})")
+                sys.stdout.flush()
+                os._exit(2)
+            code = report(listener.snapshot(), sc, args, steps, time.monotonic() - start)
+            sys.stdout.flush()
+            os._exit(code)
+
+    state = {"ready": False}
+
+    def watchdog() -> None:
+        signal.sigwait({signal.SIGTERM, signal.SIGINT})
+        STOP.append(True)
+        time.sleep(2.0)  # the main thread reports if it is not stuck
+        log("the executor did not return: reporting from the watchdog")
+        finish(state["ready"])
+
+    threading.Thread(target=watchdog, daemon=True).start()
 
     def spin_for(seconds: float) -> None:
-        time.sleep(seconds)
+        executor.spin_until_future_complete(never, timeout_sec=seconds)
 
-    start = time.monotonic()
     deadline = start + args.ready_timeout_s
-    ready = False
     while time.monotonic() < deadline and not STOP:
         spin_for(0.05)
         if args.mode == "lockstep":
@@ -407,21 +427,25 @@ def main() -> int:
             if ready:
                 spin_for(1.0)  # let the matching finish after discovery
         if ready:
+            state["ready"] = True
             break
-    if not ready:
-        log(f"not ready{' (stopped)' if STOP else f' after {args.ready_timeout_s} s'} (odometry {len(listener.odom)}, references {len(listener.reference)})")
-        sys.stdout.flush()
-        os._exit(2)
+    if not state["ready"]:
+        finish(False)
     log("ready")
 
     deadline = time.monotonic() + args.timeout_s
     while time.monotonic() < deadline and listener.last_step < steps and not STOP:
         spin_for(0.05)
-    spin_for(0.5)  # late references of the last steps
-    wall = time.monotonic() - start
-    finished = listener.last_step >= steps
+    if not STOP:
+        spin_for(0.5)  # late references of the last steps
+    finish(True)
+    return 0
 
-    out = figures(listener.snapshot(), sc)
+
+def report(listener, sc: dict, args, steps: int, wall: float) -> int:
+    """Prints (and writes) the figures and the verdict; returns the exit code."""
+    finished = listener.last_step >= steps
+    out = figures(listener, sc)
     out["controller"] = args.controller
     out["mode"] = args.mode
     out["flight_finished"] = finished
@@ -443,7 +467,7 @@ def main() -> int:
         out["steps_missing"] = missing
         if missing > int(round(sc["transient_s"] / sc["dt_s"])):
             failures.append(f"{missing} steps without a paired odometry and reference")
-    if args.plant_metrics:
+    if args.plant_metrics and finished:
         plant = read_plant_metrics(args.plant_metrics, args.controller)
         if plant is None:
             failures.append(f"no plant metrics in {args.plant_metrics}")
@@ -459,8 +483,7 @@ def main() -> int:
             f.write(text + "\n")
     print(text, flush=True)
     log("PASS" if not failures else "FAIL: " + "; ".join(failures))
-    sys.stdout.flush()
-    os._exit(0 if not failures else 1)
+    return 0 if not failures else 1
 
 
 def read_plant_metrics(path: str, controller: str, wait_s: float = 15.0):

@@ -300,6 +300,13 @@ wait_exit() { # container timeout_s -> prints the exit code
     docker inspect -f '{{.State.ExitCode}}' "$1"
 }
 
+collect_logs() {
+    local s
+    for s in plant controller reference harness; do
+        docker logs "$(container_of "$s")" >"$FLIGHT_OUT/$s.log" 2>&1 || true
+    done
+}
+
 # Brings the flight up in the order that lets the harness see every step, then
 # waits for the plant and the harness. FAULT (a function name, or empty) runs once
 # the plant flies.
@@ -308,12 +315,18 @@ fly() {
     if [[ "$TIMING_MODE" == lockstep ]]; then
         # The plant waits at step 0 (re-sending odometry) until a controller answers.
         compose up -d --no-build reference plant harness >/dev/null 2>&1
-        wait_for_log "$(container_of harness)" 'check_flight: ready' 90 || die "$PROJECT: the harness never got ready"
+        wait_for_log "$(container_of harness)" 'check_flight: ready' 90 || {
+            collect_logs
+            die "$PROJECT: the harness never got ready (logs: $FLIGHT_OUT)"
+        }
         compose up -d --no-build controller >/dev/null 2>&1
     else
         # Real time: the plant starts the clock; everything else listens first.
         compose up -d --no-build controller reference harness >/dev/null 2>&1
-        wait_for_log "$(container_of harness)" 'check_flight: ready' 90 || die "$PROJECT: the harness never got ready"
+        wait_for_log "$(container_of harness)" 'check_flight: ready' 90 || {
+            collect_logs
+            die "$PROJECT: the harness never got ready (logs: $FLIGHT_OUT)"
+        }
         compose up -d --no-build plant >/dev/null 2>&1
     fi
     FLIGHT_T0=$SECONDS
@@ -328,9 +341,7 @@ fly() {
         docker stop -t 10 "$harness" >/dev/null
         rc_harness="$(wait_exit "$harness" 15)"
     fi
-    for s in plant controller reference harness; do
-        docker logs "$(container_of "$s")" >"$FLIGHT_OUT/$s.log" 2>&1 || true
-    done
+    collect_logs
     docker cp "$plant:/out/." "$FLIGHT_OUT/" >/dev/null 2>&1 || true
     docker cp "$harness:/tmp/check_flight.json" "$FLIGHT_OUT/check_flight.json" >/dev/null 2>&1 || true
     grep '^plant: ' "$FLIGHT_OUT/plant.log" | sed 's/^/    /' >&2 || true

@@ -288,11 +288,19 @@ def figures(listener: Listener, sc: dict) -> dict:
         stop = end if end is not None else sc["duration_s"]
         during = [e for k, e in errors.items() if start <= k * dt <= stop]
         after5 = [(k, e) for k, e in errors.items() if end is not None and end < k * dt <= end + 5.0]
-        # Time after the hand-back until the error stays inside the recovery band.
+        # Time after the hand-back until the error is back inside the recovery band
+        # and stays there for 2 s (a later disturbance, the wind step, is not this
+        # failsafe's doing).
         settle = None
         if end is not None:
-            outside = [k * dt for k, e in errors.items() if k * dt > end and e > sc["recovery_band_m"]]
-            settle = (max(outside) - end) if outside else 0.0
+            hold_steps = round(2.0 / dt)
+            after = sorted((k, e) for k, e in errors.items() if k * dt > end)
+            run = 0
+            for i, (k, e) in enumerate(after):
+                run = run + 1 if e <= sc["recovery_band_m"] else 0
+                if run >= hold_steps:
+                    settle = after[i - run + 1][0] * dt - end
+                    break
         # How well the plant's position hold held: drift from where it took over.
         k_on = round(start / dt)
         held = listener.odom.get(k_on)

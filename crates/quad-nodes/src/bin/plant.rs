@@ -436,8 +436,10 @@ async fn fly(
         publish(&state, current_stamp, &mut published_at, k)?;
         last_publish = Instant::now();
     }
-    // Drain the references still in flight for the last steps.
-    let drain_until = Instant::now() + Duration::from_millis(300);
+    // Drain the references still in flight for the last steps, and keep the
+    // writers alive meanwhile so a slow reliable reader still gets the last
+    // odometry (dropping them at once lost it under load).
+    let drain_until = Instant::now() + Duration::from_secs(2);
     while Instant::now() < drain_until && !run.interrupted {
         match tokio::time::timeout_at(drain_until.into(), references.next()).await {
             Ok(Some(Ok((r, _)))) => record_reference(&mut run.references, &r),

@@ -1,14 +1,15 @@
 //! `dds_bench`: the figures of docs/benchmarks.md for the nodes over DDS.
 //!
 //! ```text
-//! dds_bench compare  [--round-trips N] [--duration-s S]   # raw ping-pong and lock-step loop, same run, ratio
+//! dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N]  # raw ping-pong and lock-step loop, interleaved, ratios
 //! dds_bench realtime [--duration-s S]                      # real-time mode at 1 kHz: latency, missed periods, CPU, RSS
 //! ```
 //!
 //! The raw ping-pong sends the loop's own messages (an Odometry out, a
 //! RotorCommand back, same QoS), between two processes, so the ratio says how
 //! much of the stack's limit the lock-step loop reaches. Each part runs on its own
-//! ROS_DOMAIN_ID (default base 60, `--domain-base` to change it).
+//! ROS_DOMAIN_ID (default base 60, `--domain-base` to change it; `compare` uses
+//! three per repeat).
 
 use std::io::Read;
 use std::path::PathBuf;
@@ -27,6 +28,7 @@ struct Options {
     round_trips: usize,
     duration_s: f64,
     domain_base: u16,
+    repeats: usize,
 }
 
 fn parse_options(args: &[String]) -> anyhow::Result<Options> {
@@ -34,6 +36,7 @@ fn parse_options(args: &[String]) -> anyhow::Result<Options> {
         round_trips: 20_000,
         duration_s: 20.0,
         domain_base: 60,
+        repeats: 3,
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -42,11 +45,19 @@ fn parse_options(args: &[String]) -> anyhow::Result<Options> {
             "--round-trips" => o.round_trips = value()?.parse().context("--round-trips")?,
             "--duration-s" => o.duration_s = value()?.parse().context("--duration-s")?,
             "--domain-base" => o.domain_base = value()?.parse().context("--domain-base")?,
+            "--repeats" => o.repeats = value()?.parse().context("--repeats")?,
             other => bail!("unknown option {other}"),
         }
     }
-    if o.round_trips < 100 || o.duration_s.is_nan() || o.duration_s <= 0.0 || o.domain_base > 230 {
-        bail!("need --round-trips >= 100, --duration-s > 0, --domain-base <= 230");
+    if o.round_trips < 100 || o.duration_s.is_nan() || o.duration_s <= 0.0 || !(1..=20).contains(&o.repeats) {
+        bail!("need --round-trips >= 100, --duration-s > 0, --repeats in 1..=20");
+    }
+    if usize::from(o.domain_base) + 3 * o.repeats > 232 {
+        bail!(
+            "--domain-base {} leaves no room for {} repeats (3 domains each, ids up to 232)",
+            o.domain_base,
+            o.repeats
+        );
     }
     Ok(o)
 }
@@ -222,13 +233,19 @@ fn field_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
         .map(|rest| rest.split([' ', ',', ';']).find(|s| !s.is_empty()).unwrap_or(""))
 }
 
-/// The lock-step flight: closed-loop steps per second.
-fn lockstep(duration_s: f64, domain: u16) -> anyhow::Result<f64> {
+/// The lock-step flight: closed-loop steps per second (the plant's own figure,
+/// from its first applied command to its last step: discovery and the end-of-flight
+/// drain are left out). `plant_params` are extra `-p` assignments for the plant.
+fn lockstep(duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<f64> {
     let mut procs = Procs(Vec::new());
     let d = format!("duration_s:={duration_s}");
     procs.spawn("reference", &[], domain)?;
     procs.spawn("controller", &[], domain)?;
-    procs.spawn("plant", &["--ros-args", "-p", &d], domain)?;
+    let mut args = vec!["--ros-args", "-p", &d];
+    for p in plant_params {
+        args.extend(["-p", p]);
+    }
+    procs.spawn("plant", &args, domain)?;
     let out = procs.wait_stdout("plant", Duration::from_secs_f64(duration_s * 10.0 + 60.0))?;
     // The rate after the first step leaves discovery out.
     field_after(&out, "rate after the first step: ")
@@ -315,6 +332,45 @@ fn realtime(duration_s: f64, domain: u16) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Raw ping-pong and the lock-step loop, interleaved `repeats` times so that both
+/// see the same machine; the ratio of each repeat, and their median.
+async fn compare(o: &Options) -> anyhow::Result<()> {
+    println!("| repeat | raw ping-pong (round trips/s) | ping-pong p50 / p99 (us) | lock-step loop (steps/s) | ratio | lock-step, plant not recording `reference` (steps/s) | ratio |");
+    println!("|---|---|---|---|---|---|---|");
+    let (mut full, mut lean) = (Vec::new(), Vec::new());
+    for i in 0..o.repeats {
+        let base = o.domain_base + 3 * i as u16;
+        let (raw, p50, p99) = pingpong(o.round_trips, base).await?;
+        let loop_rate = lockstep(o.duration_s, base + 1, &[])?;
+        let lean_rate = lockstep(o.duration_s, base + 2, &["record_reference:=false"])?;
+        full.push(loop_rate / raw);
+        lean.push(lean_rate / raw);
+        println!(
+            "| {} | {raw:.0} | {p50:.0} / {p99:.0} | {loop_rate:.0} | {:.2} | {lean_rate:.0} | {:.2} |",
+            i + 1,
+            loop_rate / raw,
+            lean_rate / raw
+        );
+    }
+    println!("| median | | | | {:.2} | | {:.2} |", median(&full), median(&lean));
+    println!(
+        "\n{} round trips per ping-pong, {} s of simulated flight per lock-step run; target: ratio >= 0.85",
+        o.round_trips, o.duration_s
+    );
+    Ok(())
+}
+
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
     if let Err(e) = run().await {
@@ -323,28 +379,40 @@ async fn main() {
     }
 }
 
+const USAGE: &str = "dds_bench: the DDS figures of docs/benchmarks.md
+
+USAGE:
+  dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N] [--domain-base D]
+      raw ros2-client ping-pong (Odometry out, RotorCommand back) and the lock-step
+      flight of plant, controller and reference, interleaved N times (default 3);
+      prints each repeat's rates, their ratios and the median ratio
+  dds_bench realtime [--duration-s S] [--domain-base D]
+      the real-time flight at 1 kHz: latency p50/p99/max, missed periods, CPU and
+      resident memory of each node
+
+Defaults: --round-trips 20000, --duration-s 20 (simulated seconds per flight),
+--domain-base 60 (each part on its own ROS_DOMAIN_ID from there). The node binaries
+must sit beside this one (cargo build --release -p quad-nodes).";
+
 async fn run() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(command) = args.first() else {
-        bail!("usage: dds_bench compare|realtime [--round-trips N] [--duration-s S] [--domain-base D]");
+        bail!("no command\n\n{USAGE}");
     };
+    if args.iter().any(|a| a == "--help" || a == "-h") || command == "help" {
+        println!("{USAGE}");
+        return Ok(());
+    }
     match command.as_str() {
         "echo" => echo().await,
         "compare" => {
             let o = parse_options(&args[1..])?;
-            let (raw, p50, p99) = pingpong(o.round_trips, o.domain_base).await?;
-            let loop_rate = lockstep(o.duration_s, o.domain_base + 1)?;
-            println!("| measurement | round trips per second | notes |");
-            println!("|---|---|---|");
-            println!("| raw ros2-client ping-pong (Odometry -> RotorCommand, 2 processes) | {raw:.0} | p50 {p50:.0} us, p99 {p99:.0} us, {} round trips |", o.round_trips);
-            println!("| lock-step closed loop (plant, controller, reference) | {loop_rate:.0} | {} s of simulated flight, discovery included |", o.duration_s);
-            println!("| ratio | {:.2} | target >= 0.85 |", loop_rate / raw);
-            Ok(())
+            compare(&o).await
         }
         "realtime" => {
             let o = parse_options(&args[1..])?;
-            realtime(o.duration_s, o.domain_base + 2)
+            realtime(o.duration_s, o.domain_base)
         }
-        other => bail!("unknown command {other}"),
+        other => bail!("unknown command `{other}`\n\n{USAGE}"),
     }
 }

@@ -436,6 +436,9 @@ async fn fly(
         publish(&state, current_stamp, &mut published_at, k)?;
         last_publish = Instant::now();
     }
+    // The flight's own figures end here: the drain below is not flying.
+    run.wall_time_s = wall_start.elapsed().as_secs_f64();
+    run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
     // Drain the references still in flight for the last steps, and keep the
     // writers alive meanwhile so a slow reliable reader still gets the last
     // odometry (dropping them at once lost it under load).
@@ -446,8 +449,6 @@ async fn fly(
             _ => break,
         }
     }
-    run.wall_time_s = wall_start.elapsed().as_secs_f64();
-    run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
     run.final_state = Some(state);
     Ok(run)
 }

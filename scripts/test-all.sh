@@ -8,9 +8,7 @@
 #   6. the rclpy system tests (their own Python venv with ROS 2 Jazzy wheels, pinned)
 # Usage: scripts/test-all.sh            (from anywhere; exits non-zero on the first failure)
 # Environment: CARGO_TARGET_DIR is honoured; SKIP_CROSSCHECK=1 skips step 5,
-# SKIP_HARNESS=1 step 6. On CI (CI=true) step 6 runs only with QUAD_CI_HARNESS=1:
-# on the 2-core CI machine it failed 3 of 17 tests in 1 of 3 runs (a slow rclpy
-# reader missing the last odometry), so it is not yet a gate there.
+# SKIP_HARNESS=1 step 6.
 set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -35,9 +33,7 @@ if [[ "${SKIP_CROSSCHECK:-0}" != "1" ]]; then
   bash tests/crosscheck/run.sh
 fi
 
-if [[ "${CI:-}" == "true" && "${QUAD_CI_HARNESS:-0}" != "1" ]]; then
-  step "rclpy system tests: not run on CI until they are stable there (QUAD_CI_HARNESS=1 runs them)"
-elif [[ "${SKIP_HARNESS:-0}" != "1" ]]; then
+if [[ "${SKIP_HARNESS:-0}" != "1" ]]; then
   step "rclpy system tests (tests/harness)"
   bash tests/harness/run.sh
 fi

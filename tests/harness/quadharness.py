@@ -69,7 +69,8 @@ def step_of(ns: int) -> int:
 
 # --------------------------------------------------------------------------------
 # waiting on conditions (never a fixed sleep: every wait polls a condition with a
-# deadline and says what it waited for when it gives up)
+# deadline and says what it waited for when it gives up; the one pause, keeping a
+# node's start-up apart from rclpy's, is PARTICIPANT_SETTLE_S below, and says why)
 # --------------------------------------------------------------------------------
 
 
@@ -89,6 +90,33 @@ def wait_until(predicate: Callable[[], object], timeout: float, what: str, poll:
         if time.monotonic() >= deadline:
             extra = f"\n{context()}" if context else ""
             raise WaitTimeout(f"timed out after {timeout:.1f} s waiting for {what}{extra}")
+        time.sleep(poll)
+
+
+def wait_while_progressing(predicate: Callable[[], object], progress: Callable[[], int], stall: float,
+                           what: str, limit: float = 300.0, poll: float = 0.01,
+                           context: Callable[[], str] | None = None):
+    """As `wait_until`, for a backlog that Python works through: gives up only when
+    `progress()` (a count that grows while messages still arrive) has not grown for
+    `stall` seconds, or after `limit` seconds in all. On a loaded 2-core machine the
+    rclpy executor can be many seconds behind the 1 kHz streams at the end of a
+    flight; that is slow, not lost, and must not fail a test, while a message that
+    never comes still does (the count stops growing)."""
+    start = time.monotonic()
+    last_count, last_change = progress(), start
+    while True:
+        value = predicate()
+        if value:
+            return value
+        now = time.monotonic()
+        count = progress()
+        if count != last_count:
+            last_count, last_change = count, now
+        if now - last_change >= stall or now - start >= limit:
+            extra = f"\n{context()}" if context else ""
+            why = f"nothing new for {stall:.1f} s" if now - last_change >= stall else f"{limit:.0f} s in all"
+            raise WaitTimeout(f"gave up waiting for {what} after {now - start:.1f} s ({why}; "
+                              f"{count} messages received){extra}")
         time.sleep(poll)
 
 
@@ -176,6 +204,23 @@ class NodeProcess:
         return "\n".join(parts) or f"--- {self.name}: no output ---"
 
 
+#: How long an rclpy participant must have been up before a node starts beside it.
+#: rustdds 0.15 (the nodes) and Fast DDS (rclpy) race when a node starts within
+#: about a second of the rclpy participant: in about 1 start in 7 on the 2-core
+#: machine under load, some of the node's endpoint announcements (SEDP) never
+#: reach Fast DDS, so the rclpy graph never shows them (seen: the controller's
+#: /command publisher and all its parameter services), while data between the
+#: Rust nodes flows. Measured 2026-12-14 with tests/harness/test_graph.py's
+#: checks: 3 failures in 20 with the nodes started right after rclpy, none in 10
+#: with rclpy up 5 s before, none in 10 with rclpy started 3 s after the nodes.
+#: This is not a wait for discovery (that is always watched on the graph); it
+#: keeps the two start-ups apart. docs/nodes.md, "Known issues".
+PARTICIPANT_SETTLE_S = 2.0
+
+#: When each live RosSide's participant was created, by domain id.
+_participant_created: dict[int, float] = {}
+
+
 class Launcher:
     """Starts the node binaries on one domain; `stop_all` ends every group it started."""
 
@@ -202,6 +247,9 @@ class Launcher:
         self._names[label] = n + 1
         name = label if n == 0 else f"{label}-{n + 1}"
         argv = [str(path)] + (["--ros-args", *ros_args] if ros_args else [])
+        created = _participant_created.get(self.domain_id)
+        if created is not None:
+            time.sleep(max(0.0, created + PARTICIPANT_SETTLE_S - time.monotonic()))
         process = NodeProcess(name, argv, self.env(), self.log_dir)
         self.processes.append(process)
         return process
@@ -238,6 +286,7 @@ class RosSide:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(node_name, context=self.context)
+        _participant_created[domain_id] = time.monotonic()
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=f"rclpy-spin-{domain_id}", daemon=True)
@@ -256,6 +305,7 @@ class RosSide:
             raise self._spin_error
 
     def close(self):
+        _participant_created.pop(self.domain_id, None)
         try:
             self.executor.shutdown(timeout_sec=5)
         finally:
@@ -574,8 +624,8 @@ class Flight:
         last_ns = self.report.steps * STEP_NS
         # The last odometry is the state after the last step. Everything before it
         # was delivered first (reliable, in order), so this waits for the tail.
-        wait_until(lambda: self.odom.latest_stamp_ns() >= last_ns, 10.0,
-                   f"the last odometry (stamp {last_ns} ns) in Python")
+        wait_while_progressing(lambda: self.odom.latest_stamp_ns() >= last_ns, self.odom.count, 10.0,
+                               f"the last odometry (stamp {last_ns} ns) in Python")
         return self.report
 
 

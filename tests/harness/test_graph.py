@@ -1,9 +1,5 @@
 """The ROS 2 graph, as `ros2 node info` would show it: the three nodes, their topics
 with the documented types and QoS, and the controller's parameter services."""
-import os
-
-import pytest
-
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 import quadharness as qh
@@ -36,12 +32,6 @@ PARAMETER_SERVICES = {
 }
 
 
-@pytest.mark.skipif(
-    os.environ.get("CI") == "true",
-    reason="flaky on the 2-core CI machine: rustdds sometimes never announces a node's first "
-    "endpoints (here the parameter services) to Fast DDS, 1 run in 2 on 2026-12-13; "
-    "run it locally with tests/harness/run.sh until that is fixed",
-)
 def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, launcher):
     launcher.start("reference")
     launcher.start("controller")

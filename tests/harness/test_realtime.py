@@ -30,7 +30,8 @@ def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
     assert plant.wait(DURATION_S + 30) == 0, plant.tail()
     report = qh.parse_plant_report(plant.stdout())
     assert report.steps == report.planned_steps, report.text
-    qh.wait_until(lambda: odom.latest_stamp_ns() >= report.steps * qh.STEP_NS, 10.0, "the last odometry")
+    qh.wait_while_progressing(lambda: odom.latest_stamp_ns() >= report.steps * qh.STEP_NS, odom.count, 10.0,
+                              "the last odometry")
 
     msgs = odom.messages()
     stamps = np.array([qh.stamp_ns(m.header) for m, _ in msgs], dtype=np.int64)

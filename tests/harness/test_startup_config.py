@@ -104,6 +104,11 @@ def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, te
     status = ros.record(qh.ControllerStatus, "/uav1/status")
     launcher.start("reference", *ns)
     plant = launcher.start("plant", *ns, "-p", "duration_s:=1.0")
+    # The 1 s flight takes a fraction of a second once a controller answers: have
+    # Python matched with the plant (it re-sends its first odometry while it waits)
+    # before the controller starts, or the flight may be over before Python sees it.
+    qh.wait_until(lambda: odom.matched() and odom.count(), 30.0, "the waiting plant's /uav1/odom in Python",
+                  context=launcher.tails)
     launcher.start("controller", *ns, "-r", "__node:=fc", "--params-file", path)
 
     ros.wait_for_nodes(["plant", "fc", "reference"], namespace="/uav1")
@@ -120,7 +125,8 @@ def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, te
     assert plant.wait(60) == 0, plant.tail()
     report = qh.parse_plant_report(plant.stdout())
     assert report.steps == report.planned_steps == 1000, report.text
-    qh.wait_until(lambda: odom.latest_stamp_ns() == 1000 * qh.STEP_NS, 10.0, "the last /uav1/odom")
+    qh.wait_while_progressing(lambda: odom.latest_stamp_ns() == 1000 * qh.STEP_NS, odom.count, 10.0,
+                              "the last /uav1/odom")
     statuses = [m for m, _ in status.messages()]
     assert statuses and {m.active_controller for m in statuses} == {"pid"}
     # Nothing of this vehicle is on the root namespace's topics.

@@ -551,6 +551,11 @@ class ParameterClient:
 
 PLANT_STEPS_RE = re.compile(r"^plant: (\d+) of (\d+) steps in ([0-9.]+) s of wall time")
 PLANT_FIGURES_RE = re.compile(r"^plant: tracking figures: (\{.*\})$", re.M)
+#: Printed after the report, while the plant keeps its writers (`linger_s`).
+PLANT_LINGERING = "plant: flight over; keeping the writers"
+#: The `linger_s` of the harness's lock-step plants: until Flight.finish has the
+#: last odometry and stops the plant (a cap, not a wait).
+PLANT_LINGER_S = 300.0
 
 
 @dataclass
@@ -612,20 +617,28 @@ class Flight:
         if os.environ.get("QUAD_HARNESS_PROGRESS"):
             # Once a second: messages received in Python, and the newest odometry stamp.
             deadline = time.monotonic() + timeout
-            while self.plant.running() and time.monotonic() < deadline:
+            while self.plant.running() and PLANT_LINGERING not in self.plant.stdout() \
+                    and time.monotonic() < deadline:
                 try:
                     self.plant.popen.wait(1.0)
                 except subprocess.TimeoutExpired:
                     print(f"progress: odom {self.odom.count()} references {self.references.count()} "
                           f"t {self.sim_time_s():.3f} s", flush=True)
-        rc = self.plant.wait(timeout)
-        assert rc == 0, f"plant exited with {rc}\n{self.launcher.tails()}"
+        # The report comes when the flight is over; the plant then keeps its
+        # writers (linger_s) so the tail of the flight still reaches Python however
+        # far behind the executor is, and is stopped here once Python has it.
+        wait_until(lambda: PLANT_LINGERING in self.plant.stdout() or not self.plant.running(), timeout,
+                   "the plant's report", context=self.launcher.tails)
         self.report = parse_plant_report(self.plant.stdout())
         last_ns = self.report.steps * STEP_NS
         # The last odometry is the state after the last step. Everything before it
         # was delivered first (reliable, in order), so this waits for the tail.
-        wait_while_progressing(lambda: self.odom.latest_stamp_ns() >= last_ns, self.odom.count, 10.0,
-                               f"the last odometry (stamp {last_ns} ns) in Python")
+        try:
+            wait_while_progressing(lambda: self.odom.latest_stamp_ns() >= last_ns, self.odom.count, 10.0,
+                                   f"the last odometry (stamp {last_ns} ns) in Python")
+        finally:
+            rc = self.plant.stop()
+        assert rc == 0, f"plant exited with {rc}\n{self.launcher.tails()}"
         return self.report
 
 
@@ -640,7 +653,7 @@ def start_lockstep_flight(ros: RosSide, launcher: Launcher, *, plant_args: Itera
     references = ros.record(TrajectoryReference, "reference")
     status_rec = ros.record(ControllerStatus, "status") if status else None
     reference = launcher.start("reference", *reference_args)
-    plant = launcher.start("plant", *plant_args)
+    plant = launcher.start("plant", "-p", f"linger_s:={PLANT_LINGER_S}", *plant_args)
 
     def both_seen():
         # Matched in the graph, and the re-sent first odometry and references arrived.

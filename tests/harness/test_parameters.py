@@ -19,11 +19,18 @@ SWAP_FLIGHT_S = 34.0
 #: band (in-process, integral backstepping is inside it from 26.7 s and at 0.08 m
 #: by 27 s, still falling).
 SWAP_BOUND_M = 0.1
-#: Bound on how much the error may grow in the 0.5 s after a swap, above its value
-#: at the swap. The swap is bumpless (the new law takes over the integrators; in
-#: process the vehicle moves by less than 1 um, docs/nodes.md); without the
-#: handover the same swap moves it by 0.12 m. 5 mm tells the two apart with margin.
-SWAP_KICK_BOUND_M = 0.005
+#: Bound on how far the vehicle may move away from where it would have flown
+#: without the swap, in the 0.5 s after a swap (against the in-process flight of
+#: the controller flown before the swap, which the lock-step flight equals bit for
+#: bit up to the swap). Two laws fly the same state apart a little: measured
+#: 10.2 mm in the 0.5 s after the swap to PID at 27.02 s, with the handover. A swap
+#: without the handover (integrators from zero) raises the tracking error by
+#: 0.12 m in that time, which moves the vehicle at least that far from the
+#: un-swapped flight (whose error is falling there). 30 mm tells the two apart.
+#: (Measured against the trajectory, not as the rise of the tracking error: the
+#: swap lands wherever Python sees the flight, 27 s on a quiet machine, 31 s on a
+#: loaded one, where the error may be rising anyway.)
+SWAP_KICK_BOUND_M = 0.03
 
 
 def status_changes(status_msgs):
@@ -35,7 +42,14 @@ def status_changes(status_msgs):
     return changes
 
 
-def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher):
+def in_process_positions(in_process, controller: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t_s, positions (n, 3) in m) of the in-process paper flight of `controller`
+    (quadsim's CSV, every 10 ms)."""
+    data = np.genfromtxt(in_process["dir"] / f"{controller}.csv", delimiter=",", names=True)
+    return data["t_s"], np.column_stack([data["x_m"], data["y_m"], data["z_m"]])
+
+
+def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher, in_process):
     flight = qh.start_lockstep_flight(
         ros, launcher,
         plant_args=["-p", f"duration_s:={SWAP_FLIGHT_S}"],
@@ -72,14 +86,24 @@ def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher)
           f"{SWAP_TO_PID_AT_S} s to the end: {peak:.4f} m")
     assert first_swap_s >= SWAP_TO_PID_AT_S
     assert peak <= SWAP_BOUND_M, f"max error {peak:.4f} m after the swaps"
+    # Where the vehicle would have been without the swaps, at the in-process
+    # samples (every 10 ms, on the step grid).
+    t_ip, p_ip = in_process_positions(in_process, "integral_backstepping")
+    keep = t_ip <= t[-1]
+    t_ip, p_ip = t_ip[keep], p_ip[keep]
+    steps_ip = np.rint(t_ip / qh.DT_S).astype(int)
+    deviation = np.linalg.norm(track.position_m[steps_ip] - p_ip, axis=1)
+    before_swap = t_ip < first_swap_s - 0.02
+    assert deviation[before_swap].max() <= 1e-9, \
+        f"the flight differs from in-process by {deviation[before_swap].max():.3g} m before any swap"
     for stamp, kind in changes[1:]:
         # The status with the new name answers the first odometry after the swap,
         # at most one status period (0.02 s) after the swap itself.
-        at = np.searchsorted(t, stamp / 1e9 - 0.02)
-        after = (t >= t[at]) & (t <= t[at] + 0.5)
-        kick = float(error[after].max() - error[at])
-        print(f"swap to {kind} near {t[at]:.3f} s: error {error[at]:.4f} m, "
-              f"largest rise in the next 0.5 s {kick * 1e3:.3f} mm")
+        at = np.searchsorted(t_ip, stamp / 1e9 - 0.02)
+        after = (t_ip >= t_ip[at]) & (t_ip <= t_ip[at] + 0.5)
+        kick = float(deviation[after].max() - deviation[at])
+        print(f"swap to {kind} near {t_ip[at]:.3f} s: {deviation[at] * 1e3:.3f} mm from the un-swapped "
+              f"flight, {kick * 1e3:.3f} mm further in the next 0.5 s")
         assert kick <= SWAP_KICK_BOUND_M, f"the swap to {kind} kicked the vehicle by {kick:.4f} m"
 
 

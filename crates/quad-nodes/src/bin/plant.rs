@@ -25,7 +25,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
-use futures::StreamExt;
+use futures::{FutureExt as _, StreamExt};
 use nalgebra::Vector3;
 use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue;
@@ -57,6 +57,8 @@ Parameters (start-up only):
   run_label           string  controller name to file the outputs under (default backstepping)
   clock_every_steps   integer publish /clock every this many steps (default 10: 100 Hz at dt 1 ms)
   record_reference    bool    subscribe `reference` to compute the tracking figures (default true)
+  linger_s            double  after the report, keep the writers this long (wall s) so slow reliable
+                              readers still get the last odometry; Ctrl-C ends it (default 2.0, up to 3600)
   vehicle.*                   the vehicle (default: the scenario's vehicle file)
 
 Topics: publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock);
@@ -79,6 +81,7 @@ struct PlantConfig {
     run_label: ControllerKind,
     clock_every_steps: usize,
     record_reference: bool,
+    linger_s: f64,
 }
 
 fn declared_parameters(scenario_path: &str, scenario: &Scenario) -> BTreeMap<String, ParameterValue> {
@@ -92,6 +95,7 @@ fn declared_parameters(scenario_path: &str, scenario: &Scenario) -> BTreeMap<Str
     p.insert("run_label".into(), ParameterValue::String("backstepping".into()));
     p.insert("clock_every_steps".into(), ParameterValue::Integer(10));
     p.insert("record_reference".into(), ParameterValue::Boolean(true));
+    p.insert("linger_s".into(), ParameterValue::Double(2.0));
     p
 }
 
@@ -121,7 +125,12 @@ fn config_from(values: &BTreeMap<String, ParameterValue>, mut scenario: Scenario
         other => bail!("clock_every_steps must be an integer in 1..=1000, got {other:?}"),
     };
     let record_reference = quad_nodes::common::get_bool(values, "record_reference")?;
+    let linger_s = get_f64(values, "linger_s")?;
+    if !(0.0..=3600.0).contains(&linger_s) {
+        bail!("linger_s = {linger_s}: allowed [0, 3600]");
+    }
     Ok(PlantConfig {
+        linger_s,
         clock_every_steps,
         record_reference,
         run_label,
@@ -209,13 +218,32 @@ async fn run() -> anyhow::Result<()> {
         )
         .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
 
-    let outcome = fly(&node, &config, &odom_pub, &clock_pub, &command_sub, &reference_sub).await;
-
+    let result = match fly(&node, &config, &odom_pub, &clock_pub, &command_sub, &reference_sub).await {
+        Ok(run) => {
+            let reported = report(&config, &run);
+            if reported.is_ok() && !run.interrupted && config.linger_s > 0.0 {
+                // A reliable reader that fell behind (a Python recorder on a busy
+                // machine) may not have the tail of the flight yet, and dropping the
+                // writer would lose it. The report is already out, so whoever reads it
+                // can stop the plant as soon as it has what it needs.
+                // Listening for SIGTERM/Ctrl-C before saying so: a reader that stops
+                // the plant on this line must not find it deaf.
+                let mut shutdown = Box::pin(shutdown_signal());
+                let _ = (&mut shutdown).now_or_never();
+                println!(
+                    "plant: flight over; keeping the writers for {} s (Ctrl-C ends this)",
+                    config.linger_s
+                );
+                let _ = tokio::time::timeout(Duration::from_secs_f64(config.linger_s), shutdown).await;
+            }
+            reported
+        }
+        Err(e) => Err(e),
+    };
     drop((odom_pub, clock_pub, command_sub, reference_sub));
     node.stop_spinner();
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
-    let run = outcome?;
-    report(&config, &run)
+    result
 }
 
 /// What a flight leaves behind.
@@ -439,11 +467,16 @@ async fn fly(
     // The flight's own figures end here: the drain below is not flying.
     run.wall_time_s = wall_start.elapsed().as_secs_f64();
     run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
-    // Drain the references still in flight for the last steps, and keep the
-    // writers alive meanwhile so a slow reliable reader still gets the last
-    // odometry (dropping them at once lost it under load).
+    // The references of the last steps may still be on their way: wait for the
+    // last one (at most 2 s; the report counts any step still without one).
     let drain_until = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < drain_until && !run.interrupted {
+    let last_flown = stamp(k.saturating_sub(1), dt)?;
+    let last_flown_key = (last_flown.sec, last_flown.nanosec);
+    while config.record_reference
+        && Instant::now() < drain_until
+        && !run.interrupted
+        && !run.references.contains_key(&last_flown_key)
+    {
         match tokio::time::timeout_at(drain_until.into(), references.next()).await {
             Ok(Some(Ok((r, _)))) => record_reference(&mut run.references, &r),
             _ => break,

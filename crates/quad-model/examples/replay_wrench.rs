@@ -45,7 +45,7 @@ use std::io::{self, BufRead, BufWriter, Write};
 use std::process::ExitCode;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use quad_model::{DragParams, FrameConfig, Mixer, Quadrotor, VehicleParams, VehicleState, Wrench};
+use quad_model::{FrameConfig, Mixer, Quadrotor, VehicleParams, VehicleState, Wrench};
 
 const INPUT_HEADER: &str = "t_s,thrust_n,moment_x_nm,moment_y_nm,moment_z_nm";
 const OUTPUT_HEADER: &str =
@@ -128,14 +128,7 @@ fn run() -> Result<(), Failure> {
 }
 
 fn parse_options(args: &[String]) -> Result<Option<Options>, Failure> {
-    let mut params = VehicleParams {
-        motor_time_constant_s: 0.0,
-        drag: DragParams {
-            linear_n_per_mps: [0.0; 3],
-            quadratic_n_per_mps2: [0.0; 3],
-        },
-        ..VehicleParams::default()
-    };
+    let mut params = VehicleParams::nominal();
     let mut options = Options {
         dt_s: None,
         substeps: 1,

@@ -130,6 +130,20 @@ impl VehicleParams {
     pub fn hover_rotor_thrust_n(&self) -> f64 {
         self.mass_kg * self.gravity_mps2 / 4.0
     }
+
+    /// The default vehicle as the paper's model (7)-(9) and the control laws see
+    /// it: ideal (instant) rotors and no drag. The plant the laws' guarantees are
+    /// stated for, and the bare rigid body the RotorPy cross-check replays.
+    pub fn nominal() -> Self {
+        Self {
+            motor_time_constant_s: 0.0,
+            drag: DragParams {
+                linear_n_per_mps: [0.0; 3],
+                quadratic_n_per_mps2: [0.0; 3],
+            },
+            ..Self::default()
+        }
+    }
 }
 
 #[cfg(test)]

@@ -4,19 +4,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use proptest::prelude::*;
 
 use quad_model::attitude::{euler_rates_from_body_rates, rotation_matrix_eq4};
-use quad_model::{DragParams, EulerAngles, FrameConfig, Quadrotor, VehicleParams, VehicleState, Wrench};
-
-/// The paper's vehicle without drag and with ideal motors: the nominal model.
-fn nominal() -> VehicleParams {
-    VehicleParams {
-        motor_time_constant_s: 0.0,
-        drag: DragParams {
-            linear_n_per_mps: [0.0; 3],
-            quadratic_n_per_mps2: [0.0; 3],
-        },
-        ..VehicleParams::default()
-    }
-}
+use quad_model::{EulerAngles, FrameConfig, Quadrotor, VehicleParams, VehicleState, Wrench};
 
 fn angles() -> impl Strategy<Value = EulerAngles> {
     (-3.0..3.0f64, -1.5..1.5f64, -3.1..3.1f64).prop_map(|(roll_rad, pitch_rad, yaw_rad)| EulerAngles {
@@ -75,7 +63,7 @@ proptest! {
     #[test]
     fn attitude_stays_orthonormal_and_follows_eq1_euler_rates(a in angles(), rates in vector(8.0)) {
         prop_assume!(a.pitch_rad.abs() < 1.2);
-        let model = Quadrotor::new(nominal()).expect("valid");
+        let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
         let mut state = VehicleState::hover(model.params(), Vector3::zeros(), 0.0);
         state.attitude = a.to_quaternion();
         state.body_rates_radps = rates;
@@ -105,7 +93,7 @@ proptest! {
     /// gyroscopic term of eq. (3) at work), here on an asymmetric body.
     #[test]
     fn angular_momentum_is_conserved_without_torque(a in angles(), rates in vector(6.0)) {
-        let params = VehicleParams { inertia_kg_m2: [0.0035, 0.0045, 0.0060], ..nominal() };
+        let params = VehicleParams { inertia_kg_m2: [0.0035, 0.0045, 0.0060], ..VehicleParams::nominal() };
         let model = Quadrotor::new(params).expect("valid");
         let mut state = VehicleState::hover(model.params(), Vector3::zeros(), 0.0);
         state.attitude = a.to_quaternion();
@@ -127,7 +115,8 @@ proptest! {
     /// limits, for both frame layouts, and allocation leaves such a request alone.
     #[test]
     fn mixer_and_inverse_compose_to_identity(t in prop::array::uniform4(0.0..10.0f64), plus in any::<bool>()) {
-        let params = VehicleParams { frame: if plus { FrameConfig::Plus } else { FrameConfig::X }, ..nominal() };
+        let frame = if plus { FrameConfig::Plus } else { FrameConfig::X };
+        let params = VehicleParams { frame, ..VehicleParams::nominal() };
         let model = Quadrotor::new(params).expect("valid");
         let mixer = model.mixer();
         let wrench = mixer.wrench(&t);
@@ -148,7 +137,7 @@ proptest! {
     #[test]
     fn allocation_stays_in_limits_and_keeps_roll_pitch_direction(
         thrust in 0.0..60.0f64, moment in vector(4.0)) {
-        let model = Quadrotor::new(nominal()).expect("valid");
+        let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
         let requested = Wrench { thrust_n: thrust, moment_nm: moment };
         let allocation = model.mixer().allocate(&requested);
         for t in allocation.rotor_thrusts_n {
@@ -177,7 +166,7 @@ proptest! {
 
 #[test]
 fn free_fall_accelerates_at_minus_g() {
-    let model = Quadrotor::new(nominal()).expect("valid");
+    let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
     let mut state = VehicleState::hover(model.params(), Vector3::new(0.0, 0.0, 100.0), 0.3);
     state.attitude = UnitQuaternion::from_euler_angles(0.4, -0.2, 0.3);
     for _ in 0..1000 {
@@ -240,7 +229,7 @@ fn motor_thrust_follows_a_first_order_lag() {
 
 #[test]
 fn rotor_commands_outside_the_limits_are_clamped() {
-    let model = Quadrotor::new(nominal()).expect("valid");
+    let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
     let state = VehicleState::hover(model.params(), Vector3::zeros(), 0.0);
     let next = model.step(&state, &[50.0, -3.0, f64::NAN, 5.0], &Vector3::zeros(), 1e-3);
     assert_eq!(next.rotor_thrusts_n, [10.0, 0.0, 0.0, 5.0]);
@@ -248,7 +237,7 @@ fn rotor_commands_outside_the_limits_are_clamped() {
 
 #[test]
 fn x_mixer_signs_match_the_documented_numbering() {
-    let model = Quadrotor::new(nominal()).expect("valid");
+    let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
     let mixer = model.mixer();
     let d = 0.225 / std::f64::consts::SQRT_2;
     // More thrust on the left rotors (2, 3) rolls right side down: positive roll in FLU.
@@ -264,7 +253,7 @@ fn x_mixer_signs_match_the_documented_numbering() {
 
 #[test]
 fn yaw_gives_way_first_when_rotors_saturate() {
-    let model = Quadrotor::new(nominal()).expect("valid");
+    let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
     let mixer = model.mixer();
     let requested = Wrench {
         thrust_n: 20.0,

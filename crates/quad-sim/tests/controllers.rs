@@ -4,7 +4,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use quad_control::TrajectoryParams;
 use quad_control::{build_controller, ControlError, ControllerGains, ControllerKind, FlightState, Reference};
-use quad_model::{DragParams, Quadrotor, VehicleParams, Wind, WindParams};
+use quad_model::{Quadrotor, VehicleParams, Wind, WindParams};
 use quad_sim::{run_loop, simulate, RecordOptions, Scenario};
 
 fn hover_scenario(offset_m: [f64; 3], wind: WindParams, duration_s: f64) -> Scenario {
@@ -19,18 +19,6 @@ fn hover_scenario(offset_m: [f64; 3], wind: WindParams, duration_s: f64) -> Scen
         wind,
         initial_offset_m: offset_m,
         ..Scenario::paper()
-    }
-}
-
-/// The nominal model the backstepping laws are derived for: ideal motors, no drag.
-fn nominal_vehicle() -> VehicleParams {
-    VehicleParams {
-        motor_time_constant_s: 0.0,
-        drag: DragParams {
-            linear_n_per_mps: [0.0; 3],
-            quadratic_n_per_mps2: [0.0; 3],
-        },
-        ..VehicleParams::default()
     }
 }
 
@@ -85,7 +73,7 @@ fn every_controller_tracks_the_spiral_without_wind() {
 /// (position, attitude, rates, yaw) toward a hover, and returns the Lyapunov
 /// values [x, y, z, roll, pitch, yaw] at every step and whether any step saturated.
 fn lyapunov_run(kind: ControllerKind, dt_s: f64, duration_s: f64) -> (Vec<[f64; 6]>, bool) {
-    let vehicle = nominal_vehicle();
+    let vehicle = VehicleParams::nominal();
     let model = Quadrotor::new(vehicle.clone()).expect("valid");
     let mut controller = build_controller(kind, &ControllerGains::default(), &vehicle).expect("valid");
     let reference = Reference::hold(Vector3::new(0.0, 0.0, 2.0), 0.3);

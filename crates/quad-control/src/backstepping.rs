@@ -47,7 +47,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::common::{
@@ -91,16 +91,10 @@ impl Default for BacksteppingGains {
 impl BacksteppingGains {
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
-        for (name, v) in [
-            ("position", &self.position),
-            ("velocity", &self.velocity),
-            ("attitude", &self.attitude),
-            ("rate", &self.rate),
-        ] {
-            for (i, g) in v.iter().enumerate() {
-                in_range_open_min(&format!("{name}[{i}]"), *g, 0.0, 1000.0)?;
-            }
-        }
+        all_in_range_open_min("position", &self.position, 0.0, 1000.0)?;
+        all_in_range_open_min("velocity", &self.velocity, 0.0, 1000.0)?;
+        all_in_range_open_min("attitude", &self.attitude, 0.0, 1000.0)?;
+        all_in_range_open_min("rate", &self.rate, 0.0, 1000.0)?;
         in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
         in_range_open_min("command_filter_radps", self.command_filter_radps, 0.0, 1000.0)
     }

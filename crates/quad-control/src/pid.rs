@@ -26,7 +26,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::IntegralBacksteppingGains;
@@ -95,16 +95,10 @@ impl PidGains {
 
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
-        for (name, v) in [
-            ("position_kp", &self.position_kp),
-            ("position_kd", &self.position_kd),
-            ("attitude_kp", &self.attitude_kp),
-            ("attitude_kd", &self.attitude_kd),
-        ] {
-            for (i, g) in v.iter().enumerate() {
-                in_range_open_min(&format!("{name}[{i}]"), *g, 0.0, 1.0e5)?;
-            }
-        }
+        all_in_range_open_min("position_kp", &self.position_kp, 0.0, 1.0e5)?;
+        all_in_range_open_min("position_kd", &self.position_kd, 0.0, 1.0e5)?;
+        all_in_range_open_min("attitude_kp", &self.attitude_kp, 0.0, 1.0e5)?;
+        all_in_range_open_min("attitude_kd", &self.attitude_kd, 0.0, 1.0e5)?;
         all_in_range("position_ki", &self.position_ki, 0.0, 1.0e5)?;
         all_in_range("attitude_ki", &self.attitude_ki, 0.0, 1.0e5)?;
         in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;

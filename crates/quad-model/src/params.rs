@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use crate::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
 
 /// Where the rotors sit relative to the body axes (FLU, REP-103).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -94,9 +94,7 @@ impl VehicleParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         in_range("gravity_mps2", self.gravity_mps2, 0.0, 30.0)?;
         in_range_open_min("mass_kg", self.mass_kg, 0.0, 1000.0)?;
-        for (i, v) in self.inertia_kg_m2.iter().enumerate() {
-            in_range_open_min(&format!("inertia_kg_m2[{i}]"), *v, 0.0, 1000.0)?;
-        }
+        all_in_range_open_min("inertia_kg_m2", &self.inertia_kg_m2, 0.0, 1000.0)?;
         let [ixx, iyy, izz] = self.inertia_kg_m2;
         // A rigid body's principal moments obey the triangle inequality.
         if ixx + iyy < izz || iyy + izz < ixx || izz + ixx < iyy {

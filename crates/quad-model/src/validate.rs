@@ -58,3 +58,11 @@ pub fn all_in_range(field: &str, values: &[f64], min: f64, max: f64) -> Result<(
     }
     Ok(())
 }
+
+/// Checks every component of a vector with [`in_range_open_min`], naming the index.
+pub fn all_in_range_open_min(field: &str, values: &[f64], min: f64, max: f64) -> Result<(), ParamError> {
+    for (i, v) in values.iter().enumerate() {
+        in_range_open_min(&format!("{field}[{i}]"), *v, min, max)?;
+    }
+    Ok(())
+}

@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::rng::Rng;
-use crate::validate::{all_in_range, in_range, in_range_open_min, ParamError};
+use crate::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
 
 /// Anything that gives the wind velocity over a simulation step.
 pub trait WindModel {
@@ -121,9 +121,7 @@ impl WindParams {
             } => {
                 all_in_range("mean_velocity_mps", mean_velocity_mps, -MAX_WIND, MAX_WIND)?;
                 all_in_range("sigma_mps", sigma_mps, 0.0, 20.0)?;
-                for (i, l) in length_scale_m.iter().enumerate() {
-                    in_range_open_min(&format!("length_scale_m[{i}]"), *l, 0.0, 1.0e4)?;
-                }
+                all_in_range_open_min("length_scale_m", length_scale_m, 0.0, 1.0e4)?;
                 in_range("onset_s", *onset_s, 0.0, 1.0e6)
             }
         }

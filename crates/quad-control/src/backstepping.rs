@@ -16,7 +16,7 @@
 //!
 //! - **Altitude** (eq. 20, `u1`): `u1 = m (z''_des + g) / (c(phi) c(theta))` with
 //!   `b4 = 1/m` (the paper uses `b4` without defining it); the cosine is guarded
-//!   from below by [`MIN_TILT_COSINE`].
+//!   from below by [`MIN_TILT_COSINE`](crate::common::MIN_TILT_COSINE).
 //! - **Attitude** (eq. 20, `u2, u3, u4`): the paper divides by `b_i = 1/I_i` and
 //!   subtracts `a_i` times products of Euler rates, which is the inverse of its
 //!   model (7)-(9), itself the small-angle form of the rigid-body equations (with
@@ -51,8 +51,8 @@ use quad_model::validate::{all_in_range, all_in_range_open_min, in_range, in_ran
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::common::{
-    check_inputs, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput, Controller, ControllerKind,
-    ControllerStatus, FlightState, Handover, MIN_TILT_COSINE,
+    check_inputs, collective_thrust_n, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput,
+    Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
 };
 use crate::trajectory::Reference;
 
@@ -214,13 +214,11 @@ impl CommandFilter {
     }
 }
 
-/// Integral terms: all zero for plain backstepping.
+/// Integral gains (`lambda`): all zero for plain backstepping.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct IntegralTerms {
     position: Vector3<f64>,
     attitude: Vector3<f64>,
-    limit_position: f64,
-    limit_attitude: f64,
 }
 
 /// Plain or integral backstepping (see the module documentation).
@@ -232,8 +230,7 @@ pub struct BacksteppingController {
     vehicle: VehicleParams,
     mixer: Mixer,
     inertia: Matrix3<f64>,
-    integral_position_m_s: Vector3<f64>,
-    integral_attitude_rad_s: Vector3<f64>,
+    integrators: Integrators,
     roll_filter: CommandFilter,
     pitch_filter: CommandFilter,
     filters_initialised: bool,
@@ -245,10 +242,13 @@ impl BacksteppingController {
     /// Plain backstepping for the nominal vehicle `vehicle`.
     pub fn new(gains: BacksteppingGains, vehicle: &VehicleParams) -> Result<Self, ParamError> {
         gains.validate()?;
+        // Clamps of zero keep both integrals at zero, so a handed-over integral is
+        // dropped rather than acted on.
         Ok(Self::build(
             ControllerKind::Backstepping,
             gains,
             IntegralTerms::default(),
+            Integrators::new(0.0, 0.0),
             vehicle,
         ))
     }
@@ -259,18 +259,24 @@ impl BacksteppingController {
         let lambda = IntegralTerms {
             position: Vector3::from(gains.integral_position),
             attitude: Vector3::from(gains.integral_attitude),
-            limit_position: gains.integral_limit_position_m_s,
-            limit_attitude: gains.integral_limit_attitude_rad_s,
         };
+        let integrators = Integrators::new(gains.integral_limit_position_m_s, gains.integral_limit_attitude_rad_s);
         Ok(Self::build(
             ControllerKind::IntegralBackstepping,
             gains.backstepping(),
             lambda,
+            integrators,
             vehicle,
         ))
     }
 
-    fn build(kind: ControllerKind, gains: BacksteppingGains, lambda: IntegralTerms, vehicle: &VehicleParams) -> Self {
+    fn build(
+        kind: ControllerKind,
+        gains: BacksteppingGains,
+        lambda: IntegralTerms,
+        integrators: Integrators,
+        vehicle: &VehicleParams,
+    ) -> Self {
         Self {
             kind,
             gains,
@@ -278,8 +284,7 @@ impl BacksteppingController {
             vehicle: vehicle.clone(),
             mixer: Mixer::new(vehicle),
             inertia: Matrix3::from_diagonal(&Vector3::from(vehicle.inertia_kg_m2)),
-            integral_position_m_s: Vector3::zeros(),
-            integral_attitude_rad_s: Vector3::zeros(),
+            integrators,
             roll_filter: CommandFilter::default(),
             pitch_filter: CommandFilter::default(),
             filters_initialised: false,
@@ -320,17 +325,13 @@ impl Controller for BacksteppingController {
     fn update(&mut self, state: &FlightState, reference: &Reference, dt_s: f64) -> Result<ControlOutput, ControlError> {
         check_inputs(state, reference, dt_s)?;
         let g = self.vehicle.gravity_mps2;
-        let m = self.vehicle.mass_kg;
         let (angles, euler_rates) = euler_state(state);
 
         // Position and altitude subsystems (x, y: ours; z: eq. (20), u1).
         let position_error = reference.position_m - state.position_m;
         let velocity_error = reference.velocity_mps - state.velocity_mps;
-        if !self.last_saturated {
-            self.integral_position_m_s += position_error * dt_s;
-        }
-        let limit = self.lambda.limit_position;
-        self.integral_position_m_s = self.integral_position_m_s.map(|v| v.clamp(-limit, limit));
+        self.integrators
+            .integrate_position(&position_error, dt_s, self.last_saturated);
         let mut accel_des = Vector3::zeros();
         let mut lyapunov = [0.0; 6];
         for axis in 0..3 {
@@ -341,13 +342,12 @@ impl Controller for BacksteppingController {
                 self.gains.position[axis],
                 self.gains.velocity[axis],
                 self.lambda.position[axis],
-                self.integral_position_m_s[axis],
+                self.integrators.position_m_s[axis],
             );
             accel_des[axis] = a;
             lyapunov[axis] = v;
         }
-        let tilt_cosine = (angles.roll_rad.cos() * angles.pitch_rad.cos()).max(MIN_TILT_COSINE);
-        let thrust_n = (m * (accel_des.z + g) / tilt_cosine).max(0.0);
+        let thrust_n = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
 
         // Desired roll and pitch, smoothed with their derivatives by the command filter.
         let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, self.gains.max_tilt_rad, 0.2 * g);
@@ -378,11 +378,8 @@ impl Controller for BacksteppingController {
         let mut attitude_error = eta_r - eta;
         attitude_error.z = wrap_angle(attitude_error.z);
         let attitude_rate_error = eta_rate_r - euler_rates;
-        if !self.last_saturated {
-            self.integral_attitude_rad_s += attitude_error * dt_s;
-        }
-        let limit = self.lambda.limit_attitude;
-        self.integral_attitude_rad_s = self.integral_attitude_rad_s.map(|v| v.clamp(-limit, limit));
+        self.integrators
+            .integrate_attitude(&attitude_error, dt_s, self.last_saturated);
         let mut eta_accel_des = Vector3::zeros();
         for axis in 0..3 {
             let (a, _, v) = backstep_axis(
@@ -392,7 +389,7 @@ impl Controller for BacksteppingController {
                 self.gains.attitude[axis],
                 self.gains.rate[axis],
                 self.lambda.attitude[axis],
-                self.integral_attitude_rad_s[axis],
+                self.integrators.attitude_rad_s[axis],
             );
             eta_accel_des[axis] = a;
             lyapunov[3 + axis] = v;
@@ -431,8 +428,7 @@ impl Controller for BacksteppingController {
     }
 
     fn reset(&mut self) {
-        self.integral_position_m_s = Vector3::zeros();
-        self.integral_attitude_rad_s = Vector3::zeros();
+        self.integrators.clear();
         self.roll_filter = CommandFilter::default();
         self.pitch_filter = CommandFilter::default();
         self.filters_initialised = false;
@@ -445,15 +441,10 @@ impl Controller for BacksteppingController {
     }
 
     fn handover(&self) -> Handover {
-        Handover {
-            position_integral_m_s: self.integral_position_m_s,
-            attitude_integral_rad_s: self.integral_attitude_rad_s,
-        }
+        self.integrators.handover()
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let (lp, la) = (self.lambda.limit_position, self.lambda.limit_attitude);
-        self.integral_position_m_s = from.position_integral_m_s.map(|v| v.clamp(-lp, lp));
-        self.integral_attitude_rad_s = from.attitude_integral_rad_s.map(|v| v.clamp(-la, la));
+        self.integrators.take_over(from);
     }
 }

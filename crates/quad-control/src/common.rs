@@ -6,7 +6,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use quad_model::attitude::{euler_rates_from_body_rates, EulerAngles};
-use quad_model::{Allocation, VehicleState, Wrench};
+use quad_model::{Allocation, VehicleParams, VehicleState, Wrench};
 
 use crate::trajectory::Reference;
 
@@ -189,6 +189,86 @@ pub(crate) fn euler_state(state: &FlightState) -> (EulerAngles, Vector3<f64>) {
 /// of eq. (20)'s `u1 = ... / (b4 c(phi) c(theta))` when the vehicle tilts toward
 /// 90 degrees (at most a 2x thrust boost, reached at 60 degrees of tilt).
 pub const MIN_TILT_COSINE: f64 = 0.5;
+
+/// Collective thrust that gives the desired vertical acceleration `accel_z_mps2` at
+/// the vehicle's current tilt: `u1 = m (a_z + g) / (c(phi) c(theta))` (eq. (20)'s
+/// altitude law with `b4 = 1/m`), the cosine guarded by [`MIN_TILT_COSINE`] and the
+/// thrust never negative (rotors only push). Every controller ends its altitude law
+/// here, so they differ in the desired acceleration, not in this step.
+pub(crate) fn collective_thrust_n(vehicle: &VehicleParams, accel_z_mps2: f64, angles: &EulerAngles) -> f64 {
+    let tilt_cosine = (angles.roll_rad.cos() * angles.pitch_rad.cos()).max(MIN_TILT_COSINE);
+    (vehicle.mass_kg * (accel_z_mps2 + vehicle.gravity_mps2) / tilt_cosine).max(0.0)
+}
+
+/// The integrated position and attitude errors of a controller with integral
+/// action, with their anti-windup: each component is clamped to its limit, and
+/// nothing is integrated on a step after the rotors saturated. What a controller
+/// hands over ([`Handover`]) and takes over, clamped to its own limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Integrators {
+    /// Integrated x, y, z position error, m s.
+    pub(crate) position_m_s: Vector3<f64>,
+    /// Integrated roll, pitch, yaw error, rad s.
+    pub(crate) attitude_rad_s: Vector3<f64>,
+    limit_position_m_s: f64,
+    limit_attitude_rad_s: f64,
+}
+
+impl Integrators {
+    /// Zero integrals with these clamps (clamps of zero: no integral action).
+    pub(crate) fn new(limit_position_m_s: f64, limit_attitude_rad_s: f64) -> Self {
+        Self {
+            position_m_s: Vector3::zeros(),
+            attitude_rad_s: Vector3::zeros(),
+            limit_position_m_s,
+            limit_attitude_rad_s,
+        }
+    }
+
+    /// Adds `error dt_s` to the position integral unless `saturated`, then clamps.
+    pub(crate) fn integrate_position(&mut self, error: &Vector3<f64>, dt_s: f64, saturated: bool) {
+        integrate_clamped(&mut self.position_m_s, error, dt_s, saturated, self.limit_position_m_s);
+    }
+
+    /// Adds `error dt_s` to the attitude integral unless `saturated`, then clamps.
+    pub(crate) fn integrate_attitude(&mut self, error: &Vector3<f64>, dt_s: f64, saturated: bool) {
+        integrate_clamped(
+            &mut self.attitude_rad_s,
+            error,
+            dt_s,
+            saturated,
+            self.limit_attitude_rad_s,
+        );
+    }
+
+    /// Back to zero (the clamps stay).
+    pub(crate) fn clear(&mut self) {
+        self.position_m_s = Vector3::zeros();
+        self.attitude_rad_s = Vector3::zeros();
+    }
+
+    /// The integrals, for a successor.
+    pub(crate) fn handover(&self) -> Handover {
+        Handover {
+            position_integral_m_s: self.position_m_s,
+            attitude_integral_rad_s: self.attitude_rad_s,
+        }
+    }
+
+    /// A predecessor's integrals, clamped to these limits.
+    pub(crate) fn take_over(&mut self, from: &Handover) {
+        let (lp, la) = (self.limit_position_m_s, self.limit_attitude_rad_s);
+        self.position_m_s = from.position_integral_m_s.map(|v| v.clamp(-lp, lp));
+        self.attitude_rad_s = from.attitude_integral_rad_s.map(|v| v.clamp(-la, la));
+    }
+}
+
+fn integrate_clamped(integral: &mut Vector3<f64>, error: &Vector3<f64>, dt_s: f64, saturated: bool, limit: f64) {
+    if !saturated {
+        *integral += error * dt_s;
+    }
+    *integral = integral.map(|v| v.clamp(-limit, limit));
+}
 
 /// Wraps an angle to [-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {

@@ -31,8 +31,8 @@ use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::IntegralBacksteppingGains;
 use crate::common::{
-    check_inputs, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput, Controller, ControllerKind,
-    ControllerStatus, FlightState, Handover, MIN_TILT_COSINE,
+    check_inputs, collective_thrust_n, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput,
+    Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
 };
 use crate::trajectory::Reference;
 
@@ -124,8 +124,7 @@ pub struct PidController {
     vehicle: VehicleParams,
     mixer: Mixer,
     inertia: Matrix3<f64>,
-    integral_position_m_s: Vector3<f64>,
-    integral_attitude_rad_s: Vector3<f64>,
+    integrators: Integrators,
     last_saturated: bool,
     status: ControllerStatus,
 }
@@ -135,12 +134,11 @@ impl PidController {
     pub fn new(gains: PidGains, vehicle: &VehicleParams) -> Result<Self, ParamError> {
         gains.validate()?;
         Ok(Self {
+            integrators: Integrators::new(gains.integral_limit_position_m_s, gains.integral_limit_attitude_rad_s),
             gains,
             vehicle: vehicle.clone(),
             mixer: Mixer::new(vehicle),
             inertia: Matrix3::from_diagonal(&Vector3::from(vehicle.inertia_kg_m2)),
-            integral_position_m_s: Vector3::zeros(),
-            integral_attitude_rad_s: Vector3::zeros(),
             last_saturated: false,
             status: ControllerStatus::default(),
         })
@@ -165,29 +163,22 @@ impl Controller for PidController {
 
         let position_error = reference.position_m - state.position_m;
         let velocity_error = reference.velocity_mps - state.velocity_mps;
-        if !self.last_saturated {
-            self.integral_position_m_s += position_error * dt_s;
-        }
-        let limit = k.integral_limit_position_m_s;
-        self.integral_position_m_s = self.integral_position_m_s.map(|v| v.clamp(-limit, limit));
+        self.integrators
+            .integrate_position(&position_error, dt_s, self.last_saturated);
         let accel_des = Vector3::from(k.position_kp).component_mul(&position_error)
-            + Vector3::from(k.position_ki).component_mul(&self.integral_position_m_s)
+            + Vector3::from(k.position_ki).component_mul(&self.integrators.position_m_s)
             + Vector3::from(k.position_kd).component_mul(&velocity_error);
-        let tilt_cosine = (angles.roll_rad.cos() * angles.pitch_rad.cos()).max(MIN_TILT_COSINE);
-        let thrust_n = (self.vehicle.mass_kg * (accel_des.z + g) / tilt_cosine).max(0.0);
+        let thrust_n = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
         let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, k.max_tilt_rad, 0.2 * g);
 
         let mut attitude_error = Vector3::new(roll_des, pitch_des, reference.yaw_rad)
             - Vector3::new(angles.roll_rad, angles.pitch_rad, angles.yaw_rad);
         attitude_error.z = wrap_angle(attitude_error.z);
-        if !self.last_saturated {
-            self.integral_attitude_rad_s += attitude_error * dt_s;
-        }
-        let limit = k.integral_limit_attitude_rad_s;
-        self.integral_attitude_rad_s = self.integral_attitude_rad_s.map(|v| v.clamp(-limit, limit));
+        self.integrators
+            .integrate_attitude(&attitude_error, dt_s, self.last_saturated);
         let rate_error = Vector3::new(0.0, 0.0, reference.yaw_rate_radps) - euler_rates;
         let angular_accel_des = Vector3::from(k.attitude_kp).component_mul(&attitude_error)
-            + Vector3::from(k.attitude_ki).component_mul(&self.integral_attitude_rad_s)
+            + Vector3::from(k.attitude_ki).component_mul(&self.integrators.attitude_rad_s)
             + Vector3::from(k.attitude_kd).component_mul(&rate_error);
         let moment_nm = self.inertia * angular_accel_des;
 
@@ -205,8 +196,7 @@ impl Controller for PidController {
     }
 
     fn reset(&mut self) {
-        self.integral_position_m_s = Vector3::zeros();
-        self.integral_attitude_rad_s = Vector3::zeros();
+        self.integrators.clear();
         self.last_saturated = false;
         self.status = ControllerStatus::default();
     }
@@ -216,18 +206,10 @@ impl Controller for PidController {
     }
 
     fn handover(&self) -> Handover {
-        Handover {
-            position_integral_m_s: self.integral_position_m_s,
-            attitude_integral_rad_s: self.integral_attitude_rad_s,
-        }
+        self.integrators.handover()
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let (lp, la) = (
-            self.gains.integral_limit_position_m_s,
-            self.gains.integral_limit_attitude_rad_s,
-        );
-        self.integral_position_m_s = from.position_integral_m_s.map(|v| v.clamp(-lp, lp));
-        self.integral_attitude_rad_s = from.attitude_integral_rad_s.map(|v| v.clamp(-la, la));
+        self.integrators.take_over(from);
     }
 }

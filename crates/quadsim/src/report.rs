@@ -38,6 +38,24 @@ pub struct ControllerMetrics {
     pub wall_time_s: f64,
 }
 
+/// The keys of one controller's entry in `metrics.json`, in the order written: the
+/// contract the README documents, which the tests hold the serialised
+/// [`ControllerMetrics`] to (a field added to [`Metrics`] must be added here, and
+/// to the README, on purpose).
+pub const METRICS_JSON_KEYS: [&str; 11] = [
+    "rmse_m",
+    "rmse_before_disturbance_m",
+    "rmse_after_disturbance_m",
+    "max_error_after_disturbance_m",
+    "recovery_time_s",
+    "steady_state_error_m",
+    "max_tilt_rad",
+    "saturation_fraction",
+    "diverged",
+    "steps",
+    "wall_time_s",
+];
+
 impl ControllerMetrics {
     /// The core's metrics plus the wall time measured around the call.
     pub fn new(m: &Metrics, wall_time_s: f64) -> Self {
@@ -312,19 +330,7 @@ mod tests {
         let value: serde_json::Value = serde_json::from_str(&file.to_json()).expect("valid JSON");
         let pid = &value["controllers"]["pid"];
         let keys: Vec<&str> = pid.as_object().expect("object").keys().map(String::as_str).collect();
-        let mut expected = vec![
-            "rmse_m",
-            "rmse_before_disturbance_m",
-            "rmse_after_disturbance_m",
-            "max_error_after_disturbance_m",
-            "recovery_time_s",
-            "steady_state_error_m",
-            "max_tilt_rad",
-            "saturation_fraction",
-            "diverged",
-            "steps",
-            "wall_time_s",
-        ];
+        let mut expected = METRICS_JSON_KEYS.to_vec();
         expected.sort_unstable();
         assert_eq!(keys, expected);
         assert!(pid["recovery_time_s"].is_null());

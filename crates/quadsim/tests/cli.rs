@@ -7,24 +7,12 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+use quadsim::report::METRICS_JSON_KEYS;
+
 /// Exit codes documented in `quadsim --help`.
 const EXIT_USAGE: i32 = 2;
 const EXIT_INVALID_SCENARIO: i32 = 3;
 const EXIT_OUTPUT: i32 = 4;
-
-const METRIC_KEYS: [&str; 11] = [
-    "rmse_m",
-    "rmse_before_disturbance_m",
-    "rmse_after_disturbance_m",
-    "max_error_after_disturbance_m",
-    "recovery_time_s",
-    "steady_state_error_m",
-    "max_tilt_rad",
-    "saturation_fraction",
-    "diverged",
-    "steps",
-    "wall_time_s",
-];
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -367,7 +355,7 @@ fn the_paper_scenario_writes_every_file_and_metrics_json_has_the_exact_shape() {
     let mut names: Vec<&str> = controllers.keys().map(String::as_str).collect();
     names.sort_unstable();
     assert_eq!(names, ["backstepping", "integral_backstepping", "pid"]);
-    let mut expected_keys = METRIC_KEYS.to_vec();
+    let mut expected_keys = METRICS_JSON_KEYS.to_vec();
     expected_keys.sort_unstable();
     for (name, m) in controllers {
         let mut keys: Vec<&str> = m

@@ -22,6 +22,11 @@ fn config(rel: &str) -> String {
     workspace().join("config").join(rel).display().to_string()
 }
 
+/// The path of `config/scenarios/<name>.yaml`.
+fn config_scenario(name: &str) -> String {
+    config(&format!("scenarios/{name}.yaml"))
+}
+
 /// A fresh, empty temporary directory for one test, removed again when the test
 /// passes (kept for a look when it fails).
 struct TempDir(PathBuf);
@@ -29,9 +34,6 @@ struct TempDir(PathBuf);
 impl TempDir {
     fn join(&self, rel: &str) -> PathBuf {
         self.0.join(rel)
-    }
-    fn display(&self) -> std::path::Display<'_> {
-        self.0.display()
     }
 }
 
@@ -65,12 +67,31 @@ fn quadsim(args: &[&str]) -> Output {
         .expect("run quadsim")
 }
 
+/// `quadsim run --scenario <scenario> --controller <controller> <options> --out <out>`.
+fn run(scenario: &str, controller: &str, options: &[&str], out: &Path) -> Output {
+    let out = out.display().to_string();
+    let head = ["run", "--scenario", scenario, "--controller", controller];
+    quadsim(&[&head[..], options, &["--out", &out]].concat())
+}
+
+/// `quadsim compare --scenario <scenario> <options> --out <out>` (`--controllers`,
+/// if any, among the options).
+fn compare(scenario: &str, options: &[&str], out: &Path) -> Output {
+    let out = out.display().to_string();
+    quadsim(&[&["compare", "--scenario", scenario], options, &["--out", &out]].concat())
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 fn stdout(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Asserts exit code 0, showing stderr otherwise.
+fn assert_succeeds(out: &Output) {
+    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(out));
 }
 
 /// Asserts the exit code, that nothing panicked, and that stderr holds every `needle`.
@@ -101,15 +122,7 @@ const HOVER_BODY: &str = "duration_s: 2.0\ndt_s: 0.001\ntrajectory:\n  type: hov
 #[test]
 fn a_missing_scenario_file_is_exit_3_naming_the_file() {
     let dir = temp_dir("missing");
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        "config/scenarios/no_such_file.yaml",
-        "--controller",
-        "pid",
-        "--out",
-        &dir.display().to_string(),
-    ]);
+    let out = run("config/scenarios/no_such_file.yaml", "pid", &[], &dir);
     assert_fails(
         &out,
         EXIT_INVALID_SCENARIO,
@@ -123,13 +136,7 @@ fn yaml_that_does_not_parse_is_exit_3_with_line_and_column() {
     let path = dir.join("broken.yaml");
     // A YAML syntax error (not a type error): a second `:` in a plain value on line 3.
     std::fs::write(&path, "name: broken\ndescription: a\nduration_s: 5.0: 3\ndt_s: 0.001\n").expect("write");
-    let out = quadsim(&[
-        "compare",
-        "--scenario",
-        &path.display().to_string(),
-        "--out",
-        &dir.join("out").display().to_string(),
-    ]);
+    let out = compare(&path.display().to_string(), &[], &dir.join("out"));
     assert_fails(
         &out,
         EXIT_INVALID_SCENARIO,
@@ -199,17 +206,7 @@ fn a_value_out_of_range_in_the_file_is_exit_3_with_field_value_and_range() {
 #[test]
 fn an_override_out_of_range_is_exit_3_with_field_value_and_range() {
     let dir = temp_dir("range-override");
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--controller",
-        "pid",
-        "--duration-s",
-        "-1",
-        "--out",
-        &dir.display().to_string(),
-    ]);
+    let out = run(&config_scenario("paper"), "pid", &["--duration-s", "-1"], &dir);
     assert_fails(
         &out,
         EXIT_INVALID_SCENARIO,
@@ -220,59 +217,26 @@ fn an_override_out_of_range_is_exit_3_with_field_value_and_range() {
 #[test]
 fn an_unknown_controller_is_a_usage_error_listing_the_names() {
     let dir = temp_dir("controller");
-    let out_dir = dir.display().to_string();
-    let run = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--controller",
-        "lqr",
-        "--out",
-        &out_dir,
-    ]);
+    let paper = config_scenario("paper");
     assert_fails(
-        &run,
+        &run(&paper, "lqr", &[], &dir),
         EXIT_USAGE,
         &["unknown controller `lqr`", "pid, backstepping, integral_backstepping"],
     );
-    let compare = quadsim(&[
-        "compare",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--controllers",
-        "pid,sliding_mode",
-        "--out",
-        &out_dir,
-    ]);
-    assert_fails(&compare, EXIT_USAGE, &["unknown controller `sliding_mode`"]);
+    assert_fails(
+        &compare(&paper, &["--controllers", "pid,sliding_mode"], &dir),
+        EXIT_USAGE,
+        &["unknown controller `sliding_mode`"],
+    );
 }
 
 #[test]
 fn a_bad_number_is_a_usage_error() {
     let dir = temp_dir("bad-number");
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--controller",
-        "pid",
-        "--dt-s",
-        "fast",
-        "--out",
-        &dir.display().to_string(),
-    ]);
+    let paper = config_scenario("paper");
+    let out = run(&paper, "pid", &["--dt-s", "fast"], &dir);
     assert_fails(&out, EXIT_USAGE, &["--dt-s", "fast"]);
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--controller",
-        "pid",
-        "--sample-period-s",
-        "0",
-        "--out",
-        &dir.display().to_string(),
-    ]);
+    let out = run(&paper, "pid", &["--sample-period-s", "0"], &dir);
     assert_fails(&out, EXIT_USAGE, &["--sample-period-s", "not a positive number"]);
 }
 
@@ -282,17 +246,7 @@ fn an_output_directory_that_cannot_be_written_is_exit_4() {
     let file = dir.join("a_file");
     std::fs::write(&file, "not a directory").expect("write");
     for out_dir in [file.clone(), file.join("sub")] {
-        let out = quadsim(&[
-            "run",
-            "--scenario",
-            &config("scenarios/hover_gust.yaml"),
-            "--controller",
-            "pid",
-            "--duration-s",
-            "1",
-            "--out",
-            &out_dir.display().to_string(),
-        ]);
+        let out = run(&config_scenario("hover_gust"), "pid", &["--duration-s", "1"], &out_dir);
         assert_fails(&out, EXIT_OUTPUT, &["output directory", &out_dir.display().to_string()]);
     }
 }
@@ -314,14 +268,8 @@ fn png_size(path: &Path) -> (u32, u32) {
 #[test]
 fn the_paper_scenario_writes_every_file_and_metrics_json_has_the_exact_shape() {
     let dir = temp_dir("paper");
-    let out = quadsim(&[
-        "compare",
-        "--scenario",
-        &config("scenarios/paper.yaml"),
-        "--out",
-        &dir.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(&out));
+    let out = compare(&config_scenario("paper"), &[], &dir);
+    assert_succeeds(&out);
 
     // Every file.
     let names = [
@@ -428,21 +376,9 @@ fn the_paper_scenario_writes_every_file_and_metrics_json_has_the_exact_shape() {
 fn run_writes_one_controller_and_compare_keeps_the_order_given() {
     let dir = temp_dir("run");
     let run_dir = dir.join("run");
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/hover_gust.yaml"),
-        "--controller",
-        "integral_backstepping",
-        "--duration-s",
-        "12",
-        "--dt-s",
-        "0.002",
-        "--no-plots",
-        "--out",
-        &run_dir.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let hover_gust = config_scenario("hover_gust");
+    let options = ["--duration-s", "12", "--dt-s", "0.002", "--no-plots"];
+    assert_succeeds(&run(&hover_gust, "integral_backstepping", &options, &run_dir));
     let json = read_json(&run_dir.join("metrics.json"));
     let controllers = json["controllers"].as_object().expect("object");
     assert_eq!(controllers.len(), 1);
@@ -451,20 +387,15 @@ fn run_writes_one_controller_and_compare_keeps_the_order_given() {
     assert!(!run_dir.join("position.png").exists(), "--no-plots");
 
     let compare_dir = dir.join("compare");
-    let out = quadsim(&[
-        "compare",
-        "--scenario",
-        &config("scenarios/hover_gust.yaml"),
+    let options = [
         "--controllers",
         "integral_backstepping,pid,integral_backstepping",
         "--duration-s",
         "3",
         "--no-csv",
         "--no-plots",
-        "--out",
-        &compare_dir.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    ];
+    assert_succeeds(&compare(&hover_gust, &options, &compare_dir));
     let text = std::fs::read_to_string(compare_dir.join("metrics.json")).expect("json");
     let ib = text.find("\"integral_backstepping\"").expect("ib");
     let pid = text.find("\"pid\"").expect("pid");
@@ -483,10 +414,7 @@ fn the_seed_override_draws_another_turbulence_and_the_same_seed_repeats_bit_for_
     let dir = temp_dir("seed");
     let metrics = |seed: &str, sub: &str| {
         let out_dir = dir.join(sub);
-        let out = quadsim(&[
-            "compare",
-            "--scenario",
-            &config("scenarios/turbulence.yaml"),
+        let options = [
             "--controllers",
             "pid",
             "--duration-s",
@@ -495,10 +423,8 @@ fn the_seed_override_draws_another_turbulence_and_the_same_seed_repeats_bit_for_
             seed,
             "--no-csv",
             "--no-plots",
-            "--out",
-            &out_dir.display().to_string(),
-        ]);
-        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+        ];
+        assert_succeeds(&compare(&config_scenario("turbulence"), &options, &out_dir));
         let mut m = read_json(&out_dir.join("metrics.json"))["controllers"]["pid"].clone();
         m.as_object_mut().expect("object").remove("wall_time_s");
         m
@@ -513,22 +439,9 @@ fn the_seed_override_draws_another_turbulence_and_the_same_seed_repeats_bit_for_
 #[test]
 fn a_seed_for_a_wind_without_randomness_is_noted_not_refused() {
     let dir = temp_dir("seed-note");
-    let out = quadsim(&[
-        "run",
-        "--scenario",
-        &config("scenarios/hover_gust.yaml"),
-        "--controller",
-        "pid",
-        "--duration-s",
-        "1",
-        "--seed",
-        "5",
-        "--no-plots",
-        "--no-csv",
-        "--out",
-        &dir.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let options = ["--duration-s", "1", "--seed", "5", "--no-plots", "--no-csv"];
+    let out = run(&config_scenario("hover_gust"), "pid", &options, &dir);
+    assert_succeeds(&out);
     assert!(stderr(&out).contains("--seed 5 has no effect"), "{}", stderr(&out));
 }
 
@@ -568,7 +481,7 @@ fn every_subcommand_has_help() {
         ("check", vec!["--scenario"]),
     ] {
         let out = quadsim(&[sub, "--help"]);
-        assert_eq!(out.status.code(), Some(0));
+        assert_succeeds(&out);
         let text = stdout(&out);
         for needle in needles {
             assert!(text.contains(needle), "{sub} --help lacks {needle}: {text}");

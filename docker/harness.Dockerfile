@@ -17,6 +17,7 @@ RUN apt-get update \
     && apt-get install -y --no-install-recommends python3 python3-venv python3-dev gcc g++ make \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/quadrotor
+COPY scripts/lib scripts/lib
 COPY tests/harness tests/harness
 COPY msgs msgs
 COPY docker/offline/pip docker/offline/pip

@@ -20,7 +20,8 @@ REPO="$(cd "$HERE/../.." && pwd)"
 VENV="$REPO/.venv-crosscheck"
 REQUIREMENTS="$HERE/requirements.txt"
 PYTHON="${PYTHON:-python3}"
-STAMP="$VENV/.requirements-sha256"
+# shellcheck source=scripts/lib/venv.sh
+source "$REPO/scripts/lib/venv.sh"
 
 if ! command -v "$PYTHON" >/dev/null 2>&1; then
     echo "run.sh: $PYTHON not found" >&2
@@ -31,28 +32,7 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 1
 fi
 
-# The environment is keyed on the pins and on the interpreter that built it.
-want_hash="$(
-    {
-        cat "$REQUIREMENTS"
-        "$PYTHON" -c 'import sys; print(sys.executable, sys.version)'
-    } | sha256sum | cut -d' ' -f1
-)"
-have_hash=""
-if [[ -x "$VENV/bin/python" && -f "$STAMP" ]]; then
-    have_hash="$(cat "$STAMP")"
-fi
-if [[ "$have_hash" != "$want_hash" ]]; then
-    echo "run.sh: creating $VENV" >&2
-    rm -rf "$VENV"
-    if ! "$PYTHON" -m venv "$VENV"; then
-        echo "run.sh: '$PYTHON -m venv' failed (on Debian: apt-get install python3-venv)" >&2
-        exit 1
-    fi
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-        --no-deps --only-binary=:all: -r "$REQUIREMENTS"
-    echo "$want_hash" >"$STAMP"
-fi
+pinned_venv "$VENV" "$REQUIREMENTS" "$PYTHON"
 
 cd "$REPO"
 cargo build --release -p quad-model --example replay_wrench

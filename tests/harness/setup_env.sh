@@ -27,9 +27,10 @@ VENV="$REPO/.venv-harness"
 REQUIREMENTS="$HERE/requirements.txt"
 MSGS="$REPO/msgs/quadrotor_msgs"
 PYTHON="${PYTHON:-python3}"
-VENV_STAMP="$VENV/.requirements-sha256"
 MSGS_STAMP="$VENV/.quadrotor-msgs-sha256"
 BUILD="$VENV/.build/quadrotor_msgs"
+# shellcheck source=scripts/lib/venv.sh
+source "$REPO/scripts/lib/venv.sh"
 
 log() { echo "setup_env.sh: $*" >&2; }
 die() {
@@ -57,25 +58,8 @@ if command -v flock >/dev/null 2>&1; then
 fi
 
 # --- 1. the venv, keyed on the pins and on the interpreter that built it --------
-want_venv_hash="$(
-    {
-        cat "$REQUIREMENTS"
-        "$PYTHON" -c 'import sys; print(sys.executable, sys.version)'
-    } | sha256sum | cut -d' ' -f1
-)"
-have_venv_hash=""
-if [[ -x "$VENV/bin/python" && -f "$VENV_STAMP" ]]; then
-    have_venv_hash="$(cat "$VENV_STAMP")"
-fi
-if [[ "$have_venv_hash" != "$want_venv_hash" ]]; then
-    log "creating $VENV"
-    rm -rf "$VENV"
-    "$PYTHON" -m venv "$VENV" || die "'$PYTHON -m venv' failed (on Debian: apt-get install python3-venv)"
-    # empy is published as an sdist only (pure Python); everything else must be a wheel.
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-        --no-deps --only-binary=:all: --no-binary=empy -r "$REQUIREMENTS" >&2
-    echo "$want_venv_hash" >"$VENV_STAMP"
-fi
+# empy is published as an sdist only (pure Python); everything else must be a wheel.
+pinned_venv "$VENV" "$REQUIREMENTS" "$PYTHON" --no-binary=empy
 
 # --- 2. msgs/quadrotor_msgs, keyed on every file under it -----------------------
 # (and on this script, whose cmake flags shape the build).

@@ -47,7 +47,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use quad_model::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range, all_in_range_open_min, in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::common::{
@@ -166,18 +166,7 @@ impl IntegralBacksteppingGains {
         self.backstepping().validate()?;
         all_in_range("integral_position", &self.integral_position, 0.0, 1000.0)?;
         all_in_range("integral_attitude", &self.integral_attitude, 0.0, 1000.0)?;
-        in_range(
-            "integral_limit_position_m_s",
-            self.integral_limit_position_m_s,
-            0.0,
-            1000.0,
-        )?;
-        in_range(
-            "integral_limit_attitude_rad_s",
-            self.integral_limit_attitude_rad_s,
-            0.0,
-            1000.0,
-        )
+        Integrators::validate_limits(self.integral_limit_position_m_s, self.integral_limit_attitude_rad_s)
     }
 }
 

@@ -6,6 +6,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use quad_model::attitude::{euler_rates_from_body_rates, EulerAngles};
+use quad_model::validate::{in_range, ParamError};
 use quad_model::{Allocation, VehicleParams, VehicleState, Wrench};
 
 use crate::trajectory::Reference;
@@ -223,6 +224,12 @@ impl Integrators {
             limit_position_m_s,
             limit_attitude_rad_s,
         }
+    }
+
+    /// Checks the clamps, under the names every gain section gives them.
+    pub(crate) fn validate_limits(limit_position_m_s: f64, limit_attitude_rad_s: f64) -> Result<(), ParamError> {
+        in_range("integral_limit_position_m_s", limit_position_m_s, 0.0, 1000.0)?;
+        in_range("integral_limit_attitude_rad_s", limit_attitude_rad_s, 0.0, 1000.0)
     }
 
     /// Adds `error dt_s` to the position integral unless `saturated`, then clamps.

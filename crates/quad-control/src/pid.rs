@@ -26,7 +26,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use quad_model::validate::{all_in_range, all_in_range_open_min, in_range, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range, all_in_range_open_min, in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::IntegralBacksteppingGains;
@@ -102,18 +102,7 @@ impl PidGains {
         all_in_range("position_ki", &self.position_ki, 0.0, 1.0e5)?;
         all_in_range("attitude_ki", &self.attitude_ki, 0.0, 1.0e5)?;
         in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
-        in_range(
-            "integral_limit_position_m_s",
-            self.integral_limit_position_m_s,
-            0.0,
-            1000.0,
-        )?;
-        in_range(
-            "integral_limit_attitude_rad_s",
-            self.integral_limit_attitude_rad_s,
-            0.0,
-            1000.0,
-        )
+        Integrators::validate_limits(self.integral_limit_position_m_s, self.integral_limit_attitude_rad_s)
     }
 }
 

@@ -13,6 +13,7 @@ pub mod common;
 pub mod output;
 pub mod params;
 pub mod ros_args;
+pub mod writer;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -39,6 +39,29 @@ impl Nodes {
         }
     }
 
+    /// Nodes on `domain_id` instead of a fresh one from 10..=99.
+    fn on_domain(domain_id: u16) -> Self {
+        Self {
+            children: Vec::new(),
+            domain_id,
+        }
+    }
+
+    /// Sends `signal` (a `kill -s` name) to the `index`-th child started from `binary`.
+    fn signal(&self, binary: &str, index: usize, signal: &str) {
+        let (_, child) = self
+            .children
+            .iter()
+            .filter(|(b, _)| b == binary)
+            .nth(index)
+            .expect("started");
+        let status = Command::new("kill")
+            .args(["-s", signal, &child.id().to_string()])
+            .status()
+            .expect("kill");
+        assert!(status.success(), "kill -s {signal} {}", child.id());
+    }
+
     fn spawn(&mut self, binary: &str, args: &[&str]) {
         let child = Command::new(binary)
             .args(args)
@@ -237,6 +260,57 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
     let figures = tracking_figures(&stdout);
     assert_eq!(figures["diverged"].as_bool(), Some(false));
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.05, "{figures}");
+}
+
+/// The number after `label` in the plant's report (`label 12,` or `label 12`).
+fn count_after(stdout: &str, label: &str) -> u64 {
+    stdout
+        .lines()
+        .find_map(|l| l.split(label).nth(1))
+        .and_then(|rest| rest.split(',').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no `{label}` in {stdout}"))
+}
+
+/// A controller that goes silent without a goodbye (SIGSTOP: its reader stays
+/// matched until its participant's lease ends, 50 s, and never acknowledges
+/// again) fills the plant's reliable odometry window after 8,192 steps. The
+/// real-time plant must neither stall nor stop: it drops the refused odometry,
+/// replaces its writer, and a second, live controller flies the rest.
+/// On its own domain in 100..=109 (the other DDS tests use 10..=99).
+#[test]
+fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
+    let domain_id = 100 + (std::process::id() % 10) as u16;
+    let mut nodes = Nodes::on_domain(domain_id);
+    nodes.spawn(REFERENCE, &[]);
+    let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
+    nodes.spawn(CONTROLLER, &controller_args);
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    nodes.signal(CONTROLLER, 0, "STOP");
+    nodes.spawn(CONTROLLER, &controller_args);
+    // 16 s of flight in real time; the old plant gave up 18 s after the silence.
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    assert!(stdout.contains("plant: 16000 of 16000 steps"), "{stdout}");
+    let dropped = count_after(&stdout, "dropped odometry samples ");
+    let replacements = count_after(&stdout, "odometry writer replacements ");
+    assert!(
+        replacements >= 1,
+        "the silent reader filled the window:\n{stdout}\n{stderr}"
+    );
+    assert!(dropped >= 1, "{stdout}");
+    assert!(stderr.contains("replaced the writer"), "{stderr}");
+    // The live controller flew after the replacement: without it, every step from
+    // the full window (about 11 s) to the end (16 s) would be a failsafe step.
+    let failsafe_steps = count_after(&stdout, "failsafe steps ");
+    assert!(
+        failsafe_steps < 4000,
+        "failsafe steps {failsafe_steps}:\n{stdout}\n{stderr}"
+    );
+    assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
 
 /// Bad start-up configuration is refused with a message, before anything flies.

@@ -28,7 +28,7 @@ use anyhow::{anyhow, bail, Context as _};
 use futures::StreamExt;
 use nalgebra::Vector3;
 use ros2_client::log::LogLevel;
-use ros2_client::ParameterValue;
+use ros2_client::{Node, ParameterValue};
 
 use quad_control::{build_controller, ControllerKind, FlightState, Reference, Trajectory};
 use quad_model::attitude::tilt_rad;
@@ -40,6 +40,7 @@ use quad_msgs::{
 use quad_nodes::common::{
     get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, startup_only, topic_for,
 };
+use quad_nodes::writer::{ResilientPublisher, WhenRefused};
 use quad_nodes::{absolute_topic, data_qos, params, shutdown_signal, NodeSetup};
 use quad_sim::{Metrics, MetricsRecorder, Sample, Scenario};
 
@@ -190,15 +191,14 @@ async fn run() -> anyhow::Result<()> {
     let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
     let spin_task = tokio::spawn(spinner.spin());
 
-    let odom_pub = node
-        .create_publisher::<Odometry>(&topic_for::<Odometry>(&node, "odom")?, Some(data_qos()))
-        .map_err(|e| anyhow!("odom publisher: {e:?}"))?;
-    let clock_pub = node
-        .create_publisher::<Clock>(
-            &absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?,
-            Some(data_qos()),
-        )
-        .map_err(|e| anyhow!("clock publisher: {e:?}"))?;
+    let when_refused = when_refused(config.mode);
+    let odom_topic = topic_for::<Odometry>(&node, "odom")?;
+    let clock_topic = absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?;
+    let mut outlets = Outlets {
+        odom: ResilientPublisher::new(&mut node, "odometry", odom_topic, data_qos(), when_refused)?,
+        clock: ResilientPublisher::new(&mut node, "/clock", clock_topic, data_qos(), when_refused)?,
+        clock_every_steps: config.clock_every_steps,
+    };
     let command_sub = node
         .create_subscription::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
         .map_err(|e| anyhow!("command subscription: {e:?}"))?;
@@ -209,13 +209,77 @@ async fn run() -> anyhow::Result<()> {
         )
         .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
 
-    let outcome = fly(&node, &config, &odom_pub, &clock_pub, &command_sub, &reference_sub).await;
+    let outcome = fly(&mut node, &config, &mut outlets, &command_sub, &reference_sub).await;
 
-    drop((odom_pub, clock_pub, command_sub, reference_sub));
+    let delivery = Delivery::of(&outlets);
+    drop((outlets, command_sub, reference_sub));
     node.stop_spinner();
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
     let run = outcome?;
-    report(&config, &run)
+    report(&config, &run, &delivery)
+}
+
+/// How the plant's writers treat a full window (a matched reader that has stopped
+/// acknowledging: killed without a goodbye, or cut off from the network).
+///
+/// Real time: a 1 kHz loop cannot wait, and the flight must go on (the failsafe
+/// flies the vehicle when commands stop), so a refused sample is dropped at once.
+/// A full window already means some reader is 8,192 samples (8.2 s) behind;
+/// 0.1 s of refusals in a row rules out one that is just catching up, and is well
+/// inside the controller's `odom_timeout_s` (0.5 s), so a live controller sees a
+/// short gap, not its failsafe, when the writer is replaced.
+///
+/// Lock-step: every odometry must reach a live reader, however slow (the rclpy
+/// harness records them all), so the plant waits and retries; a reader that has
+/// let nothing through for 5 s of wall time (a live one acknowledges within its
+/// writer's heartbeat, 0.1 to 1 s) is taken for dead and the writer is replaced.
+fn when_refused(mode: TimingMode) -> WhenRefused {
+    match mode {
+        TimingMode::RealTime => WhenRefused::Drop {
+            replace_after: Duration::from_millis(100),
+        },
+        TimingMode::LockStep => WhenRefused::Wait {
+            replace_after: Duration::from_secs(5),
+        },
+    }
+}
+
+/// The plant's two writers.
+struct Outlets {
+    odom: ResilientPublisher<Odometry>,
+    clock: ResilientPublisher<Clock>,
+    clock_every_steps: usize,
+}
+
+impl Outlets {
+    /// Publishes the odometry of step `k` (and `/clock` every `clock_every_steps`).
+    fn publish(&mut self, node: &mut Node, state: &VehicleState, t: Time, k: usize) -> anyhow::Result<()> {
+        if k.is_multiple_of(self.clock_every_steps) {
+            self.clock.publish(node, Clock { clock: t })?;
+        }
+        self.odom
+            .publish(node, odometry_from_state(t, &FlightState::from(state)))
+    }
+}
+
+/// What the writers went through, for the report.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+struct Delivery {
+    dropped_odometry: u64,
+    odometry_writer_replacements: u64,
+    dropped_clock: u64,
+    clock_writer_replacements: u64,
+}
+
+impl Delivery {
+    fn of(outlets: &Outlets) -> Self {
+        Self {
+            dropped_odometry: outlets.odom.dropped,
+            odometry_writer_replacements: outlets.odom.replacements,
+            dropped_clock: outlets.clock.dropped,
+            clock_writer_replacements: outlets.clock.replacements,
+        }
+    }
 }
 
 /// What a flight leaves behind.
@@ -240,10 +304,9 @@ struct Run {
 
 #[allow(clippy::too_many_lines)] // One loop with two pacing modes reads best in one place.
 async fn fly(
-    node: &ros2_client::Node,
+    node: &mut Node,
     config: &PlantConfig,
-    odom_pub: &ros2_client::Publisher<Odometry>,
-    clock_pub: &ros2_client::Publisher<Clock>,
+    outlets: &mut Outlets,
     command_sub: &ros2_client::Subscription<RotorCommand>,
     reference_sub: &ros2_client::Subscription<TrajectoryReference>,
 ) -> anyhow::Result<Run> {
@@ -298,33 +361,8 @@ async fn fly(
     let mut k = 0usize;
     let mut wind_mps = wind.velocity_mps(0.0, dt);
     let mut current_stamp = stamp(0, dt)?;
-    let clock_every = config.clock_every_steps;
-    let publish = |state: &VehicleState,
-                   t: Time,
-                   published_at: &mut BTreeMap<(i32, u32), Instant>,
-                   k: usize|
-     -> anyhow::Result<()> {
-        published_at.entry((t.sec, t.nanosec)).or_insert_with(Instant::now);
-        if k.is_multiple_of(clock_every) {
-            clock_pub
-                .publish(Clock { clock: t })
-                .map_err(|e| anyhow!("publish /clock: {e:?}"))?;
-        }
-        // A slow reader can fill the reliable writer's window (WouldBlock after
-        // 100 ms): wait and retry for up to 10 s rather than end the flight.
-        let mut message = odometry_from_state(t, &FlightState::from(state));
-        for _ in 0..100 {
-            match odom_pub.publish(message) {
-                Ok(()) => return Ok(()),
-                Err(ros2_client::WriteError::WouldBlock { data }) => message = data,
-                Err(e) => return Err(anyhow!("publish odom: {e:?}")),
-            }
-        }
-        Err(anyhow!(
-            "publish odom: a subscriber has not taken any odometry for 10 s"
-        ))
-    };
-    publish(&state, current_stamp, &mut published_at, 0)?;
+    published_at.insert((current_stamp.sec, current_stamp.nanosec), Instant::now());
+    outlets.publish(node, &state, current_stamp, 0)?;
     let mut last_publish = Instant::now();
     let mut latest_command: Option<([f64; 4], RotorCommand, f64)> = None;
     let mut in_failsafe = false;
@@ -369,8 +407,9 @@ async fn fly(
             }
             _ = tokio::time::sleep_until((last_publish + republish).into()), if config.mode == TimingMode::LockStep => {
                 // Waiting: re-send odometry, and /clock too, so a restarted reference node catches up.
-                clock_pub.publish(Clock { clock: current_stamp }).map_err(|e| anyhow!("publish /clock: {e:?}"))?;
-                publish(&state, current_stamp, &mut published_at, 1)?;
+                outlets.clock.publish(node, Clock { clock: current_stamp })?;
+                published_at.entry((current_stamp.sec, current_stamp.nanosec)).or_insert_with(Instant::now);
+                outlets.odom.publish(node, odometry_from_state(current_stamp, &FlightState::from(&state)))?;
                 last_publish = Instant::now();
             }
             deadline = ticker.tick(), if config.mode == TimingMode::RealTime => {
@@ -433,7 +472,8 @@ async fn fly(
         }
         wind_mps = wind.velocity_mps(k as f64 * dt, dt);
         current_stamp = stamp(k, dt)?;
-        publish(&state, current_stamp, &mut published_at, k)?;
+        published_at.insert((current_stamp.sec, current_stamp.nanosec), Instant::now());
+        outlets.publish(node, &state, current_stamp, k)?;
         last_publish = Instant::now();
     }
     // The flight's own figures end here: the drain below is not flying.
@@ -465,7 +505,7 @@ fn record_reference(references: &mut BTreeMap<(i32, u32), [f64; 3]>, r: &Traject
     }
 }
 
-fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {
+fn report(config: &PlantConfig, run: &Run, delivery: &Delivery) -> anyhow::Result<()> {
     let scenario = &config.scenario;
     let mut samples = run.samples.clone();
     let mut recorder = MetricsRecorder::new(scenario, run.onset_s);
@@ -525,6 +565,14 @@ fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {
             run.missed_periods
         );
     }
+    println!(
+        "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
+         /clock writer replacements {}",
+        delivery.dropped_odometry,
+        delivery.odometry_writer_replacements,
+        delivery.dropped_clock,
+        delivery.clock_writer_replacements
+    );
     println!("plant: tracking figures: {}", serde_json::to_string(&metrics)?);
     if let Some(dir) = &config.output_dir {
         let final_state = run.final_state.context("no final state")?;
@@ -537,6 +585,21 @@ fn report(config: &PlantConfig, run: &Run) -> anyhow::Result<()> {
             final_state,
             run.wall_time_s,
         )?;
+        // The plant's own counters, beside the figures (metrics.json has the
+        // format every flight of the project shares).
+        let counters = serde_json::json!({
+            "steps": run.steps,
+            "planned_steps": scenario.steps(),
+            "interrupted": run.interrupted,
+            "rejected_commands": run.rejected_commands,
+            "failsafe_steps": run.failsafe_steps,
+            "steps_without_reference": missing,
+            "missed_periods": run.missed_periods,
+            "wall_time_s": run.wall_time_s,
+            "delivery": delivery,
+        });
+        std::fs::write(dir.join("plant.json"), serde_json::to_string_pretty(&counters)? + "\n")
+            .with_context(|| format!("cannot write {}", dir.join("plant.json").display()))?;
         println!("plant: wrote {}", dir.display());
     }
     Ok(())

@@ -18,6 +18,7 @@ use ros2_client::ParameterValue;
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
 use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only, topic_for};
+use quad_nodes::writer::{ResilientPublisher, WhenRefused};
 use quad_nodes::{absolute_topic, data_qos, shutdown_signal, NodeSetup};
 
 const USAGE: &str = "reference: publishes the scenario's trajectory, driven by /clock
@@ -59,12 +60,22 @@ async fn run() -> anyhow::Result<()> {
     started.store(true, std::sync::atomic::Ordering::SeqCst);
     let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
     let spin_task = tokio::spawn(spinner.spin());
-    let reference_pub = node
-        .create_publisher::<TrajectoryReference>(
-            &topic_for::<TrajectoryReference>(&node, "reference")?,
-            Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
-        )
-        .map_err(|e| anyhow!("reference publisher: {e:?}"))?;
+    // A controller killed without a goodbye, or cut off, stays matched and fills
+    // the reliable window after 8,192 references (8 s in real time); waiting for
+    // it would starve the live controller (and used to hold this node up by
+    // 100 ms a reference), so a refused reference is dropped and the writer
+    // replaced (see quad_nodes::writer). A dropped reference is re-sent when the
+    // lock-step plant repeats its tick; in real time the next ones supersede it.
+    let reference_topic = topic_for::<TrajectoryReference>(&node, "reference")?;
+    let mut reference_pub = ResilientPublisher::new(
+        &mut node,
+        "reference",
+        reference_topic,
+        quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH),
+        WhenRefused::Drop {
+            replace_after: Duration::from_millis(100),
+        },
+    )?;
     let clock_sub = node
         .create_subscription::<Clock>(
             &absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?,
@@ -111,8 +122,8 @@ async fn run() -> anyhow::Result<()> {
                         let tj = j as f64 * dt;
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
                         let msg = reference_to_msg(stamp, &scenario.trajectory.reference(tj));
-                        if let Err(e) = reference_pub.publish(msg) {
-                            log(&node, LogLevel::Warn, &format!("publish reference: {e:?}"));
+                        if let Err(e) = reference_pub.publish(&mut node, msg) {
+                            log(&node, LogLevel::Warn, &format!("publish reference: {e:#}"));
                         }
                     }
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
@@ -120,6 +131,10 @@ async fn run() -> anyhow::Result<()> {
             }
         }
     }
+    println!(
+        "reference: dropped references {}, reference writer replacements {}",
+        reference_pub.dropped, reference_pub.replacements
+    );
     drop((reference_pub, clock_sub));
     node.stop_spinner();
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;

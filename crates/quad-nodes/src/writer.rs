@@ -1,0 +1,179 @@
+//! A reliable publisher that outlives a matched reader that stops acknowledging.
+//!
+//! rustdds 0.15's reliable writer admits at most `DEFAULT_WRITER_MAX_SAMPLES`
+//! (8,192) unacknowledged samples; then `publish` waits for the QoS's
+//! max_blocking_time and returns `WouldBlock`. A reader whose process was killed
+//! (no DDS goodbye) or whose host was cut off stays matched until its
+//! participant's lease ends (rustdds announces 50 s), so one such reader stops
+//! the topic for every live reader too. The only thing a writer can do about it
+//! through ros2-client is to go away: a new writer on the same topic starts with
+//! an empty window, the live readers match it within milliseconds, and the dead
+//! reader refills it only after another 8,192 samples (so the replacement
+//! repeats, about every 8 s at 1 kHz, until the lease ends and rustdds drops the
+//! reader).
+//!
+//! Why not a smaller window instead (ResourceLimits max_samples): ros2-client
+//! 0.12's `QosProfile` has no resource limits, so it cannot be set here; and it
+//! would not help: the window is how long a dead reader is tolerated before
+//! *every* reader loses samples, so the larger it is, the less often the live
+//! readers see the gap of a replacement. 8,192 odometry messages of about 800
+//! bytes are under 7 MB.
+
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use ros2_client::dds::rustdds::Topic;
+use ros2_client::log::LogLevel;
+use ros2_client::qos::WhenFull;
+use ros2_client::{Node, Publisher, QosProfile, WriteError};
+use serde::Serialize;
+
+use crate::common::log;
+
+/// What to do with a sample the writer's window has no room for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WhenRefused {
+    /// Real time: never wait (the publish returns at once); drop the sample.
+    /// The writer is replaced once samples have been refused for `replace_after`.
+    Drop {
+        /// How long samples are refused in a row before the writer is replaced.
+        replace_after: Duration,
+    },
+    /// Lossless (lock-step): wait and retry until the sample is taken. A reader
+    /// that has let nothing through for `replace_after` is taken for dead and
+    /// the writer is replaced, so the flight goes on.
+    Wait {
+        /// How long nothing is let through before the writer is replaced.
+        replace_after: Duration,
+    },
+}
+
+/// Wall time between two "samples refused" warnings on /rosout.
+const WARNING_INTERVAL: Duration = Duration::from_secs(1);
+
+/// A publisher of `M` on one topic that drops or waits when its window is full
+/// and replaces its DDS writer when a reader has stopped acknowledging.
+pub struct ResilientPublisher<M: Serialize> {
+    /// What the topic carries, for the log (`odometry`, `/clock`).
+    what: &'static str,
+    topic: Topic,
+    qos: QosProfile,
+    when_refused: WhenRefused,
+    publisher: Publisher<M>,
+    /// Wall time of the first refusal since the last sample that went through.
+    refused_since: Option<Instant>,
+    last_warning: Option<Instant>,
+    /// Samples dropped (only with [`WhenRefused::Drop`]).
+    pub dropped: u64,
+    /// Writers replaced.
+    pub replacements: u64,
+}
+
+impl<M: Serialize> ResilientPublisher<M> {
+    /// `qos` must be reliable; with [`WhenRefused::Drop`] its `WhenFull` is
+    /// replaced by `Fail`, so that a full window never holds up the caller.
+    pub fn new(
+        node: &mut Node,
+        what: &'static str,
+        topic: Topic,
+        qos: QosProfile,
+        when_refused: WhenRefused,
+    ) -> anyhow::Result<Self> {
+        let qos = match when_refused {
+            WhenRefused::Drop { .. } => qos.reliability_reliable(WhenFull::Fail),
+            WhenRefused::Wait { .. } => qos,
+        };
+        let publisher = node
+            .create_publisher::<M>(&topic, Some(qos.clone()))
+            .map_err(|e| anyhow!("{what} publisher: {e:?}"))?;
+        Ok(Self {
+            what,
+            topic,
+            qos,
+            when_refused,
+            publisher,
+            refused_since: None,
+            last_warning: None,
+            dropped: 0,
+            replacements: 0,
+        })
+    }
+
+    /// Publishes `message`: returns when it is taken (or, with
+    /// [`WhenRefused::Drop`], dropped). Errors only when DDS fails otherwise or a
+    /// replacement writer cannot be made.
+    pub fn publish(&mut self, node: &mut Node, mut message: M) -> anyhow::Result<()> {
+        loop {
+            match self.publisher.publish(message) {
+                Ok(()) => {
+                    self.refused_since = None;
+                    return Ok(());
+                }
+                Err(WriteError::WouldBlock { data }) => message = data,
+                Err(e) => return Err(anyhow!("publish {}: {e}", self.what)),
+            }
+            let since = *self.refused_since.get_or_insert_with(Instant::now);
+            let (replace_after, dropping) = match self.when_refused {
+                WhenRefused::Drop { replace_after } => (replace_after, true),
+                WhenRefused::Wait { replace_after } => (replace_after, false),
+            };
+            if dropping {
+                self.dropped += 1;
+            }
+            self.warn_refused(node, dropping);
+            if since.elapsed() >= replace_after {
+                self.replace(node, since.elapsed())?;
+            }
+            if dropping {
+                return Ok(());
+            }
+            // Waiting: the failed publish itself waited max_blocking_time; try again.
+        }
+    }
+
+    fn warn_refused(&mut self, node: &Node, dropping: bool) {
+        if self.last_warning.is_some_and(|t| t.elapsed() < WARNING_INTERVAL) {
+            return;
+        }
+        self.last_warning = Some(Instant::now());
+        let what = self.what;
+        let message = if dropping {
+            format!(
+                "{what}: the writer's window is full (a reader has not acknowledged for a long time): \
+                 dropping samples, {} so far",
+                self.dropped
+            )
+        } else {
+            format!("{what}: the writer's window is full (a reader has not acknowledged for a long time): waiting")
+        };
+        log(node, LogLevel::Warn, &message);
+    }
+
+    /// Drops the DDS writer and makes a new one on the same topic with the same
+    /// QoS: its window is empty, and only a reader that stays silent fills it again.
+    fn replace(&mut self, node: &mut Node, refused_for: Duration) -> anyhow::Result<()> {
+        let fresh = node
+            .create_publisher::<M>(&self.topic, Some(self.qos.clone()))
+            .map_err(|e| anyhow!("{} publisher (replacement): {e:?}", self.what))?;
+        // The old writer goes when `fresh` takes its place (its readers are
+        // told it is gone); ros2-client keeps its id in the node's graph
+        // information, which only `ros2 node info` shows.
+        self.publisher = fresh;
+        self.replacements += 1;
+        self.refused_since = None;
+        self.last_warning = None;
+        log(
+            node,
+            LogLevel::Warn,
+            &format!(
+                "{}: samples refused for {:.2} s: replaced the writer (#{}; {} dropped so far); a reader that \
+                 stopped acknowledging stays matched until its participant's lease ends",
+                self.what,
+                refused_for.as_secs_f64(),
+                self.replacements,
+                self.dropped
+            ),
+        );
+        Ok(())
+    }
+}

@@ -154,6 +154,22 @@ impl NodeSetup {
         validator: Option<Box<ParameterFunc>>,
         set_action: Option<Box<ParameterFunc>>,
     ) -> anyhow::Result<(Context, Node)> {
+        // The announcer lives as long as the process (it holds a clone of the
+        // context): right for a node that keeps its participant for good.
+        let (context, node, _announcer) = self.create_node_session(parameters, validator, set_action)?;
+        Ok((context, node))
+    }
+
+    /// As [`NodeSetup::create_node`], and the handle of the node-list announcer
+    /// task (see [`announce_nodes_periodically`]), which holds a clone of the
+    /// context: abort it, drop the node and the context, and the DDS participant
+    /// is gone (the controller re-creates its participant this way).
+    pub fn create_node_session(
+        &self,
+        parameters: &BTreeMap<String, ParameterValue>,
+        validator: Option<Box<ParameterFunc>>,
+        set_action: Option<Box<ParameterFunc>>,
+    ) -> anyhow::Result<(Context, Node, Option<tokio::task::AbortHandle>)> {
         let context = Context::with_options(ContextOptions::new().domain_id(self.domain_id))
             .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", self.domain_id))?;
         let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
@@ -170,8 +186,8 @@ impl NodeSetup {
         let node = context
             .new_node(node_name, options)
             .map_err(|e| anyhow!("cannot create node {}/{}: {e:?}", self.namespace, self.name))?;
-        announce_nodes_periodically(&context, NODE_ANNOUNCE_DELAY, NODE_ANNOUNCE_PERIOD);
-        Ok((context, node))
+        let announcer = announce_nodes_periodically(&context, NODE_ANNOUNCE_DELAY, NODE_ANNOUNCE_PERIOD);
+        Ok((context, node, announcer))
     }
 }
 
@@ -182,7 +198,7 @@ pub const NODE_ANNOUNCE_DELAY: Duration = Duration::from_secs(2);
 
 /// Re-sends this participant's node list on `ros_discovery_info` every `period`,
 /// from a writer created `delay` after start-up (a task on the current tokio
-/// runtime; nothing when there is none).
+/// runtime, whose abort handle is returned; nothing when there is no runtime).
 ///
 /// ROS 2 tools learn which node owns which endpoint from `ros_discovery_info`
 /// (rmw_dds_common's ParticipantEntitiesInfo), which ros2-client publishes only when
@@ -196,16 +212,18 @@ pub const NODE_ANNOUNCE_DELAY: Duration = Duration::from_secs(2);
 /// everything. So this writer is created once start-up is over, and it re-sends the
 /// node list (pushed like any new sample) so every matched reader has it within
 /// `period`.
-pub fn announce_nodes_periodically(context: &Context, delay: Duration, period: Duration) {
+pub fn announce_nodes_periodically(
+    context: &Context,
+    delay: Duration,
+    period: Duration,
+) -> Option<tokio::task::AbortHandle> {
     use ros2_client::builtin_topics::ros_discovery;
     use ros2_client::dds::rustdds::TopicKind;
     use ros2_client::entities_info::ParticipantEntitiesInfo;
 
-    let Ok(runtime) = tokio::runtime::Handle::try_current() else {
-        return;
-    };
+    let runtime = tokio::runtime::Handle::try_current().ok()?;
     let context = context.clone();
-    runtime.spawn(async move {
+    let task = runtime.spawn(async move {
         tokio::time::sleep(delay).await;
         let participant = context.domain_participant();
         let writer = participant
@@ -235,6 +253,7 @@ pub fn announce_nodes_periodically(context: &Context, delay: Duration, period: D
             let _ = writer.write(context.participant_entities_info(), None);
         }
     });
+    Some(task.abort_handle())
 }
 
 /// The relative topic name `name` resolved against the node namespace `namespace`

@@ -313,6 +313,53 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
 
+/// A controller whose odometry has stopped for longer than `reconnect_after_s`
+/// after having flown (here: the plant's flight ended) re-creates its DDS
+/// participant, backs off while nothing comes, and the re-created participant
+/// flies the next plant to the end. (What it is for, a network interface that
+/// went and came back, needs network namespaces: `docker/run.sh --only
+/// partition`.) Domain in 100..=109.
+#[test]
+fn controller_recreates_its_participant_when_odometry_stays_away() {
+    let domain_id = 100 + ((std::process::id() + 5) % 10) as u16;
+    let mut nodes = Nodes::on_domain(domain_id);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            "controller_type:=integral_backstepping",
+            "-p",
+            "reconnect_after_s:=1.0",
+        ],
+    );
+    let plant_args = ["--ros-args", "-p", "duration_s:=3.0", "-p", "record_reference:=false"];
+    nodes.spawn(PLANT, &plant_args);
+    let (first, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
+    // Stale from the end of the first flight: attempts after 1 s and 3 s.
+    std::thread::sleep(Duration::from_millis(3500));
+    nodes.spawn(PLANT, &plant_args);
+    let (second, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    assert!(second.contains("plant: 3000 of 3000 steps"), "{second}");
+    for expected in [
+        "re-created the DDS participant (#1; next attempt after 2 s)",
+        "re-created the DDS participant (#2; next attempt after 4 s)",
+        "odometry is back after 2 re-connection(s)",
+        // The plant keeps its writers 2 s after its flight: the first attempt
+        // after it, with the delay reset by the odometry that came back.
+        "re-created the DDS participant (#3; next attempt after 2 s)",
+    ] {
+        assert!(
+            controller_log.contains(expected),
+            "no `{expected}` in:\n{controller_log}"
+        );
+    }
+}
+
 /// Bad start-up configuration is refused with a message, before anything flies.
 #[test]
 fn bad_startup_parameters_are_refused_with_a_reason() {

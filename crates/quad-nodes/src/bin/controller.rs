@@ -16,6 +16,14 @@
 //! with a reason and change nothing) and applied between two steps, handing the
 //! integrators over so the switch is bumpless.
 //!
+//! Re-connection: when the odometry has been stale for `reconnect_after_s` (wall
+//! time) after having flown, the controller re-creates its DDS participant, node,
+//! writers and subscriptions (rustdds joins multicast groups only on the
+//! interfaces present at start-up, so a host whose interface went and came back
+//! hears nothing otherwise), keeping its control law, gains and live parameter
+//! changes; the delay doubles at each attempt that brings no odometry (up to
+//! 60 s) and is reset when odometry returns.
+//!
 //! Failsafe: when no valid odometry has arrived for `odom_timeout_s` (wall time),
 //! the controller cannot close the loop, so it commands all four rotors at hover
 //! thrust with zero moments (level, no attitude or position correction: the least
@@ -54,6 +62,12 @@ Parameters:
   odom_timeout_s     double  odometry age (wall s) that triggers the failsafe (default 0.5)
   reference_wait_s   double  how long to wait (wall s) for the reference of an odometry's stamp before using the newest earlier one (default 0.5)
   status_period_s    double  simulated seconds between status messages (default 0.02)
+  reconnect_after_s  double  once it has flown: odometry age (wall s) after which the DDS participant is
+                             re-created (a host whose network interface went and came back never
+                             receives multicast again otherwise); the delay doubles at each attempt
+                             that brings no odometry, up to 60 s, and is reset when odometry returns;
+                             the control law, its gains and live parameter changes are kept
+                             (default 4, 0 = never; start-up only)
 
 Topics: subscribes odom, reference; publishes command, status.
 Environment: ROS_DOMAIN_ID selects the DDS domain.";
@@ -93,10 +107,129 @@ fn validate_change(
     Err(format!("`{name}` cannot change at run time: it is read at start-up"))
 }
 
-struct ControllerNode<'a> {
-    node: &'a Node,
+/// One DDS participant with the controller's node and writers. Re-created whole
+/// when the odometry has been stale for long (see [`Reconnection`]).
+struct Session {
+    node: Node,
     command_pub: Publisher<RotorCommand>,
     status_pub: Publisher<ControllerStatus>,
+    spin_task: tokio::task::JoinHandle<()>,
+    announcer: Option<tokio::task::AbortHandle>,
+    // Last, so the participant goes after everything made from it.
+    _context: ros2_client::Context,
+}
+
+/// The subscriptions of a [`Session`], apart, because the loop's streams borrow
+/// them while the loop changes the [`ControllerNode`].
+struct Inputs {
+    odom_sub: ros2_client::Subscription<Odometry>,
+    reference_sub: ros2_client::Subscription<TrajectoryReference>,
+}
+
+impl Session {
+    fn open(
+        setup: &NodeSetup,
+        parameters: &BTreeMap<String, ParameterValue>,
+        validator: Box<quad_nodes::ParameterFunc>,
+        set_action: Box<quad_nodes::ParameterFunc>,
+    ) -> anyhow::Result<(Self, Inputs)> {
+        let (context, mut node, announcer) =
+            setup.create_node_session(parameters, Some(validator), Some(set_action))?;
+        let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+        let spin_task = tokio::spawn(async move {
+            let _ = spinner.spin().await;
+        });
+        let command_pub = node
+            .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
+            .map_err(|e| anyhow!("command publisher: {e:?}"))?;
+        let status_pub = node
+            .create_publisher::<ControllerStatus>(&topic_for::<ControllerStatus>(&node, "status")?, Some(data_qos()))
+            .map_err(|e| anyhow!("status publisher: {e:?}"))?;
+        let odom_sub = node
+            .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "odom")?, Some(data_qos()))
+            .map_err(|e| anyhow!("odom subscription: {e:?}"))?;
+        let reference_sub = node
+            .create_subscription::<TrajectoryReference>(
+                &topic_for::<TrajectoryReference>(&node, "reference")?,
+                Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
+            )
+            .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
+        let session = Self {
+            node,
+            command_pub,
+            status_pub,
+            spin_task,
+            announcer,
+            _context: context,
+        };
+        Ok((
+            session,
+            Inputs {
+                odom_sub,
+                reference_sub,
+            },
+        ))
+    }
+
+    async fn close(mut self) {
+        if let Some(a) = &self.announcer {
+            a.abort();
+        }
+        self.node.stop_spinner();
+        let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.spin_task).await;
+    }
+}
+
+/// When the controller re-creates its DDS participant.
+///
+/// rustdds joins its multicast groups on the interfaces present when the
+/// participant starts; a host whose interface goes and comes back (a link flap,
+/// `docker network disconnect` and `connect`) never receives the plant's
+/// multicast odometry again (docs/docker.md, finding 2). A new participant joins
+/// them again. Only after having flown (a controller started before the plant
+/// waits as long as it takes), and with a delay that doubles at each attempt that
+/// brings no odometry, up to [`RECONNECT_DELAY_CAP_S`], so a controller whose
+/// plant has simply ended does not churn.
+struct Reconnection {
+    /// `reconnect_after_s`; 0 = never.
+    after_s: f64,
+    delay_s: f64,
+    last_attempt: Option<Instant>,
+    attempts_without_odometry: u32,
+    total: u32,
+}
+
+/// The longest wait between two re-connections, s.
+const RECONNECT_DELAY_CAP_S: f64 = 60.0;
+
+impl Reconnection {
+    fn due(&self, last_odom_wall: Option<Instant>) -> bool {
+        let Some(last_odom) = last_odom_wall else { return false };
+        if self.after_s <= 0.0 {
+            return false;
+        }
+        let since = self.last_attempt.map_or(last_odom, |t| t.max(last_odom));
+        since.elapsed().as_secs_f64() > self.delay_s
+    }
+
+    fn attempted(&mut self) {
+        self.last_attempt = Some(Instant::now());
+        self.attempts_without_odometry += 1;
+        self.total += 1;
+        self.delay_s = (self.delay_s * 2.0).min(RECONNECT_DELAY_CAP_S.max(self.after_s));
+    }
+
+    /// Odometry arrived: returns how many attempts it took, when there were any.
+    fn odometry_back(&mut self) -> Option<u32> {
+        self.delay_s = self.after_s;
+        let attempts = std::mem::take(&mut self.attempts_without_odometry);
+        (attempts > 0).then_some(attempts)
+    }
+}
+
+struct ControllerNode {
+    io: Session,
+    reconnection: Reconnection,
     kind: ControllerKind,
     gains: ControllerGains,
     gain_params: BTreeMap<String, ParameterValue>,
@@ -121,14 +254,14 @@ fn key(t: &Time) -> (i32, u32) {
     (t.sec, t.nanosec)
 }
 
-impl ControllerNode<'_> {
+impl ControllerNode {
     fn on_odometry(&mut self, odom: &Odometry) {
         let state = match flight_state_from_odometry(odom, &self.state_limits) {
             Ok(s) => s,
             Err(e) => {
                 self.counters.rejected_odometry += 1;
                 log(
-                    self.node,
+                    &self.io.node,
                     LogLevel::Warn,
                     &format!("rejected odometry #{}: {e}", self.counters.rejected_odometry),
                 );
@@ -136,6 +269,13 @@ impl ControllerNode<'_> {
             }
         };
         self.last_odom_wall = Some(Instant::now());
+        if let Some(attempts) = self.reconnection.odometry_back() {
+            log(
+                &self.io.node,
+                LogLevel::Info,
+                &format!("odometry is back after {attempts} re-connection(s) of the DDS participant"),
+            );
+        }
         if self.failsafe {
             self.failsafe = false;
             self.law.reset();
@@ -146,7 +286,7 @@ impl ControllerNode<'_> {
             self.last_answer = None;
             self.pending = None;
             log(
-                self.node,
+                &self.io.node,
                 LogLevel::Info,
                 "odometry is back: failsafe off, control law restarted",
             );
@@ -155,7 +295,7 @@ impl ControllerNode<'_> {
         if let Some(answer) = &self.last_answer {
             if stamp == answer.header.stamp {
                 // The plant re-sent its odometry: answer again, do not step twice.
-                let _ = self.command_pub.publish(answer.clone());
+                let _ = self.io.command_pub.publish(answer.clone());
                 return;
             }
             if key(&stamp) < key(&answer.header.stamp) {
@@ -175,7 +315,7 @@ impl ControllerNode<'_> {
             Err(e) => {
                 self.counters.rejected_references += 1;
                 log(
-                    self.node,
+                    &self.io.node,
                     LogLevel::Warn,
                     &format!("rejected reference #{}: {e}", self.counters.rejected_references),
                 );
@@ -192,7 +332,7 @@ impl ControllerNode<'_> {
             None if give_up => match self.references.range(..key(&stamp)).next_back() {
                 Some((_, r)) => {
                     log(
-                        self.node,
+                        &self.io.node,
                         LogLevel::Warn,
                         &format!(
                             "no reference for t = {:.3} s in time: using the newest earlier one",
@@ -218,14 +358,18 @@ impl ControllerNode<'_> {
         match self.law.update(&state, &reference, dt) {
             Ok(out) => {
                 let command = rotor_command_from_output(stamp, &out);
-                let _ = self.command_pub.publish(command.clone());
+                let _ = self.io.command_pub.publish(command.clone());
                 self.last_answer = Some(command);
                 if t - self.last_status_s >= self.status_period_s - 1e-9 || t < self.last_status_s {
                     self.last_status_s = t;
                     self.publish_status(stamp);
                 }
             }
-            Err(e) => log(self.node, LogLevel::Warn, &format!("no command at t = {t:.3} s: {e}")),
+            Err(e) => log(
+                &self.io.node,
+                LogLevel::Warn,
+                &format!("no command at t = {t:.3} s: {e}"),
+            ),
         }
         // References older than the one just used are no longer needed.
         self.references = self.references.split_off(&key(&stamp));
@@ -237,7 +381,7 @@ impl ControllerNode<'_> {
             ..self.counters
         };
         let msg = status_to_msg(stamp, self.kind, &self.law.status(), &counters);
-        let _ = self.status_pub.publish(msg);
+        let _ = self.io.status_pub.publish(msg);
     }
 
     fn on_tick(&mut self, odom_timeout_s: f64, reference_wait_s: f64) {
@@ -255,7 +399,7 @@ impl ControllerNode<'_> {
         if !self.failsafe {
             self.failsafe = true;
             log(
-                self.node,
+                &self.io.node,
                 LogLevel::Warn,
                 &format!("no odometry for {odom_timeout_s} s: failsafe (level, hover thrust)"),
             );
@@ -273,7 +417,7 @@ impl ControllerNode<'_> {
             rotor_thrusts_n: allocation.rotor_thrusts_n,
             saturated: allocation.saturated,
         };
-        let _ = self.command_pub.publish(command);
+        let _ = self.io.command_pub.publish(command);
         self.publish_status(stamp);
     }
 
@@ -289,7 +433,7 @@ impl ControllerNode<'_> {
                 Ok(g) => self.gains = g,
                 Err(e) => {
                     log(
-                        self.node,
+                        &self.io.node,
                         LogLevel::Error,
                         &format!("accepted `{name}` but cannot apply it: {e}"),
                     );
@@ -305,12 +449,12 @@ impl ControllerNode<'_> {
                 self.law = law;
                 self.last_stamp_s = None;
                 log(
-                    self.node,
+                    &self.io.node,
                     LogLevel::Info,
                     &format!("`{name}` = {value:?}: now flying {}", self.kind),
                 );
             }
-            Err(e) => log(self.node, LogLevel::Error, &format!("`{name}` = {value:?}: {e}")),
+            Err(e) => log(&self.io.node, LogLevel::Error, &format!("`{name}` = {value:?}: {e}")),
         }
     }
 }
@@ -334,6 +478,7 @@ async fn run() -> anyhow::Result<()> {
     declared.insert("odom_timeout_s".into(), ParameterValue::Double(0.5));
     declared.insert("reference_wait_s".into(), ParameterValue::Double(0.5));
     declared.insert("status_period_s".into(), ParameterValue::Double(0.02));
+    declared.insert("reconnect_after_s".into(), ParameterValue::Double(4.0));
     let values = resolve_parameters(&setup, declared)?;
 
     let kind: ControllerKind = get_string(&values, "controller_type")?.parse()?;
@@ -355,50 +500,45 @@ async fn run() -> anyhow::Result<()> {
     }
     let law = build_controller(kind, &gains, &vehicle)?;
 
-    let started = Arc::new(AtomicBool::new(false));
+    let reconnect_after_s = get_f64(&values, "reconnect_after_s")?;
+    if !(0.0..=3600.0).contains(&reconnect_after_s) {
+        anyhow::bail!("reconnect_after_s = {reconnect_after_s}: allowed [0, 3600] (0 = never)");
+    }
+
     let shadow = Arc::new(Mutex::new(values.clone()));
     let (change_tx, mut change_rx) = tokio::sync::mpsc::unbounded_channel::<ParamChange>();
-    let validator = {
-        let (started, shadow) = (started.clone(), shadow.clone());
-        Box::new(move |name: &str, value: &ParameterValue| {
-            if !started.load(Ordering::SeqCst) {
-                return Ok(());
-            }
-            validate_change(&shadow, name, value)
-        })
-    };
-    let set_action = {
-        let (started, shadow) = (started.clone(), shadow.clone());
-        Box::new(move |name: &str, value: &ParameterValue| {
-            if started.load(Ordering::SeqCst) {
-                if let Ok(mut s) = shadow.lock() {
-                    s.insert(name.to_owned(), value.clone());
+    // The parameter callbacks of one session's node; every session gets its own
+    // pair, over the same store and channel, so a live change is never lost.
+    // `started` is the session's own: false while ros2-client declares the
+    // parameters (which calls them), true once the node is up.
+    let callbacks = |started: &Arc<AtomicBool>| -> (Box<quad_nodes::ParameterFunc>, Box<quad_nodes::ParameterFunc>) {
+        let validator = {
+            let (started, shadow) = (started.clone(), shadow.clone());
+            Box::new(move |name: &str, value: &ParameterValue| {
+                if !started.load(Ordering::SeqCst) {
+                    return Ok(());
                 }
-                let _ = change_tx.send((name.to_owned(), value.clone()));
-            }
-            Ok(())
-        })
+                validate_change(&shadow, name, value)
+            })
+        };
+        let set_action = {
+            let (started, shadow, change_tx) = (started.clone(), shadow.clone(), change_tx.clone());
+            Box::new(move |name: &str, value: &ParameterValue| {
+                if started.load(Ordering::SeqCst) {
+                    if let Ok(mut s) = shadow.lock() {
+                        s.insert(name.to_owned(), value.clone());
+                    }
+                    let _ = change_tx.send((name.to_owned(), value.clone()));
+                }
+                Ok(())
+            })
+        };
+        (validator, set_action)
     };
-    let (_context, mut node) = setup.create_node(&values, Some(validator), Some(set_action))?;
+    let started = Arc::new(AtomicBool::new(false));
+    let (validator, set_action) = callbacks(&started);
+    let (io, mut inputs) = Session::open(&setup, &values, validator, set_action)?;
     started.store(true, Ordering::SeqCst);
-    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-    let spin_task = tokio::spawn(spinner.spin());
-
-    let command_pub = node
-        .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
-        .map_err(|e| anyhow!("command publisher: {e:?}"))?;
-    let status_pub = node
-        .create_publisher::<ControllerStatus>(&topic_for::<ControllerStatus>(&node, "status")?, Some(data_qos()))
-        .map_err(|e| anyhow!("status publisher: {e:?}"))?;
-    let odom_sub = node
-        .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "odom")?, Some(data_qos()))
-        .map_err(|e| anyhow!("odom subscription: {e:?}"))?;
-    let reference_sub = node
-        .create_subscription::<TrajectoryReference>(
-            &topic_for::<TrajectoryReference>(&node, "reference")?,
-            Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
-        )
-        .map_err(|e| anyhow!("reference subscription: {e:?}"))?;
 
     let gain_params = values
         .iter()
@@ -406,9 +546,14 @@ async fn run() -> anyhow::Result<()> {
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
     let mut me = ControllerNode {
-        node: &node,
-        command_pub,
-        status_pub,
+        io,
+        reconnection: Reconnection {
+            after_s: reconnect_after_s,
+            delay_s: reconnect_after_s,
+            last_attempt: None,
+            attempts_without_odometry: 0,
+            total: 0,
+        },
         kind,
         gains,
         gain_params,
@@ -428,39 +573,106 @@ async fn run() -> anyhow::Result<()> {
         state_limits: StateLimits::default(),
         reference_limits: ReferenceLimits::default(),
     };
-    log(&node, LogLevel::Info, &format!("flying {kind}"));
+    log(&me.io.node, LogLevel::Info, &format!("flying {kind}"));
 
-    {
-        let shutdown = shutdown_signal();
-        tokio::pin!(shutdown);
-        let odometry = odom_sub.async_stream();
-        tokio::pin!(odometry);
-        let references = reference_sub.async_stream();
-        tokio::pin!(references);
-        let mut tick = tokio::time::interval(Duration::from_millis(10));
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        loop {
-            tokio::select! {
-                biased;
-                () = &mut shutdown => break,
-                Some(change) = change_rx.recv() => me.on_parameter(change),
-                Some(received) = odometry.next() => {
-                    if let Ok((odom, _)) = received {
-                        me.on_odometry(&odom);
-                    }
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    loop {
+        let outcome = fly(
+            &mut me,
+            &inputs,
+            &mut change_rx,
+            &mut shutdown,
+            odom_timeout_s,
+            reference_wait_s,
+        )
+        .await;
+        if outcome == Outcome::Shutdown {
+            break;
+        }
+        // Odometry stale for long after having flown: a new participant, with the
+        // parameters as they are now (live changes included); the control law,
+        // its integrators and the counters stay as they are.
+        me.reconnection.attempted();
+        let current = shadow.lock().map_or_else(|_| values.clone(), |s| s.clone());
+        let started = Arc::new(AtomicBool::new(false));
+        let (validator, set_action) = callbacks(&started);
+        let opened = Session::open(&setup, &current, validator, set_action);
+        started.store(true, Ordering::SeqCst);
+        match opened {
+            Ok((io, fresh_inputs)) => {
+                let stale_s = me.last_odom_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
+                drop(std::mem::replace(&mut inputs, fresh_inputs));
+                let old = std::mem::replace(&mut me.io, io);
+                old.close().await;
+                log(
+                    &me.io.node,
+                    LogLevel::Warn,
+                    &format!(
+                        "no odometry for {stale_s:.1} s: re-created the DDS participant (#{}; next attempt after {} s)",
+                        me.reconnection.total, me.reconnection.delay_s
+                    ),
+                );
+            }
+            Err(e) => log(
+                &me.io.node,
+                LogLevel::Error,
+                &format!(
+                    "cannot re-create the DDS participant: {e:#}; next attempt after {} s",
+                    me.reconnection.delay_s
+                ),
+            ),
+        }
+    }
+    drop(inputs);
+    me.io.close().await;
+    Ok(())
+}
+
+/// Why [`fly`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Outcome {
+    Shutdown,
+    /// The odometry has been stale for longer than the re-connection delay.
+    Reconnect,
+}
+
+/// The controller's loop on one session.
+async fn fly(
+    me: &mut ControllerNode,
+    inputs: &Inputs,
+    change_rx: &mut tokio::sync::mpsc::UnboundedReceiver<ParamChange>,
+    shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
+    odom_timeout_s: f64,
+    reference_wait_s: f64,
+) -> Outcome {
+    let odometry = inputs.odom_sub.async_stream();
+    tokio::pin!(odometry);
+    let references = inputs.reference_sub.async_stream();
+    tokio::pin!(references);
+    let mut tick = tokio::time::interval(Duration::from_millis(10));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            biased;
+            () = shutdown.as_mut() => return Outcome::Shutdown,
+            Some(change) = change_rx.recv() => me.on_parameter(change),
+            Some(received) = odometry.next() => {
+                if let Ok((odom, _)) = received {
+                    me.on_odometry(&odom);
                 }
-                Some(received) = references.next() => {
-                    if let Ok((r, _)) = received {
-                        me.on_reference(&r);
-                    }
+            }
+            Some(received) = references.next() => {
+                if let Ok((r, _)) = received {
+                    me.on_reference(&r);
                 }
-                _ = tick.tick() => me.on_tick(odom_timeout_s, reference_wait_s),
+            }
+            _ = tick.tick() => {
+                me.on_tick(odom_timeout_s, reference_wait_s);
+                if me.reconnection.due(me.last_odom_wall) {
+                    return Outcome::Reconnect;
+                }
             }
         }
     }
-    drop(me);
-    drop((odom_sub, reference_sub));
-    node.stop_spinner();
-    let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
-    Ok(())
 }

@@ -376,6 +376,13 @@ sys.exit(0 if ok else 1)
 EOF
 }
 
+grep_log() { # service description pattern: the flight's log of that service has the pattern
+    local ok=FAIL
+    grep -q -e "$3" "$FLIGHT_OUT/$1.log" && ok="ok  "
+    printf '    %s %s\n' "$ok" "$2" >&2
+    [[ "$ok" != FAIL ]]
+}
+
 FAILED=()
 check() { # phase-name command...
     if ! "${@:2}"; then FAILED+=("$1"); fi
@@ -463,6 +470,9 @@ if [[ "$QUICK" == 0 ]]; then
         'd["flight_finished"] and d["max_error_m"] < 5.0'
     check partition assert_json "back inside 0.1 m (for 2 s) within 10 s of the hand-back" \
         'all(w["back_inside_band_after_s"] is not None and w["back_inside_band_after_s"] < 10 for w in d["plant_failsafes"] if w["length_s"] and w["length_s"] > 1.0)'
+    # Finding 2: only a re-created participant hears the plant's multicast again.
+    check partition grep_log controller "the controller re-created its DDS participant and got odometry again" \
+        'odometry is back after [0-9]* re-connection'
     finish_phase partition
     fi
 
@@ -486,6 +496,13 @@ if [[ "$QUICK" == 0 ]]; then
         'any(w["to_s"] is not None and w["length_s"] > 1.0 for w in d["plant_failsafes"])'
     check kill assert_json "flight finished, not diverged (max error < 5 m)" \
         'd["flight_finished"] and d["max_error_m"] < 5.0'
+    # Added with finding 1 fixed: the killed controller's reader stays matched for its
+    # lease (50 s) and fills the plant's and the reference node's windows every 8 s;
+    # their writers are replaced, so the restarted controller must track again.
+    check kill assert_json "back inside 0.1 m (for 2 s) within 10 s of the hand-back" \
+        'all(w["back_inside_band_after_s"] is not None and w["back_inside_band_after_s"] < 10 for w in d["plant_failsafes"] if w["length_s"] and w["length_s"] > 1.0)'
+    check kill grep_log plant "the plant replaced its odometry writer (the killed reader filled it)" \
+        'odometry writer replacements [1-9]'
     finish_phase kill
     fi
 

@@ -4,6 +4,11 @@
 #   2. cargo clippy --workspace --all-targets -D warnings
 #   3. cargo test (unit, property, closed-loop and CLI tests; debug build)
 #   4. the DDS integration tests of the nodes (release build: they fly whole scenarios)
+#   4b. containers: `bash docker/run.sh --quick` (hadolint, base images made locally,
+#       both images, the lock-step paper flight across containers checked from the
+#       harness container; about 1 min when the images are cached, 10 to 14 min from
+#       an empty engine; needs Docker, and root for debootstrap the first time;
+#       SKIP_DOCKER=1 skips it; docs/docker.md)
 #   5. the plant cross-check against RotorPy (its own Python venv, pinned)
 #   6. the rclpy system tests (their own Python venv with ROS 2 Jazzy wheels, pinned)
 # Usage: scripts/test-all.sh            (from anywhere; exits non-zero on the first failure)
@@ -16,7 +21,15 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each stage prints `==> name` when it starts and `<== name: N s` when it ends.
+stage=""
+stage_started=$SECONDS
+step() {
+  if [[ -n "$stage" ]]; then printf '<== %s: %d s\n' "$stage" $((SECONDS - stage_started)); fi
+  stage="$*"
+  stage_started=$SECONDS
+  printf '\n==> %s\n' "$*"
+}
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -29,6 +42,16 @@ cargo test --workspace --locked --exclude quad-nodes
 
 step "cargo test --release -p quad-nodes (nodes over DDS, each test on its own ROS_DOMAIN_ID)"
 cargo test --release --locked -p quad-nodes
+
+if [[ "${SKIP_DOCKER:-0}" != "1" ]]; then
+  step "containers: docker/run.sh --quick (images built locally, lock-step flight across containers)"
+  if ! command -v docker >/dev/null 2>&1; then
+    echo "test-all.sh: docker not found: the container stage needs Docker Engine and docker-compose" \
+      "(or Compose v2); install them, or SKIP_DOCKER=1 to skip this stage" >&2
+    exit 1
+  fi
+  bash docker/run.sh --quick
+fi
 
 if [[ "${SKIP_CROSSCHECK:-0}" != "1" ]]; then
   step "plant cross-check against RotorPy (tests/crosscheck)"

@@ -3,10 +3,10 @@
 # plant, controller, reference and the rclpy harness each on a host of its own
 # (docker/compose.yaml), one DDS domain, then fault tests across those hosts.
 #
-#   bash docker/run.sh            # everything (8.5 min with the images cached, 18 min from an
-#                                 # empty engine on 2 busy cores; docs/docker.md has the table)
+#   bash docker/run.sh            # everything (6.5 to 8.5 min with the images cached, 18 min from
+#                                 # an empty engine on 2 busy cores; docs/docker.md has the table)
 #   bash docker/run.sh --quick    # lint, images, the lock-step flight and its check
-#                                 # (9.5 to 14 min from an empty engine, 1 min when cached)
+#                                 # (9 to 14 min from an empty engine, 40 s when cached)
 #
 # Options:
 #   --quick      only: hadolint, base images, project images, the lock-step paper flight

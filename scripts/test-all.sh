@@ -6,8 +6,8 @@
 #   4. the DDS integration tests of the nodes (release build: they fly whole scenarios)
 #   4b. containers: `bash docker/run.sh --quick` (hadolint, base images made locally,
 #       both images, the lock-step paper flight across containers checked from the
-#       harness container; about 1 min when the images are cached, 10 to 14 min from
-#       an empty engine; needs Docker, and root for debootstrap the first time;
+#       harness container; 40 s when the images are cached, 9 to 14 min from an
+#       empty engine; needs Docker, and root for debootstrap the first time;
 #       SKIP_DOCKER=1 skips it; docs/docker.md)
 #   5. the plant cross-check against RotorPy (its own Python venv, pinned)
 #   6. the rclpy system tests (their own Python venv with ROS 2 Jazzy wheels, pinned)

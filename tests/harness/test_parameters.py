@@ -13,8 +13,11 @@ import quadharness as qh
 SWAP_TO_PID_AT_S = 27.0
 SWAP_BACK_AT_S = 28.5
 #: Long enough for both swaps to land mid-flight even when Python sees the flight
-#: late (the lock-step loop runs at 2 to 3 kHz of simulated steps per wall second).
-SWAP_FLIGHT_S = 34.0
+#: late: the lock-step loop does not wait for Python and runs at 3 to 5 kHz of
+#: simulated steps per wall second, so a second of lag in a loaded rclpy executor
+#: is several seconds of flight (a 34 s flight once ended before the second swap
+#: arrived, on CI). The paper scenario's whole 60 s.
+SWAP_FLIGHT_S = 60.0
 #: Bound on the error from the first swap to the end of the flight: the recovery
 #: band (in-process, integral backstepping is inside it from 26.7 s and at 0.08 m
 #: by 27 s, still falling).

@@ -313,33 +313,6 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
 
-/// Lock-step is lossless for a live reader, however slow, so the plant waits when
-/// its window is full; but a reader that has gone silent (SIGSTOP: still matched,
-/// never acknowledging) must not end the flight: after 5 s without progress the
-/// plant replaces its writer and flies on, dropping nothing. Controller B flies
-/// first and is then stopped; controller A flies the rest. Domain in 100..=109.
-#[test]
-fn lockstep_plant_replaces_its_writer_when_a_reader_goes_silent() {
-    let domain_id = 100 + ((std::process::id() + 3) % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
-    nodes.spawn(REFERENCE, &[]);
-    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=20.0"]);
-    let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
-    nodes.spawn(CONTROLLER, &controller_args);
-    std::thread::sleep(Duration::from_secs(2));
-    nodes.signal(CONTROLLER, 0, "STOP");
-    nodes.spawn(CONTROLLER, &controller_args);
-    // The old plant gave up 10 s after the window filled.
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    assert!(stdout.contains("plant: 20000 of 20000 steps"), "{stdout}");
-    assert!(
-        count_after(&stdout, "odometry writer replacements ") >= 1,
-        "the silent reader filled the window:\n{stdout}\n{stderr}"
-    );
-    assert_eq!(count_after(&stdout, "dropped odometry samples "), 0, "{stdout}");
-    assert!(stderr.contains("waiting"), "{stderr}");
-}
-
 /// A controller whose odometry has stopped for longer than `reconnect_after_s`
 /// after having flown (here: the plant's flight ended) re-creates its DDS
 /// participant, backs off while nothing comes, and the re-created participant

@@ -82,6 +82,9 @@ pub struct NodeSetup {
     pub domain_id: u16,
     /// Parameter values from `--params-file` files and `-p`, `-p` winning.
     pub overrides: BTreeMap<String, ParameterValue>,
+    /// `-r from:=to` rules for this node, both names resolved to absolute ones
+    /// (`/uav1/odom`), in order: the first whose `from` is a topic's name renames it.
+    pub topic_remaps: Vec<(String, String)>,
 }
 
 impl NodeSetup {
@@ -108,12 +111,51 @@ impl NodeSetup {
             let value = from_cli(text).map_err(|e| anyhow!("-p {param}:={text}: {e}"))?;
             overrides.insert(param.clone(), value);
         }
+        let mut topic_remaps = Vec::new();
+        for rule in &args.remaps {
+            // rcl matches a rule's node prefix against the name the node was
+            // created with, before `__node` renames it.
+            if rule.node.as_deref().is_some_and(|n| n != default_name) {
+                continue;
+            }
+            let resolve = |n: &str| {
+                expand_topic_name(&namespace, n)
+                    .map(|n| n.to_string())
+                    .with_context(|| format!("-r {}:={}", rule.from, rule.to))
+            };
+            topic_remaps.push((resolve(&rule.from)?, resolve(&rule.to)?));
+        }
         Ok(Self {
             name,
             namespace,
             domain_id: domain_id_from_env()?,
             overrides,
+            topic_remaps,
         })
+    }
+
+    /// The name a topic this node calls `name` (relative to its namespace, or
+    /// absolute like `/clock`) has on the wire: resolved, then remapped.
+    pub fn topic_name(&self, name: &str) -> anyhow::Result<Name> {
+        let resolved = expand_topic_name(&self.namespace, name)?;
+        let full = resolved.to_string();
+        match self.topic_remaps.iter().find(|(from, _)| *from == full) {
+            Some((_, to)) => Name::parse(to).map_err(|e| anyhow!("bad topic name {to}: {e:?}")),
+            None => Ok(resolved),
+        }
+    }
+
+    /// The topic of message type `M` that this node calls `name` (see
+    /// [`NodeSetup::topic_name`]).
+    pub fn topic<M: quad_msgs::RosMessageType>(&self, node: &Node, name: &str) -> anyhow::Result<Topic> {
+        self.topic_of_type(node, name, M::PACKAGE, M::NAME)
+    }
+
+    /// As [`NodeSetup::topic`], for a type named by package and name.
+    pub fn topic_of_type(&self, node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
+        let topic_name = self.topic_name(name)?;
+        node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
+            .map_err(|e| anyhow!("cannot create topic {topic_name}: {e:?}"))
     }
 
     /// A string parameter from the overrides, or `default`.
@@ -256,32 +298,33 @@ pub fn announce_nodes_periodically(
     Some(task.abort_handle())
 }
 
-/// The relative topic name `name` resolved against the node namespace `namespace`
-/// (`/` or `/uav1`), as an absolute name: `/odom` or `/uav1/odom`.
+/// A topic name as a node means it, made absolute: `/clock` stays, `odom` and
+/// `silent/odom` go under `namespace` (`/` or `/uav1`). No `~` or substitutions.
 ///
 /// Resolved here because ros2-client 0.12 resolves a relative name by gluing
 /// `namespace + "/" + name`, which in the root namespace gives `//odom` (DDS topic
 /// `rt//odom`): a name that is invalid in ROS 2, so no rclpy node can subscribe to it.
-pub fn resolve_relative_name(namespace: &str, name: &str) -> anyhow::Result<Name> {
+pub fn expand_topic_name(namespace: &str, name: &str) -> anyhow::Result<Name> {
     let namespace = if namespace.is_empty() { "/" } else { namespace };
     if !namespace.starts_with('/') {
         bail!("namespace `{namespace}` must be absolute");
     }
-    Name::new(namespace, name).map_err(|e| anyhow!("bad topic name {name} in namespace {namespace}: {e:?}"))
+    let full = if name.starts_with('/') {
+        name.to_owned()
+    } else if namespace == "/" {
+        format!("/{name}")
+    } else {
+        format!("{namespace}/{name}")
+    };
+    Name::parse(&full).map_err(|e| anyhow!("bad topic name `{name}` in namespace {namespace}: {e:?}"))
 }
 
-/// A topic relative to the node's namespace (so `-r __ns:=/uav1` moves it).
+/// A topic relative to the node's namespace (so `-r __ns:=/uav1` moves it),
+/// without remap rules (nodes use [`NodeSetup::topic`]).
 pub fn relative_topic(node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
-    let topic_name = resolve_relative_name(node.namespace(), name)?;
+    let topic_name = expand_topic_name(node.namespace(), name)?;
     node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
         .map_err(|e| anyhow!("cannot create topic {name}: {e:?}"))
-}
-
-/// An absolute topic (for `/clock`, which is global in ROS 2).
-pub fn absolute_topic(node: &Node, name: &str, package: &str, type_name: &str) -> anyhow::Result<Topic> {
-    let topic_name = Name::new("/", name).map_err(|e| anyhow!("bad topic name {name}: {e:?}"))?;
-    node.create_topic(&topic_name, MessageTypeName::new(package, type_name), &data_qos())
-        .map_err(|e| anyhow!("cannot create topic /{name}: {e:?}"))
 }
 
 /// Resolves a path parameter relative to the current directory.
@@ -324,11 +367,48 @@ mod tests {
             ("/uav1", "rt/uav1/odom"),
             ("/a/b", "rt/a/b/odom"),
         ] {
-            let name = resolve_relative_name(namespace, "odom").expect("valid");
+            let name = expand_topic_name(namespace, "odom").expect("valid");
             let node = NodeName::new(if namespace.is_empty() { "/" } else { namespace }, "controller").expect("valid");
             assert_eq!(name.to_dds_name("rt", &node, ""), dds_name, "namespace {namespace:?}");
         }
-        assert!(resolve_relative_name("uav1", "odom").is_err());
-        assert!(resolve_relative_name("/", "bad name").is_err());
+        assert!(expand_topic_name("uav1", "odom").is_err());
+        assert!(expand_topic_name("/", "bad name").is_err());
+        assert!(expand_topic_name("/", "a//b").is_err());
+        assert_eq!(
+            expand_topic_name("/uav1", "silent/odom").expect("valid").to_string(),
+            "/uav1/silent/odom"
+        );
+    }
+
+    fn setup(args: &str) -> NodeSetup {
+        let args = RosArgs::parse(args.split_whitespace().map(str::to_owned)).expect("valid");
+        NodeSetup::from_args("controller", args).expect("valid")
+    }
+
+    #[test]
+    fn remap_rules_rename_topics_after_the_namespace() {
+        let s = setup("--ros-args -r __ns:=/uav1 -r odom:=state -r command:=/fcu/command -r /clock:=/sim/clock");
+        for (name, wire) in [
+            ("odom", "/uav1/state"),
+            ("command", "/fcu/command"),
+            ("/clock", "/sim/clock"),
+            ("status", "/uav1/status"),
+            ("/uav1/odom", "/uav1/state"),
+            ("silent/odom", "/uav1/silent/odom"),
+        ] {
+            assert_eq!(s.topic_name(name).expect("valid").to_string(), wire, "{name}");
+        }
+        // The first matching rule wins; a rule for another node is not ours.
+        let s = setup("--ros-args -r odom:=a -r odom:=b -r plant:status:=c -r controller:reference:=d");
+        assert_eq!(s.topic_name("odom").expect("valid").to_string(), "/a");
+        assert_eq!(s.topic_name("status").expect("valid").to_string(), "/status");
+        assert_eq!(s.topic_name("reference").expect("valid").to_string(), "/d");
+    }
+
+    #[test]
+    fn a_remap_to_an_invalid_name_is_refused_at_start_up() {
+        let args = RosArgs::parse("--ros-args -r odom:=9lives".split_whitespace().map(str::to_owned)).expect("parses");
+        let err = NodeSetup::from_args("controller", args).expect_err("invalid name");
+        assert!(format!("{err:#}").contains("-r odom:=9lives"), "{err:#}");
     }
 }

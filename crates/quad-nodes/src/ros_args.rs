@@ -1,5 +1,6 @@
 //! The ROS 2 command line, parsed here because ros2-client does not:
-//! `--ros-args -p name:=value --params-file FILE -r __ns:=/uav1 -r __node:=name`.
+//! `--ros-args -p name:=value --params-file FILE -r __ns:=/uav1 -r __node:=name
+//! -r [node:]from:=to`.
 //! Arguments before `--ros-args` belong to the program (`--help`).
 
 use std::path::PathBuf;
@@ -15,8 +16,24 @@ pub struct RosArgs {
     pub params_files: Vec<PathBuf>,
     /// `-p name:=value`, in order (later ones win), the value as written.
     pub overrides: Vec<(String, String)>,
+    /// `-r [node:]from:=to` topic remap rules, in order (the first that matches
+    /// a topic wins, as in rcl).
+    pub remaps: Vec<RemapRule>,
     /// `--help` or `-h` before `--ros-args`.
     pub help: bool,
+}
+
+/// A topic remap rule `-r [node:]from:=to`, the names as written (resolved
+/// against the node's namespace by [`crate::NodeSetup`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RemapRule {
+    /// The node the rule is for (`node:` prefix, matched against the node's
+    /// name before `__node` remapping, as rcl does), or every node.
+    pub node: Option<String>,
+    /// The topic name to replace: relative (to the namespace) or absolute.
+    pub from: String,
+    /// Its new name: relative or absolute.
+    pub to: String,
 }
 
 /// A command line we cannot honour.
@@ -28,8 +45,11 @@ pub enum ArgsError {
     /// `name:=value` was malformed.
     #[error("`{0}` is not of the form name:=value")]
     NotAnAssignment(String),
-    /// A remap other than `__ns` and `__node`.
-    #[error("remapping `{0}` is not supported (only __ns:= and __node:=); use a namespace instead")]
+    /// A remap form this parser does not implement.
+    #[error(
+        "remapping `{0}` is not supported: use topic rules `[node:]from:=to`, `__ns:=/NS` or `__node:=NAME` \
+         (no `~` private names, no `{{}}` substitutions, no node prefix on __ns or __node)"
+    )]
     UnsupportedRemap(String),
     /// Something we do not know.
     #[error("unknown argument `{0}` (see --help)")]
@@ -76,15 +96,25 @@ impl RosArgs {
                 "-r" | "--remap" => {
                     let value = args.next().ok_or_else(|| ArgsError::MissingValue(arg.clone()))?;
                     let (from, to) = split_assignment(&value)?;
+                    let (node, from) = match from.split_once(':') {
+                        Some((node, from)) => (Some(node.to_owned()), from.to_owned()),
+                        None => (None, from),
+                    };
                     match from.as_str() {
-                        "__ns" => {
+                        "__ns" if node.is_none() => {
                             if !to.starts_with('/') {
                                 return Err(ArgsError::RelativeNamespace(to));
                             }
                             out.namespace = Some(to);
                         }
-                        "__node" | "__name" => out.node_name = Some(to),
-                        _ => return Err(ArgsError::UnsupportedRemap(value)),
+                        "__node" | "__name" if node.is_none() => out.node_name = Some(to),
+                        _ if from.starts_with("__")
+                            || [&from, &to].iter().any(|n| n.contains(['~', '{', '}']))
+                            || node.as_ref().is_some_and(String::is_empty) =>
+                        {
+                            return Err(ArgsError::UnsupportedRemap(value))
+                        }
+                        _ => out.remaps.push(RemapRule { node, from, to }),
                     }
                 }
                 _ => return Err(ArgsError::Unknown(arg)),
@@ -121,16 +151,48 @@ mod tests {
     }
 
     #[test]
+    fn collects_topic_remap_rules_in_order() {
+        let a = parse("--ros-args -r odom:=/uav1/state -r controller:command:=cmd -r __ns:=/x").expect("valid");
+        assert_eq!(
+            a.remaps,
+            vec![
+                RemapRule {
+                    node: None,
+                    from: "odom".into(),
+                    to: "/uav1/state".into()
+                },
+                RemapRule {
+                    node: Some("controller".into()),
+                    from: "command".into(),
+                    to: "cmd".into()
+                },
+            ]
+        );
+        assert_eq!(a.namespace.as_deref(), Some("/x"));
+    }
+
+    #[test]
     fn refuses_what_it_cannot_honour() {
         assert_eq!(parse("--ros-args -p"), Err(ArgsError::MissingValue("-p".into())));
         assert_eq!(
             parse("--ros-args -p foo"),
             Err(ArgsError::NotAnAssignment("foo".into()))
         );
-        assert!(matches!(
-            parse("--ros-args -r odom:=odom2"),
-            Err(ArgsError::UnsupportedRemap(_))
-        ));
+        for unsupported in [
+            "~/odom:=odom2",
+            "odom:={node}/odom",
+            "plant:__ns:=/uav1",
+            "__log_level:=debug",
+            ":odom:=a",
+        ] {
+            assert!(
+                matches!(
+                    parse(&format!("--ros-args -r {unsupported}")),
+                    Err(ArgsError::UnsupportedRemap(_))
+                ),
+                "{unsupported}"
+            );
+        }
         assert!(matches!(
             parse("--ros-args -r __ns:=uav1"),
             Err(ArgsError::RelativeNamespace(_))

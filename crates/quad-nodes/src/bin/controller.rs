@@ -47,12 +47,12 @@ use quad_msgs::{
     flight_state_from_odometry, reference_from_msg, rotor_command_from_output, status_to_msg, ControllerStatus, Header,
     Odometry, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time, TrajectoryReference,
 };
-use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, topic_for};
+use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup};
 use quad_nodes::{data_qos, params, shutdown_signal, NodeSetup};
 
 const USAGE: &str = "controller: flies the plant with pid, backstepping or integral_backstepping
 
-USAGE: controller [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME]]
+USAGE: controller [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME] [-r FROM:=TO]...]
 
 Parameters:
   controller_type    string  pid | backstepping | integral_backstepping (default backstepping); live
@@ -70,6 +70,8 @@ Parameters:
                              (default 4, 0 = never; start-up only)
 
 Topics: subscribes odom, reference; publishes command, status.
+        Relative names follow the namespace (-r __ns:=/uav1); -r odom:=/uav1/state renames one
+        (rcl's rules: first match wins, an optional `node:` prefix limits a rule to one node).
 Environment: ROS_DOMAIN_ID selects the DDS domain.";
 
 /// A parameter change, forwarded from the parameter services to the loop.
@@ -140,17 +142,17 @@ impl Session {
             let _ = spinner.spin().await;
         });
         let command_pub = node
-            .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
+            .create_publisher::<RotorCommand>(&setup.topic::<RotorCommand>(&node, "command")?, Some(data_qos()))
             .map_err(|e| anyhow!("command publisher: {e:?}"))?;
         let status_pub = node
-            .create_publisher::<ControllerStatus>(&topic_for::<ControllerStatus>(&node, "status")?, Some(data_qos()))
+            .create_publisher::<ControllerStatus>(&setup.topic::<ControllerStatus>(&node, "status")?, Some(data_qos()))
             .map_err(|e| anyhow!("status publisher: {e:?}"))?;
         let odom_sub = node
-            .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "odom")?, Some(data_qos()))
+            .create_subscription::<Odometry>(&setup.topic::<Odometry>(&node, "odom")?, Some(data_qos()))
             .map_err(|e| anyhow!("odom subscription: {e:?}"))?;
         let reference_sub = node
             .create_subscription::<TrajectoryReference>(
-                &topic_for::<TrajectoryReference>(&node, "reference")?,
+                &setup.topic::<TrajectoryReference>(&node, "reference")?,
                 Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
             )
             .map_err(|e| anyhow!("reference subscription: {e:?}"))?;

@@ -37,16 +37,14 @@ use quad_msgs::{
     odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Clock, Odometry, ReferenceLimits,
     RotorCommand, Time, TrajectoryReference,
 };
-use quad_nodes::common::{
-    get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, startup_only, topic_for,
-};
+use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, startup_only};
 use quad_nodes::writer::{ResilientPublisher, WhenRefused};
-use quad_nodes::{absolute_topic, data_qos, params, shutdown_signal, NodeSetup};
+use quad_nodes::{data_qos, params, shutdown_signal, NodeSetup};
 use quad_sim::{Metrics, MetricsRecorder, Sample, Scenario};
 
 const USAGE: &str = "plant: simulates the scenario's quadrotor over DDS
 
-USAGE: plant [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME]]
+USAGE: plant [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME] [-r FROM:=TO]...]
 
 Parameters (start-up only):
   scenario_file       string  scenario YAML (default config/scenarios/paper.yaml)
@@ -64,6 +62,8 @@ Parameters (start-up only):
 
 Topics: publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock);
         subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).
+        Relative names follow the namespace (-r __ns:=/uav1); -r odom:=/uav1/state renames one
+        (rcl's rules: first match wins, an optional `node:` prefix limits a rule to one node).
 Environment: ROS_DOMAIN_ID selects the DDS domain.";
 
 /// How the plant paces itself.
@@ -201,19 +201,19 @@ async fn run() -> anyhow::Result<()> {
     let spin_task = tokio::spawn(spinner.spin());
 
     let when_refused = when_refused(config.mode);
-    let odom_topic = topic_for::<Odometry>(&node, "odom")?;
-    let clock_topic = absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?;
+    let odom_topic = setup.topic::<Odometry>(&node, "odom")?;
+    let clock_topic = setup.topic_of_type(&node, "/clock", "rosgraph_msgs", "Clock")?;
     let mut outlets = Outlets {
         odom: ResilientPublisher::new(&mut node, "odometry", odom_topic, data_qos(), when_refused)?,
         clock: ResilientPublisher::new(&mut node, "/clock", clock_topic, data_qos(), when_refused)?,
         clock_every_steps: config.clock_every_steps,
     };
     let command_sub = node
-        .create_subscription::<RotorCommand>(&topic_for::<RotorCommand>(&node, "command")?, Some(data_qos()))
+        .create_subscription::<RotorCommand>(&setup.topic::<RotorCommand>(&node, "command")?, Some(data_qos()))
         .map_err(|e| anyhow!("command subscription: {e:?}"))?;
     let reference_sub = node
         .create_subscription::<TrajectoryReference>(
-            &topic_for::<TrajectoryReference>(&node, "reference")?,
+            &setup.topic::<TrajectoryReference>(&node, "reference")?,
             Some(quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH)),
         )
         .map_err(|e| anyhow!("reference subscription: {e:?}"))?;

@@ -17,19 +17,21 @@ use ros2_client::ParameterValue;
 
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
-use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only, topic_for};
+use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only};
 use quad_nodes::writer::{ResilientPublisher, WhenRefused};
-use quad_nodes::{absolute_topic, data_qos, shutdown_signal, NodeSetup};
+use quad_nodes::{data_qos, shutdown_signal, NodeSetup};
 
 const USAGE: &str = "reference: publishes the scenario's trajectory, driven by /clock
 
-USAGE: reference [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME]]
+USAGE: reference [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME] [-r FROM:=TO]...]
 
 Parameters (start-up only):
   scenario_file     string   scenario YAML (default config/scenarios/paper.yaml)
   lookahead_steps   integer  publish this many steps ahead of /clock (default 100; keep it above the plant's clock_every_steps)
 
 Topics: subscribes /clock (rosgraph_msgs/Clock); publishes reference (quadrotor_msgs/TrajectoryReference).
+        Relative names follow the namespace (-r __ns:=/uav1); -r odom:=/uav1/state renames one
+        (rcl's rules: first match wins, an optional `node:` prefix limits a rule to one node).
 Environment: ROS_DOMAIN_ID selects the DDS domain.";
 
 #[tokio::main(flavor = "current_thread")]
@@ -66,7 +68,7 @@ async fn run() -> anyhow::Result<()> {
     // 100 ms a reference), so a refused reference is dropped and the writer
     // replaced (see quad_nodes::writer). A dropped reference is re-sent when the
     // lock-step plant repeats its tick; in real time the next ones supersede it.
-    let reference_topic = topic_for::<TrajectoryReference>(&node, "reference")?;
+    let reference_topic = setup.topic::<TrajectoryReference>(&node, "reference")?;
     let mut reference_pub = ResilientPublisher::new(
         &mut node,
         "reference",
@@ -78,7 +80,7 @@ async fn run() -> anyhow::Result<()> {
     )?;
     let clock_sub = node
         .create_subscription::<Clock>(
-            &absolute_topic(&node, "clock", "rosgraph_msgs", "Clock")?,
+            &setup.topic_of_type(&node, "/clock", "rosgraph_msgs", "Clock")?,
             Some(data_qos()),
         )
         .map_err(|e| anyhow!("clock subscription: {e:?}"))?;

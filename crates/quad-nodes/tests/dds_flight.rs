@@ -313,6 +313,152 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
 
+/// A best-effort reader (it never holds a reliable writer back) of the
+/// controller status topic `topic` on `domain_id`, on its own thread: sends
+/// `None` once it is subscribed, then the stamp (s) of the first status at or
+/// after `t_s`.
+fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mpsc::Receiver<Option<f64>> {
+    use quad_msgs::ControllerStatus;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use futures::StreamExt;
+        use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+        let runtime = tokio::runtime::Runtime::new().expect("tokio runtime");
+        runtime.block_on(async {
+            let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).expect("DDS participant");
+            let mut node = context
+                .new_node(
+                    NodeName::new("/", "dds_flight_probe").expect("name"),
+                    NodeOptions::new(),
+                )
+                .expect("node");
+            let spinner = tokio::spawn(node.spinner().expect("spinner").spin());
+            let topic = quad_nodes::common::topic_for::<ControllerStatus>(&node, topic).expect("topic");
+            let qos = quad_nodes::data_qos().reliability_best_effort();
+            let status = node
+                .create_subscription::<ControllerStatus>(&topic, Some(qos))
+                .expect("subscription");
+            let _ = tx.send(None);
+            let stream = status.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(received) = stream.next().await {
+                if let Ok((msg, _)) = received {
+                    let stamp_s = msg.header.stamp.as_seconds();
+                    if stamp_s >= t_s {
+                        let _ = tx.send(Some(stamp_s));
+                        break;
+                    }
+                }
+            }
+            node.stop_spinner();
+            let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
+        });
+    });
+    rx
+}
+
+/// When the plant's time stands still, the controller's odometry stops for
+/// longer than its timeout and it goes to its failsafe; when the odometry comes
+/// back where it stopped, the law must carry on with its integrators, not
+/// restart, and the flight stays the in-process one. (Seen on CI: a slow rclpy
+/// reader of `odom` held a lock-step plant for > 0.5 s, twice, in the wind; the
+/// restarted law took the swap test's flight 0.1 m off.) Here a second
+/// controller, its outputs remapped out of the way, reads `odom` and then goes
+/// silent (SIGSTOP: still matched, never acknowledging): the lock-step plant
+/// fills its window, waits, and after 5 s replaces its writer and flies on,
+/// dropping nothing. Domain in 100..=109.
+#[test]
+fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
+    let kind = ControllerKind::IntegralBackstepping;
+    let domain_id = 100 + ((std::process::id() + 3) % 10) as u16;
+    let out = std::env::temp_dir().join(format!("quad-nodes-silent-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut nodes = Nodes::on_domain(domain_id);
+    nodes.spawn(REFERENCE, &[]);
+    let controller_type = format!("controller_type:={kind}");
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
+    );
+    let silent = [
+        "--ros-args",
+        "-r",
+        "__node:=silent_reader",
+        "-r",
+        "command:=silent/command",
+        "-r",
+        "status:=silent/status",
+    ];
+    nodes.spawn(CONTROLLER, &silent);
+    // In the wind (the gust starts at 25 s), where the integrators hold the
+    // vehicle; the whole 60 s flight, so a probe that matches late still sees
+    // the flight before its end.
+    let silence_at_s = 27.0;
+    let probe = probe_status(domain_id, "silent/status", silence_at_s);
+    let subscribed = probe.recv_timeout(Duration::from_secs(30));
+    assert_eq!(subscribed, Ok(None), "the probe did not subscribe");
+    let out_arg = format!("output_dir:={}", out.display());
+    let label_arg = format!("run_label:={kind}");
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            &out_arg,
+            "-p",
+            &label_arg,
+            "-p",
+            "record_reference:=false",
+        ],
+    );
+    // The silent reader answered an odometry of this time: it is matched.
+    let seen = probe.recv_timeout(Duration::from_secs(300));
+    nodes.signal(CONTROLLER, 1, "STOP");
+    let silenced_at_s = match seen {
+        Ok(Some(t)) => t,
+        other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
+    };
+    assert!(
+        silenced_at_s < 55.0,
+        "silenced at the end of the flight ({silenced_at_s} s)"
+    );
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(300));
+    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+    assert!(stderr.contains("waiting"), "the plant never waited:\n{stderr}");
+    assert!(
+        count_after(&stdout, "odometry writer replacements ") >= 1,
+        "the silent reader filled the window:\n{stdout}\n{stderr}"
+    );
+    assert_eq!(count_after(&stdout, "dropped odometry samples "), 0, "{stdout}");
+
+    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+    let (header, rows) = read_csv(&out.join(format!("{kind}.csv")));
+    let col = |name: &str| header.iter().position(|h| h.starts_with(name)).expect(name);
+    let (x, y, z) = (col("x_m"), col("y_m"), col("z_m"));
+    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
+    let worst = rows
+        .iter()
+        .zip(&in_process.samples)
+        .flat_map(|(row, sample)| (0..3).map(move |i| (row[[x, y, z][i]] - sample.position_m[i]).abs()))
+        .fold(0.0_f64, f64::max);
+    println!(
+        "silent reader from {silenced_at_s:.3} s; largest position difference from the in-process flight: {worst:.3e} m"
+    );
+    assert!(worst <= 1e-9, "positions differ by up to {worst} m");
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    assert!(
+        controller_log.contains("failsafe (level, hover thrust)"),
+        "{controller_log}"
+    );
+    assert!(
+        controller_log.contains("where it stopped: failsafe off, control law continues"),
+        "{controller_log}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// A controller whose odometry has stopped for longer than `reconnect_after_s`
 /// after having flown (here: the plant's flight ended) re-creates its DDS
 /// participant, backs off while nothing comes, and the re-created participant

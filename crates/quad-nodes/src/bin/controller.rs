@@ -28,7 +28,10 @@
 //! the controller cannot close the loop, so it commands all four rotors at hover
 //! thrust with zero moments (level, no attitude or position correction: the least
 //! harmful blind output), every 10 ms, with `status.failsafe_active`. When
-//! odometry returns, it restarts its law from the current state.
+//! odometry returns, it restarts its law from the current state, unless the
+//! plant's time stood still meanwhile (the odometry continues within a few steps
+//! of the last one answered: a lock-step plant that waited on a slow reader, a
+//! paused plant): then the vehicle flew only on our commands and the law goes on.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -256,6 +259,24 @@ fn key(t: &Time) -> (i32, u32) {
     (t.sec, t.nanosec)
 }
 
+/// Simulated time the plant may advance between our last answered odometry and
+/// the one that ends a failsafe, for the law to carry on: a few steps, well under
+/// the real-time plant's own command timeout (0.05 s), after which it would have
+/// flown on its failsafe instead of on our commands.
+const CONTINUATION_STEPS: f64 = 10.0;
+
+/// Whether the odometry stamped `t_s`, the first after a failsafe, continues the
+/// flight where our last answer (at `last_answered_s`) left it: then the plant's
+/// time stood still while our odometry stopped (the lock-step plant never steps
+/// without our command), and the law goes on. Otherwise (real time moved on, or a
+/// restarted plant's time started again) the law restarts from the new state.
+fn plant_waited_for_commands(last_answered_s: Option<f64>, t_s: f64, dt_s: f64) -> bool {
+    last_answered_s.is_some_and(|last| {
+        let gap_s = t_s - last;
+        gap_s >= -1e-9 && gap_s <= CONTINUATION_STEPS * dt_s + 1e-9
+    })
+}
+
 impl ControllerNode {
     fn on_odometry(&mut self, odom: &Odometry) {
         let state = match flight_state_from_odometry(odom, &self.state_limits) {
@@ -280,18 +301,35 @@ impl ControllerNode {
         }
         if self.failsafe {
             self.failsafe = false;
-            self.law.reset();
-            self.last_stamp_s = None;
-            // The odometry may come from a restarted plant, whose time starts again
-            // at 0: forget the last answer, or every stamp before it would be taken
-            // for a stale repeat and never answered (the lock-step flight would hang).
-            self.last_answer = None;
-            self.pending = None;
-            log(
-                &self.io.node,
-                LogLevel::Info,
-                "odometry is back: failsafe off, control law restarted",
-            );
+            let t_s = odom.header.stamp.as_seconds();
+            if plant_waited_for_commands(self.last_stamp_s, t_s, self.dt_s) {
+                // The plant's time stood still while we were blind (a lock-step
+                // plant waiting on a slow reader of its odometry, a paused
+                // process): the vehicle flew only on our commands, so the law's
+                // integrators are still the truth. Restarting them here made a
+                // lock-step flight leave the in-process one (seen on CI: a slow
+                // rclpy reader held the plant for > 0.5 s, twice, in the wind).
+                log(
+                    &self.io.node,
+                    LogLevel::Info,
+                    &format!(
+                        "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
+                    ),
+                );
+            } else {
+                self.law.reset();
+                self.last_stamp_s = None;
+                // The odometry may come from a restarted plant, whose time starts again
+                // at 0: forget the last answer, or every stamp before it would be taken
+                // for a stale repeat and never answered (the lock-step flight would hang).
+                self.last_answer = None;
+                self.pending = None;
+                log(
+                    &self.io.node,
+                    LogLevel::Info,
+                    &format!("odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"),
+                );
+            }
         }
         let stamp = odom.header.stamp;
         if let Some(answer) = &self.last_answer {
@@ -676,5 +714,26 @@ async fn fly(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_law_goes_on_only_when_the_plant_time_stood_still() {
+        let dt_s = 0.001;
+        // Lock-step plant that waited: the next step, or the same odometry re-sent.
+        assert!(plant_waited_for_commands(Some(31.640), 31.641, dt_s));
+        assert!(plant_waited_for_commands(Some(31.640), 31.640, dt_s));
+        // Real time moved on by the failsafe timeout: restart.
+        assert!(!plant_waited_for_commands(Some(31.640), 32.140, dt_s));
+        // Just past the few steps the plant may fly on our last command.
+        assert!(!plant_waited_for_commands(Some(31.640), 31.6515, dt_s));
+        // A restarted plant starts its time again: restart.
+        assert!(!plant_waited_for_commands(Some(31.640), 0.0, dt_s));
+        // Never answered anything: nothing to go on with.
+        assert!(!plant_waited_for_commands(None, 0.001, dt_s));
     }
 }

@@ -284,13 +284,31 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     let mut nodes = Nodes::on_domain(domain_id);
     nodes.spawn(REFERENCE, &[]);
     let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
-    nodes.spawn(CONTROLLER, &controller_args);
+    // The first controller's status goes to its own topic, so the probe knows
+    // when it flies (a fixed wait once stopped a controller not matched yet).
+    let probe = probe_status(domain_id, "first/status", 1.0);
+    assert_eq!(
+        probe.recv_timeout(Duration::from_secs(30)),
+        Ok(None),
+        "the probe did not subscribe"
+    );
+    nodes.spawn(
+        CONTROLLER,
+        &[&controller_args[..], &["-r", "status:=first/status"]].concat(),
+    );
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
     );
-    std::thread::sleep(Duration::from_secs(3));
+    let seen = probe.recv_timeout(Duration::from_secs(15));
     nodes.signal(CONTROLLER, 0, "STOP");
+    let stopped_at_s = match seen {
+        Ok(Some(t)) => t,
+        other => panic!("the first controller never flew: {other:?}"),
+    };
+    // Its window fills 8.2 s after the stop: it must come early enough for the
+    // replacement and the second controller's flight to fit in the 16 s.
+    assert!(stopped_at_s < 6.0, "the first controller flew late ({stopped_at_s} s)");
     nodes.spawn(CONTROLLER, &controller_args);
     // 16 s of flight in real time; the old plant gave up 18 s after the silence.
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));

@@ -1,12 +1,13 @@
 """Start-up configuration, as `ros2 run ... --ros-args` gives it: a ROS 2 params
-YAML (`--params-file`), `-p name:=value` (which wins over the file), and the
-`__ns` / `__node` remaps. Checked through the parameter services and through
+YAML (`--params-file`), `-p name:=value` (which wins over the file), the
+`__ns` / `__node` remaps and topic remaps. Checked through the parameter services and through
 behaviour (the controller `status` reports, when the plant stops, how far ahead
 the reference node publishes)."""
 
 import textwrap
 
 import quadharness as qh
+from quadrotor_msgs.msg import RotorCommand
 from rosgraph_msgs.msg import Clock
 
 PARAMS_YAML = """\
@@ -132,3 +133,39 @@ def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, te
     # Nothing of this vehicle is on the root namespace's topics.
     topics = dict(ros.node.get_topic_names_and_types())
     assert not {"/odom", "/command", "/status", "/reference"} & set(topics), sorted(topics)
+
+
+def test_topic_remaps_put_the_vehicle_on_the_users_topic_names(ros, launcher):
+    """`-r odom:=/vehicle/state -r command:=/vehicle/rotor_command`, given to the
+    plant and the controller as a launch file would, moves those two topics and
+    nothing else, and the flight flies on them."""
+    remaps = ["-r", "odom:=/vehicle/state", "-r", "command:=/vehicle/rotor_command"]
+    state = ros.record(qh.Odometry, "/vehicle/state")
+    commands = ros.record(RotorCommand, "/vehicle/rotor_command")
+    launcher.start("reference")
+    plant = launcher.start("plant", *remaps, "-p", "duration_s:=1.0")
+    # As in the namespace test: Python matched before the (short) flight starts.
+    qh.wait_until(lambda: state.matched() and state.count(), 30.0, "the waiting plant's /vehicle/state in Python",
+                  context=launcher.tails)
+    launcher.start("controller", *remaps)
+
+    endpoints = ros.wait_for_endpoints("controller", "/", {
+        "pub": {"/vehicle/rotor_command": "quadrotor_msgs/msg/RotorCommand",
+                "/status": "quadrotor_msgs/msg/ControllerStatus"},
+        "sub": {"/vehicle/state": "nav_msgs/msg/Odometry", "/reference": "quadrotor_msgs/msg/TrajectoryReference"},
+    })
+    assert "/odom" not in endpoints["sub"] and "/command" not in endpoints["pub"], endpoints
+    assert plant.wait(60) == 0, plant.tail()
+    report = qh.parse_plant_report(plant.stdout())
+    assert report.steps == report.planned_steps == 1000, report.text
+    qh.wait_while_progressing(lambda: state.latest_stamp_ns() == 1000 * qh.STEP_NS, state.count, 10.0,
+                              "the last /vehicle/state")
+    qh.wait_while_progressing(lambda: commands.latest_stamp_ns() >= 999 * qh.STEP_NS, commands.count, 10.0,
+                              "the command of the last step on /vehicle/rotor_command")
+    # Python matches the controller's writer a moment after the flight has begun:
+    # from the first command it saw, every step was answered on the new name.
+    answered = {qh.stamp_ns(m.header) // qh.STEP_NS for m, _ in commands.messages()}
+    missing = set(range(min(answered), 1000)) - answered
+    assert not missing, f"steps without a command on /vehicle/rotor_command: {sorted(missing)[:10]}"
+    topics = dict(ros.node.get_topic_names_and_types())
+    assert not {"/odom", "/command"} & set(topics), sorted(topics)

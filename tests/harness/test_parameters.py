@@ -68,9 +68,12 @@ def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher,
         assert result.successful, f"swap to {kind} refused: {result.reason}"
         assert params.get("controller_type") == {"controller_type": kind}
         # `status` reports the new controller (it is applied between two steps).
-        qh.wait_until(lambda: any(m.active_controller == kind and qh.stamp_ns(m.header) > at_s * 1e9
-                                  for m, _ in flight.status.messages()),
-                      10.0, f"a status message reporting {kind}")
+        # Python may be seconds behind the flight on a loaded machine: wait as
+        # long as status messages still arrive.
+        qh.wait_while_progressing(
+            lambda: any(m.active_controller == kind and qh.stamp_ns(m.header) > at_s * 1e9
+                        for m, _ in flight.status.messages()),
+            flight.status.count, 10.0, f"a status message reporting {kind}")
         swaps.append(kind)
 
     report = flight.finish()

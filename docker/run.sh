@@ -417,17 +417,22 @@ if [[ "$QUICK" == 0 ]]; then
     finish_phase realtime
     fi
 
-    # --- 7. controller stopped and started again -----------------------------------------------------
-    restart_controller() {
-        local c
+    # interrupt_controller AT_S DOCKER_ARGS...: at flight wall time AT_S, `docker DOCKER_ARGS...
+    # <controller>` (stop, kill), and `docker start` it again OUTAGE_S later.
+    interrupt_controller() {
+        local at_s="$1" c
+        shift
         c="$(container_of controller)"
-        sleep_until 15
-        log "docker stop controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
-        docker stop -t 2 "$c" >/dev/null
+        sleep_until "$at_s"
+        log "docker $* controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
+        docker "$@" "$c" >/dev/null
         sleep "$OUTAGE_S"
         log "docker start controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
         docker start "$c" >/dev/null
     }
+
+    # --- 7. controller stopped and started again -----------------------------------------------------
+    restart_controller() { interrupt_controller 15 stop -t 2; }
     if wanted restart; then
     begin restart
     start_flight restart realtime
@@ -477,16 +482,7 @@ if [[ "$QUICK" == 0 ]]; then
     fi
 
     # --- 8b. controller killed (no goodbye) and started again ---------------------------------------
-    kill_controller() {
-        local c
-        c="$(container_of controller)"
-        sleep_until 15
-        log "docker kill controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
-        docker kill -s KILL "$c" >/dev/null
-        sleep "$OUTAGE_S"
-        log "docker start controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
-        docker start "$c" >/dev/null
-    }
+    kill_controller() { interrupt_controller 15 kill -s KILL; }
     if wanted kill; then
     begin kill
     start_flight kill realtime
@@ -507,16 +503,8 @@ if [[ "$QUICK" == 0 ]]; then
     fi
 
     # --- 9. lock-step, controller stopped and started again ---------------------------------------
-    restart_controller_lockstep() {
-        local c
-        c="$(container_of controller)"
-        sleep_until 8
-        log "docker stop controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
-        docker stop -t 2 "$c" >/dev/null
-        sleep "$OUTAGE_S"
-        log "docker start controller at flight wall time $((SECONDS - FLIGHT_T0)) s"
-        docker start "$c" >/dev/null
-    }
+    # Earlier than in real time: a lock-step flight is over sooner.
+    restart_controller_lockstep() { interrupt_controller 8 stop -t 2; }
     if wanted lockstep-restart; then
     begin lockstep-restart
     start_flight lockstep-restart lockstep

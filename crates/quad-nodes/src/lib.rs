@@ -10,6 +10,7 @@
 //! `ROS_DOMAIN_ID`, and shutdown on Ctrl-C or SIGTERM.
 
 pub mod common;
+pub mod dds_health;
 pub mod output;
 pub mod params;
 pub mod ros_args;

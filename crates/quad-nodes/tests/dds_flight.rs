@@ -134,6 +134,27 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
+/// The largest difference (m) of any position coordinate between the plant's CSV
+/// (`output_dir/<kind>.csv`, one row per step) and the in-process paper flight
+/// of `kind`; panics when the row counts differ.
+fn largest_difference_from_in_process(csv: &Path, kind: ControllerKind) -> f64 {
+    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+    let (header, rows) = read_csv(csv);
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} in {header:?}"))
+    };
+    let columns = [col("x_m"), col("y_m"), col("z_m")];
+    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
+    rows.iter()
+        .zip(&in_process.samples)
+        .flat_map(|(row, sample)| (0..3).map(move |i| (row[columns[i]] - sample.position_m[i]).abs()))
+        .fold(0.0_f64, f64::max)
+}
+
 /// The paper scenario flown over DDS in lock-step gives the in-process run's
 /// trajectory: every position of every step within 1e-9 m, and the same
 /// tracking figures within 1e-9. (Not bit for bit: the odometry carries the
@@ -449,17 +470,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     );
     assert_eq!(count_after(&stdout, "dropped odometry samples "), 0, "{stdout}");
 
-    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
-    let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
-    let (header, rows) = read_csv(&out.join(format!("{kind}.csv")));
-    let col = |name: &str| header.iter().position(|h| h.starts_with(name)).expect(name);
-    let (x, y, z) = (col("x_m"), col("y_m"), col("z_m"));
-    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
-    let worst = rows
-        .iter()
-        .zip(&in_process.samples)
-        .flat_map(|(row, sample)| (0..3).map(move |i| (row[[x, y, z][i]] - sample.position_m[i]).abs()))
-        .fold(0.0_f64, f64::max);
+    let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
     println!(
         "silent reader from {silenced_at_s:.3} s; largest position difference from the in-process flight: {worst:.3e} m"
     );
@@ -474,6 +485,76 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
         controller_log.contains("where it stopped: failsafe off, control law continues"),
         "{controller_log}"
     );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A controller stopped and continued (SIGSTOP, 1.5 s, SIGCONT: Ctrl-Z and `fg`,
+/// a debugger attaching) often comes back with its rustdds threads gone (rustdds
+/// 0.15 ends them on an interrupted poll), deaf for good: the lock-step flight
+/// then waited for ever. The controller sees it (`quad_nodes::dds_health`),
+/// re-creates its participant, and carries its law on: the flight ends, equal to
+/// the in-process one. (When the threads survive the pause, the same holds.)
+/// Domain in 100..=109.
+#[test]
+fn a_controller_stopped_and_continued_flies_on() {
+    let kind = ControllerKind::IntegralBackstepping;
+    let domain_id = 100 + ((std::process::id() + 7) % 10) as u16;
+    let out = std::env::temp_dir().join(format!("quad-nodes-sigstop-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut nodes = Nodes::on_domain(domain_id);
+    nodes.spawn(REFERENCE, &[]);
+    let controller_type = format!("controller_type:={kind}");
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
+    );
+    let pause_at_s = 27.0;
+    let probe = probe_status(domain_id, "status", pause_at_s);
+    assert_eq!(
+        probe.recv_timeout(Duration::from_secs(30)),
+        Ok(None),
+        "the probe did not subscribe"
+    );
+    let out_arg = format!("output_dir:={}", out.display());
+    let label_arg = format!("run_label:={kind}");
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            &out_arg,
+            "-p",
+            &label_arg,
+            "-p",
+            "record_reference:=false",
+        ],
+    );
+    let seen = probe.recv_timeout(Duration::from_secs(300));
+    nodes.signal(CONTROLLER, 0, "STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    nodes.signal(CONTROLLER, 0, "CONT");
+    let paused_at_s = match seen {
+        Ok(Some(t)) => t,
+        other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
+    };
+    assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
+    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+    let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let repaired = controller_log.contains("re-creating the participant");
+    println!(
+        "paused near {paused_at_s:.3} s; participant re-created: {repaired}; largest position difference \
+         from the in-process flight: {worst:.3e} m"
+    );
+    assert!(worst <= 1e-9, "positions differ by up to {worst} m:\n{controller_log}");
+    if repaired {
+        assert!(
+            controller_log.contains("re-created the DDS participant (#1)"),
+            "{controller_log}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -51,6 +51,7 @@ use quad_msgs::{
     Odometry, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time, TrajectoryReference,
 };
 use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup};
+use quad_nodes::dds_health::{self, DdsThreadsStopped};
 use quad_nodes::{data_qos, params, shutdown_signal, NodeSetup};
 
 const USAGE: &str = "controller: flies the plant with pid, backstepping or integral_backstepping
@@ -70,7 +71,10 @@ Parameters:
                              receives multicast again otherwise); the delay doubles at each attempt
                              that brings no odometry, up to 60 s, and is reset when odometry returns;
                              the control law, its gains and live parameter changes are kept
-                             (default 4, 0 = never; start-up only)
+                             (default 4, 0 = never; start-up only). Whatever this says, the
+                             participant is re-created at once when its rustdds threads have stopped
+                             (rustdds 0.15 ends them when the process is stopped and continued, or a
+                             debugger attaches)
 
 Topics: subscribes odom, reference; publishes command, status.
         Relative names follow the namespace (-r __ns:=/uav1); -r odom:=/uav1/state renames one
@@ -449,7 +453,20 @@ impl ControllerNode {
             moment_nm: Vector3::zeros(),
         };
         let allocation = self.mixer.allocate(&hover);
-        let stamp = self.last_answer.as_ref().map(|a| a.header.stamp).unwrap_or_default();
+        // Half a step after the last odometry answered: newer than any answer, and
+        // the stamp of no odometry. A lock-step plant steps only on the command
+        // stamped with its odometry, so it never takes this one for the answer it
+        // waits for (stamped with the last answer's stamp, as it was, it did when
+        // that answer had been lost with a participant whose threads stopped); a
+        // real-time plant flies on whatever came last.
+        let answered_s = self
+            .last_answer
+            .as_ref()
+            .map(|a| a.header.stamp)
+            .or(self.pending.as_ref().map(|(stamp, _, _)| *stamp))
+            .unwrap_or_default()
+            .as_seconds();
+        let stamp = Time::from_seconds(answered_s + 0.5 * self.dt_s).unwrap_or_default();
         let command = RotorCommand {
             header: Header::new(stamp, quad_msgs::BASE_LINK_FRAME),
             collective_thrust_n: allocation.achieved.thrust_n,
@@ -630,9 +647,17 @@ async fn run() -> anyhow::Result<()> {
         if outcome == Outcome::Shutdown {
             break;
         }
-        // Odometry stale for long after having flown: a new participant, with the
-        // parameters as they are now (live changes included); the control law,
-        // its integrators and the counters stay as they are.
+        // Odometry stale for long after having flown, or a participant whose
+        // threads have stopped: a new participant, with the parameters as they
+        // are now (live changes included); the control law, its integrators and
+        // the counters stay as they are.
+        if let Outcome::Repair(stopped) = outcome {
+            log(
+                &me.io.node,
+                LogLevel::Error,
+                &format!("{stopped}: re-creating the participant"),
+            );
+        }
         me.reconnection.attempted();
         let current = shadow.lock().map_or_else(|_| values.clone(), |s| s.clone());
         let started = Arc::new(AtomicBool::new(false));
@@ -645,14 +670,14 @@ async fn run() -> anyhow::Result<()> {
                 drop(std::mem::replace(&mut inputs, fresh_inputs));
                 let old = std::mem::replace(&mut me.io, io);
                 old.close().await;
-                log(
-                    &me.io.node,
-                    LogLevel::Warn,
-                    &format!(
+                let message = match outcome {
+                    Outcome::Repair(_) => format!("re-created the DDS participant (#{})", me.reconnection.total),
+                    _ => format!(
                         "no odometry for {stale_s:.1} s: re-created the DDS participant (#{}; next attempt after {} s)",
                         me.reconnection.total, me.reconnection.delay_s
                     ),
-                );
+                };
+                log(&me.io.node, LogLevel::Warn, &message);
             }
             Err(e) => log(
                 &me.io.node,
@@ -675,6 +700,8 @@ enum Outcome {
     Shutdown,
     /// The odometry has been stale for longer than the re-connection delay.
     Reconnect,
+    /// The participant's own threads have stopped (see `quad_nodes::dds_health`).
+    Repair(DdsThreadsStopped),
 }
 
 /// The controller's loop on one session.
@@ -692,6 +719,8 @@ async fn fly(
     tokio::pin!(references);
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut health = tokio::time::interval(dds_health::CHECK_PERIOD);
+    health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         tokio::select! {
             biased;
@@ -711,6 +740,11 @@ async fn fly(
                 me.on_tick(odom_timeout_s, reference_wait_s);
                 if me.reconnection.due(me.last_odom_wall) {
                     return Outcome::Reconnect;
+                }
+            }
+            _ = health.tick() => {
+                if let Err(stopped) = dds_health::check() {
+                    return Outcome::Repair(stopped);
                 }
             }
         }

@@ -38,6 +38,7 @@ use quad_msgs::{
     RotorCommand, Time, TrajectoryReference,
 };
 use quad_nodes::common::{get_f64, get_string, get_struct, log, resolve_parameters, scenario_from_setup, startup_only};
+use quad_nodes::dds_health::{self, DdsThreadsStopped};
 use quad_nodes::writer::{ResilientPublisher, WhenRefused};
 use quad_nodes::{data_qos, params, shutdown_signal, NodeSetup};
 use quad_sim::{Metrics, MetricsRecorder, Sample, Scenario};
@@ -239,7 +240,10 @@ async fn run() -> anyhow::Result<()> {
                 );
                 let _ = tokio::time::timeout(Duration::from_secs_f64(config.linger_s), shutdown).await;
             }
-            reported
+            match run.dds_stopped {
+                Some(e) => reported.and(Err(e.into())),
+                None => reported,
+            }
         }
         Err(e) => Err(e),
     };
@@ -319,6 +323,9 @@ struct Run {
     steps: usize,
     diverged: bool,
     interrupted: bool,
+    /// The flight stopped because the participant's threads had (see
+    /// `quad_nodes::dds_health`).
+    dds_stopped: Option<DdsThreadsStopped>,
     rejected_commands: u64,
     failsafe_steps: usize,
     wall_time_s: f64,
@@ -362,6 +369,7 @@ async fn fly(
         steps: 0,
         diverged: false,
         interrupted: false,
+        dds_stopped: None,
         rejected_commands: 0,
         failsafe_steps: 0,
         wall_time_s: 0.0,
@@ -400,6 +408,9 @@ async fn fly(
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     let republish = Duration::from_secs_f64(config.republish_period_s);
 
+    let mut health = tokio::time::interval(dds_health::CHECK_PERIOD);
+    health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut discovery_lost_reported = false;
     while k < steps {
         let t = k as f64 * dt;
         // What to apply this step, once known.
@@ -409,6 +420,28 @@ async fn fly(
             () = &mut shutdown => {
                 run.interrupted = true;
                 break;
+            }
+            _ = health.tick() => {
+                // A participant without its event loop would leave a lock-step
+                // flight waiting for ever, and a real-time one on its failsafe,
+                // unseen: stop with the report of what was flown, and an error.
+                // Without discovery, the peers matched so far still get the flight:
+                // say so once, and fly on.
+                match dds_health::check() {
+                    Ok(()) => {}
+                    Err(e @ DdsThreadsStopped::Discovery) => {
+                        if !discovery_lost_reported {
+                            discovery_lost_reported = true;
+                            log(node, LogLevel::Error, &format!("{e}; flying on with the peers matched so far"));
+                        }
+                    }
+                    Err(e @ DdsThreadsStopped::EventLoop) => {
+                        log(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {t:.3} s"));
+                        run.dds_stopped = Some(e);
+                        run.interrupted = true;
+                        break;
+                    }
+                }
             }
             Some(received) = commands.next() => {
                 let Ok((command, _info)) = received else { continue };

@@ -18,6 +18,7 @@ use ros2_client::ParameterValue;
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
 use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only};
+use quad_nodes::dds_health::{self, DdsThreadsStopped};
 use quad_nodes::writer::{ResilientPublisher, WhenRefused};
 use quad_nodes::{data_qos, shutdown_signal, NodeSetup};
 
@@ -93,15 +94,38 @@ async fn run() -> anyhow::Result<()> {
     let dt = scenario.dt_s;
     let mut published_up_to: Option<usize> = None;
     let mut last_tick: Option<usize> = None;
+    let mut stopped: Option<DdsThreadsStopped> = None;
+    let mut discovery_lost_reported = false;
     {
         let shutdown = shutdown_signal();
         tokio::pin!(shutdown);
         let clock = clock_sub.async_stream();
         tokio::pin!(clock);
+        let mut health = tokio::time::interval(dds_health::CHECK_PERIOD);
+        health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             tokio::select! {
                 biased;
                 () = &mut shutdown => break,
+                _ = health.tick() => {
+                    // Without its event loop the participant is deaf: stop, loudly,
+                    // so whoever runs the node restarts it. Without discovery the
+                    // controllers matched so far still get references: say so once.
+                    match dds_health::check() {
+                        Ok(()) => {}
+                        Err(e @ DdsThreadsStopped::Discovery) => {
+                            if !discovery_lost_reported {
+                                discovery_lost_reported = true;
+                                log(&node, LogLevel::Error, &format!("{e}; publishing on to the peers matched so far"));
+                            }
+                        }
+                        Err(e @ DdsThreadsStopped::EventLoop) => {
+                            log(&node, LogLevel::Error, &format!("{e}: stopping"));
+                            stopped = Some(e);
+                            break;
+                        }
+                    }
+                }
                 Some(received) = clock.next() => {
                     let Ok((tick, _)) = received else { continue };
                     let t = tick.clock.as_seconds();
@@ -140,5 +164,8 @@ async fn run() -> anyhow::Result<()> {
     drop((reference_pub, clock_sub));
     node.stop_spinner();
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
-    Ok(())
+    match stopped {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }

@@ -74,9 +74,17 @@ impl Nodes {
         self.children.push((binary.to_owned(), child));
     }
 
-    /// Waits for the child started from `binary` to exit, returning its stdout
-    /// and stderr; panics after `timeout`.
+    /// Waits for the child started from `binary` to exit successfully, returning
+    /// its stdout and stderr; panics when it fails, or after `timeout`.
     fn wait_for(&mut self, binary: &str, timeout: Duration) -> (String, String) {
+        let (status, out, err) = self.wait_for_exit(binary, timeout);
+        assert!(status.success(), "{binary} failed ({status}):\n{out}\n{err}");
+        (out, err)
+    }
+
+    /// Waits for the child started from `binary` to exit, returning its exit
+    /// status, stdout and stderr; panics after `timeout`.
+    fn wait_for_exit(&mut self, binary: &str, timeout: Duration) -> (std::process::ExitStatus, String, String) {
         let index = self.children.iter().position(|(b, _)| b == binary).expect("started");
         let (_, mut child) = self.children.remove(index);
         let deadline = Instant::now() + timeout;
@@ -90,8 +98,7 @@ impl Nodes {
                 if let Some(mut s) = child.stderr.take() {
                     let _ = s.read_to_string(&mut err);
                 }
-                assert!(status.success(), "{binary} failed ({status}):\n{out}\n{err}");
-                return (out, err);
+                return (status, out, err);
             }
             if Instant::now() > deadline {
                 let _ = child.kill();
@@ -556,6 +563,52 @@ fn a_controller_stopped_and_continued_flies_on() {
         );
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A plant stopped and continued (SIGSTOP 1.5 s mid-flight, SIGCONT) often
+/// comes back without its rustdds event loop (see `quad_nodes::dds_health`), and
+/// then its lock-step flight waited for ever. Now it ends either way: the whole
+/// flight when its threads survived (or only discovery was lost), or the report
+/// of what was flown and exit code 1 with the reason. Domain in 100..=109.
+#[test]
+fn a_plant_stopped_and_continued_never_hangs() {
+    let domain_id = 100 + ((std::process::id() + 9) % 10) as u16;
+    let mut nodes = Nodes::on_domain(domain_id);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
+    );
+    let pause_at_s = 20.0;
+    let probe = probe_status(domain_id, "status", pause_at_s);
+    assert_eq!(
+        probe.recv_timeout(Duration::from_secs(30)),
+        Ok(None),
+        "the probe did not subscribe"
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
+    let seen = probe.recv_timeout(Duration::from_secs(300));
+    nodes.signal(PLANT, 0, "STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    nodes.signal(PLANT, 0, "CONT");
+    assert!(
+        matches!(seen, Ok(Some(_))),
+        "the flight never reached {pause_at_s} s: {seen:?}"
+    );
+    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(120));
+    let event_loop_lost = stderr.contains("event-loop thread has stopped");
+    println!("plant exit {status}; event loop lost: {event_loop_lost}");
+    if event_loop_lost {
+        assert_eq!(status.code(), Some(1), "{stdout}\n{stderr}");
+        assert!(stdout.contains("steps") && stdout.contains(", interrupted"), "{stdout}");
+        assert!(
+            stdout.contains("plant: tracking figures: "),
+            "the report of what was flown:\n{stdout}"
+        );
+    } else {
+        assert!(status.success(), "{stdout}\n{stderr}");
+        assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+    }
 }
 
 /// A controller whose odometry has stopped for longer than `reconnect_after_s`

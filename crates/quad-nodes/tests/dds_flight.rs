@@ -190,9 +190,19 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
         PLANT,
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
     );
-    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(600));
+    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
     assert!(stdout.contains("steps without a received reference 0"), "{stdout}");
     let figures = tracking_figures(&stdout);
+    // Whatever the nodes had to say (a failsafe, a late reference, a re-created
+    // participant), so that a difference can be traced to its cause.
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(REFERENCE, 0, "TERM");
+    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
+    let logs = format!(
+        "plant:\n{stdout}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
+    );
+    println!("{logs}");
 
     let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
     let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
@@ -208,8 +218,8 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
     ] {
         let dds = figures[name].as_f64();
         match (dds, ours) {
-            (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{name}: DDS {a} vs in-process {b}"),
-            (a, b) => assert_eq!(a, b, "{name}"),
+            (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{name}: DDS {a} vs in-process {b}\n{logs}"),
+            (a, b) => assert_eq!(a, b, "{name}\n{logs}"),
         }
     }
     assert_eq!(figures["steps"].as_u64(), Some(60_000));

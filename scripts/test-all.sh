@@ -39,11 +39,7 @@ step "cargo test --workspace (debug; the DDS tests of quad-nodes run in release 
 cargo test --workspace --locked --exclude quad-nodes
 
 step "cargo test --release -p quad-nodes (nodes over DDS, each test on its own ROS_DOMAIN_ID)"
-# Four at a time: each test runs three or four node processes, and nine at once on
-# two cores is a load under which the lock-step paper flight once differed from
-# the in-process one by 9e-8 in its RMSE (cause not found; that test now prints
-# every node's log).
-cargo test --release --locked -p quad-nodes -- --test-threads=4
+cargo test --release --locked -p quad-nodes
 
 if [[ "${SKIP_DOCKER:-0}" != "1" ]]; then
   step "containers: docker/run.sh --quick (images built locally, lock-step flight across containers)"

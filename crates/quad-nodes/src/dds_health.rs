@@ -75,6 +75,53 @@ pub fn check() -> Result<(), DdsThreadsStopped> {
     check_thread_names(names.iter().map(String::as_str))
 }
 
+/// The plant's and the reference node's watch: [`check`] every [`CHECK_PERIOD`],
+/// a lost discovery thread logged once (the peers matched so far still get the
+/// data), a lost event loop returned (nothing goes out any more: the node stops).
+pub struct Watch {
+    period: tokio::time::Interval,
+    discovery_loss_logged: bool,
+}
+
+impl Watch {
+    /// Starts the period (its first tick is at once).
+    pub fn new() -> Self {
+        let mut period = tokio::time::interval(CHECK_PERIOD);
+        period.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        Self {
+            period,
+            discovery_loss_logged: false,
+        }
+    }
+
+    /// Completes when the next check is due.
+    pub async fn due(&mut self) {
+        self.period.tick().await;
+    }
+
+    /// Checks the threads: `Err` only when the event loop is gone; a lost
+    /// discovery thread is logged once on `node`, with `carrying_on` (what the
+    /// node goes on doing) after the reason.
+    pub fn check(&mut self, node: &ros2_client::Node, carrying_on: &str) -> Result<(), DdsThreadsStopped> {
+        match check() {
+            Err(e @ DdsThreadsStopped::Discovery) => {
+                if !self.discovery_loss_logged {
+                    self.discovery_loss_logged = true;
+                    crate::common::log(node, ros2_client::log::LogLevel::Error, &format!("{e}; {carrying_on}"));
+                }
+                Ok(())
+            }
+            other => other,
+        }
+    }
+}
+
+impl Default for Watch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

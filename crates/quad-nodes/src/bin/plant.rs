@@ -408,9 +408,7 @@ async fn fly(
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     let republish = Duration::from_secs_f64(config.republish_period_s);
 
-    let mut health = tokio::time::interval(dds_health::CHECK_PERIOD);
-    health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut discovery_lost_reported = false;
+    let mut health = dds_health::Watch::new();
     while k < steps {
         let t = k as f64 * dt;
         // What to apply this step, once known.
@@ -421,26 +419,15 @@ async fn fly(
                 run.interrupted = true;
                 break;
             }
-            _ = health.tick() => {
+            _ = health.due() => {
                 // A participant without its event loop would leave a lock-step
                 // flight waiting for ever, and a real-time one on its failsafe,
                 // unseen: stop with the report of what was flown, and an error.
-                // Without discovery, the peers matched so far still get the flight:
-                // say so once, and fly on.
-                match dds_health::check() {
-                    Ok(()) => {}
-                    Err(e @ DdsThreadsStopped::Discovery) => {
-                        if !discovery_lost_reported {
-                            discovery_lost_reported = true;
-                            log(node, LogLevel::Error, &format!("{e}; flying on with the peers matched so far"));
-                        }
-                    }
-                    Err(e @ DdsThreadsStopped::EventLoop) => {
-                        log(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {t:.3} s"));
-                        run.dds_stopped = Some(e);
-                        run.interrupted = true;
-                        break;
-                    }
+                if let Err(e) = health.check(node, "flying on with the peers matched so far") {
+                    log(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {t:.3} s"));
+                    run.dds_stopped = Some(e);
+                    run.interrupted = true;
+                    break;
                 }
             }
             Some(received) = commands.next() => {

@@ -95,35 +95,23 @@ async fn run() -> anyhow::Result<()> {
     let mut published_up_to: Option<usize> = None;
     let mut last_tick: Option<usize> = None;
     let mut stopped: Option<DdsThreadsStopped> = None;
-    let mut discovery_lost_reported = false;
     {
         let shutdown = shutdown_signal();
         tokio::pin!(shutdown);
         let clock = clock_sub.async_stream();
         tokio::pin!(clock);
-        let mut health = tokio::time::interval(dds_health::CHECK_PERIOD);
-        health.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut health = dds_health::Watch::new();
         loop {
             tokio::select! {
                 biased;
                 () = &mut shutdown => break,
-                _ = health.tick() => {
+                _ = health.due() => {
                     // Without its event loop the participant is deaf: stop, loudly,
-                    // so whoever runs the node restarts it. Without discovery the
-                    // controllers matched so far still get references: say so once.
-                    match dds_health::check() {
-                        Ok(()) => {}
-                        Err(e @ DdsThreadsStopped::Discovery) => {
-                            if !discovery_lost_reported {
-                                discovery_lost_reported = true;
-                                log(&node, LogLevel::Error, &format!("{e}; publishing on to the peers matched so far"));
-                            }
-                        }
-                        Err(e @ DdsThreadsStopped::EventLoop) => {
-                            log(&node, LogLevel::Error, &format!("{e}: stopping"));
-                            stopped = Some(e);
-                            break;
-                        }
+                    // so whoever runs the node restarts it.
+                    if let Err(e) = health.check(&node, "publishing on to the peers matched so far") {
+                        log(&node, LogLevel::Error, &format!("{e}: stopping"));
+                        stopped = Some(e);
+                        break;
                     }
                 }
                 Some(received) = clock.next() => {

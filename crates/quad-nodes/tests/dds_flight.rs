@@ -325,11 +325,6 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     // The first controller's status goes to its own topic, so the probe knows
     // when it flies (a fixed wait once stopped a controller not matched yet).
     let probe = probe_status(domain_id, "first/status", 1.0);
-    assert_eq!(
-        probe.recv_timeout(Duration::from_secs(30)),
-        Ok(None),
-        "the probe did not subscribe"
-    );
     nodes.spawn(
         CONTROLLER,
         &[&controller_args[..], &["-r", "status:=first/status"]].concat(),
@@ -341,7 +336,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     let seen = probe.recv_timeout(Duration::from_secs(15));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
-        Ok(Some(t)) => t,
+        Ok(t) => t,
         other => panic!("the first controller never flew: {other:?}"),
     };
     // Its window fills 8.2 s after the stop: it must come early enough for the
@@ -370,12 +365,13 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
 }
 
 /// A best-effort reader (it never holds a reliable writer back) of the
-/// controller status topic `topic` on `domain_id`, on its own thread: sends
-/// `None` once it is subscribed, then the stamp (s) of the first status at or
-/// after `t_s`.
-fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mpsc::Receiver<Option<f64>> {
+/// controller status topic `topic` on `domain_id`, on its own thread; returns
+/// once it is subscribed, with a receiver of the stamp (s) of the first status
+/// at or after `t_s`.
+fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mpsc::Receiver<f64> {
     use quad_msgs::ControllerStatus;
     let (tx, rx) = std::sync::mpsc::channel();
+    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         use futures::StreamExt;
         use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
@@ -394,14 +390,14 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
             let status = node
                 .create_subscription::<ControllerStatus>(&topic, Some(qos))
                 .expect("subscription");
-            let _ = tx.send(None);
+            let _ = subscribed_tx.send(());
             let stream = status.async_stream();
             futures::pin_mut!(stream);
             while let Some(received) = stream.next().await {
                 if let Ok((msg, _)) = received {
                     let stamp_s = msg.header.stamp.as_seconds();
                     if stamp_s >= t_s {
-                        let _ = tx.send(Some(stamp_s));
+                        let _ = tx.send(stamp_s);
                         break;
                     }
                 }
@@ -410,7 +406,31 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
             let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
         });
     });
+    assert_eq!(
+        subscribed.recv_timeout(Duration::from_secs(30)),
+        Ok(()),
+        "the probe did not subscribe"
+    );
     rx
+}
+
+/// Starts a lock-step plant flying the paper scenario that writes its CSV of
+/// every step to `out` (`<kind>.csv`), without recording references.
+fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
+    let out_arg = format!("output_dir:={}", out.display());
+    let label_arg = format!("run_label:={kind}");
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            &out_arg,
+            "-p",
+            &label_arg,
+            "-p",
+            "record_reference:=false",
+        ],
+    );
 }
 
 /// When the plant's time stands still, the controller's odometry stops for
@@ -451,27 +471,12 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     // the flight before its end.
     let silence_at_s = 27.0;
     let probe = probe_status(domain_id, "silent/status", silence_at_s);
-    let subscribed = probe.recv_timeout(Duration::from_secs(30));
-    assert_eq!(subscribed, Ok(None), "the probe did not subscribe");
-    let out_arg = format!("output_dir:={}", out.display());
-    let label_arg = format!("run_label:={kind}");
-    nodes.spawn(
-        PLANT,
-        &[
-            "--ros-args",
-            "-p",
-            &out_arg,
-            "-p",
-            &label_arg,
-            "-p",
-            "record_reference:=false",
-        ],
-    );
+    spawn_recording_plant(&mut nodes, &out, kind);
     // The silent reader answered an odometry of this time: it is matched.
     let seen = probe.recv_timeout(Duration::from_secs(300));
     nodes.signal(CONTROLLER, 1, "STOP");
     let silenced_at_s = match seen {
-        Ok(Some(t)) => t,
+        Ok(t) => t,
         other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
     };
     assert!(
@@ -527,31 +532,13 @@ fn a_controller_stopped_and_continued_flies_on() {
     );
     let pause_at_s = 27.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
-    assert_eq!(
-        probe.recv_timeout(Duration::from_secs(30)),
-        Ok(None),
-        "the probe did not subscribe"
-    );
-    let out_arg = format!("output_dir:={}", out.display());
-    let label_arg = format!("run_label:={kind}");
-    nodes.spawn(
-        PLANT,
-        &[
-            "--ros-args",
-            "-p",
-            &out_arg,
-            "-p",
-            &label_arg,
-            "-p",
-            "record_reference:=false",
-        ],
-    );
+    spawn_recording_plant(&mut nodes, &out, kind);
     let seen = probe.recv_timeout(Duration::from_secs(300));
     nodes.signal(CONTROLLER, 0, "STOP");
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(CONTROLLER, 0, "CONT");
     let paused_at_s = match seen {
-        Ok(Some(t)) => t,
+        Ok(t) => t,
         other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
     };
     assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
@@ -591,20 +578,12 @@ fn a_plant_stopped_and_continued_never_hangs() {
     );
     let pause_at_s = 20.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
-    assert_eq!(
-        probe.recv_timeout(Duration::from_secs(30)),
-        Ok(None),
-        "the probe did not subscribe"
-    );
     nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
     let seen = probe.recv_timeout(Duration::from_secs(300));
     nodes.signal(PLANT, 0, "STOP");
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(PLANT, 0, "CONT");
-    assert!(
-        matches!(seen, Ok(Some(_))),
-        "the flight never reached {pause_at_s} s: {seen:?}"
-    );
+    assert!(seen.is_ok(), "the flight never reached {pause_at_s} s: {seen:?}");
     let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(120));
     let event_loop_lost = stderr.contains("event-loop thread has stopped");
     println!("plant exit {status}; event loop lost: {event_loop_lost}");

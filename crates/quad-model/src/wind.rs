@@ -159,6 +159,20 @@ impl Wind {
     }
 }
 
+/// A borrowed wind model is a wind model: loops that are handed one
+/// (`quad_sim::run_loop`) step it in place.
+impl<W: WindModel + ?Sized> WindModel for &mut W {
+    fn velocity_mps(&mut self, t_s: f64, dt_s: f64) -> Vector3<f64> {
+        (**self).velocity_mps(t_s, dt_s)
+    }
+    fn onset_s(&self) -> Option<f64> {
+        (**self).onset_s()
+    }
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+}
+
 impl WindModel for Wind {
     fn velocity_mps(&mut self, t_s: f64, dt_s: f64) -> Vector3<f64> {
         match &self.params {

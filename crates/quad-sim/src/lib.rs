@@ -5,8 +5,10 @@
 //! in `config/` ([`scenario`]); [`simulate`] runs one and returns the time series
 //! and the tracking metrics.
 
+pub mod flight;
 pub mod scenario;
 pub mod sim;
 
+pub use flight::{initial_state, Actuation, Flight};
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
 pub use sim::{run_loop, simulate, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult};

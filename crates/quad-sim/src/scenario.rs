@@ -5,7 +5,6 @@
 //! configure `quadsim` and, later, the ROS 2 nodes. A scenario file is plain YAML
 //! that names its vehicle and gains files by paths relative to itself.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
@@ -199,29 +198,35 @@ fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError>
     })
 }
 
-/// `ros__parameters` of one node entry in a ROS 2 parameter file.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct NodeEntry<S> {
-    #[serde(rename = "ros__parameters")]
-    parameters: S,
+/// Reads a ROS 2 parameter file and returns the parameters of the node `node`
+/// in the root namespace, read with the rules the ROS 2 nodes use for their
+/// `--params-file`s (`ros2_params`: every entry that applies, `/**` included,
+/// merged in file order).
+pub fn load_ros_parameters<S: DeserializeOwned>(path: &Path, node: &str) -> Result<S, ConfigError> {
+    let file = ros2_params::ParamFile::read(path)?;
+    Ok(file.typed_for(&ros2_params::fully_qualified_name("/", node))?)
 }
 
-/// Reads a ROS 2 parameter file and returns the parameters of `node` (an entry
-/// named `node` or `/node`, else the wildcard `/**`).
-pub fn load_ros_parameters<S: DeserializeOwned>(path: &Path, node: &str) -> Result<S, ConfigError> {
-    let text = read(path)?;
-    let mut entries: BTreeMap<String, NodeEntry<S>> = parse(path, &text)?;
-    let keys: Vec<String> = entries.keys().cloned().collect();
-    for key in [node.to_owned(), format!("/{node}"), "/**".to_owned()] {
-        if let Some(entry) = entries.remove(&key) {
-            return Ok(entry.parameters);
+impl From<ros2_params::ParamFileError> for ConfigError {
+    fn from(e: ros2_params::ParamFileError) -> Self {
+        use ros2_params::ParamFileError as E;
+        match e {
+            E::Io { path, reason } => ConfigError::Io {
+                path,
+                source: std::io::Error::other(reason),
+            },
+            E::Parse {
+                path,
+                location,
+                message,
+            } => ConfigError::Parse {
+                path,
+                location,
+                message,
+            },
+            E::Layout { path, message } => ConfigError::Layout { path, message },
         }
     }
-    Err(ConfigError::Layout {
-        path: path.to_owned(),
-        message: format!("no parameters for node `{node}` or `/**` (entries: {keys:?})"),
-    })
 }
 
 #[derive(Debug, Deserialize)]

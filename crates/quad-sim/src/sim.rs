@@ -1,13 +1,13 @@
 //! The closed loop: trajectory -> controller -> mixer -> model under wind, at fixed
 //! steps, with the tracking metrics computed as it runs.
 
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use quad_control::{build_controller, ControlError, Controller, ControllerKind, FlightState, Trajectory};
 use quad_model::attitude::tilt_rad;
-use quad_model::{EulerAngles, ParamError, Quadrotor, VehicleState, Wind, WindModel};
+use quad_model::{ParamError, Quadrotor, VehicleState, Wind, WindModel};
 
+use crate::flight::{Actuation, Flight};
 use crate::scenario::Scenario;
 
 /// One recorded step (all world ENU / body FLU, SI units).
@@ -143,6 +143,14 @@ impl MetricsRecorder {
         );
     }
 
+    /// Adds one flown step (its reference filled in): a sample whose error is
+    /// not finite (no reference known for it) is left out of the figures.
+    pub fn record_sample(&mut self, sample: &Sample) {
+        if sample.error_m.is_finite() {
+            self.record(sample.t_s, sample.error_m, sample.tilt_rad(), sample.saturated);
+        }
+    }
+
     /// True when this state ends the run as diverged (non-finite, tilted past 90
     /// degrees, or farther than the divergence bound).
     pub fn diverges(&self, state: &VehicleState, error_m: f64) -> bool {
@@ -191,63 +199,50 @@ pub fn run_loop(
     options: RecordOptions,
 ) -> SimResult {
     let dt = scenario.dt_s;
-    let steps = scenario.steps();
     let trajectory = &scenario.trajectory;
-    let start = trajectory.reference(0.0);
-    let mut state = VehicleState::hover(
-        &scenario.vehicle,
-        start.position_m + Vector3::from(scenario.initial_offset_m),
-        start.yaw_rad,
-    );
-    let mut recorder = MetricsRecorder::new(scenario, wind.onset_s());
-    let capacity = steps.checked_div(options.record_every).map_or(0, |n| n + 1);
+    let mut flight = Flight::new(scenario, model.clone(), wind);
+    let mut recorder = MetricsRecorder::new(scenario, flight.onset_s());
+    let capacity = flight
+        .planned_steps()
+        .checked_div(options.record_every)
+        .map_or(0, |n| n + 1);
     let mut samples = Vec::with_capacity(capacity);
     let mut diverged = false;
-    let mut done = 0;
-    for k in 0..steps {
-        let t = k as f64 * dt;
+    while !flight.is_over() {
+        let k = flight.step_index();
+        let t = flight.t_s();
         let reference = trajectory.reference(t);
-        let wind_mps = wind.velocity_mps(t, dt);
-        let output = match controller.update(&FlightState::from(&state), &reference, dt) {
+        let output = match controller.update(&FlightState::from(flight.state()), &reference, dt) {
             Ok(o) => o,
             Err(ControlError::NonFiniteState | ControlError::NonFiniteReference | ControlError::InvalidTimeStep(_)) => {
                 diverged = true;
                 break;
             }
         };
-        let error = reference.position_m - state.position_m;
-        let error_m = error.norm();
-        if recorder.diverges(&state, error_m) {
+        let error_m = (reference.position_m - flight.state().position_m).norm();
+        if recorder.diverges(flight.state(), error_m) {
             diverged = true;
             break;
         }
-        recorder.record(t, error_m, tilt_rad(&state.attitude), output.allocation.saturated);
-        if options.record_every > 0 && k % options.record_every == 0 {
-            let angles = EulerAngles::from_quaternion(&state.attitude);
-            samples.push(Sample {
-                t_s: t,
-                reference_position_m: reference.position_m.into(),
-                position_m: state.position_m.into(),
-                velocity_mps: state.velocity_mps.into(),
-                attitude_rad: [angles.roll_rad, angles.pitch_rad, angles.yaw_rad],
-                body_rates_radps: state.body_rates_radps.into(),
-                thrust_n: output.allocation.achieved.thrust_n,
-                moment_nm: output.allocation.achieved.moment_nm.into(),
+        let sample = flight
+            .step(&Actuation {
                 rotor_thrusts_n: output.allocation.rotor_thrusts_n,
-                wind_mps: wind_mps.into(),
-                error_m,
                 saturated: output.allocation.saturated,
+            })
+            .with_reference(reference.position_m.into());
+        recorder.record_sample(&sample);
+        if options.record_every > 0 && k.is_multiple_of(options.record_every) {
+            samples.push(Sample {
                 lyapunov: controller.status().lyapunov,
+                ..sample
             });
         }
-        state = model.step(&state, &output.allocation.rotor_thrusts_n, &wind_mps, dt);
-        done = k + 1;
     }
     SimResult {
         controller: controller.kind(),
         samples,
-        metrics: recorder.finish(done, diverged),
-        final_state: state,
+        metrics: recorder.finish(flight.step_index(), diverged),
+        final_state: *flight.state(),
     }
 }
 

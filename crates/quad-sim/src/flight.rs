@@ -1,0 +1,212 @@
+//! One flight of a scenario's vehicle, stepped from outside.
+//!
+//! The in-process loop ([`crate::run_loop`]) and the ROS 2 plant node both advance
+//! the physics through [`Flight::step`] and record what they flew with
+//! [`crate::MetricsRecorder::record_sample`], so a lock-step flight over DDS
+//! computes what the in-process run computes by construction: the same initial
+//! state, the same wind sequence, the same integration and the same figures.
+//! Only where the rotor thrusts come from differs (a controller in the same
+//! process, or a `command` message).
+
+use nalgebra::Vector3;
+
+use quad_control::Trajectory;
+use quad_model::{EulerAngles, Quadrotor, VehicleState, WindModel};
+
+use crate::scenario::Scenario;
+use crate::sim::Sample;
+
+/// The state a scenario starts from: hovering at the trajectory's start plus the
+/// scenario's offset, facing the trajectory's initial yaw.
+pub fn initial_state(scenario: &Scenario) -> VehicleState {
+    let start = scenario.trajectory.reference(0.0);
+    VehicleState::hover(
+        &scenario.vehicle,
+        start.position_m + Vector3::from(scenario.initial_offset_m),
+        start.yaw_rad,
+    )
+}
+
+/// What the rotors are told to do over one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// Per-rotor thrust commands, N.
+    pub rotor_thrusts_n: [f64; 4],
+    /// Whether the allocation that produced them saturated a rotor.
+    pub saturated: bool,
+}
+
+/// The vehicle flying under the scenario's wind at fixed steps.
+///
+/// The wind model is called once per step, in time order, when the step starts
+/// (the turbulence model advances its random state there), exactly as
+/// [`WindModel::velocity_mps`] requires.
+#[derive(Debug, Clone)]
+pub struct Flight<W: WindModel> {
+    model: Quadrotor,
+    wind: W,
+    dt_s: f64,
+    planned_steps: usize,
+    k: usize,
+    state: VehicleState,
+    wind_mps: Vector3<f64>,
+}
+
+impl<W: WindModel> Flight<W> {
+    /// A flight of `scenario` with this model and wind, at step 0.
+    pub fn new(scenario: &Scenario, model: Quadrotor, mut wind: W) -> Self {
+        let wind_mps = wind.velocity_mps(0.0, scenario.dt_s);
+        Self {
+            model,
+            wind,
+            dt_s: scenario.dt_s,
+            planned_steps: scenario.steps(),
+            k: 0,
+            state: initial_state(scenario),
+            wind_mps,
+        }
+    }
+
+    /// Index of the step about to be flown (the number flown so far).
+    pub fn step_index(&self) -> usize {
+        self.k
+    }
+
+    /// Time at the start of the step about to be flown, s.
+    pub fn t_s(&self) -> f64 {
+        self.k as f64 * self.dt_s
+    }
+
+    /// The fixed step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The scenario's number of steps.
+    pub fn planned_steps(&self) -> usize {
+        self.planned_steps
+    }
+
+    /// True once every planned step has been flown.
+    pub fn is_over(&self) -> bool {
+        self.k >= self.planned_steps
+    }
+
+    /// The vehicle's state at the start of the current step.
+    pub fn state(&self) -> &VehicleState {
+        &self.state
+    }
+
+    /// The wind over the current step, world ENU, m/s.
+    pub fn wind_mps(&self) -> Vector3<f64> {
+        self.wind_mps
+    }
+
+    /// When the disturbance starts, s (the metrics split there).
+    pub fn onset_s(&self) -> Option<f64> {
+        self.wind.onset_s()
+    }
+
+    /// The vehicle model.
+    pub fn model(&self) -> &Quadrotor {
+        &self.model
+    }
+
+    /// Flies the current step with `actuation` and returns what was flown: the
+    /// state at the step's start, the wrench the rotor thrusts give, the wind.
+    /// The sample's reference and error are NaN: the caller knows the reference
+    /// (the in-process loop at once, the plant node when its message arrives).
+    pub fn step(&mut self, actuation: &Actuation) -> Sample {
+        let t_s = self.t_s();
+        let angles = EulerAngles::from_quaternion(&self.state.attitude);
+        let wrench = self.model.mixer().wrench(&actuation.rotor_thrusts_n);
+        let sample = Sample {
+            t_s,
+            reference_position_m: [f64::NAN; 3],
+            position_m: self.state.position_m.into(),
+            velocity_mps: self.state.velocity_mps.into(),
+            attitude_rad: [angles.roll_rad, angles.pitch_rad, angles.yaw_rad],
+            body_rates_radps: self.state.body_rates_radps.into(),
+            thrust_n: wrench.thrust_n,
+            moment_nm: wrench.moment_nm.into(),
+            rotor_thrusts_n: actuation.rotor_thrusts_n,
+            wind_mps: self.wind_mps.into(),
+            error_m: f64::NAN,
+            saturated: actuation.saturated,
+            lyapunov: None,
+        };
+        self.state = self
+            .model
+            .step(&self.state, &actuation.rotor_thrusts_n, &self.wind_mps, self.dt_s);
+        self.k += 1;
+        self.wind_mps = self.wind.velocity_mps(self.t_s(), self.dt_s);
+        sample
+    }
+}
+
+impl Sample {
+    /// Fills in the reference this step flew towards, and the error to it.
+    pub fn with_reference(mut self, reference_position_m: [f64; 3]) -> Self {
+        self.reference_position_m = reference_position_m;
+        self.error_m = (Vector3::from(reference_position_m) - Vector3::from(self.position_m)).norm();
+        self
+    }
+
+    /// Tilt of the body z axis from vertical, rad, from the sample's roll and
+    /// pitch. For Z-Y-X Euler angles body z is, before the yaw turns it about the
+    /// vertical, (cos(roll) sin(pitch), -sin(roll), cos(roll) cos(pitch)); the
+    /// atan2 of its horizontal and vertical parts stays accurate near level,
+    /// where an arc cosine of the vertical part loses half its digits.
+    pub fn tilt_rad(&self) -> f64 {
+        let (roll, pitch) = (self.attitude_rad[0], self.attitude_rad[1]);
+        let horizontal = (roll.cos() * pitch.sin()).hypot(roll.sin());
+        horizontal.atan2(roll.cos() * pitch.cos())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_model::attitude::tilt_rad;
+    use quad_model::Wind;
+
+    #[test]
+    fn a_sample_tilt_is_the_state_tilt() {
+        let scenario = Scenario::paper();
+        let model = Quadrotor::new(scenario.vehicle.clone()).expect("valid");
+        let mut flight = Flight::new(&scenario, model, Wind::new(scenario.wind.clone()));
+        // Roll the vehicle with an asymmetric thrust for a while.
+        let hover = scenario.vehicle.hover_rotor_thrust_n();
+        for _ in 0..200 {
+            let before = *flight.state();
+            let sample = flight.step(&Actuation {
+                rotor_thrusts_n: [hover * 1.05, hover * 0.95, hover, hover],
+                saturated: false,
+            });
+            // The state's tilt is an arc cosine, good to about 1e-8 rad near level.
+            assert!((sample.tilt_rad() - tilt_rad(&before.attitude)).abs() < 1e-7);
+            assert_eq!(sample.position_m, <[f64; 3]>::from(before.position_m));
+        }
+        assert!(flight.state().attitude.angle() > 0.01, "the vehicle tilted");
+        assert_eq!(flight.step_index(), 200);
+    }
+
+    #[test]
+    fn the_wind_is_sampled_once_per_step_in_time_order() {
+        let mut scenario = Scenario::paper();
+        scenario.duration_s = 0.01;
+        let model = Quadrotor::new(scenario.vehicle.clone()).expect("valid");
+        let mut flight = Flight::new(&scenario, model, Wind::new(scenario.wind.clone()));
+        let mut reference_wind = Wind::new(scenario.wind.clone());
+        let hover = scenario.vehicle.hover_rotor_thrust_n();
+        while !flight.is_over() {
+            let expected = reference_wind.velocity_mps(flight.t_s(), scenario.dt_s);
+            assert_eq!(flight.wind_mps(), expected);
+            flight.step(&Actuation {
+                rotor_thrusts_n: [hover; 4],
+                saturated: false,
+            });
+        }
+        assert_eq!(flight.step_index(), 10);
+    }
+}

@@ -374,7 +374,7 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
     let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         use futures::StreamExt;
-        use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+        use ros2_edge::ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
         let runtime = tokio::runtime::Runtime::new().expect("tokio runtime");
         runtime.block_on(async {
             let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).expect("DDS participant");
@@ -385,10 +385,11 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
                 )
                 .expect("node");
             let spinner = tokio::spawn(node.spinner().expect("spinner").spin());
-            let topic = quad_nodes::common::topic_for::<ControllerStatus>(&node, topic).expect("topic");
-            let qos = quad_nodes::data_qos().reliability_best_effort();
-            let status = node
-                .create_subscription::<ControllerStatus>(&topic, Some(qos))
+            let names =
+                ros2_edge::NodeSetup::from_args("dds_flight_probe", ros2_edge::RosArgs::default()).expect("names");
+            let qos = ros2_edge::qos::reliable().reliability_best_effort();
+            let status = names
+                .subscription::<ControllerStatus>(&mut node, topic, qos)
                 .expect("subscription");
             let _ = subscribed_tx.send(());
             let stream = status.async_stream();
@@ -513,7 +514,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
 /// A controller stopped and continued (SIGSTOP, 1.5 s, SIGCONT: Ctrl-Z and `fg`,
 /// a debugger attaching) often comes back with its rustdds threads gone (rustdds
 /// 0.15 ends them on an interrupted poll), deaf for good: the lock-step flight
-/// then waited for ever. The controller sees it (`quad_nodes::dds_health`),
+/// then waited for ever. The controller sees it (`ros2_edge::health`),
 /// re-creates its participant, and carries its law on: the flight ends, equal to
 /// the in-process one. (When the threads survive the pause, the same holds.)
 /// Domain in 100..=109.
@@ -563,7 +564,7 @@ fn a_controller_stopped_and_continued_flies_on() {
 }
 
 /// A plant stopped and continued (SIGSTOP 1.5 s mid-flight, SIGCONT) often
-/// comes back without its rustdds event loop (see `quad_nodes::dds_health`), and
+/// comes back without its rustdds event loop (see `ros2_edge::health`), and
 /// then its lock-step flight waited for ever. Now it ends either way: the whole
 /// flight when its threads survived (or only discovery was lost), or the report
 /// of what was flown and exit code 1 with the reason. Domain in 100..=109.

@@ -200,16 +200,16 @@ fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError>
 
 /// Reads a ROS 2 parameter file and returns the parameters of the node `node`
 /// in the root namespace, read with the rules the ROS 2 nodes use for their
-/// `--params-file`s (`ros2_params`: every entry that applies, `/**` included,
+/// `--params-file`s (`ros2_common`: every entry that applies, `/**` included,
 /// merged in file order).
 pub fn load_ros_parameters<S: DeserializeOwned>(path: &Path, node: &str) -> Result<S, ConfigError> {
-    let file = ros2_params::ParamFile::read(path)?;
-    Ok(file.typed_for(&ros2_params::fully_qualified_name("/", node))?)
+    let file = ros2_common::ParamFile::read(path)?;
+    Ok(file.typed_for(&ros2_common::fully_qualified_name("/", node))?)
 }
 
-impl From<ros2_params::ParamFileError> for ConfigError {
-    fn from(e: ros2_params::ParamFileError) -> Self {
-        use ros2_params::ParamFileError as E;
+impl From<ros2_common::ParamFileError> for ConfigError {
+    fn from(e: ros2_common::ParamFileError) -> Self {
+        use ros2_common::ParamFileError as E;
         match e {
             E::Io { path, reason } => ConfigError::Io {
                 path,

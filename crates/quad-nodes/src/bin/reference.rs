@@ -8,32 +8,24 @@
 //! lock-step plant waiting) re-sends the window, so a restarted controller gets
 //! what it missed.
 
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::anyhow;
 use futures::StreamExt;
-use ros2_client::log::LogLevel;
-use ros2_client::ParameterValue;
 
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
-use quad_nodes::common::{log, resolve_parameters, scenario_from_setup, startup_only};
-use quad_nodes::dds_health::{self, DdsThreadsStopped};
-use quad_nodes::writer::{ResilientPublisher, WhenRefused};
-use quad_nodes::{data_qos, shutdown_signal, NodeSetup};
+use quad_nodes::{declarations, scenario_from_setup, usage, REFERENCE_DEPTH};
+use ros2_edge::health::{DdsThreadsStopped, Watch};
+use ros2_edge::ros2_client::log::LogLevel;
+use ros2_edge::session::{Session, SharedParameters};
+use ros2_edge::writer::{ResilientPublisher, WhenRefused};
+use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
 
-const USAGE: &str = "reference: publishes the scenario's trajectory, driven by /clock
-
-USAGE: reference [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r __ns:=/NS] [-r __node:=NAME] [-r FROM:=TO]...]
-
-Parameters (start-up only):
-  scenario_file     string   scenario YAML (default config/scenarios/paper.yaml)
-  lookahead_steps   integer  publish this many steps ahead of /clock (default 100; keep it above the plant's clock_every_steps)
-
-Topics: subscribes /clock (rosgraph_msgs/Clock); publishes reference (quadrotor_msgs/TrajectoryReference).
-        Relative names follow the namespace (-r __ns:=/uav1); -r odom:=/uav1/state renames one
-        (rcl's rules: first match wins, an optional `node:` prefix limits a rule to one node).
-Environment: ROS_DOMAIN_ID selects the DDS domain.";
+const ABOUT: &str = "reference: publishes the scenario's trajectory, driven by /clock";
+const TOPICS: &str =
+    "subscribes /clock (rosgraph_msgs/Clock); publishes reference (quadrotor_msgs/TrajectoryReference).";
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
@@ -44,49 +36,36 @@ async fn main() {
 }
 
 async fn run() -> anyhow::Result<()> {
-    let setup = NodeSetup::from_command_line("reference", USAGE)?;
+    let setup = NodeSetup::from_command_line("reference", || {
+        usage(ABOUT, &declarations::reference(quad_nodes::DEFAULT_SCENARIO), TOPICS)
+    })?;
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
-    let declared = [
-        ("scenario_file".to_owned(), ParameterValue::String(scenario_path)),
-        ("lookahead_steps".to_owned(), ParameterValue::Integer(100)),
-    ]
-    .into_iter()
-    .collect();
-    let values = resolve_parameters(&setup, declared)?;
-    let lookahead = match values.get("lookahead_steps") {
-        Some(ParameterValue::Integer(n)) if (0..=1000).contains(n) => *n as usize,
-        other => anyhow::bail!("lookahead_steps must be an integer in 0..=1000, got {other:?}"),
-    };
-    let started = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let (_context, mut node) =
-        setup.create_node(&values, Some(startup_only(started.clone(), "read at start-up")), None)?;
-    started.store(true, std::sync::atomic::Ordering::SeqCst);
-    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-    let spin_task = tokio::spawn(spinner.spin());
+    let mut parameters = declarations::reference(&scenario_path);
+    setup.apply_overrides(&mut parameters)?;
+    let lookahead = usize::try_from(parameters.i64("lookahead_steps")?)?;
+    let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
+    let mut session = Session::open(&setup, &parameters, None)?;
+    let node = &mut session.node;
     // A controller killed without a goodbye, or cut off, stays matched and fills
     // the reliable window after 8,192 references (8 s in real time); waiting for
-    // it would starve the live controller (and used to hold this node up by
-    // 100 ms a reference), so a refused reference is dropped and the writer
-    // replaced (see quad_nodes::writer). A dropped reference is re-sent when the
-    // lock-step plant repeats its tick; in real time the next ones supersede it.
-    let reference_topic = setup.topic::<TrajectoryReference>(&node, "reference")?;
+    // it would starve the live controller, so a refused reference is dropped and
+    // the writer replaced (ros2_edge::writer). A dropped reference is re-sent when
+    // the lock-step plant repeats its tick; in real time the next ones supersede it.
+    let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH);
+    let reference_topic = setup.topic::<TrajectoryReference>(node, "reference", &reference_qos)?;
     let mut reference_pub = ResilientPublisher::new(
-        &mut node,
+        node,
         "reference",
         reference_topic,
-        quad_nodes::deep_qos(quad_nodes::REFERENCE_DEPTH),
+        reference_qos,
         WhenRefused::Drop {
             replace_after: Duration::from_millis(100),
         },
     )?;
-    let clock_sub = node
-        .create_subscription::<Clock>(
-            &setup.topic_of_type(&node, "/clock", "rosgraph_msgs", "Clock")?,
-            Some(data_qos()),
-        )
-        .map_err(|e| anyhow!("clock subscription: {e:?}"))?;
+    let clock_sub = setup.subscription::<Clock>(node, "/clock", qos::reliable())?;
+    let node = &mut session.node;
     log(
-        &node,
+        node,
         LogLevel::Info,
         &format!("publishing `{}` ahead of /clock by {lookahead} steps", scenario.name),
     );
@@ -100,7 +79,7 @@ async fn run() -> anyhow::Result<()> {
         tokio::pin!(shutdown);
         let clock = clock_sub.async_stream();
         tokio::pin!(clock);
-        let mut health = dds_health::Watch::new();
+        let mut health = Watch::new();
         loop {
             tokio::select! {
                 biased;
@@ -108,8 +87,8 @@ async fn run() -> anyhow::Result<()> {
                 _ = health.due() => {
                     // Without its event loop the participant is deaf: stop, loudly,
                     // so whoever runs the node restarts it.
-                    if let Err(e) = health.check(&node, "publishing on to the peers matched so far") {
-                        log(&node, LogLevel::Error, &format!("{e}: stopping"));
+                    if let Err(e) = health.check(node, "publishing on to the peers matched so far") {
+                        log(node, LogLevel::Error, &format!("{e}: stopping"));
                         stopped = Some(e);
                         break;
                     }
@@ -136,8 +115,8 @@ async fn run() -> anyhow::Result<()> {
                         let tj = j as f64 * dt;
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
                         let msg = reference_to_msg(stamp, &scenario.trajectory.reference(tj));
-                        if let Err(e) = reference_pub.publish(&mut node, msg) {
-                            log(&node, LogLevel::Warn, &format!("publish reference: {e:#}"));
+                        if let Err(e) = reference_pub.publish(node, msg) {
+                            log(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
                         }
                     }
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
@@ -150,8 +129,7 @@ async fn run() -> anyhow::Result<()> {
         reference_pub.dropped, reference_pub.replacements
     );
     drop((reference_pub, clock_sub));
-    node.stop_spinner();
-    let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
+    session.close().await;
     match stopped {
         Some(e) => Err(e.into()),
         None => Ok(()),

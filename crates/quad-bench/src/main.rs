@@ -1,8 +1,9 @@
 //! `dds_bench`: the figures of docs/benchmarks.md for the nodes over DDS.
 //!
 //! ```text
-//! dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N]  # raw ping-pong and lock-step loop, interleaved, ratios
-//! dds_bench realtime [--duration-s S]                      # real-time mode at 1 kHz: latency, missed periods, CPU, RSS
+//! dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N] [--domain-base D]  # ping-pong vs lock-step loop
+//! dds_bench realtime [--duration-s S] [--domain-base D]                                  # real time at 1 kHz
+//! dds_bench --help
 //! ```
 //!
 //! The raw ping-pong sends the loop's own messages (an Odometry out, a
@@ -17,49 +18,65 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
+use clap::{Parser, Subcommand};
 use futures::StreamExt;
-use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use ros2_edge::ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use ros2_edge::{qos, NodeSetup};
 
 use quad_msgs::{Odometry, RotorCommand, Time};
-use quad_nodes::common::topic_for;
-use quad_nodes::data_qos;
 
-struct Options {
-    round_trips: usize,
-    duration_s: f64,
-    domain_base: u16,
-    repeats: usize,
+/// The DDS figures of docs/benchmarks.md. The node binaries must sit beside
+/// this one (`cargo build --release -p quad-nodes -p quad-bench`).
+#[derive(Debug, Parser)]
+#[command(name = "dds_bench", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Bench,
 }
 
-fn parse_options(args: &[String]) -> anyhow::Result<Options> {
-    let mut o = Options {
-        round_trips: 20_000,
-        duration_s: 20.0,
-        domain_base: 60,
-        repeats: 3,
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut value = || it.next().ok_or_else(|| anyhow!("{a} needs a value"));
-        match a.as_str() {
-            "--round-trips" => o.round_trips = value()?.parse().context("--round-trips")?,
-            "--duration-s" => o.duration_s = value()?.parse().context("--duration-s")?,
-            "--domain-base" => o.domain_base = value()?.parse().context("--domain-base")?,
-            "--repeats" => o.repeats = value()?.parse().context("--repeats")?,
-            other => bail!("unknown option {other}"),
-        }
+#[derive(Debug, Subcommand)]
+enum Bench {
+    /// Raw ros2-client ping-pong (Odometry out, RotorCommand back) and the
+    /// lock-step flight of plant, controller and reference, interleaved; prints
+    /// each repeat's rates, their ratios and the median ratio.
+    Compare {
+        /// Round trips per ping-pong (at least 100).
+        #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u32).range(100..))]
+        round_trips: u32,
+        #[command(flatten)]
+        flight: FlightArgs,
+        /// How many times to interleave the three runs.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=20))]
+        repeats: u16,
+    },
+    /// The real-time flight at 1 kHz: latency p50/p99/max, missed periods, CPU
+    /// and resident memory of each node.
+    Realtime {
+        #[command(flatten)]
+        flight: FlightArgs,
+    },
+    /// The echo side of the ping-pong (started by `compare`).
+    #[command(hide = true)]
+    Echo,
+}
+
+#[derive(Debug, clap::Args)]
+struct FlightArgs {
+    /// Simulated seconds per flight.
+    #[arg(long, default_value_t = 20.0, value_parser = positive_seconds)]
+    duration_s: f64,
+    /// First ROS_DOMAIN_ID; each part runs on its own from there (`compare`
+    /// takes three per repeat).
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u16).range(0..=232))]
+    domain_base: u16,
+}
+
+fn positive_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 3600.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is outside (0, 3600]")),
+        Err(e) => Err(e.to_string()),
     }
-    if o.round_trips < 100 || o.duration_s.is_nan() || o.duration_s <= 0.0 || !(1..=20).contains(&o.repeats) {
-        bail!("need --round-trips >= 100, --duration-s > 0, --repeats in 1..=20");
-    }
-    if usize::from(o.domain_base) + 3 * o.repeats > 232 {
-        bail!(
-            "--domain-base {} leaves no room for {} repeats (3 domains each, ids up to 232)",
-            o.domain_base,
-            o.repeats
-        );
-    }
-    Ok(o)
 }
 
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
@@ -120,7 +137,7 @@ impl Drop for Procs {
 /// The echo side of the ping-pong: answers each Odometry with a RotorCommand of
 /// the same stamp.
 async fn echo() -> anyhow::Result<()> {
-    let domain = quad_nodes::domain_id_from_env()?;
+    let domain = ros2_edge::domain_id_from_env()?;
     let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| anyhow!("{e:?}"))?;
     let mut node = context
         .new_node(
@@ -129,12 +146,9 @@ async fn echo() -> anyhow::Result<()> {
         )
         .map_err(|e| anyhow!("{e:?}"))?;
     let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
-    let ping = node
-        .create_subscription::<Odometry>(&topic_for::<Odometry>(&node, "bench_ping")?, Some(data_qos()))
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let pong = node
-        .create_publisher::<RotorCommand>(&topic_for::<RotorCommand>(&node, "bench_pong")?, Some(data_qos()))
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let names = bench_names(domain)?;
+    let ping = names.subscription::<Odometry>(&mut node, "bench_ping", qos::reliable())?;
+    let pong = names.publisher::<RotorCommand>(&mut node, "bench_pong", qos::reliable())?;
     {
         let stream = ping.async_stream();
         tokio::pin!(stream);
@@ -166,19 +180,17 @@ async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f64, 
         )
         .map_err(|e| anyhow!("{e:?}"))?;
     let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
-    let ping = node
-        .create_publisher::<Odometry>(&topic_for::<Odometry>(&node, "bench_ping")?, Some(data_qos()))
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let pong = node
-        .create_subscription::<RotorCommand>(&topic_for::<RotorCommand>(&node, "bench_pong")?, Some(data_qos()))
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let names = bench_names(domain)?;
+    let ping = names.publisher::<Odometry>(&mut node, "bench_ping", qos::reliable())?;
+    let pong = names.subscription::<RotorCommand>(&mut node, "bench_pong", qos::reliable())?;
     tokio::time::timeout(Duration::from_secs(20), ping.wait_for_subscription(&node))
         .await
         .context("echo never subscribed")?;
     tokio::time::timeout(Duration::from_secs(20), pong.wait_for_publisher(&node))
         .await
         .context("echo never published")?;
-    let mut latencies = Vec::with_capacity(round_trips);
+    // 1 us to 100 s at 3 significant figures.
+    let mut latencies_us = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 100_000_000, 3)?;
     let warmup = 500;
     let mut started = Instant::now();
     {
@@ -207,7 +219,7 @@ async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f64, 
                 }
             }
             if k >= warmup {
-                latencies.push(sent.elapsed().as_secs_f64());
+                latencies_us.saturating_record(u64::try_from(sent.elapsed().as_micros()).unwrap_or(u64::MAX).max(1));
             }
         }
     }
@@ -217,10 +229,9 @@ async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f64, 
         ..Odometry::default()
     };
     let _ = ping.publish(stop);
-    latencies.sort_by(f64::total_cmp);
-    let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize] * 1e6;
     let rate = round_trips as f64 / elapsed;
-    let (p50, p99) = (p(0.5), p(0.99));
+    let p50 = latencies_us.value_at_quantile(0.5) as f64;
+    let p99 = latencies_us.value_at_quantile(0.99) as f64;
     drop((ping, pong));
     node.stop_spinner();
     let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
@@ -345,15 +356,15 @@ fn median(values: &[f64]) -> f64 {
 
 /// Raw ping-pong and the lock-step loop, interleaved `repeats` times so that both
 /// see the same machine; the ratio of each repeat, and their median.
-async fn compare(o: &Options) -> anyhow::Result<()> {
+async fn compare(round_trips: usize, duration_s: f64, domain_base: u16, repeats: usize) -> anyhow::Result<()> {
     println!("| repeat | raw ping-pong (round trips/s) | ping-pong p50 / p99 (us) | lock-step loop (steps/s) | ratio | lock-step, plant not recording `reference` (steps/s) | ratio |");
     println!("|---|---|---|---|---|---|---|");
     let (mut full, mut lean) = (Vec::new(), Vec::new());
-    for i in 0..o.repeats {
-        let base = o.domain_base + 3 * i as u16;
-        let (raw, p50, p99) = pingpong(o.round_trips, base).await?;
-        let loop_rate = lockstep(o.duration_s, base + 1, &[])?;
-        let lean_rate = lockstep(o.duration_s, base + 2, &["record_reference:=false"])?;
+    for i in 0..repeats {
+        let base = domain_base + 3 * i as u16;
+        let (raw, p50, p99) = pingpong(round_trips, base).await?;
+        let loop_rate = lockstep(duration_s, base + 1, &[])?;
+        let lean_rate = lockstep(duration_s, base + 2, &["record_reference:=false"])?;
         full.push(loop_rate / raw);
         lean.push(lean_rate / raw);
         println!(
@@ -366,53 +377,47 @@ async fn compare(o: &Options) -> anyhow::Result<()> {
     println!("| median | | | | {:.2} | | {:.2} |", median(&full), median(&lean));
     println!(
         "\n{} round trips per ping-pong, {} s of simulated flight per lock-step run; target: ratio >= 0.85",
-        o.round_trips, o.duration_s
+        round_trips, duration_s
     );
     Ok(())
 }
 
-#[tokio::main(flavor = "current_thread")]
-async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("dds_bench: error: {e:#}");
-        std::process::exit(1);
-    }
+/// Names for the benchmark's own topics, in the root namespace, with no remaps.
+fn bench_names(domain_id: u16) -> anyhow::Result<NodeSetup> {
+    let mut setup = NodeSetup::from_args("dds_bench", ros2_edge::RosArgs::default())?;
+    setup.domain_id = domain_id;
+    Ok(setup)
 }
 
-const USAGE: &str = "dds_bench: the DDS figures of docs/benchmarks.md
-
-USAGE:
-  dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N] [--domain-base D]
-      raw ros2-client ping-pong (Odometry out, RotorCommand back) and the lock-step
-      flight of plant, controller and reference, interleaved N times (default 3);
-      prints each repeat's rates, their ratios and the median ratio
-  dds_bench realtime [--duration-s S] [--domain-base D]
-      the real-time flight at 1 kHz: latency p50/p99/max, missed periods, CPU and
-      resident memory of each node
-
-Defaults: --round-trips 20000, --duration-s 20 (simulated seconds per flight),
---domain-base 60 (each part on its own ROS_DOMAIN_ID from there). The node binaries
-must sit beside this one (cargo build --release -p quad-nodes).";
-
-async fn run() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let Some(command) = args.first() else {
-        bail!("no command\n\n{USAGE}");
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Bench::Echo => echo().await,
+        Bench::Compare {
+            round_trips,
+            flight,
+            repeats,
+        } => {
+            if usize::from(flight.domain_base) + 3 * usize::from(repeats) > 232 {
+                eprintln!(
+                    "dds_bench: error: --domain-base {} leaves no room for {repeats} repeats (3 domains each, ids up to 232)",
+                    flight.domain_base
+                );
+                std::process::exit(2);
+            }
+            compare(
+                round_trips as usize,
+                flight.duration_s,
+                flight.domain_base,
+                usize::from(repeats),
+            )
+            .await
+        }
+        Bench::Realtime { flight } => realtime(flight.duration_s, flight.domain_base),
     };
-    if args.iter().any(|a| a == "--help" || a == "-h") || command == "help" {
-        println!("{USAGE}");
-        return Ok(());
-    }
-    match command.as_str() {
-        "echo" => echo().await,
-        "compare" => {
-            let o = parse_options(&args[1..])?;
-            compare(&o).await
-        }
-        "realtime" => {
-            let o = parse_options(&args[1..])?;
-            realtime(o.duration_s, o.domain_base)
-        }
-        other => bail!("unknown command `{other}`\n\n{USAGE}"),
+    if let Err(e) = outcome {
+        eprintln!("dds_bench: error: {e:#}");
+        std::process::exit(1);
     }
 }

@@ -1,15 +1,14 @@
 //! Whether this process's rustdds participant threads are still running.
 //!
-//! rustdds 0.15.1 ends its event-loop and discovery threads, silently, when their
-//! `poll` returns an error, and an interrupted poll (EINTR) is one. On Linux a
-//! process that is stopped and continued (SIGSTOP/SIGCONT, Ctrl-Z then `fg`) or
-//! that a debugger or strace attaches to gets exactly that. Seen here: a
-//! lock-step plant paused for 1.5 s mid-flight lost its discovery thread every
-//! time and its event-loop thread in 3 of 5 tries; with the event loop gone the
-//! participant sends and receives nothing, for good, and nothing in the API tells.
-//! So the nodes look at their own threads (Linux: `/proc/self/task/*/comm`) and
-//! act: the controller re-creates its participant, the plant and the reference
-//! node stop with an error (a supervisor restarts them) instead of hanging.
+//! Works around rustdds 0.15.1, which ends its event-loop and discovery threads,
+//! silently, when their `poll` returns an error; an interrupted poll (EINTR) is
+//! one, and on Linux a process that is stopped and continued (SIGSTOP/SIGCONT,
+//! Ctrl-Z then `fg`) or that a debugger or strace attaches to gets exactly that.
+//! Without its event loop a participant sends and receives nothing, for good,
+//! and nothing in the API tells (measurements in docs/nodes.md). So the nodes look
+//! at their own threads (Linux: `/proc/self/task/*/comm`) and act: the controller
+//! re-creates its participant, the plant and the reference node stop with an
+//! error (a supervisor restarts them) instead of hanging.
 
 use std::time::Duration;
 
@@ -107,7 +106,7 @@ impl Watch {
             Err(e @ DdsThreadsStopped::Discovery) => {
                 if !self.discovery_loss_logged {
                     self.discovery_loss_logged = true;
-                    crate::common::log(node, ros2_client::log::LogLevel::Error, &format!("{e}; {carrying_on}"));
+                    crate::log(node, ros2_client::log::LogLevel::Error, &format!("{e}; {carrying_on}"));
                 }
                 Ok(())
             }

@@ -28,7 +28,7 @@ use ros2_client::qos::WhenFull;
 use ros2_client::{Node, Publisher, QosProfile, WriteError};
 use serde::Serialize;
 
-use crate::common::log;
+use crate::log;
 
 /// What to do with a sample the writer's window has no room for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,4 +1,4 @@
-//! # ros2-params
+//! ROS 2 parameter files.
 //!
 //! The one reader of ROS 2 parameter files in this project: `quadsim` reads its
 //! vehicle and gains files with it, the ROS 2 nodes their `--params-file`s, so

@@ -1,0 +1,673 @@
+//! The controller node's decisions.
+//!
+//! Each odometry message is answered by one command stamped with the odometry's
+//! stamp, computed with the reference of the same stamp (the `reference` node
+//! publishes ahead, so it is normally there; otherwise the controller waits up
+//! to `reference_wait_s` and then uses the newest earlier reference, and says
+//! so). A repeated odometry (the lock-step plant re-sending while it waits) is
+//! answered with the same command again, never computed twice.
+//!
+//! Failsafe: when no valid odometry has arrived for `odom_timeout_s`, the
+//! controller cannot close the loop, so it commands all four rotors at hover
+//! thrust with zero moments (level, no correction: the least harmful blind
+//! output) at every tick, with `status.failsafe_active`. When odometry returns,
+//! it restarts its law from the current state, unless the plant's time stood
+//! still meanwhile (a lock-step plant that waited on a slow reader, a paused
+//! plant): then the vehicle flew only on our commands and the law goes on.
+//!
+//! Swaps: a new `controller_type` or new gains build a new law that takes the
+//! old one's integrators over (bumpless), between two steps.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
+
+use quad_control::{build_controller, Controller, ControllerGains, ControllerKind, FlightState, Reference};
+use quad_model::{Mixer, VehicleParams, Wrench};
+use quad_msgs::{
+    flight_state_from_odometry, reference_from_msg, rotor_command_from_output, status_to_msg, ControllerStatus, Header,
+    Odometry, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time, TrajectoryReference,
+};
+
+use crate::{stamp_key, Notice};
+
+/// What the controller sends.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// On `command`.
+    Command(RotorCommand),
+    /// On `status`.
+    Status(ControllerStatus),
+    /// To the log.
+    Notice(Notice),
+}
+
+/// The controller's settings (start-up parameters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerConfig {
+    /// The scenario's step: the time step of the law when odometry comes at it, s.
+    pub dt_s: f64,
+    /// Odometry older than this (wall time) triggers the failsafe, s.
+    pub odom_timeout_s: f64,
+    /// How long to wait for the reference of an odometry's stamp, wall s.
+    pub reference_wait_s: f64,
+    /// Simulated time between status messages, s.
+    pub status_period_s: f64,
+    /// Once it has flown: odometry age (wall s) after which the DDS participant
+    /// is re-created; 0 = never.
+    pub reconnect_after_s: f64,
+}
+
+/// A change to the law, from the live parameters (already validated).
+#[derive(Debug, Clone, PartialEq)]
+pub enum LawChange {
+    /// Fly another controller.
+    Kind(ControllerKind),
+    /// New gains for every controller.
+    Gains(Box<ControllerGains>),
+}
+
+/// Simulated time the plant may advance between our last answered odometry and
+/// the one that ends a failsafe, for the law to carry on: a few steps, well under
+/// the real-time plant's own command timeout (0.05 s), after which it would have
+/// flown on its failsafe instead of on our commands.
+const CONTINUATION_STEPS: f64 = 10.0;
+
+/// The longest wait between two re-connections, s.
+const RECONNECT_DELAY_CAP_S: f64 = 60.0;
+
+/// Whether the odometry stamped `t_s`, the first after a failsafe, continues the
+/// flight where our last answer (at `last_answered_s`) left it: then the plant's
+/// time stood still while our odometry stopped (the lock-step plant never steps
+/// without our command), and the law goes on. Otherwise (real time moved on, or a
+/// restarted plant's time started again) the law restarts from the new state.
+pub fn plant_waited_for_commands(last_answered_s: Option<f64>, t_s: f64, dt_s: f64) -> bool {
+    last_answered_s.is_some_and(|last| {
+        let gap_s = t_s - last;
+        gap_s >= -1e-9 && gap_s <= CONTINUATION_STEPS * dt_s + 1e-9
+    })
+}
+
+/// When the controller re-creates its DDS participant.
+///
+/// rustdds 0.15 joins its multicast groups on the interfaces present when the
+/// participant starts; a host whose interface goes and comes back (a link flap,
+/// `docker network disconnect` and `connect`) never receives the plant's
+/// multicast odometry again (docs/docker.md, finding 2). A new participant joins
+/// them again. Only after having flown (a controller started before the plant
+/// waits as long as it takes), and with a delay that doubles at each attempt that
+/// brings no odometry, up to [`RECONNECT_DELAY_CAP_S`], so a controller whose
+/// plant has simply ended does not churn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reconnection {
+    after_s: f64,
+    delay_s: f64,
+    last_attempt: Option<Instant>,
+    attempts_without_odometry: u32,
+    total: u32,
+}
+
+impl Reconnection {
+    /// Re-connects after `after_s` without odometry; 0 never.
+    pub fn new(after_s: f64) -> Self {
+        Self {
+            after_s,
+            delay_s: after_s,
+            last_attempt: None,
+            attempts_without_odometry: 0,
+            total: 0,
+        }
+    }
+
+    /// Whether to re-create the participant now, the last odometry having come at
+    /// `last_odometry` (never: no).
+    pub fn due(&self, last_odometry: Option<Instant>, now: Instant) -> bool {
+        let Some(last_odometry) = last_odometry else {
+            return false;
+        };
+        if self.after_s <= 0.0 {
+            return false;
+        }
+        let since = self.last_attempt.map_or(last_odometry, |t| t.max(last_odometry));
+        now.saturating_duration_since(since).as_secs_f64() > self.delay_s
+    }
+
+    /// A re-connection was made at `now`: the next waits twice as long.
+    pub fn attempted(&mut self, now: Instant) {
+        self.last_attempt = Some(now);
+        self.attempts_without_odometry += 1;
+        self.total += 1;
+        self.delay_s = (self.delay_s * 2.0).min(RECONNECT_DELAY_CAP_S.max(self.after_s));
+    }
+
+    /// Odometry arrived: returns how many attempts it took, when there were any.
+    pub fn odometry_back(&mut self) -> Option<u32> {
+        self.delay_s = self.after_s;
+        let attempts = std::mem::take(&mut self.attempts_without_odometry);
+        (attempts > 0).then_some(attempts)
+    }
+
+    /// Re-connections so far.
+    pub fn total(&self) -> u32 {
+        self.total
+    }
+
+    /// The current delay, s.
+    pub fn delay_s(&self) -> f64 {
+        self.delay_s
+    }
+}
+
+/// Why the controller could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    /// The gains or the vehicle do not make a law.
+    #[error("cannot build the {kind} law: {source}")]
+    Law {
+        /// Which law.
+        kind: ControllerKind,
+        /// Why.
+        source: quad_model::ParamError,
+    },
+}
+
+/// An odometry waiting for its reference.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    stamp: Time,
+    state: FlightState,
+    since: Instant,
+}
+
+/// The controller's state machine.
+pub struct ControllerCore {
+    config: ControllerConfig,
+    kind: ControllerKind,
+    gains: ControllerGains,
+    vehicle: VehicleParams,
+    mixer: Mixer,
+    law: Box<dyn Controller + Send>,
+    references: BTreeMap<(i32, u32), Reference>,
+    pending: Option<Pending>,
+    last_answer: Option<RotorCommand>,
+    last_stamp_s: Option<f64>,
+    last_odometry: Option<Instant>,
+    failsafe: bool,
+    counters: StatusCounters,
+    last_status_s: f64,
+    state_limits: StateLimits,
+    reference_limits: ReferenceLimits,
+    reconnection: Reconnection,
+}
+
+impl std::fmt::Debug for ControllerCore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControllerCore")
+            .field("kind", &self.kind)
+            .field("failsafe", &self.failsafe)
+            .field("last_stamp_s", &self.last_stamp_s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ControllerCore {
+    /// A controller flying `kind` with `gains` on the nominal `vehicle`.
+    pub fn new(
+        config: ControllerConfig,
+        kind: ControllerKind,
+        gains: ControllerGains,
+        vehicle: VehicleParams,
+    ) -> Result<Self, ControllerError> {
+        let law = build_controller(kind, &gains, &vehicle).map_err(|source| ControllerError::Law { kind, source })?;
+        Ok(Self {
+            reconnection: Reconnection::new(config.reconnect_after_s),
+            config,
+            kind,
+            gains,
+            mixer: Mixer::new(&vehicle),
+            vehicle,
+            law,
+            references: BTreeMap::new(),
+            pending: None,
+            last_answer: None,
+            last_stamp_s: None,
+            last_odometry: None,
+            failsafe: false,
+            counters: StatusCounters::default(),
+            last_status_s: f64::NEG_INFINITY,
+            state_limits: StateLimits::default(),
+            reference_limits: ReferenceLimits::default(),
+        })
+    }
+
+    /// The law flying now.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    /// Whether the failsafe is on.
+    pub fn failsafe_active(&self) -> bool {
+        self.failsafe
+    }
+
+    /// The status counters.
+    pub fn counters(&self) -> StatusCounters {
+        StatusCounters {
+            failsafe_active: self.failsafe,
+            ..self.counters
+        }
+    }
+
+    /// An odometry message arrived at `now`.
+    pub fn on_odometry(&mut self, odom: &Odometry, now: Instant) -> Vec<Output> {
+        let mut out = Vec::new();
+        let state = match flight_state_from_odometry(odom, &self.state_limits) {
+            Ok(s) => s,
+            Err(e) => {
+                self.counters.rejected_odometry += 1;
+                out.push(Output::Notice(Notice::warn(format!(
+                    "rejected odometry #{}: {e}",
+                    self.counters.rejected_odometry
+                ))));
+                return out;
+            }
+        };
+        self.last_odometry = Some(now);
+        if let Some(attempts) = self.reconnection.odometry_back() {
+            out.push(Output::Notice(Notice::info(format!(
+                "odometry is back after {attempts} re-connection(s) of the DDS participant"
+            ))));
+        }
+        if self.failsafe {
+            self.failsafe = false;
+            let t_s = odom.header.stamp.as_seconds();
+            if plant_waited_for_commands(self.last_stamp_s, t_s, self.config.dt_s) {
+                out.push(Output::Notice(Notice::info(format!(
+                    "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
+                ))));
+            } else {
+                self.law.reset();
+                self.last_stamp_s = None;
+                // The odometry may come from a restarted plant, whose time starts
+                // again at 0: forget the last answer, or every stamp before it
+                // would be taken for a stale repeat and never answered.
+                self.last_answer = None;
+                self.pending = None;
+                out.push(Output::Notice(Notice::info(format!(
+                    "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
+                ))));
+            }
+        }
+        let stamp = odom.header.stamp;
+        if let Some(answer) = &self.last_answer {
+            if stamp == answer.header.stamp {
+                // The plant re-sent its odometry: answer again, do not step twice.
+                out.push(Output::Command(answer.clone()));
+                return out;
+            }
+            if stamp_key(&stamp) < stamp_key(&answer.header.stamp) {
+                return out;
+            }
+        }
+        self.pending = Some(Pending {
+            stamp,
+            state,
+            since: now,
+        });
+        self.try_answer(false, &mut out);
+        out
+    }
+
+    /// A reference message arrived.
+    pub fn on_reference(&mut self, msg: &TrajectoryReference) -> Vec<Output> {
+        let mut out = Vec::new();
+        match reference_from_msg(msg, &self.reference_limits) {
+            Ok(r) => {
+                self.references.insert(stamp_key(&msg.header.stamp), r);
+                self.try_answer(false, &mut out);
+            }
+            Err(e) => {
+                self.counters.rejected_references += 1;
+                out.push(Output::Notice(Notice::warn(format!(
+                    "rejected reference #{}: {e}",
+                    self.counters.rejected_references
+                ))));
+            }
+        }
+        out
+    }
+
+    /// The periodic tick (every 10 ms): gives up waiting for a reference after
+    /// `reference_wait_s`, and flies the failsafe when odometry is stale.
+    pub fn on_tick(&mut self, now: Instant) -> Vec<Output> {
+        let mut out = Vec::new();
+        if let Some(p) = self.pending {
+            if now.saturating_duration_since(p.since).as_secs_f64() > self.config.reference_wait_s {
+                self.try_answer(true, &mut out);
+            }
+        }
+        let Some(last) = self.last_odometry else { return out };
+        if now.saturating_duration_since(last).as_secs_f64() <= self.config.odom_timeout_s {
+            return out;
+        }
+        if !self.failsafe {
+            self.failsafe = true;
+            out.push(Output::Notice(Notice::warn(format!(
+                "no odometry for {} s: failsafe (level, hover thrust)",
+                self.config.odom_timeout_s
+            ))));
+        }
+        let hover = Wrench {
+            thrust_n: self.vehicle.mass_kg * self.vehicle.gravity_mps2,
+            moment_nm: Vector3::zeros(),
+        };
+        let allocation = self.mixer.allocate(&hover);
+        // Half a step after the last odometry answered: newer than any answer, and
+        // the stamp of no odometry. A lock-step plant steps only on the command
+        // stamped with its odometry, so it never takes this one for the answer it
+        // waits for; a real-time plant flies on whatever came last.
+        let answered_s = self
+            .last_answer
+            .as_ref()
+            .map(|a| a.header.stamp)
+            .or(self.pending.map(|p| p.stamp))
+            .unwrap_or_default()
+            .as_seconds();
+        let stamp = Time::from_seconds(answered_s + 0.5 * self.config.dt_s).unwrap_or_default();
+        out.push(Output::Command(RotorCommand {
+            header: Header::new(stamp, quad_msgs::BASE_LINK_FRAME),
+            collective_thrust_n: allocation.achieved.thrust_n,
+            moment_nm: allocation.achieved.moment_nm.into(),
+            rotor_thrusts_n: allocation.rotor_thrusts_n,
+            saturated: allocation.saturated,
+        }));
+        out.push(Output::Status(self.status(stamp)));
+        out
+    }
+
+    /// Whether the DDS participant should be re-created now.
+    pub fn reconnect_due(&self, now: Instant) -> bool {
+        self.reconnection.due(self.last_odometry, now)
+    }
+
+    /// The participant was re-created at `now` (or the attempt failed): the next
+    /// attempt waits longer.
+    pub fn reconnect_attempted(&mut self, now: Instant) -> &Reconnection {
+        self.reconnection.attempted(now);
+        &self.reconnection
+    }
+
+    /// How long odometry has been away at `now`.
+    pub fn odometry_age(&self, now: Instant) -> Option<Duration> {
+        self.last_odometry.map(|t| now.saturating_duration_since(t))
+    }
+
+    /// Applies a validated live change, handing the integrators over.
+    pub fn change_law(&mut self, change: LawChange) -> Vec<Output> {
+        let handover = self.law.handover();
+        let (kind, gains) = match change {
+            LawChange::Kind(kind) => (kind, self.gains.clone()),
+            LawChange::Gains(gains) => (self.kind, *gains),
+        };
+        match build_controller(kind, &gains, &self.vehicle) {
+            Ok(mut law) => {
+                law.take_over(&handover);
+                let changed_kind = kind != self.kind;
+                self.law = law;
+                self.kind = kind;
+                self.gains = gains;
+                // The next step's dt is the scenario's: the handed-over state is
+                // what the old law held at the last answer.
+                self.last_stamp_s = None;
+                let what = if changed_kind { "controller_type" } else { "gains" };
+                vec![Output::Notice(Notice::info(format!("new {what}: now flying {kind}")))]
+            }
+            Err(e) => vec![Output::Notice(Notice::error(format!(
+                "cannot build the {kind} law: {e}; still flying {}",
+                self.kind
+            )))],
+        }
+    }
+
+    fn status(&self, stamp: Time) -> ControllerStatus {
+        status_to_msg(stamp, self.kind, &self.law.status(), &self.counters())
+    }
+
+    /// Answers the pending odometry if its reference is there (or, with
+    /// `give_up`, with the newest earlier reference).
+    fn try_answer(&mut self, give_up: bool, out: &mut Vec<Output>) {
+        let Some(Pending { stamp, state, .. }) = self.pending else {
+            return;
+        };
+        let reference = match self.references.get(&stamp_key(&stamp)) {
+            Some(r) => *r,
+            None if give_up => match self.references.range(..stamp_key(&stamp)).next_back() {
+                Some((_, r)) => {
+                    out.push(Output::Notice(Notice::warn(format!(
+                        "no reference for t = {:.3} s in time: using the newest earlier one",
+                        stamp.as_seconds()
+                    ))));
+                    *r
+                }
+                None => return,
+            },
+            None => return,
+        };
+        self.pending = None;
+        let t = stamp.as_seconds();
+        // The step the plant took; snapped to the scenario's dt when it is that
+        // one, so a lock-step run computes exactly what the in-process loop does.
+        let dt = match self.last_stamp_s {
+            Some(prev) if (t - prev - self.config.dt_s).abs() < 1e-9 => self.config.dt_s,
+            Some(prev) if t > prev => t - prev,
+            _ => self.config.dt_s,
+        };
+        self.last_stamp_s = Some(t);
+        match self.law.update(&state, &reference, dt) {
+            Ok(law_output) => {
+                let command = rotor_command_from_output(stamp, &law_output);
+                out.push(Output::Command(command.clone()));
+                self.last_answer = Some(command);
+                if t - self.last_status_s >= self.config.status_period_s - 1e-9 || t < self.last_status_s {
+                    self.last_status_s = t;
+                    out.push(Output::Status(self.status(stamp)));
+                }
+            }
+            Err(e) => {
+                out.push(Output::Notice(Notice::warn(format!("no command at t = {t:.3} s: {e}"))));
+            }
+        }
+        // References older than the one just used are no longer needed.
+        self.references = self.references.split_off(&stamp_key(&stamp));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_control::Trajectory;
+    use quad_msgs::{odometry_from_state, reference_to_msg};
+    use quad_sim::Scenario;
+
+    fn core(kind: ControllerKind) -> (ControllerCore, Scenario) {
+        core_with(kind, 0.5)
+    }
+
+    fn core_with(kind: ControllerKind, odom_timeout_s: f64) -> (ControllerCore, Scenario) {
+        let scenario = Scenario::paper();
+        let config = ControllerConfig {
+            dt_s: scenario.dt_s,
+            odom_timeout_s,
+            reference_wait_s: 0.5,
+            status_period_s: 0.02,
+            reconnect_after_s: 4.0,
+        };
+        let core = ControllerCore::new(config, kind, scenario.gains.clone(), scenario.vehicle.clone()).expect("valid");
+        (core, scenario)
+    }
+
+    fn odometry(scenario: &Scenario, k: usize) -> Odometry {
+        let state = quad_sim::initial_state(scenario);
+        odometry_from_state(crate::step_stamp(k, scenario.dt_s), &FlightState::from(&state))
+    }
+
+    fn reference(scenario: &Scenario, k: usize) -> TrajectoryReference {
+        let t = k as f64 * scenario.dt_s;
+        reference_to_msg(crate::step_stamp(k, scenario.dt_s), &scenario.trajectory.reference(t))
+    }
+
+    fn commands(out: &[Output]) -> Vec<&RotorCommand> {
+        out.iter()
+            .filter_map(|o| match o {
+                Output::Command(c) => Some(c),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_odometry_is_answered_once_its_reference_is_there_and_a_repeat_gets_the_same_answer() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        assert!(
+            commands(&core.on_odometry(&odometry(&scenario, 0), t0)).is_empty(),
+            "no reference yet"
+        );
+        let out = core.on_reference(&reference(&scenario, 0));
+        let answer = commands(&out);
+        assert_eq!(answer.len(), 1);
+        assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        let first = answer[0].clone();
+        let again = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(200));
+        assert_eq!(
+            commands(&again),
+            vec![&first],
+            "the re-sent odometry gets the same command"
+        );
+    }
+
+    #[test]
+    fn without_its_reference_the_controller_waits_then_uses_the_newest_earlier_one() {
+        let (mut core, scenario) = core_with(ControllerKind::Backstepping, 2.0);
+        let t0 = Instant::now();
+        core.on_reference(&reference(&scenario, 0));
+        core.on_odometry(&odometry(&scenario, 0), t0);
+        core.on_odometry(&odometry(&scenario, 1), t0);
+        assert!(
+            commands(&core.on_tick(t0 + Duration::from_millis(400))).is_empty(),
+            "still waiting"
+        );
+        let out = core.on_tick(t0 + Duration::from_millis(600));
+        assert_eq!(commands(&out).len(), 1);
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("newest earlier"))));
+    }
+
+    #[test]
+    fn stale_odometry_starts_the_failsafe_and_fresh_odometry_ends_it() {
+        let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
+        let t0 = Instant::now();
+        for k in 0..3 {
+            core.on_reference(&reference(&scenario, k));
+        }
+        core.on_odometry(&odometry(&scenario, 0), t0);
+        core.on_odometry(&odometry(&scenario, 1), t0);
+        assert!(!core.failsafe_active());
+        let out = core.on_tick(t0 + Duration::from_millis(600));
+        assert!(core.failsafe_active());
+        let failsafe = commands(&out);
+        assert_eq!(failsafe.len(), 1);
+        let hover = scenario.vehicle.mass_kg * scenario.vehicle.gravity_mps2;
+        assert!((failsafe[0].collective_thrust_n - hover).abs() < 1e-9);
+        // Stamped half a step after the last answer: no lock-step plant takes it.
+        assert!((failsafe[0].header.stamp.as_seconds() - 0.0015).abs() < 1e-9);
+        // The plant's time stood still: the law carries on (the next step is answered).
+        let out = core.on_odometry(&odometry(&scenario, 2), t0 + Duration::from_millis(700));
+        assert!(!core.failsafe_active());
+        assert_eq!(commands(&out).len(), 1);
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("continues"))));
+    }
+
+    #[test]
+    fn a_restarted_plant_whose_time_starts_again_is_answered() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        for k in 0..=600 {
+            core.on_reference(&reference(&scenario, k));
+            core.on_odometry(&odometry(&scenario, k), t0);
+        }
+        core.on_tick(t0 + Duration::from_secs(1));
+        assert!(core.failsafe_active());
+        for k in 0..2 {
+            core.on_reference(&reference(&scenario, k));
+        }
+        let out = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(1100));
+        assert_eq!(commands(&out).len(), 1, "{out:?}");
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
+    }
+
+    #[test]
+    fn a_swap_is_bumpless_and_a_later_step_flies_the_new_law() {
+        let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
+        let t0 = Instant::now();
+        for k in 0..50 {
+            core.on_reference(&reference(&scenario, k));
+            core.on_odometry(&odometry(&scenario, k), t0);
+        }
+        let out = core.change_law(LawChange::Kind(ControllerKind::Pid));
+        assert_eq!(core.kind(), ControllerKind::Pid);
+        assert!(matches!(&out[0], Output::Notice(n) if n.text.contains("now flying pid")));
+        core.on_reference(&reference(&scenario, 50));
+        let out = core.on_odometry(&odometry(&scenario, 50), t0);
+        assert_eq!(commands(&out).len(), 1);
+        let status = out.iter().find_map(|o| match o {
+            Output::Status(s) => Some(s),
+            _ => None,
+        });
+        if let Some(s) = status {
+            assert_eq!(s.active_controller, "pid");
+        }
+    }
+
+    #[test]
+    fn bad_odometry_is_counted_and_never_answered() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let mut odom = odometry(&scenario, 0);
+        odom.pose.pose.position.x = f64::NAN;
+        let out = core.on_odometry(&odom, Instant::now());
+        assert!(commands(&out).is_empty());
+        assert_eq!(core.counters().rejected_odometry, 1);
+    }
+
+    #[test]
+    fn the_law_goes_on_only_when_the_plant_time_stood_still() {
+        let dt_s = 0.001;
+        assert!(plant_waited_for_commands(Some(31.640), 31.641, dt_s));
+        assert!(plant_waited_for_commands(Some(31.640), 31.640, dt_s));
+        assert!(!plant_waited_for_commands(Some(31.640), 32.140, dt_s));
+        assert!(!plant_waited_for_commands(Some(31.640), 31.6515, dt_s));
+        assert!(!plant_waited_for_commands(Some(31.640), 0.0, dt_s));
+        assert!(!plant_waited_for_commands(None, 0.001, dt_s));
+    }
+
+    #[test]
+    fn re_connections_back_off_and_reset_when_odometry_returns() {
+        let t0 = Instant::now();
+        let mut r = Reconnection::new(4.0);
+        assert!(!r.due(None, t0 + Duration::from_secs(100)), "never flown: never");
+        assert!(!r.due(Some(t0), t0 + Duration::from_secs(3)));
+        assert!(r.due(Some(t0), t0 + Duration::from_secs(5)));
+        r.attempted(t0 + Duration::from_secs(5));
+        assert!(!r.due(Some(t0), t0 + Duration::from_secs(12)), "8 s after the attempt");
+        assert!(r.due(Some(t0), t0 + Duration::from_secs(14)));
+        assert_eq!(r.odometry_back(), Some(1));
+        assert!((r.delay_s() - 4.0).abs() < 1e-12);
+        assert!(!Reconnection::new(0.0).due(Some(t0), t0 + Duration::from_secs(1000)));
+    }
+}

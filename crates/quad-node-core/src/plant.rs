@@ -1,0 +1,645 @@
+//! The plant node's decisions: the flight of the scenario's vehicle driven by
+//! `command` messages.
+//!
+//! The physics is [`quad_sim::Flight`], the figures [`quad_sim::MetricsRecorder`],
+//! the same two the in-process loop uses, so a lock-step flight over DDS is the
+//! in-process flight by construction (the DDS tests keep checking it).
+//!
+//! Timing:
+//! - lock-step: the plant advances one step only when the command answering its
+//!   latest odometry (same `header.stamp`) arrives; simulated time stands still
+//!   while it waits. Deterministic.
+//! - real time: the node calls [`PlantCore::on_period`] at `1/dt` on the wall
+//!   clock and the step flies the latest valid command. When that command is
+//!   older than `command_timeout_s` of simulated time, the plant flies the
+//!   vehicle itself with the built-in PID, holding the position where the
+//!   commands stopped (an autopilot's position-hold failsafe), and hands back as
+//!   soon as commands arrive again.
+//!
+//! Tracking figures: each flown step waits in a queue for the reference of its
+//! stamp (the `reference` topic), then is recorded in order; a step whose
+//! reference never comes is left out of the figures and counted.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::time::{Duration, Instant};
+
+use quad_control::{build_controller, Controller, ControllerKind, FlightState, Reference};
+use quad_model::attitude::tilt_rad;
+use quad_model::{EulerAngles, ParamError, Quadrotor, VehicleState, Wind};
+use quad_msgs::{
+    odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Odometry, ReferenceLimits, RotorCommand, Time,
+    TrajectoryReference,
+};
+use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
+
+use crate::{stamp_key, step_stamp, Notice};
+
+/// How the plant paces itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timing {
+    /// One step per answered odometry; deterministic.
+    LockStep,
+    /// `1/dt` steps per second of wall time, on the latest command.
+    RealTime,
+}
+
+/// The plant's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantConfig {
+    /// What to fly (vehicle, wind, duration, step, metrics settings).
+    pub scenario: Scenario,
+    /// Lock-step or real time.
+    pub timing: Timing,
+    /// Real time: command age (simulated s) that starts the failsafe.
+    pub command_timeout_s: f64,
+    /// Whether references are paired with the flown steps for the figures.
+    pub record_reference: bool,
+}
+
+/// Flown steps waiting for their reference, at the most: past this the oldest is
+/// recorded without one (a reference stream that lags more than this is broken,
+/// and the queue must not grow with the flight).
+const PENDING_LIMIT: usize = 20_000;
+
+/// Odometry stamps remembered for the latency figure, at the most (real time
+/// publishes odometries that are never answered).
+const LATENCY_WINDOW: usize = 10_000;
+
+/// What became of a command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CommandOutcome {
+    /// Lock-step: it answered the current odometry; the plant flew one step.
+    Stepped,
+    /// Real time: kept for the next periods.
+    Kept,
+    /// An answer to an odometry already flown (lock-step), ignored.
+    Stale,
+    /// Refused (non-finite or out-of-range rotor thrusts); counted.
+    Rejected(Notice),
+}
+
+/// The plant's own safety net: position hold with the built-in PID.
+struct Failsafe {
+    controller: Box<dyn Controller + Send>,
+    hold: Option<Reference>,
+    active: bool,
+}
+
+impl Failsafe {
+    fn rotor_thrusts(&mut self, state: &VehicleState, dt_s: f64) -> [f64; 4] {
+        let hold = *self.hold.get_or_insert_with(|| {
+            let yaw = EulerAngles::from_quaternion(&state.attitude).yaw_rad;
+            Reference::hold(state.position_m, yaw)
+        });
+        match self.controller.update(&FlightState::from(state), &hold, dt_s) {
+            Ok(out) => out.allocation.rotor_thrusts_n,
+            // Only a non-finite state gets here; nothing can fly it.
+            Err(_) => [0.0; 4],
+        }
+    }
+
+    fn release(&mut self) {
+        self.hold = None;
+        self.active = false;
+        self.controller.reset();
+    }
+}
+
+/// Odometry-to-command latency, recorded with bounded memory.
+struct Latency {
+    published_at: BTreeMap<(i32, u32), Instant>,
+    histogram: hdrhistogram::Histogram<u64>,
+}
+
+impl Latency {
+    fn new() -> Self {
+        Self {
+            published_at: BTreeMap::new(),
+            // 1 us to 1000 s at 3 significant figures: a few tens of kilobytes.
+            histogram: hdrhistogram::Histogram::new_with_bounds(1, 1_000_000_000, 3)
+                .unwrap_or_else(|_| hdrhistogram::Histogram::new(3).unwrap_or_else(|_| unreachable!())),
+        }
+    }
+
+    fn sent(&mut self, stamp: Time, now: Instant) {
+        self.published_at.entry(stamp_key(&stamp)).or_insert(now);
+        while self.published_at.len() > LATENCY_WINDOW {
+            self.published_at.pop_first();
+        }
+    }
+
+    fn answered(&mut self, stamp: Time, now: Instant) {
+        let key = stamp_key(&stamp);
+        if let Some(sent) = self.published_at.remove(&key) {
+            let us = now.saturating_duration_since(sent).as_micros().max(1);
+            self.histogram.saturating_record(u64::try_from(us).unwrap_or(u64::MAX));
+            // Odometry that was never answered: real time moved on.
+            self.published_at = self.published_at.split_off(&key);
+        }
+    }
+}
+
+/// Odometry-to-command latency figures, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LatencyFigures {
+    /// Answers measured.
+    pub answers: u64,
+    /// Median, us.
+    pub p50_us: u64,
+    /// 99th percentile, us.
+    pub p99_us: u64,
+    /// Largest, us.
+    pub max_us: u64,
+}
+
+/// What a flight leaves behind.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightSummary {
+    /// The tracking figures.
+    pub metrics: Metrics,
+    /// Steps flown.
+    pub steps: usize,
+    /// Steps the scenario asked for.
+    pub planned_steps: usize,
+    /// The vehicle was lost (non-finite, tilted past 90 degrees, or farther than
+    /// the divergence bound).
+    pub diverged: bool,
+    /// Commands refused.
+    pub rejected_commands: u64,
+    /// Steps the plant's own failsafe flew.
+    pub failsafe_steps: usize,
+    /// Flown steps without a received reference (left out of the figures).
+    pub steps_without_reference: usize,
+    /// Real time: periods that started more than one period late.
+    pub missed_periods: usize,
+    /// Odometry-to-command latency.
+    pub latency: Option<LatencyFigures>,
+    /// The state at the end.
+    pub final_state: VehicleState,
+}
+
+/// The plant's state machine.
+pub struct PlantCore {
+    config: PlantConfig,
+    flight: Flight<Wind>,
+    recorder: MetricsRecorder,
+    failsafe: Failsafe,
+    max_thrust_n: f64,
+    reference_limits: ReferenceLimits,
+    /// Real time: the latest valid command and the simulated time it came at.
+    latest_command: Option<([f64; 4], bool, f64)>,
+    /// Flown steps waiting for their reference.
+    pending: VecDeque<Sample>,
+    references: BTreeMap<(i32, u32), [f64; 3]>,
+    /// Recorded steps the node has not taken yet (for its CSV).
+    finished: Vec<Sample>,
+    latency: Latency,
+    diverged: bool,
+    rejected_commands: u64,
+    failsafe_steps: usize,
+    steps_without_reference: usize,
+    missed_periods: usize,
+}
+
+impl std::fmt::Debug for PlantCore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlantCore")
+            .field("step", &self.flight.step_index())
+            .field("timing", &self.config.timing)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PlantCore {
+    /// A plant at step 0 of the scenario.
+    pub fn new(config: PlantConfig) -> Result<Self, ParamError> {
+        let scenario = &config.scenario;
+        scenario.validate()?;
+        let model = Quadrotor::new(scenario.vehicle.clone())?;
+        let flight = Flight::new(scenario, model, Wind::new(scenario.wind.clone()));
+        let recorder = MetricsRecorder::new(scenario, flight.onset_s());
+        let failsafe = Failsafe {
+            controller: build_controller(ControllerKind::Pid, &scenario.gains, &scenario.vehicle)?,
+            hold: None,
+            active: false,
+        };
+        Ok(Self {
+            max_thrust_n: scenario.vehicle.rotor_max_thrust_n,
+            flight,
+            recorder,
+            failsafe,
+            reference_limits: ReferenceLimits::default(),
+            latest_command: None,
+            pending: VecDeque::new(),
+            references: BTreeMap::new(),
+            finished: Vec::new(),
+            latency: Latency::new(),
+            diverged: false,
+            rejected_commands: 0,
+            failsafe_steps: 0,
+            steps_without_reference: 0,
+            missed_periods: 0,
+            config,
+        })
+    }
+
+    /// The scenario flown.
+    pub fn scenario(&self) -> &Scenario {
+        &self.config.scenario
+    }
+
+    /// Lock-step or real time.
+    pub fn timing(&self) -> Timing {
+        self.config.timing
+    }
+
+    /// Steps flown so far.
+    pub fn steps(&self) -> usize {
+        self.flight.step_index()
+    }
+
+    /// Simulated time of the current step, s.
+    pub fn t_s(&self) -> f64 {
+        self.flight.t_s()
+    }
+
+    /// The stamp of the current step (of its odometry, and of the command that
+    /// answers it).
+    pub fn stamp(&self) -> Time {
+        step_stamp(self.flight.step_index(), self.flight.dt_s())
+    }
+
+    /// Whether the flight is over: every step flown, or the vehicle lost.
+    pub fn is_over(&self) -> bool {
+        self.flight.is_over() || self.diverged
+    }
+
+    /// Whether the vehicle was lost.
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// Whether the real-time failsafe flies the vehicle.
+    pub fn failsafe_active(&self) -> bool {
+        self.failsafe.active
+    }
+
+    /// The odometry of the current step.
+    pub fn odometry(&self) -> Odometry {
+        odometry_from_state(self.stamp(), &FlightState::from(self.flight.state()))
+    }
+
+    /// The node published the current odometry at `now` (for the latency figure).
+    pub fn odometry_sent(&mut self, now: Instant) {
+        let stamp = self.stamp();
+        self.latency.sent(stamp, now);
+    }
+
+    /// A command arrived at `now`. In lock-step a command for the current stamp
+    /// flies the step at once.
+    pub fn on_command(&mut self, command: &RotorCommand, now: Instant) -> (CommandOutcome, Vec<Notice>) {
+        self.latency.answered(command.header.stamp, now);
+        let thrusts = match rotor_thrusts_from_command(command, self.max_thrust_n) {
+            Ok(t) => t,
+            Err(e) => {
+                self.rejected_commands += 1;
+                let notice = Notice::warn(format!("rejected command #{}: {e}", self.rejected_commands));
+                return (CommandOutcome::Rejected(notice), Vec::new());
+            }
+        };
+        match self.config.timing {
+            Timing::LockStep if command.header.stamp == self.stamp() && !self.is_over() => {
+                let notices = self.fly(&Actuation {
+                    rotor_thrusts_n: thrusts,
+                    saturated: command.saturated,
+                });
+                (CommandOutcome::Stepped, notices)
+            }
+            Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
+            Timing::RealTime => {
+                self.latest_command = Some((thrusts, command.saturated, self.t_s()));
+                (CommandOutcome::Kept, Vec::new())
+            }
+        }
+    }
+
+    /// Real time: a period starts, `late_by` after its deadline. Flies one step
+    /// on the latest fresh command, or on the failsafe.
+    pub fn on_period(&mut self, late_by: Duration) -> Vec<Notice> {
+        if self.is_over() {
+            return Vec::new();
+        }
+        let dt_s = self.flight.dt_s();
+        if late_by.as_secs_f64() > dt_s {
+            self.missed_periods += 1;
+        }
+        let t = self.t_s();
+        let mut notices = Vec::new();
+        let fresh = self
+            .latest_command
+            .filter(|(_, _, received_t)| t - received_t <= self.config.command_timeout_s);
+        let actuation = match fresh {
+            Some((thrusts, saturated, _)) => {
+                if self.failsafe.active {
+                    self.failsafe.release();
+                    notices.push(Notice::info(format!(
+                        "commands are back at t = {t:.3} s: failsafe released"
+                    )));
+                }
+                Actuation {
+                    rotor_thrusts_n: thrusts,
+                    saturated,
+                }
+            }
+            None => {
+                if !self.failsafe.active {
+                    self.failsafe.active = true;
+                    notices.push(Notice::warn(format!(
+                        "no valid command for {} s at t = {t:.3} s: failsafe position hold",
+                        self.config.command_timeout_s
+                    )));
+                }
+                self.failsafe_steps += 1;
+                let state = *self.flight.state();
+                Actuation {
+                    rotor_thrusts_n: self.failsafe.rotor_thrusts(&state, dt_s),
+                    saturated: false,
+                }
+            }
+        };
+        notices.extend(self.fly(&actuation));
+        notices
+    }
+
+    /// A reference arrived: kept for the figures if the controller would accept
+    /// it (a refused reference is not one the vehicle was flying).
+    pub fn on_reference(&mut self, msg: &TrajectoryReference) -> Vec<Notice> {
+        if !self.config.record_reference || reference_from_msg(msg, &self.reference_limits).is_err() {
+            return Vec::new();
+        }
+        let key = stamp_key(&msg.header.stamp);
+        // Older than every step still waiting: its step was recorded already.
+        if self
+            .pending
+            .front()
+            .is_some_and(|s| key < stamp_key(&step_stamp_of(s, self.flight.dt_s())))
+        {
+            return Vec::new();
+        }
+        self.references
+            .insert(key, [msg.position.x, msg.position.y, msg.position.z]);
+        self.record_paired()
+    }
+
+    /// Whether every flown step has been recorded (its reference came, or none is
+    /// awaited).
+    pub fn all_recorded(&self) -> bool {
+        self.pending.is_empty()
+    }
+
+    /// The recorded steps since the last call, in order (for the node's CSV).
+    pub fn take_recorded(&mut self) -> Vec<Sample> {
+        std::mem::take(&mut self.finished)
+    }
+
+    /// Ends the flight: the steps still without a reference are recorded without
+    /// one; returns the figures and the counters.
+    pub fn finish(&mut self) -> FlightSummary {
+        while let Some(sample) = self.pending.pop_front() {
+            self.steps_without_reference += 1;
+            self.finished.push(sample);
+        }
+        let steps = self.flight.step_index();
+        let latency = (!self.latency.histogram.is_empty()).then(|| LatencyFigures {
+            answers: self.latency.histogram.len(),
+            p50_us: self.latency.histogram.value_at_quantile(0.5),
+            p99_us: self.latency.histogram.value_at_quantile(0.99),
+            max_us: self.latency.histogram.max(),
+        });
+        FlightSummary {
+            metrics: self.recorder.finish(steps, self.diverged),
+            steps,
+            planned_steps: self.flight.planned_steps(),
+            diverged: self.diverged,
+            rejected_commands: self.rejected_commands,
+            failsafe_steps: self.failsafe_steps,
+            steps_without_reference: self.steps_without_reference,
+            missed_periods: self.missed_periods,
+            latency,
+            final_state: *self.flight.state(),
+        }
+    }
+
+    fn fly(&mut self, actuation: &Actuation) -> Vec<Notice> {
+        let sample = self.flight.step(actuation);
+        let state = self.flight.state();
+        let mut notices = Vec::new();
+        if !state.is_finite() || tilt_rad(&state.attitude) > std::f64::consts::FRAC_PI_2 {
+            self.diverged = true;
+            notices.push(Notice::error(format!("the vehicle is lost at t = {:.3} s", self.t_s())));
+        }
+        if self.config.record_reference {
+            self.pending.push_back(sample);
+            while self.pending.len() > PENDING_LIMIT {
+                if let Some(old) = self.pending.pop_front() {
+                    self.steps_without_reference += 1;
+                    self.finished.push(old);
+                }
+            }
+            notices.extend(self.record_paired());
+        } else {
+            self.finished.push(sample);
+        }
+        notices
+    }
+
+    /// Records, in order, the waiting steps whose reference has come.
+    fn record_paired(&mut self) -> Vec<Notice> {
+        let dt_s = self.flight.dt_s();
+        let mut notices = Vec::new();
+        while let Some(front) = self.pending.front() {
+            let key = stamp_key(&step_stamp_of(front, dt_s));
+            let Some(reference) = self.references.get(&key).copied() else {
+                break;
+            };
+            let Some(sample) = self.pending.pop_front() else { break };
+            let sample = sample.with_reference(reference);
+            if sample.error_m > self.config.scenario.metrics.divergence_error_m && !self.diverged {
+                self.diverged = true;
+                notices.push(Notice::error(format!(
+                    "the vehicle is lost at t = {:.3} s: {:.2} m from the reference",
+                    sample.t_s, sample.error_m
+                )));
+            }
+            self.recorder.record_sample(&sample);
+            self.finished.push(sample);
+            // This step's reference and any older one are done with.
+            self.references = self.references.split_off(&key);
+            self.references.remove(&key);
+        }
+        notices
+    }
+}
+
+/// The stamp of the step a sample records.
+fn step_stamp_of(sample: &Sample, dt_s: f64) -> Time {
+    step_stamp((sample.t_s / dt_s).round() as usize, dt_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_control::Trajectory;
+    use quad_msgs::{flight_state_from_odometry, reference_to_msg, rotor_command_from_output, StateLimits};
+    use quad_sim::{simulate, RecordOptions};
+
+    fn config(timing: Timing, duration_s: f64) -> PlantConfig {
+        let mut scenario = Scenario::paper();
+        scenario.duration_s = duration_s;
+        PlantConfig {
+            scenario,
+            timing,
+            command_timeout_s: 0.05,
+            record_reference: true,
+        }
+    }
+
+    /// Flies `config` in lock-step with a law in the loop, passing every message
+    /// through its ROS form, as the nodes do.
+    fn fly_lockstep(config: PlantConfig, kind: ControllerKind) -> (FlightSummary, Vec<Sample>) {
+        let scenario = config.scenario.clone();
+        let mut plant = PlantCore::new(config).expect("valid");
+        let mut law = build_controller(kind, &scenario.gains, &scenario.vehicle).expect("valid");
+        let now = Instant::now();
+        let mut samples = Vec::new();
+        while !plant.is_over() {
+            let odometry = plant.odometry();
+            plant.odometry_sent(now);
+            let t = plant.t_s();
+            let reference = scenario.trajectory.reference(t);
+            plant.on_reference(&reference_to_msg(plant.stamp(), &reference));
+            let state = flight_state_from_odometry(&odometry, &StateLimits::default()).expect("valid");
+            let out = law.update(&state, &reference, scenario.dt_s).expect("flies");
+            let command = rotor_command_from_output(odometry.header.stamp, &out);
+            let (outcome, _) = plant.on_command(&command, now);
+            assert_eq!(outcome, CommandOutcome::Stepped);
+            samples.extend(plant.take_recorded());
+        }
+        let summary = plant.finish();
+        samples.extend(plant.take_recorded());
+        (summary, samples)
+    }
+
+    #[test]
+    fn a_lockstep_flight_through_messages_is_the_in_process_flight() {
+        let kind = ControllerKind::IntegralBackstepping;
+        let config = config(Timing::LockStep, 30.0);
+        let scenario = config.scenario.clone();
+        let (summary, samples) = fly_lockstep(config, kind);
+        let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+        assert_eq!(summary.steps, in_process.metrics.steps);
+        assert_eq!(samples.len(), in_process.samples.len());
+        let largest = samples
+            .iter()
+            .zip(&in_process.samples)
+            .map(|(a, b)| (nalgebra::Vector3::from(a.position_m) - nalgebra::Vector3::from(b.position_m)).norm())
+            .fold(0.0_f64, f64::max);
+        // Odometry carries the state exactly (f64 in CDR), so the flights are equal.
+        assert!(largest <= 1e-12, "largest position difference {largest} m");
+        assert!((summary.metrics.rmse_m - in_process.metrics.rmse_m).abs() <= 1e-12);
+        assert_eq!(summary.steps_without_reference, 0);
+    }
+
+    #[test]
+    fn lockstep_ignores_answers_to_other_stamps_and_refuses_bad_thrusts() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
+        let now = Instant::now();
+        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
+        let mut command = RotorCommand {
+            header: quad_msgs::Header::new(step_stamp(5, 0.001), quad_msgs::BASE_LINK_FRAME),
+            rotor_thrusts_n: [hover; 4],
+            ..RotorCommand::default()
+        };
+        assert_eq!(plant.on_command(&command, now).0, CommandOutcome::Stale);
+        assert_eq!(plant.steps(), 0);
+        command.header.stamp = plant.stamp();
+        command.rotor_thrusts_n[2] = f64::NAN;
+        assert!(matches!(plant.on_command(&command, now).0, CommandOutcome::Rejected(_)));
+        command.rotor_thrusts_n[2] = hover;
+        assert_eq!(plant.on_command(&command, now).0, CommandOutcome::Stepped);
+        assert_eq!(plant.steps(), 1);
+        assert_eq!(plant.finish().rejected_commands, 1);
+    }
+
+    #[test]
+    fn realtime_without_commands_flies_the_failsafe_and_hands_back() {
+        let mut plant = PlantCore::new(config(Timing::RealTime, 2.0)).expect("valid");
+        let start = plant.odometry().pose.pose.position;
+        let notices = plant.on_period(Duration::ZERO);
+        assert!(plant.failsafe_active());
+        assert!(notices.iter().any(|n| n.text.contains("failsafe position hold")));
+        for _ in 0..999 {
+            plant.on_period(Duration::ZERO);
+        }
+        let held = plant.odometry().pose.pose.position;
+        let drift = ((held.x - start.x).powi(2) + (held.y - start.y).powi(2) + (held.z - start.z).powi(2)).sqrt();
+        assert!(drift < 0.05, "held within 5 cm, drifted {drift} m");
+        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
+        let command = RotorCommand {
+            header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
+            rotor_thrusts_n: [hover; 4],
+            ..RotorCommand::default()
+        };
+        assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
+        let notices = plant.on_period(Duration::from_millis(3));
+        assert!(!plant.failsafe_active());
+        assert!(notices.iter().any(|n| n.text.contains("released")));
+        let summary = plant.finish();
+        assert_eq!(summary.failsafe_steps, 1000);
+        assert_eq!(summary.missed_periods, 1);
+    }
+
+    #[test]
+    fn steps_wait_for_their_reference_and_are_recorded_in_order() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
+        let now = Instant::now();
+        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
+        for _ in 0..3 {
+            let command = RotorCommand {
+                header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
+                rotor_thrusts_n: [hover; 4],
+                ..RotorCommand::default()
+            };
+            plant.on_command(&command, now);
+        }
+        assert!(plant.take_recorded().is_empty(), "no reference yet");
+        let trajectory = plant.scenario().trajectory.clone();
+        // The reference of step 1 first: step 0 still waits, so nothing is recorded.
+        plant.on_reference(&reference_to_msg(step_stamp(1, 0.001), &trajectory.reference(0.001)));
+        assert!(plant.take_recorded().is_empty());
+        plant.on_reference(&reference_to_msg(step_stamp(0, 0.001), &trajectory.reference(0.0)));
+        let recorded = plant.take_recorded();
+        assert_eq!(recorded.iter().map(|s| s.t_s).collect::<Vec<_>>(), vec![0.0, 0.001]);
+        assert!(recorded.iter().all(|s| s.error_m.is_finite()));
+        let summary = plant.finish();
+        assert_eq!(summary.steps_without_reference, 1, "step 2 never got its reference");
+        assert_eq!(plant.take_recorded().len(), 1);
+    }
+
+    #[test]
+    fn a_vehicle_far_from_its_reference_is_lost() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
+        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
+        let command = RotorCommand {
+            header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
+            rotor_thrusts_n: [hover; 4],
+            ..RotorCommand::default()
+        };
+        plant.on_command(&command, Instant::now());
+        let mut far = reference_to_msg(step_stamp(0, 0.001), &plant.scenario().trajectory.reference(0.0));
+        far.position.x += 50.0;
+        let notices = plant.on_reference(&far);
+        assert!(plant.diverged() && plant.is_over());
+        assert!(notices.iter().any(|n| n.text.contains("lost")));
+    }
+}

@@ -1,0 +1,215 @@
+//! Each node's parameters, declared once.
+
+use quad_control::ControllerKind;
+use quad_model::VehicleParams;
+use quad_sim::Scenario;
+use ros2_edge::params::{Constraint, Mutability, ParameterSet};
+use ros2_edge::ros2_client::ParameterValue;
+
+use ParameterValue::{Boolean, Double, Integer, String as Text};
+
+fn controller_kinds() -> Constraint {
+    Constraint::one_of("controller", ControllerKind::ALL.iter().map(ToString::to_string))
+}
+
+fn scenario_file(set: &mut ParameterSet, path: &str) {
+    set.declare(
+        "scenario_file",
+        Text(path.to_owned()),
+        Mutability::StartUp,
+        Constraint::Any,
+        "scenario YAML, relative to the working directory; sets the other defaults",
+    );
+}
+
+fn vehicle(set: &mut ParameterSet, scenario: &Scenario, what: &str) {
+    set.declare_struct(
+        "vehicle",
+        &scenario.vehicle,
+        Mutability::StartUp,
+        what,
+        |v: &VehicleParams| v.validate().map_err(|e| e.within("vehicle").to_string()),
+    );
+}
+
+/// The plant's parameters (all start-up only).
+pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
+    let mut set = ParameterSet::new();
+    scenario_file(&mut set, scenario_path);
+    vehicle(
+        &mut set,
+        scenario,
+        "the simulated vehicle (default: the scenario's vehicle file)",
+    );
+    set.declare(
+        "timing_mode",
+        Text("lockstep".into()),
+        Mutability::StartUp,
+        Constraint::one_of("timing mode", ["lockstep", "realtime"]),
+        "lockstep: one step per answered odometry (deterministic); realtime: 1/dt steps per wall second",
+    )
+    .declare(
+        "duration_s",
+        Double(scenario.duration_s),
+        Mutability::StartUp,
+        Constraint::positive_up_to(1.0e5),
+        "length of the flight in simulated seconds (default: the scenario's)",
+    )
+    .declare(
+        "command_timeout_s",
+        Double(0.05),
+        Mutability::StartUp,
+        Constraint::positive_up_to(10.0),
+        "realtime: command age (simulated s) that starts the position-hold failsafe",
+    )
+    .declare(
+        "republish_period_s",
+        Double(0.2),
+        Mutability::StartUp,
+        Constraint::positive_up_to(10.0),
+        "lockstep: while waiting, re-send odometry and /clock this often, wall s",
+    )
+    .declare(
+        "output_dir",
+        Text(String::new()),
+        Mutability::StartUp,
+        Constraint::Any,
+        "write metrics.json, the CSV time series and plant.json here at the end (empty: none)",
+    )
+    .declare(
+        "run_label",
+        Text(ControllerKind::Backstepping.to_string()),
+        Mutability::StartUp,
+        controller_kinds(),
+        "the controller name to file the outputs under",
+    )
+    .declare(
+        "clock_every_steps",
+        Integer(10),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 1, max: 1000 },
+        "publish /clock every this many steps (10: 100 Hz at dt 1 ms)",
+    )
+    .declare(
+        "record_reference",
+        Boolean(true),
+        Mutability::StartUp,
+        Constraint::Any,
+        "subscribe `reference` to compute the tracking figures",
+    )
+    .declare(
+        "linger_s",
+        Double(2.0),
+        Mutability::StartUp,
+        Constraint::range(0.0, 3600.0),
+        "after the report, keep the writers this long (wall s) so slow reliable readers get the tail; Ctrl-C ends it",
+    );
+    set
+}
+
+/// The controller's parameters: `controller_type` and `gains.*` live.
+pub fn controller(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
+    let mut set = ParameterSet::new();
+    scenario_file(&mut set, scenario_path);
+    vehicle(
+        &mut set,
+        scenario,
+        "the nominal vehicle model of the laws (default: the scenario's vehicle file)",
+    );
+    set.declare_struct(
+        "gains",
+        &scenario.gains,
+        Mutability::Live,
+        "the gains of every law (default: the scenario's gains file)",
+        |g: &quad_control::ControllerGains| g.validate().map_err(|e| format!("gains.{e}")),
+    )
+    .declare(
+        "controller_type",
+        Text(ControllerKind::Backstepping.to_string()),
+        Mutability::Live,
+        controller_kinds(),
+        "the law that flies; a swap hands the integrators over (bumpless)",
+    )
+    .declare(
+        "odom_timeout_s",
+        Double(0.5),
+        Mutability::StartUp,
+        Constraint::positive_up_to(60.0),
+        "odometry age (wall s) that starts the failsafe (level, hover thrust)",
+    )
+    .declare(
+        "reference_wait_s",
+        Double(0.5),
+        Mutability::StartUp,
+        Constraint::positive_up_to(10.0),
+        "how long (wall s) to wait for the reference of an odometry's stamp before using the newest earlier one",
+    )
+    .declare(
+        "status_period_s",
+        Double(0.02),
+        Mutability::StartUp,
+        Constraint::positive_up_to(60.0),
+        "simulated seconds between status messages",
+    )
+    .declare(
+        "reconnect_after_s",
+        Double(4.0),
+        Mutability::StartUp,
+        Constraint::range(0.0, 3600.0),
+        "once flown: odometry age (wall s) after which the DDS participant is re-created, doubling up to 60 s (0: never)",
+    );
+    set
+}
+
+/// The reference node's parameters (start-up only).
+pub fn reference(scenario_path: &str) -> ParameterSet {
+    let mut set = ParameterSet::new();
+    scenario_file(&mut set, scenario_path);
+    set.declare(
+        "lookahead_steps",
+        Integer(100),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 0, max: 1000 },
+        "publish this many steps ahead of /clock (keep it above the plant's clock_every_steps)",
+    );
+    set
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_default_meets_its_own_declaration() {
+        let scenario = Scenario::paper();
+        for set in [
+            plant("p.yaml", &scenario),
+            controller("p.yaml", &scenario),
+            reference("p.yaml"),
+        ] {
+            for d in set.declarations() {
+                set.check(&d.name, d.default.clone(), true)
+                    .unwrap_or_else(|e| panic!("default of {}: {e}", d.name));
+            }
+        }
+    }
+
+    #[test]
+    fn only_the_law_and_its_gains_change_live() {
+        let scenario = Scenario::paper();
+        let set = controller("p.yaml", &scenario);
+        let live: Vec<&str> = set
+            .declarations()
+            .filter(|d| d.mutability == Mutability::Live)
+            .map(|d| d.name.as_str())
+            .collect();
+        assert!(live.contains(&"controller_type"));
+        assert!(
+            live.iter().all(|n| *n == "controller_type" || n.starts_with("gains.")),
+            "{live:?}"
+        );
+        assert!(plant("p.yaml", &scenario)
+            .declarations()
+            .all(|d| d.mutability == Mutability::StartUp));
+    }
+}

@@ -1,0 +1,13 @@
+//! # ros2-common
+//!
+//! The ROS 2 conventions that the pure crates and the ROS 2 edge share, without
+//! a ROS stack: the parameter-file reader ([`param_file`]: rclcpp's matching and
+//! merge rules) and the names of message types ([`RosMessageType`]). `quadsim`,
+//! the message mirrors (`quad-msgs`) and the nodes all use these, so a file or a
+//! type name means the same thing everywhere.
+
+pub mod message;
+pub mod param_file;
+
+pub use message::RosMessageType;
+pub use param_file::{entry_applies, fully_qualified_name, ParamFile, ParamFileError, MAX_FILE_BYTES};

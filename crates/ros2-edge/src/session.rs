@@ -1,0 +1,180 @@
+//! A DDS participant with one node: its spinner, its parameter services over a
+//! [`ParameterSet`], and the node-list re-announcer. Closed and opened again
+//! whole when a node has to start over on the network (the controller does,
+//! when odometry stays away).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::anyhow;
+use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, ParameterValue};
+use tokio::sync::mpsc::UnboundedSender;
+
+use crate::params::ParameterSet;
+use crate::NodeSetup;
+
+/// A parameter change accepted by the parameter services: the name and the
+/// value converted to the declared type.
+pub type ParameterChange = (String, ParameterValue);
+
+/// A node's parameters as its parameter services see them: one store, shared by
+/// every session the node opens, so a live change survives a re-connection.
+pub type SharedParameters = Arc<Mutex<ParameterSet>>;
+
+/// One participant, one node, its spinner.
+pub struct Session {
+    /// The node: make publishers and subscriptions on it.
+    pub node: Node,
+    spin_task: tokio::task::JoinHandle<()>,
+    announcer: Option<tokio::task::AbortHandle>,
+    // Last, so the participant goes after everything made from it.
+    _context: Context,
+}
+
+/// A parameter validator or set action, as ros2-client 0.12 takes them.
+type ParameterFunc = dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync;
+
+impl Session {
+    /// Creates the participant on the setup's domain and the node with rosout,
+    /// the parameter services over `parameters`, and the spinner. Every change
+    /// the services accept is applied to `parameters` and sent to `changes`.
+    pub fn open(
+        setup: &NodeSetup,
+        parameters: &SharedParameters,
+        changes: Option<UnboundedSender<ParameterChange>>,
+    ) -> anyhow::Result<Self> {
+        let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
+            .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", setup.domain_id))?;
+        // ros2-client 0.12 runs the validator and the set action on each declared
+        // parameter while it creates the node: those are the start-up values,
+        // already checked, so they pass until the node is up.
+        let started = Arc::new(AtomicBool::new(false));
+        let validator: Box<ParameterFunc> = {
+            let (started, parameters) = (started.clone(), parameters.clone());
+            Box::new(move |name, value| {
+                if !started.load(Ordering::SeqCst) {
+                    return Ok(());
+                }
+                let set = parameters.lock().map_err(|_| "parameter store poisoned".to_owned())?;
+                set.check(name, value.clone(), false)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            })
+        };
+        let set_action: Box<ParameterFunc> = {
+            let (started, parameters) = (started.clone(), parameters.clone());
+            Box::new(move |name, value| {
+                if !started.load(Ordering::SeqCst) {
+                    return Ok(());
+                }
+                let mut set = parameters.lock().map_err(|_| "parameter store poisoned".to_owned())?;
+                let applied = set.set(name, value.clone()).map_err(|e| e.to_string())?;
+                if let Some(tx) = &changes {
+                    // The node loop may have ended (shutting down): nothing to tell.
+                    let _ = tx.send((name.to_owned(), applied));
+                }
+                Ok(())
+            })
+        };
+        let mut options = NodeOptions::new()
+            .enable_rosout(true)
+            .start_parameter_services(true)
+            .parameter_validator(validator)
+            .parameter_set_action(set_action);
+        {
+            let set = parameters.lock().map_err(|_| anyhow!("parameter store poisoned"))?;
+            for (name, value) in set.values() {
+                options = options.declare_parameter(name, value.clone());
+            }
+        }
+        let node_name =
+            NodeName::new(&setup.namespace, &setup.name).map_err(|e| anyhow!("invalid node name: {e:?}"))?;
+        let mut node = context
+            .new_node(node_name, options)
+            .map_err(|e| anyhow!("cannot create node {}: {e:?}", setup.fully_qualified_name()))?;
+        started.store(true, Ordering::SeqCst);
+        let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+        let spin_task = tokio::spawn(async move {
+            let _ = spinner.spin().await;
+        });
+        let announcer = announce_nodes_periodically(&context, NODE_ANNOUNCE_DELAY, NODE_ANNOUNCE_PERIOD);
+        Ok(Self {
+            node,
+            spin_task,
+            announcer,
+            _context: context,
+        })
+    }
+
+    /// Stops the spinner and the announcer; dropping the session then removes
+    /// the participant.
+    pub async fn close(mut self) {
+        if let Some(a) = &self.announcer {
+            a.abort();
+        }
+        self.node.stop_spinner();
+        let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.spin_task).await;
+    }
+}
+
+/// How often [`announce_nodes_periodically`] re-sends the node list.
+pub const NODE_ANNOUNCE_PERIOD: Duration = Duration::from_secs(1);
+/// How long after start-up [`announce_nodes_periodically`] creates its writer.
+pub const NODE_ANNOUNCE_DELAY: Duration = Duration::from_secs(2);
+
+/// Re-sends this participant's node list on `ros_discovery_info` every `period`,
+/// from a writer created `delay` after start-up (a task on the current tokio
+/// runtime, whose abort handle is returned; nothing when there is no runtime).
+///
+/// Works around rustdds 0.15.1 with ros2-client 0.12.1: ROS 2 tools learn which
+/// node owns which endpoint from `ros_discovery_info`, which ros2-client publishes
+/// only when a node or an endpoint is created, and rustdds may never announce a
+/// participant's first endpoints to a Fast DDS participant that starts within
+/// about a second of it (about one start in three, docs/nodes.md), so the rclpy
+/// graph never shows the node (tests/harness/test_graph.py). A writer made once
+/// start-up is over, re-sending the node list, reaches every matched reader
+/// within `period`.
+pub fn announce_nodes_periodically(
+    context: &Context,
+    delay: Duration,
+    period: Duration,
+) -> Option<tokio::task::AbortHandle> {
+    use ros2_client::builtin_topics::ros_discovery;
+    use ros2_client::dds::rustdds::TopicKind;
+    use ros2_client::entities_info::ParticipantEntitiesInfo;
+
+    let runtime = tokio::runtime::Handle::try_current().ok()?;
+    let context = context.clone();
+    let task = runtime.spawn(async move {
+        tokio::time::sleep(delay).await;
+        let participant = context.domain_participant();
+        let writer = participant
+            .create_topic(
+                ros_discovery::TOPIC_NAME.to_owned(),
+                ros_discovery::TYPE_NAME.to_owned(),
+                &ros_discovery::QOS_PUB,
+                TopicKind::NoKey,
+            )
+            .and_then(|topic| {
+                participant
+                    .create_publisher(&ros_discovery::QOS_PUB)?
+                    .create_datawriter_no_key_cdr::<ParticipantEntitiesInfo>(&topic, None)
+            });
+        let writer = match writer {
+            Ok(w) => w,
+            Err(e) => {
+                eprintln!("[Warn] cannot create the ros_discovery_info re-announcer: {e:?}");
+                return;
+            }
+        };
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tick.tick().await;
+            // Best effort: a failed announcement is retried at the next tick.
+            let _ = writer.write(context.participant_entities_info(), None);
+        }
+    });
+    Some(task.abort_handle())
+}

@@ -3,8 +3,9 @@
 //! The closed loop of `quad-model` and `quad-control` in-process: fast,
 //! deterministic, for batch runs, plots and tuning. Scenarios come from YAML files
 //! in `config/` ([`scenario`]); [`simulate`] runs one and returns the time series
-//! and the tracking metrics.
+//! and the tracking metrics; [`record`] writes and reads them (CSV, `metrics.json`).
 
+pub mod record;
 pub mod scenario;
 pub mod sim;
 

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The main job: the three ROS 2 nodes (plant, controller, reference) fly a
 # scenario over DDS in lock-step, once per controller; prints the tracking
-# figures and writes the same outputs as `quadsim compare` (metrics.json, one CSV
-# per controller, PNG plots with the controllers overlaid).
+# figures and writes the same outputs as `quadsim compare`: each plant writes
+# DIR/<controller>/ (metrics.json, <controller>.csv, node logs), then
+# `quadsim report` writes DIR/metrics.json for all of them, DIR/metrics.md and the
+# PNG plots with the controllers overlaid.
 #
 # Usage: scripts/fly-dds.sh [--scenario FILE] [--controllers a,b,c] [--out DIR] [--realtime]
 #   defaults: config/scenarios/paper.yaml, pid,backstepping,integral_backstepping, out/dds
@@ -30,8 +32,8 @@ done
 [[ -f "$scenario" ]] || { echo "fly-dds.sh: no scenario file $scenario" >&2; exit 2; }
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
 
-echo "==> building the nodes (release)"
-cargo build --release --locked -q -p quad-nodes
+echo "==> building the nodes and quadsim (release)"
+cargo build --release --locked -q -p quad-nodes -p quadsim
 bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
 
 pids=()
@@ -67,4 +69,5 @@ for controller in "${list[@]}"; do
 done
 
 echo "==> tracking figures (computed by the plant from the odometry and the received references)"
-"$bin/flight_report" --scenario "$scenario" --out "$out"
+# Only the controllers flown now: a directory left from an earlier run is not reported.
+"$bin/quadsim" report --scenario "$scenario" --controllers "$controllers" --out "$out"

@@ -79,7 +79,7 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
         }
     }
     let band = scenario.metrics.recovery_band_m;
-    let onset_s = quadsim::Disturbance::of(&scenario.wind)
+    let onset_s = quad_report::Disturbance::of(&scenario.wind)
         .map(|d| d.onset_s)
         .context("the scenario has no disturbance onset")?;
     let window = scenario.metrics.steady_state_window_s;

@@ -2,13 +2,17 @@
 //!
 //! Loads a scenario file, flies one or more controllers through it with
 //! `quad_sim::simulate`, prints a summary table and writes `metrics.json`,
-//! `metrics.md`, one CSV time series per controller and PNG figures.
+//! `metrics.md`, one CSV time series per controller and PNG figures; or
+//! (`report`) makes the same report from flights recorded elsewhere, one
+//! directory per controller (the DDS plant's `output_dir`, or `quadsim run`).
+//! The files are `quad_sim::record`'s, the figures and tables `quad_report`'s.
 //!
 //! Exit codes: 0 success; 1 an unexpected failure; 2 a bad command line (clap's
 //! code: unknown option, unknown controller name, a value that is not a number);
 //! 3 an unusable scenario (missing or unreadable file, YAML that does not parse,
 //! unknown key, value out of range, also after the command-line overrides);
-//! 4 output that cannot be written.
+//! 4 output that cannot be written; 5 recorded flights that cannot be read
+//! (`report`: missing directory or file, a CSV or metrics.json not in the format).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -20,14 +24,47 @@ use clap::{Args, Parser, Subcommand};
 
 use quad_control::{ControllerKind, TrajectoryParams};
 use quad_model::{ParamError, WindParams};
-use quad_sim::{load_scenario, simulate, ConfigError, RecordOptions, Scenario, SimError};
-use quadsim::report::{markdown_table, summary_table, write_csv, write_text};
-use quadsim::{plot, ControllerRun, Disturbance, MetricsFile, OutputError};
+use quad_report::{markdown_table, metrics_file, summary_table, write_figures, Disturbance, FlightRecord, ReportError};
+use quad_sim::record::{self, ReadError, WriteError};
+use quad_sim::{load_scenario, simulate, ConfigError, RecordOptions, Sample, Scenario, SimError, SimResult};
 
 /// Exit code for an unusable scenario.
 const EXIT_INVALID_SCENARIO: u8 = 3;
 /// Exit code for output that cannot be written.
 const EXIT_OUTPUT: u8 = 4;
+/// Exit code for recorded flights that cannot be read.
+const EXIT_FLIGHTS: u8 = 5;
+
+/// An output directory or file that cannot be created or written (exit 4).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write {}: {error}", .path.display())]
+struct OutputError {
+    path: PathBuf,
+    error: std::io::Error,
+}
+
+/// Recorded flights that are missing or do not belong together (exit 5, with
+/// `ReadError` for the files themselves).
+#[derive(Debug, thiserror::Error)]
+enum FlightsError {
+    #[error("{} is not a directory", .0.display())]
+    NoDirectory(PathBuf),
+    #[error(
+        "no recorded flight under {}: expected {}/<controller>/metrics.json for one of \
+         pid, backstepping, integral_backstepping",
+        .0.display(),
+        .0.display()
+    )]
+    NoFlights(PathBuf),
+    #[error("{} has no entry for `{kind}`", .path.display())]
+    NoEntry { path: PathBuf, kind: ControllerKind },
+    #[error("{} is a flight of scenario `{found}`, not of `{expected}` (--scenario)", .path.display())]
+    OtherScenario {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -35,10 +72,12 @@ const EXIT_OUTPUT: u8 = 4;
     version,
     about = "Closed-loop quadrotor simulation in-process: scenario file in; metrics, CSV and plots out",
     long_about = "Closed-loop quadrotor simulation in-process (no ROS): a scenario file in; a summary \
-table on stdout and metrics.json, metrics.md, one CSV time series per controller and PNG plots out.\n\n\
+table on stdout and metrics.json, metrics.md, one CSV time series per controller and PNG plots out. \
+`report` makes the same report from flights recorded elsewhere (the ROS 2 plant node's output_dir).\n\n\
 Controllers: pid, backstepping, integral_backstepping.\n\n\
 Exit codes: 0 ok; 1 unexpected failure; 2 bad command line; 3 unusable scenario \
-(missing file, YAML syntax, unknown key, value out of range); 4 output cannot be written.",
+(missing file, YAML syntax, unknown key, value out of range); 4 output cannot be written; \
+5 recorded flights cannot be read (report).",
     after_help = "Example:\n  quadsim compare --scenario config/scenarios/paper.yaml --out out/paper"
 )]
 struct Cli {
@@ -85,6 +124,41 @@ enum Command {
     Check {
         #[command(flatten)]
         scenario: ScenarioArgs,
+    },
+    /// Report on flights recorded one controller per directory (the DDS plant's
+    /// output_dir, or `quadsim run`): metrics.json, metrics.md, table and plots.
+    #[command(
+        long_about = "Report on flights recorded elsewhere, one directory per controller: reads \
+<FLIGHTS>/<controller>/metrics.json and <FLIGHTS>/<controller>/<controller>.csv (what the ROS 2 plant \
+node writes with output_dir, and what `quadsim run --out <FLIGHTS>/<controller>` writes) and writes \
+what `quadsim compare` writes, except the CSV files: metrics.json with every controller, metrics.md, \
+the PNG plots with the controllers overlaid, and the summary table on stdout. Simulates nothing.\n\n\
+The scenario must be the one the flights flew (its name is checked against their metrics.json); \
+the plots take their time axis, disturbance marks and recovery band from it.\n\n\
+Exit codes as for the other commands; 5 when a flight cannot be read (missing directory or file, \
+a CSV or metrics.json not in the format, a flight of another scenario).",
+        after_help = "Example (scripts/fly-dds.sh does this after its flights):\n  \
+quadsim report --scenario config/scenarios/paper.yaml --out out/dds"
+    )]
+    Report {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Directory to write the report to (created if missing; files in it are
+        /// overwritten). Also where the flights are read from, unless --flights.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Directory holding one subdirectory per controller, each with metrics.json
+        /// and <controller>.csv [default: the --out directory].
+        #[arg(long, value_name = "DIR")]
+        flights: Option<PathBuf>,
+        /// Comma-separated controllers to report, in this order; each must have its
+        /// directory [default: every controller that has one, in the order
+        /// pid, backstepping, integral_backstepping].
+        #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+        controllers: Vec<ControllerKind>,
+        /// Write no PNG plots.
+        #[arg(long)]
+        no_plots: bool,
     },
 }
 
@@ -150,8 +224,10 @@ fn exit_code(error: &anyhow::Error) -> u8 {
     let chain = || error.chain();
     if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
         EXIT_INVALID_SCENARIO
-    } else if chain().any(|e| e.is::<OutputError>()) {
+    } else if chain().any(|e| e.is::<OutputError>() || e.is::<WriteError>() || e.is::<ReportError>()) {
         EXIT_OUTPUT
+    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>()) {
+        EXIT_FLIGHTS
     } else {
         1
     }
@@ -168,15 +244,20 @@ fn execute(command: Command) -> Result<()> {
             scenario,
             controllers,
             output,
-        } => {
-            let mut unique: Vec<ControllerKind> = Vec::with_capacity(controllers.len());
-            for kind in controllers {
-                if !unique.contains(&kind) {
-                    unique.push(kind);
-                }
-            }
-            fly(&scenario, &unique, &output)
-        }
+        } => fly(&scenario, &unique(controllers), &output),
+        Command::Report {
+            scenario,
+            out,
+            flights,
+            controllers,
+            no_plots,
+        } => report(
+            &scenario,
+            flights.as_deref().unwrap_or(&out),
+            &out,
+            &unique(controllers),
+            no_plots,
+        ),
         Command::Check { scenario } => {
             let (scenario, _) = prepare(&scenario)?;
             emit(&format!(
@@ -269,18 +350,29 @@ fn emit(text: &str) -> Result<()> {
     }
 }
 
+/// The controllers in the order given, each once.
+fn unique(kinds: Vec<ControllerKind>) -> Vec<ControllerKind> {
+    let mut unique: Vec<ControllerKind> = Vec::with_capacity(kinds.len());
+    for kind in kinds {
+        if !unique.contains(&kind) {
+            unique.push(kind);
+        }
+    }
+    unique
+}
+
 fn create_dir(dir: &Path) -> Result<()> {
     if dir.exists() && !dir.is_dir() {
-        return Err(OutputError::Io {
+        return Err(OutputError {
             path: dir.to_owned(),
-            source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
+            error: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
         })
         .context("cannot use the output directory");
     }
     std::fs::create_dir_all(dir)
-        .map_err(|source| OutputError::Io {
+        .map_err(|error| OutputError {
             path: dir.to_owned(),
-            source,
+            error,
         })
         .context("cannot create the output directory")
 }
@@ -300,34 +392,101 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
             record_every
         },
     };
-    let mut runs = Vec::with_capacity(kinds.len());
+    let mut runs: Vec<(SimResult, f64)> = Vec::with_capacity(kinds.len());
     for &kind in kinds {
         let start = Instant::now();
         let result = simulate(&scenario, kind, options).with_context(|| format!("cannot simulate {kind}"))?;
-        let wall_time_s = start.elapsed().as_secs_f64();
-        runs.push(ControllerRun {
-            kind,
-            result,
-            wall_time_s,
-        });
+        runs.push((result, start.elapsed().as_secs_f64()));
     }
+    let flights: Vec<FlightRecord> = runs
+        .iter()
+        .map(|(result, wall_time_s)| FlightRecord {
+            kind: result.controller,
+            samples: &result.samples,
+            metrics: result.metrics,
+            wall_time_s: *wall_time_s,
+        })
+        .collect();
+    write_report(&output.out, &scenario, &flights, !output.no_csv, !output.no_plots)
+}
 
+/// Reads the flights recorded under `flights_dir`, one directory per controller,
+/// and writes their report to `out`.
+fn report(args: &ScenarioArgs, flights_dir: &Path, out: &Path, kinds: &[ControllerKind], no_plots: bool) -> Result<()> {
+    let (scenario, note) = prepare(args)?;
+    if let Some(note) = note {
+        let _ = writeln!(std::io::stderr(), "quadsim: note: {note}");
+    }
+    if !flights_dir.is_dir() {
+        return Err(FlightsError::NoDirectory(flights_dir.to_owned())).context("cannot read the recorded flights");
+    }
+    let kinds: Vec<ControllerKind> = if kinds.is_empty() {
+        ControllerKind::ALL
+            .into_iter()
+            .filter(|k| flights_dir.join(k.as_str()).join("metrics.json").is_file())
+            .collect()
+    } else {
+        kinds.to_vec()
+    };
+    if kinds.is_empty() {
+        return Err(FlightsError::NoFlights(flights_dir.to_owned()).into());
+    }
+    let mut recorded: Vec<(ControllerKind, record::ControllerMetrics, Vec<Sample>)> = Vec::with_capacity(kinds.len());
+    for kind in kinds {
+        let dir = flights_dir.join(kind.as_str());
+        let metrics_path = dir.join("metrics.json");
+        let file = record::read_metrics(&metrics_path).with_context(|| format!("cannot read the flight of {kind}"))?;
+        if file.scenario != scenario.name {
+            return Err(FlightsError::OtherScenario {
+                path: metrics_path,
+                found: file.scenario,
+                expected: scenario.name.clone(),
+            }
+            .into());
+        }
+        let entry = *file.get(kind).ok_or_else(|| FlightsError::NoEntry {
+            path: metrics_path.clone(),
+            kind,
+        })?;
+        let samples = record::read_samples(&dir.join(format!("{kind}.csv")))
+            .with_context(|| format!("cannot read the flight of {kind}"))?;
+        recorded.push((kind, entry, samples));
+    }
+    create_dir(out)?;
+    let flights: Vec<FlightRecord> = recorded
+        .iter()
+        .map(|(kind, entry, samples)| FlightRecord {
+            kind: *kind,
+            samples,
+            metrics: entry.metrics,
+            wall_time_s: entry.wall_time_s,
+        })
+        .collect();
+    write_report(out, &scenario, &flights, false, !no_plots)
+}
+
+/// Writes metrics.json, metrics.md and, if asked, the CSV files and the figures
+/// of `flights` to `out`, then prints the summary table and what was written.
+fn write_report(out: &Path, scenario: &Scenario, flights: &[FlightRecord], csv: bool, plots: bool) -> Result<()> {
     let mut written: Vec<PathBuf> = Vec::new();
-    let metrics_path = output.out.join("metrics.json");
-    write_text(&metrics_path, &MetricsFile::new(&scenario.name, &runs).to_json())?;
+    let metrics_path = out.join("metrics.json");
+    record::write_metrics(&metrics_path, &metrics_file(&scenario.name, flights))?;
     written.push(metrics_path);
-    let table_path = output.out.join("metrics.md");
-    write_text(&table_path, &markdown_table(&runs))?;
+    let table_path = out.join("metrics.md");
+    std::fs::write(&table_path, markdown_table(flights)).map_err(|error| OutputError {
+        path: table_path.clone(),
+        error,
+    })?;
     written.push(table_path);
-    if !output.no_csv {
-        for run in &runs {
-            let path = output.out.join(format!("{}.csv", run.kind));
-            write_csv(&path, &run.result.samples)?;
+    if csv {
+        for flight in flights {
+            let path = out.join(format!("{}.csv", flight.kind));
+            record::write_samples(&path, flight.samples)?;
             written.push(path);
         }
     }
-    if !output.no_plots {
-        written.extend(plot::write_figures(&output.out, &scenario, &runs)?);
+    if plots {
+        written.extend(write_figures(out, scenario, flights)?);
     }
     let names: Vec<String> = written
         .iter()
@@ -338,10 +497,9 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
         .collect();
     emit(&format!(
         "{}\n\n{}\nwrote to {}: {}\n",
-        describe(&scenario),
-        summary_table(&runs),
-        output.out.display(),
+        describe(scenario),
+        summary_table(flights),
+        out.display(),
         names.join(", ")
-    ))?;
-    Ok(())
+    ))
 }

@@ -7,12 +7,13 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-use quadsim::report::METRICS_JSON_KEYS;
+use quad_sim::record::METRICS_JSON_KEYS;
 
 /// Exit codes documented in `quadsim --help`.
 const EXIT_USAGE: i32 = 2;
 const EXIT_INVALID_SCENARIO: i32 = 3;
 const EXIT_OUTPUT: i32 = 4;
+const EXIT_FLIGHTS: i32 = 5;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -489,4 +490,197 @@ fn every_subcommand_has_help() {
     }
     let top = stdout(&quadsim(&["--help"]));
     assert!(top.contains("Exit codes") && top.contains("compare"), "{top}");
+}
+
+/// `quadsim report --scenario <scenario> <options> --out <out>`.
+fn report(scenario: &str, options: &[&str], out: &Path) -> Output {
+    let out = out.display().to_string();
+    quadsim(&[&["report", "--scenario", scenario], options, &["--out", &out]].concat())
+}
+
+/// The metrics of one controller without its wall time (which differs run to run).
+fn figures_of(json: &Value, controller: &str) -> Value {
+    let mut m = json["controllers"][controller].clone();
+    m.as_object_mut().expect("object").remove("wall_time_s");
+    m
+}
+
+#[test]
+fn report_of_recorded_flights_equals_compare_of_the_same_flights() {
+    let dir = temp_dir("report");
+    let hover_gust = config_scenario("hover_gust");
+    let short = ["--duration-s", "12", "--dt-s", "0.002"];
+    // One directory per controller, as the DDS plant writes them with output_dir.
+    let flights = dir.join("flights");
+    for controller in ["integral_backstepping", "pid"] {
+        let options = [&short[..], &["--no-plots"]].concat();
+        assert_succeeds(&run(&hover_gust, controller, &options, &flights.join(controller)));
+    }
+    let out = report(&hover_gust, &short, &flights);
+    assert_succeeds(&out);
+
+    // What `compare` writes, except the CSV files (they stay in the flight directories).
+    for name in [
+        "metrics.json",
+        "metrics.md",
+        "position.png",
+        "attitude.png",
+        "trajectory.png",
+        "error.png",
+        "inputs.png",
+    ] {
+        assert!(flights.join(name).is_file(), "{name} missing");
+    }
+    assert!(!flights.join("pid.csv").exists());
+    let json = read_json(&flights.join("metrics.json"));
+    assert_eq!(json["scenario"], "hover_gust");
+    let text = std::fs::read_to_string(flights.join("metrics.json")).expect("json");
+    let pid = text.find("\"pid\"").expect("pid");
+    let ib = text.find("\"integral_backstepping\"").expect("ib");
+    assert!(
+        pid < ib,
+        "without --controllers, in the order pid, backstepping, integral_backstepping"
+    );
+    for controller in ["integral_backstepping", "pid"] {
+        let own = read_json(&flights.join(controller).join("metrics.json"));
+        assert_eq!(
+            json["controllers"][controller], own["controllers"][controller],
+            "{controller}: the recorded entry, wall time included"
+        );
+    }
+    let table = stdout(&out);
+    for name in ["pid", "integral_backstepping"] {
+        let rows = table
+            .lines()
+            .filter(|l| l.split_whitespace().next() == Some(name))
+            .count();
+        assert_eq!(rows, 1, "{table}");
+    }
+
+    // The same flights flown by `compare`: the same figures, pixel for pixel (the
+    // samples read back from the CSV are the samples compare drew).
+    let compared = dir.join("compare");
+    let options = [&short[..], &["--controllers", "pid,integral_backstepping"]].concat();
+    assert_succeeds(&compare(&hover_gust, &options, &compared));
+    let json_compare = read_json(&compared.join("metrics.json"));
+    for controller in ["integral_backstepping", "pid"] {
+        assert_eq!(
+            figures_of(&json, controller),
+            figures_of(&json_compare, controller),
+            "{controller}"
+        );
+    }
+    for name in [
+        "position.png",
+        "attitude.png",
+        "trajectory.png",
+        "error.png",
+        "inputs.png",
+    ] {
+        let a = std::fs::read(flights.join(name)).expect("png");
+        let b = std::fs::read(compared.join(name)).expect("png");
+        assert!(a == b, "{name} differs between report and compare");
+    }
+
+    // --controllers picks and orders; --flights reads elsewhere; --no-plots.
+    let elsewhere = dir.join("elsewhere");
+    let flights_arg = flights.display().to_string();
+    let options = [
+        &short[..],
+        &[
+            "--flights",
+            &flights_arg,
+            "--controllers",
+            "integral_backstepping,pid",
+            "--no-plots",
+        ],
+    ]
+    .concat();
+    assert_succeeds(&report(&hover_gust, &options, &elsewhere));
+    let text = std::fs::read_to_string(elsewhere.join("metrics.json")).expect("json");
+    assert!(
+        text.find("\"integral_backstepping\"") < text.find("\"pid\""),
+        "order as given: {text}"
+    );
+    assert!(!elsewhere.join("position.png").exists(), "--no-plots");
+}
+
+#[test]
+fn report_without_recorded_flights_is_exit_5_naming_what_is_missing() {
+    let dir = temp_dir("report-missing");
+    let hover_gust = config_scenario("hover_gust");
+    let absent = dir.join("no_such_dir");
+    assert_fails(
+        &report(&hover_gust, &[], &absent),
+        EXIT_FLIGHTS,
+        &[&absent.display().to_string(), "is not a directory"],
+    );
+    assert!(!absent.exists(), "nothing created for a failed report");
+    assert_fails(
+        &report(&hover_gust, &[], &dir),
+        EXIT_FLIGHTS,
+        &["no recorded flight under", &dir.display().to_string()],
+    );
+
+    // A flight recorded, another one asked for.
+    let options = ["--duration-s", "1", "--no-plots"];
+    assert_succeeds(&run(&hover_gust, "pid", &options, &dir.join("pid")));
+    let missing = dir.join("backstepping").join("metrics.json");
+    assert_fails(
+        &report(&hover_gust, &["--controllers", "pid,backstepping"], &dir),
+        EXIT_FLIGHTS,
+        &["cannot read the flight of backstepping", &missing.display().to_string()],
+    );
+
+    // The flight of another scenario.
+    assert_fails(
+        &report(&config_scenario("paper"), &[], &dir),
+        EXIT_FLIGHTS,
+        &["is a flight of scenario `hover_gust`, not of `paper`"],
+    );
+}
+
+#[test]
+fn report_of_a_damaged_csv_is_exit_5_with_line_and_column() {
+    let dir = temp_dir("report-damaged");
+    let hover_gust = config_scenario("hover_gust");
+    let options = ["--duration-s", "1", "--no-plots"];
+    assert_succeeds(&run(&hover_gust, "pid", &options, &dir.join("pid")));
+    let csv = dir.join("pid").join("pid.csv");
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let mut cells: Vec<&str> = lines[5].split(',').collect();
+    cells[4] = "oops";
+    lines[5] = cells.join(",");
+    std::fs::write(&csv, lines.join("\n")).expect("write");
+    assert_fails(
+        &report(&hover_gust, &[], &dir),
+        EXIT_FLIGHTS,
+        &[
+            &csv.display().to_string(),
+            "line 6, column 5 `x_m`",
+            "invalid float literal",
+        ],
+    );
+}
+
+#[test]
+fn report_has_help() {
+    let out = quadsim(&["report", "--help"]);
+    assert_succeeds(&out);
+    let text = stdout(&out);
+    for needle in [
+        "--scenario",
+        "--out",
+        "--flights",
+        "--controllers",
+        "--no-plots",
+        "metrics.json",
+        "<controller>.csv",
+        "output_dir",
+    ] {
+        assert!(text.contains(needle), "report --help lacks {needle}: {text}");
+    }
+    let top = stdout(&quadsim(&["--help"]));
+    assert!(top.contains("report") && top.contains("5 recorded flights"), "{top}");
 }

@@ -21,7 +21,7 @@ use plotters::style::{register_font, FontStyle};
 use quad_control::ControllerKind;
 use quad_sim::{Sample, Scenario};
 
-use crate::{ControllerRun, Disturbance, OutputError};
+use crate::{Disturbance, FlightRecord, ReportError};
 
 /// The figure files, in the order they are written.
 pub const FIGURES: [&str; 5] = [
@@ -87,11 +87,19 @@ struct LegendEntry {
     stroke: Stroke,
 }
 
-/// Writes every figure of [`FIGURES`] into `dir` and returns their paths.
-pub fn write_figures(dir: &Path, scenario: &Scenario, runs: &[ControllerRun]) -> Result<Vec<PathBuf>, OutputError> {
+/// Writes every figure of [`FIGURES`] into `dir` and returns their paths. The
+/// flights are overlaid in the order given; the reference and the wind are drawn
+/// from the first (every flight of one scenario has the same). The scenario gives
+/// the time axis, the title, the recovery band, the transient and the
+/// disturbance marks.
+pub fn write_figures(
+    dir: &Path,
+    scenario: &Scenario,
+    flights: &[FlightRecord<'_>],
+) -> Result<Vec<PathBuf>, ReportError> {
     let figures = Figures {
         scenario,
-        runs,
+        runs: flights,
         disturbance: Disturbance::of(&scenario.wind),
     };
     let mut written = Vec::with_capacity(FIGURES.len());
@@ -111,8 +119,8 @@ pub fn write_figures(dir: &Path, scenario: &Scenario, runs: &[ControllerRun]) ->
 }
 
 /// Draws into an RGB buffer and encodes it as PNG at `path`.
-fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult<()>) -> Result<(), OutputError> {
-    let plot_err = |message: String| OutputError::Plot {
+fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult<()>) -> Result<(), ReportError> {
+    let plot_err = |message: String| ReportError::Draw {
         path: path.to_owned(),
         message,
     };
@@ -124,9 +132,9 @@ fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult<
         draw(&root).map_err(|e| plot_err(e.to_string()))?;
         root.present().map_err(|e| plot_err(e.to_string()))?;
     }
-    let io_err = |source| OutputError::Io {
+    let io_err = |error| ReportError::Io {
         path: path.to_owned(),
-        source,
+        error,
     };
     let file = File::create(path).map_err(io_err)?;
     let mut encoder = png::Encoder::new(BufWriter::new(file), size.0, size.1);
@@ -139,7 +147,7 @@ fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult<
 
 struct Figures<'a> {
     scenario: &'a Scenario,
-    runs: &'a [ControllerRun],
+    runs: &'a [FlightRecord<'a>],
     disturbance: Option<Disturbance>,
 }
 
@@ -202,7 +210,6 @@ impl Figures<'_> {
             color: REFERENCE_COLOR,
             stroke: Stroke::Dashed,
             points: run
-                .result
                 .samples
                 .iter()
                 .map(|s| (s.t_s, s.reference_position_m[axis]))
@@ -216,7 +223,7 @@ impl Figures<'_> {
             .map(|run| Line {
                 color: controller_color(run.kind),
                 stroke: Stroke::Solid,
-                points: run.result.samples.iter().map(|s| (s.t_s, value(s))).collect(),
+                points: run.samples.iter().map(|s| (s.t_s, value(s))).collect(),
             })
             .collect()
     }
@@ -232,7 +239,7 @@ impl Figures<'_> {
         }
         for run in self.runs {
             let mut label = run.kind.to_string();
-            if run.result.metrics.diverged {
+            if run.metrics.diverged {
                 label.push_str(" (diverged)");
             }
             entries.push(LegendEntry {
@@ -326,7 +333,7 @@ impl Figures<'_> {
                 .map(|axis| Line {
                     color: wind_colors[axis],
                     stroke: Stroke::Solid,
-                    points: run.result.samples.iter().map(|s| (s.t_s, s.wind_mps[axis])).collect(),
+                    points: run.samples.iter().map(|s| (s.t_s, s.wind_mps[axis])).collect(),
                 })
                 .collect(),
             None => Vec::new(),
@@ -383,12 +390,9 @@ impl Figures<'_> {
     }
 
     fn all_points(&self) -> impl Iterator<Item = [f64; 3]> + '_ {
-        self.runs.iter().flat_map(|r| {
-            r.result
-                .samples
-                .iter()
-                .flat_map(|s| [s.position_m, s.reference_position_m])
-        })
+        self.runs
+            .iter()
+            .flat_map(|r| r.samples.iter().flat_map(|s| [s.position_m, s.reference_position_m]))
     }
 
     /// Reference path and each controller's path, thinned for drawing.
@@ -396,17 +400,12 @@ impl Figures<'_> {
         let reference = self
             .runs
             .first()
-            .map(|r| thin_path(r.result.samples.iter().map(|s| s.reference_position_m), min_step_m))
+            .map(|r| thin_path(r.samples.iter().map(|s| s.reference_position_m), min_step_m))
             .unwrap_or_default();
         let flown = self
             .runs
             .iter()
-            .map(|r| {
-                (
-                    r.kind,
-                    thin_path(r.result.samples.iter().map(|s| s.position_m), min_step_m),
-                )
-            })
+            .map(|r| (r.kind, thin_path(r.samples.iter().map(|s| s.position_m), min_step_m)))
             .collect();
         (reference, flown)
     }
@@ -469,7 +468,7 @@ impl Figures<'_> {
         // Where each controller was when the disturbance started.
         if let Some(d) = &self.disturbance {
             for run in self.runs {
-                if let Some(s) = run.result.samples.iter().find(|s| s.t_s >= d.onset_s) {
+                if let Some(s) = run.samples.iter().find(|s| s.t_s >= d.onset_s) {
                     let at = (s.position_m[0], s.position_m[1]);
                     chart.draw_series([
                         Circle::new(at, 7, controller_color(run.kind).filled()),

@@ -1,33 +1,71 @@
-//! # quadsim
+//! # quad-report
 //!
-//! The pieces of the `quadsim` command-line tool that are worth testing on their
-//! own: what a run writes ([`report`]: `metrics.json`, the CSV time series, the
-//! summary tables) and the PNG figures ([`plot`]). The simulation itself is
-//! `quad_sim::simulate`; nothing here computes physics or a control law.
+//! What a person reads after a flight: the PNG figures ([`plot`]) and the summary
+//! tables ([`summary_table`] for a terminal, [`markdown_table`] for docs). Input is
+//! plain data, a [`FlightRecord`] per controller (its samples, its metrics, its
+//! wall time), however the flight was made: in-process by `quad_sim::simulate`,
+//! over DDS by the plant node, or read back from the files of either
+//! (`quad_sim::record`). Nothing here simulates, and nothing here knows ROS.
+//!
+//! This crate carries the plotting stack (plotters, png, a vendored font); the
+//! ROS 2 nodes do not link it. `quadsim report` draws a DDS flight's figures.
 
 pub mod plot;
-pub mod report;
+mod tables;
 
 use std::path::PathBuf;
 
+use quad_control::ControllerKind;
 use quad_model::{Wind, WindModel, WindParams};
+use quad_sim::record::{ControllerMetrics, MetricsFile};
+use quad_sim::{Metrics, Sample};
 
-pub use report::{ControllerMetrics, ControllerRun, MetricsFile};
+pub use plot::{write_figures, FIGURES};
+pub use tables::{markdown_table, summary_table};
 
-/// Why an output file could not be written.
+/// One controller's flight, as the figures and tables need it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightRecord<'a> {
+    /// Which controller flew (the legend, the colour, the table row).
+    pub kind: ControllerKind,
+    /// The recorded samples, in time order (may be empty: tables need none).
+    pub samples: &'a [Sample],
+    /// The tracking figures of the whole flight (every step, not only the samples).
+    pub metrics: Metrics,
+    /// Wall time of the flight, s.
+    pub wall_time_s: f64,
+}
+
+impl FlightRecord<'_> {
+    /// This flight's entry in `metrics.json`.
+    pub fn entry(&self) -> ControllerMetrics {
+        ControllerMetrics::new(self.metrics, self.wall_time_s)
+    }
+}
+
+/// The `metrics.json` of `flights`, in their order.
+pub fn metrics_file(scenario: &str, flights: &[FlightRecord<'_>]) -> MetricsFile {
+    let mut file = MetricsFile::new(scenario);
+    for flight in flights {
+        file.insert(flight.kind, flight.entry());
+    }
+    file
+}
+
+/// Why a figure could not be written.
 #[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    /// The file or directory could not be created or written.
-    #[error("cannot write {path}: {source}")]
+pub enum ReportError {
+    /// The file could not be created or written.
+    #[error("cannot write {}: {error}", .path.display())]
     Io {
-        /// The file or directory.
+        /// The PNG file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A figure could not be drawn or encoded.
-    #[error("cannot draw {path}: {message}")]
-    Plot {
+    #[error("cannot draw {}: {message}", .path.display())]
+    Draw {
         /// The PNG file.
         path: PathBuf,
         /// What the drawing or encoding library said.

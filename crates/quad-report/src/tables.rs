@@ -1,0 +1,185 @@
+//! The summary tables of a set of flights: plain text for stdout, Markdown for docs.
+
+use quad_sim::record::ControllerMetrics;
+
+use crate::FlightRecord;
+
+fn opt(v: Option<f64>, decimals: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.decimals$}"),
+        Some(_) => "NaN".to_owned(),
+        None => "-".to_owned(),
+    }
+}
+
+/// The stdout summary: one row per controller (`-` where a figure does not apply,
+/// `never` for a recovery that did not happen).
+pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
+    let mut out = format!(
+        "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13} {:>10} {:>9} {:>8} {:>8}\n",
+        "controller",
+        "rmse_m",
+        "before_m",
+        "after_m",
+        "max_after_m",
+        "recovery_s",
+        "steady_m",
+        "max_tilt_deg",
+        "saturated",
+        "diverged",
+        "steps",
+        "wall_ms"
+    );
+    for flight in flights {
+        let m = &flight.metrics;
+        let recovery = match (m.recovery_time_s, m.rmse_after_disturbance_m) {
+            (Some(t), _) => format!("{t:.3}"),
+            (None, Some(_)) => "never".to_owned(),
+            (None, None) => "-".to_owned(),
+        };
+        out.push_str(&format!(
+            "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13.2} {:>9.1}% {:>9} {:>8} {:>8.1}\n",
+            flight.kind.as_str(),
+            opt(Some(m.rmse_m), 4),
+            opt(m.rmse_before_disturbance_m, 4),
+            opt(m.rmse_after_disturbance_m, 4),
+            opt(m.max_error_after_disturbance_m, 4),
+            recovery,
+            opt(Some(m.steady_state_error_m), 4),
+            m.max_tilt_rad.to_degrees(),
+            100.0 * m.saturation_fraction,
+            if m.diverged { "yes" } else { "no" },
+            m.steps,
+            1e3 * flight.wall_time_s,
+        ));
+    }
+    out
+}
+
+/// The metrics as a Markdown table, one column per controller and one row per
+/// `metrics.json` key (the doc pages embed it).
+pub fn markdown_table(flights: &[FlightRecord<'_>]) -> String {
+    let entries: Vec<ControllerMetrics> = flights.iter().map(FlightRecord::entry).collect();
+    let mut out = String::from("| metric |");
+    for flight in flights {
+        out.push_str(&format!(" `{}` |", flight.kind));
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---:|".repeat(flights.len()));
+    out.push('\n');
+    type Row = (&'static str, fn(&ControllerMetrics) -> String);
+    let rows: [Row; 11] = [
+        ("`rmse_m`", |m| opt(Some(m.metrics.rmse_m), 4)),
+        ("`rmse_before_disturbance_m`", |m| {
+            opt(m.metrics.rmse_before_disturbance_m, 4)
+        }),
+        ("`rmse_after_disturbance_m`", |m| {
+            opt(m.metrics.rmse_after_disturbance_m, 4)
+        }),
+        ("`max_error_after_disturbance_m`", |m| {
+            opt(m.metrics.max_error_after_disturbance_m, 4)
+        }),
+        ("`recovery_time_s`", |m| match m.metrics.recovery_time_s {
+            Some(t) => format!("{t:.3}"),
+            None => "never (null)".to_owned(),
+        }),
+        ("`steady_state_error_m`", |m| {
+            opt(Some(m.metrics.steady_state_error_m), 4)
+        }),
+        ("`max_tilt_rad`", |m| {
+            format!(
+                "{:.4} ({:.1} deg)",
+                m.metrics.max_tilt_rad,
+                m.metrics.max_tilt_rad.to_degrees()
+            )
+        }),
+        ("`saturation_fraction`", |m| {
+            format!("{:.4}", m.metrics.saturation_fraction)
+        }),
+        ("`diverged`", |m| m.metrics.diverged.to_string()),
+        ("`steps`", |m| m.metrics.steps.to_string()),
+        ("`wall_time_s`", |m| format!("{:.3}", m.wall_time_s)),
+    ];
+    for (name, cell) in rows {
+        out.push_str(&format!("| {name} |"));
+        for e in &entries {
+            out.push_str(&format!(" {} |", cell(e)));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_control::ControllerKind;
+    use quad_sim::Metrics;
+
+    fn metrics(recovery_time_s: Option<f64>, after: Option<f64>) -> Metrics {
+        Metrics {
+            rmse_m: 0.0224,
+            rmse_before_disturbance_m: Some(0.0127),
+            rmse_after_disturbance_m: after,
+            max_error_after_disturbance_m: after.map(|a| 4.0 * a),
+            recovery_time_s,
+            steady_state_error_m: f64::NAN,
+            max_tilt_rad: 0.25,
+            saturation_fraction: 0.125,
+            diverged: false,
+            steps: 60_000,
+        }
+    }
+
+    fn flights() -> [FlightRecord<'static>; 3] {
+        let flight = |kind, metrics| FlightRecord {
+            kind,
+            samples: &[],
+            metrics,
+            wall_time_s: 3.7301,
+        };
+        [
+            flight(ControllerKind::Pid, metrics(Some(1.37), Some(0.0264))),
+            flight(ControllerKind::Backstepping, metrics(None, Some(0.1719))),
+            flight(ControllerKind::IntegralBackstepping, metrics(None, None)),
+        ]
+    }
+
+    #[test]
+    fn the_summary_has_a_row_per_flight_and_says_never_or_dash() {
+        let text = summary_table(&flights());
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 4, "{text}");
+        let cells = |l: &str| l.split_whitespace().map(str::to_owned).collect::<Vec<_>>();
+        assert_eq!(
+            cells(lines[1]),
+            [
+                "pid", "0.0224", "0.0127", "0.0264", "0.1056", "1.370", "NaN", "14.32", "12.5%", "no", "60000",
+                "3730.1"
+            ]
+        );
+        assert_eq!(cells(lines[2])[5], "never", "an onset and no recovery");
+        assert_eq!(cells(lines[3])[5], "-", "no onset");
+        assert_eq!(cells(lines[3])[3], "-");
+    }
+
+    #[test]
+    fn the_markdown_table_has_a_column_per_flight_and_a_row_per_key() {
+        let text = markdown_table(&flights());
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "| metric | `pid` | `backstepping` | `integral_backstepping` |"
+        );
+        assert_eq!(lines[1], "|---|---:|---:|---:|");
+        assert_eq!(lines.len(), 2 + quad_sim::record::METRICS_JSON_KEYS.len());
+        for (line, key) in lines[2..].iter().zip(quad_sim::record::METRICS_JSON_KEYS) {
+            assert!(line.starts_with(&format!("| `{key}` |")), "{line}");
+        }
+        assert!(
+            text.contains("| `recovery_time_s` | 1.370 | never (null) | never (null) |"),
+            "{text}"
+        );
+        assert!(text.contains("| `wall_time_s` | 3.730 | 3.730 | 3.730 |"), "{text}");
+    }
+}

@@ -13,8 +13,9 @@
 #   QUAD_SUBNET, QUAD_IP_PREFIX   the bridge network's subnet and its first three
 #                   octets [172.28.117.0/24, 172.28.117]: fixed addresses, so a host
 #                   cut off and reconnected gets its address back
-# The plant writes metrics.json, the CSV and the PNG plots to the volume `out`
-# (/out in the plant and the harness). docs/docker.md says more.
+# The plant writes metrics.json and the CSV to the volume `out` (/out in the
+# plant and the harness); `quadsim report` draws the plots from them on the host.
+# docs/docker.md says more.
 #
 # Works with Compose v2 (`docker compose`) and with docker-compose 1.29.
 

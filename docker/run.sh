@@ -44,8 +44,8 @@
 #                   controller at ~15 s, start it 3 s later
 #   9. lockstep-restart (full only) lock-step; stop the controller at ~8 s of wall
 #                   time, start it 3 s later: the plant waits, the flight resumes
-# Outputs: out/docker/<phase>/ (node logs, check_flight.json, the plant's metrics.json,
-# CSV and plots). Exit code non-zero when a phase failed.
+# Outputs: out/docker/<phase>/ (node logs, check_flight.json, the plant's metrics.json
+# and CSV). Exit code non-zero when a phase failed.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

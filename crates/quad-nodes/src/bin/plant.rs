@@ -53,7 +53,7 @@ Parameters (start-up only):
   duration_s          double  length of the run in simulated seconds (default: the scenario's)
   command_timeout_s   double  realtime: command age (simulated s) that triggers the failsafe (default 0.05)
   republish_period_s  double  lockstep: re-send odometry this often while waiting, wall s (default 0.2)
-  output_dir          string  write metrics.json, the CSV time series and the plots here at the end (default: none)
+  output_dir          string  write metrics.json and the CSV time series here at the end (plots: quadsim report) (default: none)
   run_label           string  controller name to file the outputs under (default backstepping)
   clock_every_steps   integer publish /clock every this many steps (default 10: 100 Hz at dt 1 ms)
   record_reference    bool    subscribe `reference` to compute the tracking figures (default true)

@@ -11,7 +11,8 @@ use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::{Duration, Instant};
 
 use quad_control::ControllerKind;
-use quad_sim::{load_scenario, simulate, RecordOptions};
+use quad_sim::record::read_samples;
+use quad_sim::{load_scenario, simulate, RecordOptions, Sample};
 
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -131,14 +132,8 @@ fn tracking_figures(stdout: &str) -> serde_json::Value {
     serde_json::from_str(line).expect("figures are JSON")
 }
 
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines.next().expect("header").split(',').map(str::to_owned).collect();
-    let rows = lines
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
-        .collect();
-    (header, rows)
+fn read_csv(path: &Path) -> Vec<Sample> {
+    read_samples(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The largest difference (m) of any position coordinate between the plant's CSV
@@ -147,18 +142,12 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 fn largest_difference_from_in_process(csv: &Path, kind: ControllerKind) -> f64 {
     let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
     let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
-    let (header, rows) = read_csv(csv);
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h.starts_with(name))
-            .unwrap_or_else(|| panic!("{name} in {header:?}"))
-    };
-    let columns = [col("x_m"), col("y_m"), col("z_m")];
-    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
-    rows.iter()
+    let flown = read_csv(csv);
+    assert_eq!(flown.len(), in_process.samples.len(), "one CSV row per step");
+    flown
+        .iter()
         .zip(&in_process.samples)
-        .flat_map(|(row, sample)| (0..3).map(move |i| (row[columns[i]] - sample.position_m[i]).abs()))
+        .flat_map(|(row, sample)| (0..3).map(move |i| (row.position_m[i] - sample.position_m[i]).abs()))
         .fold(0.0_f64, f64::max)
 }
 
@@ -225,23 +214,12 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
     assert_eq!(figures["steps"].as_u64(), Some(60_000));
     assert_eq!(figures["diverged"].as_bool(), Some(false));
 
-    let (header, rows) = read_csv(&out.join(format!("{kind}.csv")));
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h.starts_with(name))
-            .unwrap_or_else(|| panic!("{name} in {header:?}"))
-    };
-    let (x, y, z) = (col("x_m"), col("y_m"), col("z_m"));
-    assert_eq!(rows.len(), in_process.samples.len(), "one CSV row per step");
+    let flown = read_csv(&out.join(format!("{kind}.csv")));
+    assert_eq!(flown.len(), in_process.samples.len(), "one CSV row per step");
     let mut worst: f64 = 0.0;
-    for (row, sample) in rows.iter().zip(&in_process.samples) {
-        for (c, v) in [
-            (x, sample.position_m[0]),
-            (y, sample.position_m[1]),
-            (z, sample.position_m[2]),
-        ] {
-            worst = worst.max((row[c] - v).abs());
+    for (row, sample) in flown.iter().zip(&in_process.samples) {
+        for (flown_m, in_process_m) in row.position_m.iter().zip(sample.position_m) {
+            worst = worst.max((flown_m - in_process_m).abs());
         }
     }
     println!("largest position difference DDS vs in-process over 60,000 steps: {worst:.3e} m");

@@ -6,27 +6,36 @@
 //!
 //! Usage: `paper_report SCENARIO OUT_DIR DOC`
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use serde_json::Value;
+use clap::Parser;
+
+use quad_control::ControllerKind::{self, Backstepping, IntegralBackstepping, Pid};
+use quad_sim::record::{read_metrics, MetricsFile};
+use quad_sim::Metrics;
+
+/// Writes the metrics and claims tables of `quadsim compare`'s output into a doc page.
+#[derive(Debug, Parser)]
+struct Args {
+    /// The scenario flown (for the disturbance onset, the recovery band and the window).
+    scenario: PathBuf,
+    /// The `--out` directory of `quadsim compare` (metrics.md, metrics.json).
+    out_dir: PathBuf,
+    /// The Markdown page with the GENERATED markers.
+    doc: PathBuf,
+}
 
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let [scenario, out_dir, doc] = args.as_slice() else {
-        bail!("usage: paper_report SCENARIO OUT_DIR DOC");
-    };
-    let scenario = quad_sim::load_scenario(Path::new(scenario)).context("cannot load the scenario")?;
-    let out_dir = PathBuf::from(out_dir);
-    let read = |name: &str| {
-        let path = out_dir.join(name);
-        std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))
-    };
-    let table = read("metrics.md")?;
-    let metrics: Value = serde_json::from_str(&read("metrics.json")?).context("metrics.json does not parse")?;
+    let args = Args::parse();
+    let scenario = quad_sim::load_scenario(&args.scenario).context("cannot load the scenario")?;
+    let table_path = args.out_dir.join("metrics.md");
+    let table =
+        std::fs::read_to_string(&table_path).with_context(|| format!("cannot read {}", table_path.display()))?;
+    let metrics = read_metrics(&args.out_dir.join("metrics.json"))?;
     let claims = claims_table(&metrics, &scenario)?;
 
-    let doc = PathBuf::from(doc);
+    let doc = args.doc;
     let mut text = std::fs::read_to_string(&doc).with_context(|| format!("cannot read {}", doc.display()))?;
     text = splice(&text, "metrics", &table)?;
     text = splice(&text, "claims", &claims)?;
@@ -53,29 +62,42 @@ fn splice(text: &str, name: &str, content: &str) -> Result<String> {
     ))
 }
 
-struct Figures<'a>(&'a Value);
+/// One figure of a controller's metrics, `None` where it does not apply or is not
+/// finite (written as `null`).
+type Figure = fn(&Metrics) -> Option<f64>;
+
+const MAX_AFTER: Figure = |m| m.max_error_after_disturbance_m;
+const RMSE_BEFORE: Figure = |m| m.rmse_before_disturbance_m;
+const RMSE_AFTER: Figure = |m| m.rmse_after_disturbance_m;
+const STEADY: Figure = |m| Some(m.steady_state_error_m);
+const RECOVERY: Figure = |m| m.recovery_time_s;
+
+struct Figures<'a>(&'a MetricsFile);
 
 impl Figures<'_> {
-    fn get(&self, controller: &str, key: &str) -> Option<f64> {
-        self.0["controllers"][controller][key].as_f64()
+    fn get(&self, kind: ControllerKind, figure: Figure) -> Option<f64> {
+        self.0
+            .get(kind)
+            .and_then(|e| figure(&e.metrics))
+            .filter(|v| v.is_finite())
     }
-    fn m(&self, controller: &str, key: &str) -> String {
-        self.get(controller, key)
+    fn m(&self, kind: ControllerKind, figure: Figure) -> String {
+        self.get(kind, figure)
             .map_or_else(|| "n/a".to_owned(), |v| format!("{v:.3} m"))
     }
-    fn recovery(&self, controller: &str, band_m: f64) -> String {
-        match self.get(controller, "recovery_time_s") {
+    fn recovery(&self, kind: ControllerKind, band_m: f64) -> String {
+        match self.get(kind, RECOVERY) {
             Some(t) => format!("back inside {band_m} m after {t:.2} s"),
             None => format!("never back inside {band_m} m"),
         }
     }
 }
 
-fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String> {
+fn claims_table(metrics: &MetricsFile, scenario: &quad_sim::Scenario) -> Result<String> {
     let f = Figures(metrics);
-    for name in ["pid", "backstepping", "integral_backstepping"] {
-        if metrics["controllers"][name].is_null() {
-            bail!("metrics.json has no `{name}`: run `quadsim compare` with all three controllers");
+    for kind in ControllerKind::ALL {
+        if metrics.get(kind).is_none() {
+            bail!("metrics.json has no `{kind}`: run `quadsim compare` with all three controllers");
         }
     }
     let band = scenario.metrics.recovery_band_m;
@@ -83,8 +105,8 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
         .map(|d| d.onset_s)
         .context("the scenario has no disturbance onset")?;
     let window = scenario.metrics.steady_state_window_s;
-    let peak = |c| f.get(c, "max_error_after_disturbance_m").unwrap_or(f64::NAN);
-    let larger = if peak("backstepping") > peak("pid") {
+    let peak = |kind| f.get(kind, MAX_AFTER).unwrap_or(f64::NAN);
+    let larger = if peak(Backstepping) > peak(Pid) {
         "larger"
     } else {
         "not larger"
@@ -94,17 +116,17 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
             format!("At t = {onset_s} s, a control error occurs in both controllers."),
             format!(
                 "Yes. Largest error after the step: pid {}, backstepping {}, integral backstepping {}.",
-                f.m("pid", "max_error_after_disturbance_m"),
-                f.m("backstepping", "max_error_after_disturbance_m"),
-                f.m("integral_backstepping", "max_error_after_disturbance_m")
+                f.m(Pid, MAX_AFTER),
+                f.m(Backstepping, MAX_AFTER),
+                f.m(IntegralBackstepping, MAX_AFTER)
             ),
         ),
         (
             "The initial errors of backstepping seem larger than those of PID.".to_owned(),
             format!(
                 "Backstepping's peak is {larger} than PID's ({} against {}).",
-                f.m("backstepping", "max_error_after_disturbance_m"),
-                f.m("pid", "max_error_after_disturbance_m")
+                f.m(Backstepping, MAX_AFTER),
+                f.m(Pid, MAX_AFTER)
             ),
         ),
         (
@@ -112,18 +134,18 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
             format!(
                 "Backstepping is {}; its mean error over the last {window} s is {}: it settles, but to an \
                  offset from the reference, not to zero.",
-                f.recovery("backstepping", band),
-                f.m("backstepping", "steady_state_error_m")
+                f.recovery(Backstepping, band),
+                f.m(Backstepping, STEADY)
             ),
         ),
         (
             "PID deviations keep growing and it takes longer to return, until the end of the run.".to_owned(),
             format!(
                 "PID is {}; RMSE {} after the step against {} before it; mean error over the last {window} s {}.",
-                f.recovery("pid", band),
-                f.m("pid", "rmse_after_disturbance_m"),
-                f.m("pid", "rmse_before_disturbance_m"),
-                f.m("pid", "steady_state_error_m")
+                f.recovery(Pid, band),
+                f.m(Pid, RMSE_AFTER),
+                f.m(Pid, RMSE_BEFORE),
+                f.m(Pid, STEADY)
             ),
         ),
         (
@@ -131,9 +153,9 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
             format!(
                 "Backstepping's mean error over the last {window} s is {}, against {} (pid) and {} \
                  (integral backstepping).",
-                f.m("backstepping", "steady_state_error_m"),
-                f.m("pid", "steady_state_error_m"),
-                f.m("integral_backstepping", "steady_state_error_m")
+                f.m(Backstepping, STEADY),
+                f.m(Pid, STEADY),
+                f.m(IntegralBackstepping, STEADY)
             ),
         ),
         (
@@ -141,11 +163,11 @@ fn claims_table(metrics: &Value, scenario: &quad_sim::Scenario) -> Result<String
             format!(
                 "Integral backstepping is {}; mean error over the last {window} s {}; RMSE before the step {} \
                  (pid {}, backstepping {}).",
-                f.recovery("integral_backstepping", band),
-                f.m("integral_backstepping", "steady_state_error_m"),
-                f.m("integral_backstepping", "rmse_before_disturbance_m"),
-                f.m("pid", "rmse_before_disturbance_m"),
-                f.m("backstepping", "rmse_before_disturbance_m")
+                f.recovery(IntegralBackstepping, band),
+                f.m(IntegralBackstepping, STEADY),
+                f.m(IntegralBackstepping, RMSE_BEFORE),
+                f.m(Pid, RMSE_BEFORE),
+                f.m(Backstepping, RMSE_BEFORE)
             ),
         ),
     ];

@@ -638,6 +638,15 @@ fn report_without_recorded_flights_is_exit_5_naming_what_is_missing() {
         EXIT_FLIGHTS,
         &["is a flight of scenario `hover_gust`, not of `paper`"],
     );
+
+    // A directory whose metrics.json is another controller's.
+    std::fs::create_dir_all(dir.join("backstepping")).expect("mkdir");
+    std::fs::copy(dir.join("pid").join("metrics.json"), &missing).expect("copy");
+    assert_fails(
+        &report(&hover_gust, &["--controllers", "backstepping"], &dir),
+        EXIT_FLIGHTS,
+        &[&missing.display().to_string(), "has no entry for `backstepping`"],
+    );
 }
 
 #[test]

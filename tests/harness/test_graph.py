@@ -53,7 +53,7 @@ def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, 
         # Not asserted: the node's /rosout writer. When rclpy starts at the same
         # moment as the nodes, rustdds sometimes never announces a participant's
         # first endpoints to it (ros2-client's ros_discovery_info writer, /rosout,
-        # /parameter_events); quad_nodes::announce_nodes_periodically makes up for
+        # /parameter_events); ros2_edge::session::announce_nodes_periodically makes up for
         # the node list, nothing here for /rosout (reported upstream).
         if shown[name]["pub"].get("/rosout") != {"rcl_interfaces/msg/Log"}:
             print(f"\nnote: {name}'s /rosout writer is not in the rclpy graph")

@@ -74,7 +74,7 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Text(String::new()),
         Mutability::StartUp,
         Constraint::Any,
-        "write metrics.json, the CSV time series and plant.json here at the end (empty: none)",
+        "write metrics.json, the CSV time series and plant.json here (plots: quadsim report; empty: none)",
     )
     .declare(
         "run_label",

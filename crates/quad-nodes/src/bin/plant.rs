@@ -17,8 +17,8 @@ use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
 use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing};
 use quad_node_core::Notice;
+use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
-use quad_sim::Sample;
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Subscription};
@@ -80,6 +80,10 @@ async fn run() -> anyhow::Result<()> {
         linger_s: parameters.f64("linger_s")?,
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
+    let mut output = match &node_config.output_dir {
+        Some(dir) => Some(FlightOutput::create(dir, node_config.run_label)?),
+        None => None,
+    };
 
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
@@ -99,17 +103,30 @@ async fn run() -> anyhow::Result<()> {
     let flown = fly(
         &mut session.node,
         &mut core,
-        &node_config,
+        &mut output,
         &mut outlets,
+        &node_config,
         &commands,
         &references,
     )
-    .await?;
+    .await;
+    let flown = match flown {
+        Ok(f) => f,
+        Err(e) => {
+            if let Some(o) = output {
+                o.abandon();
+            }
+            return Err(e);
+        }
+    };
     let summary = core.finish();
-    let mut samples = flown.samples;
-    samples.extend(core.take_recorded());
-    let reported = report(&core, &node_config, &flown.run, &summary, &samples, &outlets);
-    if reported.is_ok() && !flown.run.interrupted && node_config.linger_s > 0.0 {
+    let tail = core.take_recorded();
+    let reported = match &mut output {
+        Some(o) => o.write(&tail),
+        None => Ok(()),
+    }
+    .and_then(|()| report(&core, &flown, &summary, output, &outlets));
+    if reported.is_ok() && !flown.interrupted && node_config.linger_s > 0.0 {
         // A reliable reader that fell behind (a Python recorder on a busy
         // machine) may not have the tail of the flight yet, and dropping the
         // writer would lose it. The report is out, so whoever reads it can stop
@@ -125,7 +142,7 @@ async fn run() -> anyhow::Result<()> {
     }
     drop((outlets, commands, references));
     session.close().await;
-    match flown.run.dds_stopped {
+    match flown.dds_stopped {
         Some(e) => reported.and(Err(e.into())),
         None => reported,
     }
@@ -177,17 +194,12 @@ impl Outlets {
 
 /// How the flight went, beyond the core's figures.
 #[derive(Default)]
-struct RunFacts {
+struct Flown {
     interrupted: bool,
     dds_stopped: Option<DdsThreadsStopped>,
     wall_time_s: f64,
     /// Wall time from the first step flown to the end, s (leaves out discovery).
     flight_wall_time_s: f64,
-}
-
-struct Flown {
-    run: RunFacts,
-    samples: Vec<Sample>,
 }
 
 fn say(node: &Node, notices: impl IntoIterator<Item = Notice>) {
@@ -199,8 +211,9 @@ fn say(node: &Node, notices: impl IntoIterator<Item = Notice>) {
 async fn fly(
     node: &mut Node,
     core: &mut PlantCore,
-    config: &NodeConfig,
+    output: &mut Option<FlightOutput>,
     outlets: &mut Outlets,
+    config: &NodeConfig,
     commands: &Subscription<RotorCommand>,
     references: &Subscription<TrajectoryReference>,
 ) -> anyhow::Result<Flown> {
@@ -218,8 +231,7 @@ async fn fly(
             if realtime { "RealTime" } else { "LockStep" }
         ),
     );
-    let mut run = RunFacts::default();
-    let mut samples = Vec::new();
+    let mut run = Flown::default();
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let commands = commands.async_stream();
@@ -274,7 +286,9 @@ async fn fly(
                 say(node, core.on_period(deadline.elapsed()));
             }
         }
-        samples.extend(core.take_recorded());
+        if let Some(o) = output {
+            o.write(&core.take_recorded())?;
+        }
         if core.steps() > steps_before {
             first_step_wall.get_or_insert_with(Instant::now);
             if !core.is_over() {
@@ -295,19 +309,19 @@ async fn fly(
             _ => break,
         }
     }
-    samples.extend(core.take_recorded());
-    Ok(Flown { run, samples })
+    if let Some(o) = output {
+        o.write(&core.take_recorded())?;
+    }
+    Ok(run)
 }
 
 fn report(
     core: &PlantCore,
-    config: &NodeConfig,
-    run: &RunFacts,
+    run: &Flown,
     summary: &FlightSummary,
-    samples: &[Sample],
+    output: Option<FlightOutput>,
     outlets: &Outlets,
 ) -> anyhow::Result<()> {
-    let scenario = core.scenario();
     println!(
         "plant: {} of {} steps in {:.2} s of wall time ({:.0} steps/s){}",
         summary.steps,
@@ -332,28 +346,13 @@ fn report(
             l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
         );
     }
-    let delivery = serde_json::json!({
-        "dropped_odometry": outlets.odom.dropped,
-        "odometry_writer_replacements": outlets.odom.replacements,
-        "dropped_clock": outlets.clock.dropped,
-        "clock_writer_replacements": outlets.clock.replacements,
-    });
     println!(
         "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
          /clock writer replacements {}",
         outlets.odom.dropped, outlets.odom.replacements, outlets.clock.dropped, outlets.clock.replacements
     );
     println!("plant: tracking figures: {}", serde_json::to_string(&summary.metrics)?);
-    if let Some(dir) = &config.output_dir {
-        quad_nodes::output::write_run(
-            dir,
-            scenario,
-            config.run_label,
-            samples,
-            &summary.metrics,
-            summary.final_state,
-            run.wall_time_s,
-        )?;
+    if let Some(output) = output {
         // The plant's own counters, beside the figures (metrics.json has the
         // format every flight of the project shares).
         let counters = serde_json::json!({
@@ -365,11 +364,14 @@ fn report(
             "steps_without_reference": summary.steps_without_reference,
             "missed_periods": summary.missed_periods,
             "wall_time_s": run.wall_time_s,
-            "delivery": delivery,
+            "delivery": {
+                "dropped_odometry": outlets.odom.dropped,
+                "odometry_writer_replacements": outlets.odom.replacements,
+                "dropped_clock": outlets.clock.dropped,
+                "clock_writer_replacements": outlets.clock.replacements,
+            },
         });
-        let path = dir.join("plant.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&counters)? + "\n")
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        let dir = output.finish(&core.scenario().name, &summary.metrics, run.wall_time_s, &counters)?;
         println!("plant: wrote {}", dir.display());
     }
     Ok(())

@@ -1,9 +1,12 @@
 """Helpers of the rclpy harness: the processes, the ROS 2 side, graph waits,
-recorders, parameter calls and the tracking figures computed from the messages.
+recorders, parameter calls and lock-step flights.
 
 Everything here talks to the nodes the way any ROS 2 user would: over DDS, with
 rclpy, knowing only the topics, types, parameters and services the nodes document.
-The fixtures that use these helpers live in conftest.py.
+The fixtures that use these helpers live in conftest.py. Pairing the recorded
+messages and the tracking figures computed from them are flight_figures.py's
+(shared with the container check, docker/check_flight.py); `build_track` below
+only hands it the recordings.
 """
 
 from __future__ import annotations
@@ -31,12 +34,18 @@ from quadrotor_msgs.msg import ControllerStatus, TrajectoryReference
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
+import flight_figures as ff
+
 REPO = Path(__file__).resolve().parents[2]
 
-#: The paper scenario's step (config/scenarios/paper.yaml): stamps are k * DT.
-DT_S = 0.001
+#: The scenario the harness's flights fly (the nodes' default): its step and metrics settings.
+PAPER = ff.load_scenario(REPO / "config" / "scenarios" / "paper.yaml")
+#: Its step: stamps are k * DT_S.
+DT_S = PAPER.dt_s
 #: Stamps in nanoseconds are whole steps: k * STEP_NS.
-STEP_NS = 1_000_000
+STEP_NS = PAPER.step_ns
+#: A header's (or a builtin_interfaces/Time's) stamp in nanoseconds.
+stamp_ns = ff.stamp_ns
 
 #: Topics the harness records; the depth holds a whole 60 s flight at 1 kHz, so a
 #: Python side that falls behind for a while loses nothing (the recorders only
@@ -54,17 +63,9 @@ def qos(depth: int = 10) -> QoSProfile:
     )
 
 
-def stamp_ns(header_or_time) -> int:
-    """A header's (or a builtin_interfaces/Time's) stamp in nanoseconds."""
-    t = getattr(header_or_time, "stamp", header_or_time)
-    return t.sec * 1_000_000_000 + t.nanosec
-
-
 def step_of(ns: int) -> int:
-    """The step index of a stamp (stamps are exact multiples of the step)."""
-    k, rest = divmod(ns, STEP_NS)
-    assert rest == 0, f"stamp {ns} ns is not on the {STEP_NS} ns step grid"
-    return k
+    """The step index of a stamp of the paper scenario (ff.OffGrid if it is none)."""
+    return ff.step_of(ns, STEP_NS)
 
 
 # --------------------------------------------------------------------------------
@@ -667,128 +668,8 @@ def start_lockstep_flight(ros: RosSide, launcher: Launcher, *, plant_args: Itera
     return Flight(ros, launcher, plant, reference, controller, odom, references, status_rec)
 
 
-# --------------------------------------------------------------------------------
-# tracking figures, from the messages
-# --------------------------------------------------------------------------------
-
-
-@dataclass
-class Track:
-    """Position and reference at every step 0..steps-1 (stamp k * DT), from the
-    odometry and reference messages received."""
-
-    t_s: np.ndarray
-    position_m: np.ndarray
-    reference_m: np.ndarray
-    tilt_rad: np.ndarray
-
-    @property
-    def error_m(self) -> np.ndarray:
-        return np.linalg.norm(self.reference_m - self.position_m, axis=1)
-
-
-def tilt_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Angle between body z and world z: acos(R[2,2]), R[2,2] = 1 - 2 (x^2 + y^2)."""
-    n2 = x * x + y * y + z * z + w * w
-    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y) / n2)))
-
-
-def build_track(odom_msgs, ref_msgs, steps: int) -> Track:
-    """Pairs odometry and reference by stamp for every step 0..steps-1. Repeated
-    messages (the lock-step plant re-sends while it waits; the reference node
-    re-sends its window) must be identical; a missing step is an error."""
-    positions: dict[int, tuple] = {}
-    tilts: dict[int, float] = {}
-    for msg, _rx in odom_msgs:
-        k = step_of(stamp_ns(msg.header))
-        p = msg.pose.pose.position
-        o = msg.pose.pose.orientation
-        value = (p.x, p.y, p.z)
-        if k in positions:
-            assert positions[k] == value, f"two different odometry messages for step {k}"
-            continue
-        positions[k] = value
-        tilts[k] = tilt_from_quaternion(o.x, o.y, o.z, o.w)
-    refs: dict[int, tuple] = {}
-    for msg, _rx in ref_msgs:
-        k = step_of(stamp_ns(msg.header))
-        value = (msg.position.x, msg.position.y, msg.position.z)
-        if k in refs:
-            assert refs[k] == value, f"two different references for step {k}"
-            continue
-        refs[k] = value
-    missing_odom = [k for k in range(steps) if k not in positions]
-    missing_ref = [k for k in range(steps) if k not in refs]
-    assert not missing_odom and not missing_ref, (
-        f"Python did not receive every step: {len(missing_odom)} odometry steps missing "
-        f"(first {missing_odom[:5]}), {len(missing_ref)} reference steps missing (first {missing_ref[:5]})")
-    ks = range(steps)
-    return Track(
-        t_s=np.array([k * DT_S for k in ks]),
-        position_m=np.array([positions[k] for k in ks]),
-        reference_m=np.array([refs[k] for k in ks]),
-        tilt_rad=np.array([tilts[k] for k in ks]),
-    )
-
-
-def tracking_figures(track: Track, *, onset_s: float = 25.0, transient_s: float = 5.0,
-                     recovery_band_m: float = 0.1, steady_window_s: float = 5.0,
-                     duration_s: float | None = None) -> dict:
-    """The paper scenario's figures, with the definitions of the in-process
-    metrics (config/scenarios/paper.yaml `metrics`, docs/flight-core-results.md):
-    RMSE over t >= transient; before = transient <= t < onset; after = t >= onset;
-    max error after onset; recovery = from the onset until the error stays inside
-    the band (None: still outside at the end); steady state = mean error over the
-    last `steady_window_s`; max tilt over the whole flight."""
-    t, e = track.t_s, track.error_m
-    duration_s = duration_s if duration_s is not None else len(t) * DT_S
-    # Same comparisons as the Rust recorder, on the same f64 step times.
-    steady = t >= duration_s - steady_window_s
-    after = t >= onset_s
-    used = t >= transient_s
-    before = used & ~after
-
-    def rms(mask):
-        return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else None
-
-    recovery = None
-    if after.any():
-        outside = np.nonzero(after & (e > recovery_band_m))[0]
-        if len(outside) == 0:
-            recovery = 0.0
-        else:
-            last = t[outside[-1]]
-            recovery = None if last + DT_S >= duration_s - 0.5 * DT_S else float(last + DT_S - onset_s)
-    return {
-        "rmse_m": rms(used),
-        "rmse_before_disturbance_m": rms(before),
-        "rmse_after_disturbance_m": rms(after),
-        "max_error_after_disturbance_m": float(e[after].max()) if after.any() else None,
-        "recovery_time_s": recovery,
-        "steady_state_error_m": float(e[steady].mean()) if steady.any() else None,
-        "max_tilt_rad": float(track.tilt_rad.max()),
-        "steps": int(len(t)),
-    }
-
-
-def load_in_process_csv(path: Path) -> dict[int, tuple[float, float, float]]:
-    """quadsim's CSV time series (every 10 ms): {step: (x, y, z)}."""
-    import csv
-
-    out = {}
-    with open(path) as f:
-        for row in csv.DictReader(f):
-            k = round(float(row["t_s"]) / DT_S)
-            out[k] = (float(row["x_m"]), float(row["y_m"]), float(row["z_m"]))
-    return out
-
-
-def max_deviation_from(track: Track, in_process: dict[int, tuple[float, float, float]],
-                       first_step: int = 0) -> float:
-    """Largest distance between the flight's positions and the in-process run's,
-    over the steps both have (the CSV holds every 10th step)."""
-    ks = [k for k in in_process if first_step <= k < len(track.t_s)]
-    assert ks, "no common steps"
-    a = np.array([track.position_m[k] for k in ks])
-    b = np.array([in_process[k] for k in ks])
-    return float(np.linalg.norm(a - b, axis=1).max())
+def build_track(odom_records, ref_records, steps: int) -> ff.Track:
+    """Every step 0..steps-1 of a paper-scenario flight from the recordings
+    ((message, reception time) pairs, as `Recorder.messages` returns them):
+    ff.build_track, which fails on a missing step or two different messages for one."""
+    return ff.build_track((m for m, _ in odom_records), (m for m, _ in ref_records), steps, DT_S)

@@ -4,6 +4,7 @@ the controller must refuse with a reason, changing nothing."""
 
 import numpy as np
 
+import flight_figures as ff
 import quadharness as qh
 
 #: The swap happens in the wind (the step to 6 m/s is at 25 s), where the
@@ -48,8 +49,8 @@ def status_changes(status_msgs):
 def in_process_positions(in_process, controller: str) -> tuple[np.ndarray, np.ndarray]:
     """(t_s, positions (n, 3) in m) of the in-process paper flight of `controller`
     (quadsim's CSV, every 10 ms)."""
-    data = np.genfromtxt(in_process["dir"] / f"{controller}.csv", delimiter=",", names=True)
-    return data["t_s"], np.column_stack([data["x_m"], data["y_m"], data["z_m"]])
+    track = ff.read_quadsim_csv(in_process["dir"] / f"{controller}.csv", qh.DT_S)
+    return track.t_s, track.position_m
 
 
 def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher, in_process):
@@ -148,6 +149,6 @@ def test_invalid_values_are_refused_with_a_reason_and_change_nothing(ros, launch
     # Nothing changed: the flight is the in-process backstepping flight, step for
     # step (10 um: far below what any changed gain would do within 4 s).
     track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
-    deviation = qh.max_deviation_from(track, qh.load_in_process_csv(in_process["dir"] / "backstepping.csv"))
+    deviation = ff.max_deviation(track, ff.read_quadsim_csv(in_process["dir"] / "backstepping.csv", qh.DT_S))
     print(f"max distance from the in-process backstepping flight: {deviation:.3g} m")
     assert deviation <= 1e-5

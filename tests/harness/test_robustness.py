@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+import flight_figures as ff
 import quadharness as qh
 from nav_msgs.msg import Odometry
 from quadrotor_msgs.msg import RotorCommand, TrajectoryReference
@@ -136,7 +137,7 @@ def test_bad_input_is_rejected_and_the_vehicle_keeps_flying(ros, launcher, in_pr
     track = qh.build_track(flight.odom.messages(injected), flight.references.messages(injected), report.steps)
     after_transient = track.t_s >= 5.0
     peak = float(track.error_m[after_transient].max())
-    deviation = qh.max_deviation_from(track, qh.load_in_process_csv(in_process["dir"] / "backstepping.csv"))
+    deviation = ff.max_deviation(track, ff.read_quadsim_csv(in_process["dir"] / "backstepping.csv", qh.DT_S))
     print(f"\nmax error after 5 s: {peak:.4f} m; max distance from the in-process flight: {deviation:.3g} m")
     assert peak <= STILL_TRACKING_M
     assert deviation <= 1e-5, "a rejected message changed the flight"

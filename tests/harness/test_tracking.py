@@ -1,7 +1,8 @@
 """Tracking: the paper scenario (config/scenarios/paper.yaml, 60 s, wind step
 0 -> 6 m/s at 25 s) flown in lock-step over DDS by each controller, with the
 tracking error computed here, in Python, from the `odom` and `reference`
-messages received (not from the nodes' own figures).
+messages received (not from the nodes' own figures), by flight_figures.py: the
+definitions of quad_sim's MetricsRecorder, with the settings of the scenario file.
 
 Thresholds. The in-process figures of docs/flight-core-results.md (`quadsim
 compare`, the same models without DDS) are the yardstick:
@@ -23,6 +24,7 @@ import math
 
 import pytest
 
+import flight_figures as ff
 import quadharness as qh
 
 CONTROLLERS = ("pid", "backstepping", "integral_backstepping")
@@ -47,8 +49,7 @@ ABSOLUTE_MARGIN_TILT_RAD = 0.01
 #: Largest distance from the in-process trajectory (see the module docs).
 TRAJECTORY_TOLERANCE_M = 1e-5
 #: The recovery band of the scenario's metrics (config/scenarios/paper.yaml).
-RECOVERY_BAND_M = 0.1
-PAPER_DURATION_S = 60.0
+RECOVERY_BAND_M = qh.PAPER.metrics.recovery_band_m
 
 
 def close_enough(measured, documented, name: str) -> bool:
@@ -65,10 +66,10 @@ def fly_paper(module_sessions, controller: str) -> dict:
             ros, launcher, status=False,
             controller_args=["-p", f"controller_type:={controller}"])
         report = flight.finish(timeout=240)
-        assert report.steps == report.planned_steps == round(PAPER_DURATION_S / qh.DT_S), report.text
+        assert report.steps == report.planned_steps == qh.PAPER.steps, report.text
         odom, refs = flight.odom.messages(), flight.references.messages()
         track = qh.build_track(odom, refs, report.steps)
-        figures = qh.tracking_figures(track, duration_s=PAPER_DURATION_S)
+        figures = ff.tracking_figures(track, qh.PAPER).as_dict()
         return {"figures": figures, "track": track, "report": report,
                 "received": {"odom": len(odom), "reference": len(refs)}}
 
@@ -113,8 +114,8 @@ def test_each_controller_tracks_the_paper_scenario_over_dds(paper_flight, in_pro
     flight = paper_flight(controller)
     figures, report = flight["figures"], flight["report"]
     reference = in_process["metrics"][controller]
-    deviation = qh.max_deviation_from(flight["track"],
-                                      qh.load_in_process_csv(in_process["dir"] / f"{controller}.csv"))
+    deviation = ff.max_deviation(flight["track"],
+                                 ff.read_quadsim_csv(in_process["dir"] / f"{controller}.csv", qh.DT_S))
     summary = describe(controller, figures, reference, report, flight["received"], deviation)
     print("\n" + summary)
 

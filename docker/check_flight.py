@@ -122,14 +122,14 @@ class Received:
 
     odometry: list[tuple[bytes, float]] = field(default_factory=list)  # (CDR, monotonic arrival)
     references: list[bytes] = field(default_factory=list)
-    commands: list[tuple[bytes, float]] = field(default_factory=list)
+    command_walls: list[float] = field(default_factory=list)  # monotonic arrivals (when they came is what counts)
     status_failsafe: list[bool] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
     def snapshot(self) -> "Received":
         """A consistent copy to compute on while the executor thread goes on
         (copying a list holds the GIL throughout)."""
-        return Received(list(self.odometry), list(self.references), list(self.commands),
+        return Received(list(self.odometry), list(self.references), list(self.command_walls),
                         list(self.status_failsafe), list(self.events))
 
 
@@ -153,8 +153,8 @@ class Listener:
     def on_reference(self, buf: bytes) -> None:
         self.received.references.append(buf)
 
-    def on_command(self, buf: bytes) -> None:
-        self.received.commands.append((buf, time.monotonic()))
+    def on_command(self, _buf: bytes) -> None:
+        self.received.command_walls.append(time.monotonic())
 
     def on_status(self, msg) -> None:
         self.received.status_failsafe.append(bool(msg.failsafe_active))
@@ -183,15 +183,12 @@ class Decoded:
     odometry: list[Any]
     odometry_wall_s: list[float]
     references: list[Any]
-    command_steps: list[tuple[float, int]]  # (arrival, step answered)
 
 
-def decode(received: Received, step_ns: int) -> Decoded:
-    odometry = [deserialize_message(b, Odometry) for b, _ in received.odometry]
-    commands = [(w, ff.step_of(ff.stamp_ns(deserialize_message(b, RotorCommand).header), step_ns))
-                for b, w in received.commands]
-    return Decoded(odometry, [w for _, w in received.odometry],
-                   [deserialize_message(b, TrajectoryReference) for b in received.references], commands)
+def decode(received: Received) -> Decoded:
+    return Decoded([deserialize_message(b, Odometry) for b, _ in received.odometry],
+                   [w for _, w in received.odometry],
+                   [deserialize_message(b, TrajectoryReference) for b in received.references])
 
 
 def plant_failsafe_windows(events: list[Event]) -> list[tuple[float, Optional[float]]]:
@@ -220,7 +217,7 @@ def figures(received: Received, sc: ff.Scenario) -> dict[str, Any]:
     largest gaps between arrivals (wall time)."""
     steps = sc.steps
     dt = sc.dt_s
-    d = decode(received, sc.step_ns)
+    d = decode(received)
     pairing = ff.pair_by_stamp(d.odometry, d.references, dt)
     track = pairing.track(steps)
     odom_steps = [ff.step_of(ff.stamp_ns(m.header), sc.step_ns) for m in d.odometry]
@@ -250,9 +247,11 @@ def figures(received: Received, sc: ff.Scenario) -> dict[str, Any]:
     ]
     out["status_with_failsafe"] = sum(received.status_failsafe)
     out["status_messages"] = len(received.status_failsafe)
-    if d.command_steps:
-        gap = largest_gap([w for w, _ in d.command_steps], [k for _, k in d.command_steps])
-        out["commands_received"] = len(d.command_steps)
+    if received.command_walls:
+        # (by arrival only, not decoded: a failsafe command's stamp is no step's)
+        walls = received.command_walls
+        gap = largest_gap(walls, list(range(len(walls))))
+        out["commands_received"] = len(walls)
         out["largest_command_gap_wall_s"] = gap[0] if gap else None
     # Largest gap between the first odometries of consecutive new steps (lock-step:
     # the plant waiting for a controller; the wait at step 0 is the start).

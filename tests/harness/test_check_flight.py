@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
-from quadrotor_msgs.msg import RotorCommand, TrajectoryReference
+from quadrotor_msgs.msg import TrajectoryReference
 from rclpy.serialization import serialize_message
 
 import flight_figures as ff
@@ -60,10 +60,8 @@ def received_flight() -> check_flight.Received:
         r.odometry.append((raw_odometry(k, -error_at(k)), wall))
         wall += 0.001
     r.references.extend(raw_reference(k) for k in range(TINY.steps + 1))
-    for k in range(TINY.steps):
-        c = RotorCommand()
-        c.header.stamp = stamp(k)
-        r.commands.append((serialize_message(c), 100.0 + k * 0.001 + (0.5 if k >= 80 else 0.0)))
+    # commands count by arrival only: 1 ms apart, one gap of 0.5 s
+    r.command_walls.extend(100.0 + k * 0.001 + (0.5 if k >= 80 else 0.0) for k in range(TINY.steps))
     r.events += [
         check_flight.Event(0.0, 31, "plant", "plant_failsafe_on", 0.3),
         check_flight.Event(0.0, 52, "plant", "plant_failsafe_off", 0.5),

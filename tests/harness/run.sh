@@ -13,6 +13,11 @@
 #    ROS_DOMAIN_ID in 150..232, the nodes' logs in QUAD_HARNESS_LOG_DIR (default: a new
 #    directory under ${TMPDIR:-/tmp}, printed at the end).
 #
+# Besides the tests over DDS, the unit tests of flight_figures.py (pairing and the
+# tracking figures, shared with the container check) and of docker/check_flight.py
+# and docker/flight_checks.py run without DDS, in seconds:
+#   tests/harness/run.sh -k 'flight_figures or check_flight or flight_checks'
+#
 # Exits with pytest's status; "no tests collected" (5) counts as a failure.
 # About 4 to 5 minutes on 2 cores, most of it the three 60 s paper flights.
 set -euo pipefail

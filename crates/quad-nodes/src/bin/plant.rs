@@ -291,7 +291,9 @@ async fn fly(
         }
         if core.steps() > steps_before {
             first_step_wall.get_or_insert_with(Instant::now);
-            if !core.is_over() {
+            // The state after each step, the last one's included (readers see
+            // where the flight ended); not the state of a lost vehicle.
+            if !core.diverged() {
                 outlets.publish(node, core, false)?;
                 last_publish = Instant::now();
             }

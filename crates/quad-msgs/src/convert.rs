@@ -36,7 +36,9 @@ use serde::{Deserialize, Serialize};
 use quad_control::{ControlOutput, ControllerKind, FlightState, Reference};
 
 use crate::quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
-use crate::std_types::{Header, Odometry, Pose, PoseWithCovariance, Time, Twist, TwistWithCovariance, Vector3};
+use crate::std_types::{
+    Header, Odometry, Pose, PoseStamped, PoseWithCovariance, Time, Twist, TwistWithCovariance, Vector3,
+};
 
 /// The world frame (REP-105 `odom`, ENU).
 pub const ODOM_FRAME: &str = "odom";
@@ -396,6 +398,40 @@ pub fn reference_from_msg(msg: &TrajectoryReference, limits: &ReferenceLimits) -
         yaw_rate_radps,
         yaw_acceleration_radps2,
     })
+}
+
+/// Accepted deviation from unit norm of a set-point's orientation: hand-typed
+/// quaternions (`ros2 topic pub`) carry a few digits.
+pub const SETPOINT_QUATERNION_TOLERANCE: f64 = 1e-3;
+
+/// The reference of a `geometry_msgs/PoseStamped` set-point, checked: frame
+/// `odom`, position finite and within `limits`, orientation finite and unit
+/// (within [`SETPOINT_QUATERNION_TOLERANCE`]). The set-point gives position and
+/// yaw (the heading of the orientation); velocity, acceleration and the yaw rates
+/// are zero: hold there.
+pub fn reference_from_pose(msg: &PoseStamped, limits: &ReferenceLimits) -> Result<Reference, InputError> {
+    limits.validate()?;
+    check_frame("header.frame_id", &msg.header.frame_id, ODOM_FRAME)?;
+    let p = &msg.pose.position;
+    let position_m = finite_vector("pose.position", p.x, p.y, p.z)?;
+    at_most("pose.position", position_m.norm(), limits.max_position_m)?;
+    let o = msg.pose.orientation;
+    if !(o.x.is_finite() && o.y.is_finite() && o.z.is_finite() && o.w.is_finite()) {
+        return Err(InputError::NonFinite {
+            field: "pose.orientation",
+        });
+    }
+    let raw = NaQuaternion::new(o.w, o.x, o.y, o.z);
+    let norm = raw.norm();
+    if (norm - 1.0).abs() > SETPOINT_QUATERNION_TOLERANCE {
+        return Err(InputError::NotUnitQuaternion {
+            field: "pose.orientation",
+            norm,
+            tolerance: SETPOINT_QUATERNION_TOLERANCE,
+        });
+    }
+    let (_, _, yaw_rad) = UnitQuaternion::from_quaternion(raw).euler_angles();
+    Ok(Reference::hold(position_m, yaw_rad))
 }
 
 /// The rotor command of a controller output, in frame `base_link`: the rotor
@@ -901,5 +937,47 @@ mod tests {
         assert!(msg.has_lyapunov);
         assert_eq!(msg.lyapunov, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
         assert!(!msg.failsafe_active);
+    }
+
+    #[test]
+    fn a_pose_set_point_is_a_hold_at_its_position_and_heading() {
+        let yaw = 0.7_f64;
+        let mut msg = PoseStamped {
+            header: Header::new(stamp(), "odom"),
+            pose: Pose {
+                position: crate::Point { x: 1.0, y: 1.0, z: 2.0 },
+                orientation: crate::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: (yaw / 2.0).sin(),
+                    w: (yaw / 2.0).cos(),
+                },
+            },
+        };
+        let r = reference_from_pose(&msg, &ReferenceLimits::default()).expect("valid");
+        assert_eq!(r.position_m, NaVector3::new(1.0, 1.0, 2.0));
+        assert!((r.yaw_rad - yaw).abs() < 1e-12);
+        assert_eq!(r.velocity_mps, NaVector3::zeros());
+        assert_eq!(r.acceleration_mps2, NaVector3::zeros());
+        // The default orientation of `ros2 topic pub` (0, 0, 0, 1) is heading 0.
+        msg.pose.orientation = crate::Quaternion::default();
+        assert_eq!(reference_from_pose(&msg, &ReferenceLimits::default()).expect("valid").yaw_rad, 0.0);
+        msg.pose.orientation.w = 0.0;
+        assert!(matches!(
+            reference_from_pose(&msg, &ReferenceLimits::default()),
+            Err(InputError::NotUnitQuaternion { .. })
+        ));
+        msg.pose.orientation.w = 1.0;
+        msg.header.frame_id = "map".into();
+        assert!(matches!(
+            reference_from_pose(&msg, &ReferenceLimits::default()),
+            Err(InputError::WrongFrame { .. })
+        ));
+        msg.header.frame_id = "odom".into();
+        msg.pose.position.x = f64::NAN;
+        assert!(matches!(
+            reference_from_pose(&msg, &ReferenceLimits::default()),
+            Err(InputError::NonFinite { .. })
+        ));
     }
 }

@@ -146,6 +146,16 @@ pub struct Pose {
     pub orientation: Quaternion,
 }
 
+/// `geometry_msgs/msg/PoseStamped`: the set-point type every ROS tool can
+/// publish (`ros2 topic pub`, RViz's goal tool, planners).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct PoseStamped {
+    /// Stamp and frame of the pose.
+    pub header: Header,
+    /// The pose.
+    pub pose: Pose,
+}
+
 /// `geometry_msgs/msg/PoseWithCovariance`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseWithCovariance {
@@ -221,6 +231,7 @@ crate::ros_message_types! {
     Point => "geometry_msgs",
     Quaternion => "geometry_msgs",
     Pose => "geometry_msgs",
+    PoseStamped => "geometry_msgs",
     PoseWithCovariance => "geometry_msgs",
     Twist => "geometry_msgs",
     TwistWithCovariance => "geometry_msgs",

@@ -279,6 +279,7 @@ fn all_mirrors() -> Vec<Mirror> {
         mirror::<Point>(),
         mirror::<Quaternion>(),
         mirror::<Pose>(),
+        mirror::<PoseStamped>(),
         mirror::<PoseWithCovariance>(),
         mirror::<Twist>(),
         mirror::<TwistWithCovariance>(),
@@ -375,13 +376,14 @@ fn parse_msg(package: &str, text: &str) -> Vec<(String, String)> {
 /// The ROS 2 Jazzy definitions of the standard types (fields only; the comments
 /// of the originals are left out). Checked against the installed wheels' `share/`
 /// `.msg` files when this test was written.
-const STANDARD_DEFINITIONS: [(&str, &str); 11] = [
+const STANDARD_DEFINITIONS: [(&str, &str); 12] = [
     ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
     ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
     ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
     ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
     ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n"),
+    ("geometry_msgs/PoseStamped", "std_msgs/Header header\nPose pose\n"),
     ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n"),
     ("geometry_msgs/Twist", "Vector3  linear\nVector3  angular\n"),
     ("geometry_msgs/TwistWithCovariance", "Twist twist\nfloat64[36] covariance\n"),

@@ -1,11 +1,32 @@
 //! The controller node's decisions.
 //!
 //! Each odometry message is answered by one command stamped with the odometry's
-//! stamp, computed with the reference of the same stamp (the `reference` node
-//! publishes ahead, so it is normally there; otherwise the controller waits up
-//! to `reference_wait_s` and then uses the newest earlier reference, and says
-//! so). A repeated odometry (the lock-step plant re-sending while it waits) is
-//! answered with the same command again, never computed twice.
+//! stamp. Which reference it flies to (`reference_mode`):
+//!
+//! - `stamped`: the reference of the same stamp. The `reference` node publishes
+//!   ahead of the plant, so it is normally there; otherwise the controller waits
+//!   up to `reference_wait_s` and then uses the newest earlier reference, and
+//!   says so. This keeps a lock-step flight deterministic.
+//! - `latest`: the newest valid reference received (a `TrajectoryReference` on
+//!   `reference` or a `geometry_msgs/PoseStamped` set-point on `setpoint`),
+//!   whatever its stamp, held as it is (zero-order: its position, and its
+//!   velocity and acceleration as feed-forward if it has them) until a newer one
+//!   arrives. This is how a planner, a joystick node or `ros2 topic pub` drives
+//!   the vehicle, at any rate.
+//! - `auto` (the default): `stamped` while a reference stream runs ahead of the
+//!   odometry (a reference arrived within the last second stamped later than
+//!   the newest odometry, and less than [`AHEAD_HORIZON_S`] later: the
+//!   `reference` node), `latest` otherwise.
+//!
+//! A held set-point older than `setpoint_timeout_s` (wall time since it
+//! arrived) is stale: the vehicle holds the set-point's position and yaw with
+//! zero velocity and acceleration (no feed-forward from a sender that has gone
+//! quiet), and the controller says so, once, until a fresh one comes.
+//!
+//! A repeated odometry (the lock-step plant re-sending while it waits) is
+//! answered with the same command again, never computed twice. The law is never
+//! stepped over more than [`MAX_LAW_STEP_S`] at once: after a longer gap between
+//! answers its integrators advance by that bound, not by the gap.
 //!
 //! Failsafe: when no valid odometry has arrived for `odom_timeout_s`, the
 //! controller cannot close the loop, so it commands all four rotors at hover
@@ -26,8 +47,9 @@ use nalgebra::Vector3;
 use quad_control::{build_controller, Controller, ControllerGains, ControllerKind, FlightState, Reference};
 use quad_model::{Mixer, VehicleParams, Wrench};
 use quad_msgs::{
-    flight_state_from_odometry, reference_from_msg, rotor_command_from_output, status_to_msg, ControllerStatus, Header,
-    Odometry, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time, TrajectoryReference,
+    flight_state_from_odometry, reference_from_msg, reference_from_pose, rotor_command_from_output, status_to_msg,
+    ControllerStatus, Header, Odometry, PoseStamped, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time,
+    TrajectoryReference,
 };
 
 use crate::{stamp_key, Notice};
@@ -52,11 +74,90 @@ pub struct ControllerConfig {
     pub odom_timeout_s: f64,
     /// How long to wait for the reference of an odometry's stamp, wall s.
     pub reference_wait_s: f64,
+    /// Which reference an odometry is answered with.
+    pub reference_mode: ReferenceMode,
+    /// A held set-point older than this (wall s since it arrived) is stale.
+    pub setpoint_timeout_s: f64,
     /// Simulated time between status messages, s.
     pub status_period_s: f64,
     /// Once it has flown: odometry age (wall s) after which the DDS participant
     /// is re-created; 0 = never.
     pub reconnect_after_s: f64,
+}
+
+/// Which reference an odometry is answered with (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReferenceMode {
+    /// `stamped` while a reference stream runs ahead, `latest` otherwise.
+    Auto,
+    /// The reference of the odometry's stamp (deterministic lock-step).
+    Stamped,
+    /// The newest valid reference or set-point, held.
+    Latest,
+}
+
+impl std::str::FromStr for ReferenceMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "stamped" => Ok(Self::Stamped),
+            "latest" => Ok(Self::Latest),
+            other => Err(format!("unknown reference mode `{other}` (expected auto | stamped | latest)")),
+        }
+    }
+}
+
+/// A reference stamped later than the newest odometry by less than this comes
+/// from a stream that runs ahead of the plant (the `reference` node publishes
+/// 0.1 s ahead); later than this it is a sender's own clock (wall time), not
+/// the plant's.
+pub const AHEAD_HORIZON_S: f64 = 2.0;
+
+/// How long a reference stream that ran ahead counts as running, wall s.
+const AHEAD_MEMORY: Duration = Duration::from_secs(1);
+
+/// The longest time step the law is integrated over in one update, s: 20 steps
+/// of the paper's 1 kHz. A longer gap between two answered odometries (a plant
+/// that flew on its own, a lost link) would otherwise enter the integrators and
+/// the command filter as one huge step.
+pub const MAX_LAW_STEP_S: f64 = 0.02;
+
+/// Repeated notices of one kind are said once, then counted every this long.
+const NOTICE_PERIOD: Duration = Duration::from_secs(5);
+
+/// Says a notice of one kind at its first occurrence, then at most once per
+/// [`NOTICE_PERIOD`] with the count of those left unsaid (as
+/// `RCLCPP_WARN_THROTTLE` does), so a flood of bad input cannot flood the log.
+#[derive(Debug, Clone, Default)]
+struct Throttle {
+    last_said: Option<Instant>,
+    unsaid: u64,
+}
+
+impl Throttle {
+    fn say(&mut self, now: Instant, notice: Notice, out: &mut Vec<Output>) {
+        if self
+            .last_said
+            .is_some_and(|t| now.saturating_duration_since(t) < NOTICE_PERIOD)
+        {
+            self.unsaid += 1;
+            return;
+        }
+        let text = match std::mem::take(&mut self.unsaid) {
+            0 => notice.text,
+            n => format!("{} ({n} more like it since the last report)", notice.text),
+        };
+        self.last_said = Some(now);
+        out.push(Output::Notice(Notice { text, ..notice }));
+    }
+}
+
+/// The newest reference received, whatever its source.
+#[derive(Debug, Clone, Copy)]
+struct Latest {
+    reference: Reference,
+    received: Instant,
 }
 
 /// A change to the law, from the live parameters (already validated).
@@ -199,6 +300,22 @@ pub struct ControllerCore {
     state_limits: StateLimits,
     reference_limits: ReferenceLimits,
     reconnection: Reconnection,
+    latest: Option<Latest>,
+    /// When a reference stamped ahead of the newest odometry last arrived.
+    ahead_seen: Option<Instant>,
+    newest_odometry_s: Option<f64>,
+    stale_setpoint: bool,
+    clamped_steps: u64,
+    throttles: Throttles,
+}
+
+/// One throttle per kind of repeated notice.
+#[derive(Debug, Clone, Default)]
+struct Throttles {
+    rejected_odometry: Throttle,
+    rejected_reference: Throttle,
+    fallback: Throttle,
+    clamped: Throttle,
 }
 
 impl std::fmt::Debug for ControllerCore {
@@ -238,7 +355,18 @@ impl ControllerCore {
             last_status_s: f64::NEG_INFINITY,
             state_limits: StateLimits::default(),
             reference_limits: ReferenceLimits::default(),
+            latest: None,
+            ahead_seen: None,
+            newest_odometry_s: None,
+            stale_setpoint: false,
+            clamped_steps: 0,
+            throttles: Throttles::default(),
         })
+    }
+
+    /// Law updates whose time step was cut to [`MAX_LAW_STEP_S`].
+    pub fn clamped_steps(&self) -> u64 {
+        self.clamped_steps
     }
 
     /// The law flying now.
@@ -266,10 +394,12 @@ impl ControllerCore {
             Ok(s) => s,
             Err(e) => {
                 self.counters.rejected_odometry += 1;
-                out.push(Output::Notice(Notice::warn(format!(
-                    "rejected odometry #{}: {e}",
-                    self.counters.rejected_odometry
-                ))));
+                let notice = Notice::warn(format!(
+                    "rejected odometry #{}: {}",
+                    self.counters.rejected_odometry,
+                    crate::bounded(&e.to_string())
+                ));
+                self.throttles.rejected_odometry.say(now, notice, &mut out);
                 return out;
             }
         };
@@ -310,32 +440,70 @@ impl ControllerCore {
                 return out;
             }
         }
-        self.pending = Some(Pending {
-            stamp,
-            state,
-            since: now,
-        });
-        self.try_answer(false, &mut out);
+        let t = stamp.as_seconds();
+        self.newest_odometry_s = Some(self.newest_odometry_s.map_or(t, |n| n.max(t)));
+        // The wait for a reference runs from the first odometry left unanswered:
+        // in real time a new odometry comes every step, and restarting the wait
+        // with each would never let it end.
+        let since = self.pending.map_or(now, |p| p.since);
+        self.pending = Some(Pending { stamp, state, since });
+        self.try_answer(now, false, &mut out);
         out
     }
 
-    /// A reference message arrived.
-    pub fn on_reference(&mut self, msg: &TrajectoryReference) -> Vec<Output> {
+    /// A reference message arrived at `now`.
+    pub fn on_reference(&mut self, msg: &TrajectoryReference, now: Instant) -> Vec<Output> {
         let mut out = Vec::new();
         match reference_from_msg(msg, &self.reference_limits) {
             Ok(r) => {
+                let stamp_s = msg.header.stamp.as_seconds();
+                let ahead_s = self.newest_odometry_s.map_or(f64::NAN, |t| stamp_s - t);
+                if ahead_s > 0.0 && ahead_s < AHEAD_HORIZON_S {
+                    self.ahead_seen = Some(now);
+                }
+                // Stamped references are kept for the pairing only while they can
+                // still be asked for, and only as many as a lookahead window.
+                if self.references.len() >= MAX_STAMPED_REFERENCES {
+                    self.references.pop_first();
+                }
                 self.references.insert(stamp_key(&msg.header.stamp), r);
-                self.try_answer(false, &mut out);
+                self.receive(r, now, &mut out);
             }
-            Err(e) => {
-                self.counters.rejected_references += 1;
-                out.push(Output::Notice(Notice::warn(format!(
-                    "rejected reference #{}: {e}",
-                    self.counters.rejected_references
-                ))));
-            }
+            Err(e) => self.reject_reference(&e, now, &mut out),
         }
         out
+    }
+
+    /// A `geometry_msgs/PoseStamped` set-point arrived at `now` (frame `odom`;
+    /// position and yaw, velocity and acceleration zero).
+    pub fn on_setpoint(&mut self, msg: &PoseStamped, now: Instant) -> Vec<Output> {
+        let mut out = Vec::new();
+        match reference_from_pose(msg, &self.reference_limits) {
+            Ok(r) => self.receive(r, now, &mut out),
+            Err(e) => self.reject_reference(&e, now, &mut out),
+        }
+        out
+    }
+
+    fn receive(&mut self, reference: Reference, now: Instant, out: &mut Vec<Output>) {
+        self.latest = Some(Latest {
+            reference,
+            received: now,
+        });
+        if std::mem::take(&mut self.stale_setpoint) {
+            out.push(Output::Notice(Notice::info("a fresh set-point: following it again")));
+        }
+        self.try_answer(now, false, out);
+    }
+
+    fn reject_reference(&mut self, e: &quad_msgs::InputError, now: Instant, out: &mut Vec<Output>) {
+        self.counters.rejected_references += 1;
+        let notice = Notice::warn(format!(
+            "rejected reference #{}: {}",
+            self.counters.rejected_references,
+            crate::bounded(&e.to_string())
+        ));
+        self.throttles.rejected_reference.say(now, notice, out);
     }
 
     /// The periodic tick (every 10 ms): gives up waiting for a reference after
@@ -344,7 +512,7 @@ impl ControllerCore {
         let mut out = Vec::new();
         if let Some(p) = self.pending {
             if now.saturating_duration_since(p.since).as_secs_f64() > self.config.reference_wait_s {
-                self.try_answer(true, &mut out);
+                self.try_answer(now, true, &mut out);
             }
         }
         let Some(last) = self.last_odometry else { return out };
@@ -434,32 +602,74 @@ impl ControllerCore {
         status_to_msg(stamp, self.kind, &self.law.status(), &self.counters())
     }
 
-    /// Answers the pending odometry if its reference is there (or, with
+    /// Whether the odometry stamped `stamp` is answered by stamp (see the module docs).
+    fn pairs_by_stamp(&self, now: Instant) -> bool {
+        match self.config.reference_mode {
+            ReferenceMode::Stamped => true,
+            ReferenceMode::Latest => false,
+            ReferenceMode::Auto => self
+                .ahead_seen
+                .is_some_and(|t| now.saturating_duration_since(t) < AHEAD_MEMORY),
+        }
+    }
+
+    /// The reference for the odometry stamped `stamp`, if it can be answered now.
+    fn reference_for(&mut self, stamp: Time, now: Instant, give_up: bool, out: &mut Vec<Output>) -> Option<Reference> {
+        if let Some(r) = self.references.get(&stamp_key(&stamp)) {
+            if self.config.reference_mode != ReferenceMode::Latest {
+                return Some(*r);
+            }
+        }
+        if self.pairs_by_stamp(now) {
+            if !give_up {
+                return None;
+            }
+            let (_, r) = self.references.range(..stamp_key(&stamp)).next_back()?;
+            let notice = Notice::warn(format!(
+                "no reference for t = {:.3} s in time: using the newest earlier one",
+                stamp.as_seconds()
+            ));
+            let r = *r;
+            self.throttles.fallback.say(now, notice, out);
+            return Some(r);
+        }
+        let latest = self.latest?;
+        let age_s = now.saturating_duration_since(latest.received).as_secs_f64();
+        if age_s <= self.config.setpoint_timeout_s {
+            return Some(latest.reference);
+        }
+        if !self.stale_setpoint {
+            self.stale_setpoint = true;
+            out.push(Output::Notice(Notice::warn(format!(
+                "no set-point for {age_s:.2} s (setpoint_timeout_s = {} s): holding the last one's position and yaw",
+                self.config.setpoint_timeout_s
+            ))));
+        }
+        Some(Reference::hold(latest.reference.position_m, latest.reference.yaw_rad))
+    }
+
+    /// Answers the pending odometry if its reference is known (or, with
     /// `give_up`, with the newest earlier reference).
-    fn try_answer(&mut self, give_up: bool, out: &mut Vec<Output>) {
-        let Some(Pending { stamp, state, .. }) = self.pending else {
-            return;
-        };
-        let reference = match self.references.get(&stamp_key(&stamp)) {
-            Some(r) => *r,
-            None if give_up => match self.references.range(..stamp_key(&stamp)).next_back() {
-                Some((_, r)) => {
-                    out.push(Output::Notice(Notice::warn(format!(
-                        "no reference for t = {:.3} s in time: using the newest earlier one",
-                        stamp.as_seconds()
-                    ))));
-                    *r
-                }
-                None => return,
-            },
-            None => return,
-        };
+    fn try_answer(&mut self, now: Instant, give_up: bool, out: &mut Vec<Output>) {
+        let Some(Pending { stamp, state, .. }) = self.pending else { return };
+        let Some(reference) = self.reference_for(stamp, now, give_up, out) else { return };
         self.pending = None;
         let t = stamp.as_seconds();
         // The step the plant took; snapped to the scenario's dt when it is that
         // one, so a lock-step run computes exactly what the in-process loop does.
         let dt = match self.last_stamp_s {
             Some(prev) if (t - prev - self.config.dt_s).abs() < 1e-9 => self.config.dt_s,
+            Some(prev) if t - prev > MAX_LAW_STEP_S => {
+                self.clamped_steps += 1;
+                let notice = Notice::warn(format!(
+                    "{:.3} s since the last answered odometry: the law steps {MAX_LAW_STEP_S} s, not the gap \
+                     ({} such steps so far)",
+                    t - prev,
+                    self.clamped_steps
+                ));
+                self.throttles.clamped.say(now, notice, out);
+                MAX_LAW_STEP_S
+            }
             Some(prev) if t > prev => t - prev,
             _ => self.config.dt_s,
         };
@@ -483,6 +693,11 @@ impl ControllerCore {
     }
 }
 
+/// Stamped references kept for the pairing, at the most: far above the
+/// `reference` node's lookahead (100 steps, at most 1,000), so memory stays
+/// bounded whatever a sender does.
+const MAX_STAMPED_REFERENCES: usize = 5_000;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -500,6 +715,8 @@ mod tests {
             dt_s: scenario.dt_s,
             odom_timeout_s,
             reference_wait_s: 0.5,
+            reference_mode: ReferenceMode::Auto,
+            setpoint_timeout_s: 1.0,
             status_period_s: 0.02,
             reconnect_after_s: 4.0,
         };
@@ -534,7 +751,7 @@ mod tests {
             commands(&core.on_odometry(&odometry(&scenario, 0), t0)).is_empty(),
             "no reference yet"
         );
-        let out = core.on_reference(&reference(&scenario, 0));
+        let out = core.on_reference(&reference(&scenario, 0), t0);
         let answer = commands(&out);
         assert_eq!(answer.len(), 1);
         assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
@@ -548,16 +765,19 @@ mod tests {
     }
 
     #[test]
-    fn without_its_reference_the_controller_waits_then_uses_the_newest_earlier_one() {
+    fn with_a_stream_ahead_a_missing_reference_is_waited_for_then_the_newest_earlier_one_flies() {
         let (mut core, scenario) = core_with(ControllerKind::Backstepping, 2.0);
         let t0 = Instant::now();
-        core.on_reference(&reference(&scenario, 0));
         core.on_odometry(&odometry(&scenario, 0), t0);
-        core.on_odometry(&odometry(&scenario, 1), t0);
-        assert!(
-            commands(&core.on_tick(t0 + Duration::from_millis(400))).is_empty(),
-            "still waiting"
-        );
+        core.on_reference(&reference(&scenario, 0), t0);
+        // Step 2's reference, ahead of the odometry: a reference node; step 1's is lost.
+        core.on_reference(&reference(&scenario, 2), t0);
+        // In real time odometry keeps coming; the wait runs from the first one.
+        for ms in 1..=5 {
+            let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(ms));
+            assert!(commands(&out).is_empty(), "waits for step 1's reference");
+        }
+        assert!(commands(&core.on_tick(t0 + Duration::from_millis(400))).is_empty(), "still waiting");
         let out = core.on_tick(t0 + Duration::from_millis(600));
         assert_eq!(commands(&out).len(), 1);
         assert!(out
@@ -566,11 +786,94 @@ mod tests {
     }
 
     #[test]
+    fn a_plain_set_point_publisher_is_followed_at_once_whatever_its_stamps() {
+        let (mut core, scenario) = core_with(ControllerKind::Pid, 2.0);
+        let t0 = Instant::now();
+        // `ros2 topic pub` stamps 0; a node stamps the latest /clock, behind the odometry.
+        let mut setpoint = reference(&scenario, 0);
+        setpoint.position = quad_msgs::Point { x: 1.0, y: 1.0, z: 2.0 };
+        core.on_reference(&setpoint, t0);
+        for k in 0..200 {
+            let out = core.on_odometry(&odometry(&scenario, k), t0 + Duration::from_millis(k as u64));
+            let answer = commands(&out);
+            assert_eq!(answer.len(), 1, "step {k} answered at once");
+            assert_eq!(answer[0].header.stamp, crate::step_stamp(k, scenario.dt_s));
+        }
+        // The law flies to the set-point: its error is set-point minus position.
+        let start = quad_sim::initial_state(&scenario).position_m;
+        let e = core.status(crate::step_stamp(199, scenario.dt_s)).position_error;
+        for (got, want) in [(e.x, 1.0 - start.x), (e.y, 1.0 - start.y), (e.z, 2.0 - start.z)] {
+            assert!((got - want).abs() < 1e-12, "error {e:?}, start {start:?}");
+        }
+    }
+
+    #[test]
+    fn a_pose_set_point_is_flown_and_goes_stale_into_a_hold() {
+        let (mut core, scenario) = core_with(ControllerKind::IntegralBackstepping, 5.0);
+        let t0 = Instant::now();
+        let pose = PoseStamped {
+            header: Header::new(Time::default(), "odom"),
+            pose: quad_msgs::Pose {
+                position: quad_msgs::Point { x: 0.5, y: -0.5, z: 1.5 },
+                orientation: quad_msgs::Quaternion::default(),
+            },
+        };
+        core.on_setpoint(&pose, t0);
+        let out = core.on_odometry(&odometry(&scenario, 0), t0);
+        assert_eq!(commands(&out).len(), 1);
+        // Past setpoint_timeout_s (1 s): a hold at the set-point, said once.
+        let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(1500));
+        assert_eq!(commands(&out).len(), 1);
+        assert!(out.iter().any(|o| matches!(o, Output::Notice(n) if n.text.contains("holding"))));
+        let out = core.on_odometry(&odometry(&scenario, 2), t0 + Duration::from_millis(1501));
+        assert!(!out.iter().any(|o| matches!(o, Output::Notice(_))), "said once: {out:?}");
+        let out = core.on_setpoint(&pose, t0 + Duration::from_millis(1600));
+        assert!(out.iter().any(|o| matches!(o, Output::Notice(n) if n.text.contains("fresh"))));
+    }
+
+    #[test]
+    fn a_long_gap_between_answers_is_not_integrated_as_one_step() {
+        let (mut core, scenario) = core_with(ControllerKind::IntegralBackstepping, 5.0);
+        let t0 = Instant::now();
+        let setpoint = reference(&scenario, 0);
+        core.on_reference(&setpoint, t0);
+        core.on_odometry(&odometry(&scenario, 0), t0);
+        core.on_odometry(&odometry(&scenario, 1), t0);
+        assert_eq!(core.clamped_steps(), 0);
+        let out = core.on_odometry(&odometry(&scenario, 300), t0);
+        assert_eq!(commands(&out).len(), 1);
+        assert_eq!(core.clamped_steps(), 1);
+    }
+
+    #[test]
+    fn a_flood_of_bad_odometry_is_counted_and_said_once_per_period() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        let mut bad = odometry(&scenario, 0);
+        bad.header.frame_id = "x".repeat(1_000_000);
+        let mut notices = 0;
+        for i in 0..10_000 {
+            let out = core.on_odometry(&bad, t0 + Duration::from_micros(i * 100));
+            for o in &out {
+                if let Output::Notice(n) = o {
+                    notices += 1;
+                    assert!(n.text.len() < 1_000, "a bounded line, not {} bytes", n.text.len());
+                }
+            }
+        }
+        assert_eq!(core.counters().rejected_odometry, 10_000);
+        // One second of flood: the first occurrence only.
+        assert_eq!(notices, 1);
+        let out = core.on_odometry(&bad, t0 + Duration::from_secs(6));
+        assert!(matches!(&out[0], Output::Notice(n) if n.text.contains("9999 more")), "{out:?}");
+    }
+
+    #[test]
     fn stale_odometry_starts_the_failsafe_and_fresh_odometry_ends_it() {
         let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
         let t0 = Instant::now();
         for k in 0..3 {
-            core.on_reference(&reference(&scenario, k));
+            core.on_reference(&reference(&scenario, k), t0);
         }
         core.on_odometry(&odometry(&scenario, 0), t0);
         core.on_odometry(&odometry(&scenario, 1), t0);
@@ -597,13 +900,13 @@ mod tests {
         let (mut core, scenario) = core(ControllerKind::Pid);
         let t0 = Instant::now();
         for k in 0..=600 {
-            core.on_reference(&reference(&scenario, k));
+            core.on_reference(&reference(&scenario, k), t0);
             core.on_odometry(&odometry(&scenario, k), t0);
         }
         core.on_tick(t0 + Duration::from_secs(1));
         assert!(core.failsafe_active());
         for k in 0..2 {
-            core.on_reference(&reference(&scenario, k));
+            core.on_reference(&reference(&scenario, k), t0);
         }
         let out = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(1100));
         assert_eq!(commands(&out).len(), 1, "{out:?}");
@@ -617,13 +920,13 @@ mod tests {
         let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
         let t0 = Instant::now();
         for k in 0..50 {
-            core.on_reference(&reference(&scenario, k));
+            core.on_reference(&reference(&scenario, k), t0);
             core.on_odometry(&odometry(&scenario, k), t0);
         }
         let out = core.change_law(LawChange::Kind(ControllerKind::Pid));
         assert_eq!(core.kind(), ControllerKind::Pid);
         assert!(matches!(&out[0], Output::Notice(n) if n.text.contains("now flying pid")));
-        core.on_reference(&reference(&scenario, 50));
+        core.on_reference(&reference(&scenario, 50), t0);
         let out = core.on_odometry(&odometry(&scenario, 50), t0);
         assert_eq!(commands(&out).len(), 1);
         let status = out.iter().find_map(|o| match o {

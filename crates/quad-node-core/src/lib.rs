@@ -56,6 +56,16 @@ impl Notice {
     }
 }
 
+/// Text from the network shortened for the log: a message field can be
+/// megabytes long, a log line should not be.
+pub fn bounded(text: &str) -> String {
+    const MAX_CHARS: usize = 300;
+    match text.char_indices().nth(MAX_CHARS) {
+        None => text.to_owned(),
+        Some((cut, _)) => format!("{}... ({} bytes in all)", &text[..cut], text.len()),
+    }
+}
+
 /// A stamp as an ordered key (`Time` is `sec` + `nanosec`).
 pub fn stamp_key(t: &Time) -> (i32, u32) {
     (t.sec, t.nanosec)

@@ -145,6 +145,21 @@ pub fn controller(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         "how long (wall s) to wait for the reference of an odometry's stamp before using the newest earlier one",
     )
     .declare(
+        "reference_mode",
+        Text("auto".into()),
+        Mutability::StartUp,
+        Constraint::one_of("reference mode", ["auto", "stamped", "latest"]),
+        "stamped: the reference of each odometry's stamp (deterministic lock-step); latest: the newest \
+         reference or set-point, held; auto: stamped while a reference stream runs ahead of the odometry",
+    )
+    .declare(
+        "setpoint_timeout_s",
+        Double(1.0),
+        Mutability::StartUp,
+        Constraint::positive_up_to(3600.0),
+        "a held set-point older than this (wall s) is stale: hold its position and yaw, no feed-forward",
+    )
+    .declare(
         "status_period_s",
         Double(0.02),
         Mutability::StartUp,

@@ -14,7 +14,7 @@ use futures::StreamExt;
 use tokio::sync::mpsc::UnboundedReceiver;
 
 use quad_control::{ControllerGains, ControllerKind};
-use quad_msgs::{ControllerStatus, Odometry, RotorCommand, TrajectoryReference};
+use quad_msgs::{ControllerStatus, Odometry, PoseStamped, RotorCommand, TrajectoryReference};
 use quad_node_core::controller::{ControllerConfig, ControllerCore, LawChange, Output};
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{self, DdsThreadsStopped};
@@ -24,8 +24,10 @@ use ros2_edge::session::{ParameterChange, Session, SharedParameters};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup, ParameterSet};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
-const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference);\n        \
-                      publishes command (quadrotor_msgs/RotorCommand), status (quadrotor_msgs/ControllerStatus).";
+const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
+                      setpoint (geometry_msgs/PoseStamped, frame odom: position and yaw; best effort, so any\n        \
+                      publisher matches); publishes command (quadrotor_msgs/RotorCommand), status\n        \
+                      (quadrotor_msgs/ControllerStatus).";
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
@@ -41,6 +43,7 @@ struct Endpoints {
     status: Publisher<ControllerStatus>,
     odometry: Subscription<Odometry>,
     reference: Subscription<TrajectoryReference>,
+    setpoint: Subscription<PoseStamped>,
 }
 
 impl Endpoints {
@@ -51,6 +54,7 @@ impl Endpoints {
             status: setup.publisher(node, "status", qos::reliable())?,
             odometry: setup.subscription(node, "odom", qos::reliable())?,
             reference: setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?,
+            setpoint: setup.subscription(node, "setpoint", qos::reliable().reliability_best_effort())?,
         })
     }
 }
@@ -70,6 +74,8 @@ async fn run() -> anyhow::Result<()> {
         dt_s: scenario.dt_s,
         odom_timeout_s: parameters.f64("odom_timeout_s")?,
         reference_wait_s: parameters.f64("reference_wait_s")?,
+        reference_mode: parameters.string("reference_mode")?.parse().map_err(anyhow::Error::msg)?,
+        setpoint_timeout_s: parameters.f64("setpoint_timeout_s")?,
         status_period_s: parameters.f64("status_period_s")?,
         reconnect_after_s: parameters.f64("reconnect_after_s")?,
     };
@@ -163,6 +169,8 @@ async fn fly(
     tokio::pin!(odometry);
     let references = endpoints.reference.async_stream();
     tokio::pin!(references);
+    let setpoints = endpoints.setpoint.async_stream();
+    tokio::pin!(setpoints);
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut health_check = tokio::time::interval(health::CHECK_PERIOD);
@@ -183,7 +191,11 @@ async fn fly(
                 Err(_) => Vec::new(),
             },
             Some(received) = references.next() => match received {
-                Ok((reference, _)) => core.on_reference(&reference),
+                Ok((reference, _)) => core.on_reference(&reference, Instant::now()),
+                Err(_) => Vec::new(),
+            },
+            Some(received) = setpoints.next() => match received {
+                Ok((setpoint, _)) => core.on_setpoint(&setpoint, Instant::now()),
                 Err(_) => Vec::new(),
             },
             _ = tick.tick() => {

@@ -961,7 +961,12 @@ mod tests {
         assert_eq!(r.acceleration_mps2, NaVector3::zeros());
         // The default orientation of `ros2 topic pub` (0, 0, 0, 1) is heading 0.
         msg.pose.orientation = crate::Quaternion::default();
-        assert_eq!(reference_from_pose(&msg, &ReferenceLimits::default()).expect("valid").yaw_rad, 0.0);
+        assert_eq!(
+            reference_from_pose(&msg, &ReferenceLimits::default())
+                .expect("valid")
+                .yaw_rad,
+            0.0
+        );
         msg.pose.orientation.w = 0.0;
         assert!(matches!(
             reference_from_pose(&msg, &ReferenceLimits::default()),

@@ -26,13 +26,15 @@ pub mod quadrotor;
 pub mod std_types;
 
 pub use convert::{
-    flight_state_from_odometry, frame_matches, odometry_from_state, reference_from_msg, reference_from_pose, reference_to_msg,
-    rotor_command_from_output, rotor_thrusts_from_command, status_to_msg, InputError, ReferenceLimits, StateLimits,
-    StatusCounters, BASE_LINK_FRAME, ODOM_FRAME, ROTOR_THRUST_TOLERANCE, SETPOINT_QUATERNION_TOLERANCE,
+    flight_state_from_odometry, frame_matches, odometry_from_state, reference_from_msg, reference_from_pose,
+    reference_to_msg, rotor_command_from_output, rotor_thrusts_from_command, status_to_msg, InputError,
+    ReferenceLimits, StateLimits, StatusCounters, BASE_LINK_FRAME, ODOM_FRAME, ROTOR_THRUST_TOLERANCE,
+    SETPOINT_QUATERNION_TOLERANCE,
 };
 pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
 pub use std_types::{
-    Clock, Header, Odometry, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Time, Twist, TwistWithCovariance, Vector3,
+    Clock, Header, Odometry, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
+    TwistWithCovariance, Vector3,
 };
 
 pub use ros2_common::RosMessageType;

@@ -103,7 +103,9 @@ impl std::str::FromStr for ReferenceMode {
             "auto" => Ok(Self::Auto),
             "stamped" => Ok(Self::Stamped),
             "latest" => Ok(Self::Latest),
-            other => Err(format!("unknown reference mode `{other}` (expected auto | stamped | latest)")),
+            other => Err(format!(
+                "unknown reference mode `{other}` (expected auto | stamped | latest)"
+            )),
         }
     }
 }
@@ -651,8 +653,12 @@ impl ControllerCore {
     /// Answers the pending odometry if its reference is known (or, with
     /// `give_up`, with the newest earlier reference).
     fn try_answer(&mut self, now: Instant, give_up: bool, out: &mut Vec<Output>) {
-        let Some(Pending { stamp, state, .. }) = self.pending else { return };
-        let Some(reference) = self.reference_for(stamp, now, give_up, out) else { return };
+        let Some(Pending { stamp, state, .. }) = self.pending else {
+            return;
+        };
+        let Some(reference) = self.reference_for(stamp, now, give_up, out) else {
+            return;
+        };
         self.pending = None;
         let t = stamp.as_seconds();
         // The step the plant took; snapped to the scenario's dt when it is that
@@ -777,7 +783,10 @@ mod tests {
             let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(ms));
             assert!(commands(&out).is_empty(), "waits for step 1's reference");
         }
-        assert!(commands(&core.on_tick(t0 + Duration::from_millis(400))).is_empty(), "still waiting");
+        assert!(
+            commands(&core.on_tick(t0 + Duration::from_millis(400))).is_empty(),
+            "still waiting"
+        );
         let out = core.on_tick(t0 + Duration::from_millis(600));
         assert_eq!(commands(&out).len(), 1);
         assert!(out
@@ -814,7 +823,11 @@ mod tests {
         let pose = PoseStamped {
             header: Header::new(Time::default(), "odom"),
             pose: quad_msgs::Pose {
-                position: quad_msgs::Point { x: 0.5, y: -0.5, z: 1.5 },
+                position: quad_msgs::Point {
+                    x: 0.5,
+                    y: -0.5,
+                    z: 1.5,
+                },
                 orientation: quad_msgs::Quaternion::default(),
             },
         };
@@ -824,11 +837,18 @@ mod tests {
         // Past setpoint_timeout_s (1 s): a hold at the set-point, said once.
         let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(1500));
         assert_eq!(commands(&out).len(), 1);
-        assert!(out.iter().any(|o| matches!(o, Output::Notice(n) if n.text.contains("holding"))));
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("holding"))));
         let out = core.on_odometry(&odometry(&scenario, 2), t0 + Duration::from_millis(1501));
-        assert!(!out.iter().any(|o| matches!(o, Output::Notice(_))), "said once: {out:?}");
+        assert!(
+            !out.iter().any(|o| matches!(o, Output::Notice(_))),
+            "said once: {out:?}"
+        );
         let out = core.on_setpoint(&pose, t0 + Duration::from_millis(1600));
-        assert!(out.iter().any(|o| matches!(o, Output::Notice(n) if n.text.contains("fresh"))));
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("fresh"))));
     }
 
     #[test]
@@ -865,7 +885,10 @@ mod tests {
         // One second of flood: the first occurrence only.
         assert_eq!(notices, 1);
         let out = core.on_odometry(&bad, t0 + Duration::from_secs(6));
-        assert!(matches!(&out[0], Output::Notice(n) if n.text.contains("9999 more")), "{out:?}");
+        assert!(
+            matches!(&out[0], Output::Notice(n) if n.text.contains("9999 more")),
+            "{out:?}"
+        );
     }
 
     #[test]

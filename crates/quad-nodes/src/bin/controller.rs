@@ -74,7 +74,10 @@ async fn run() -> anyhow::Result<()> {
         dt_s: scenario.dt_s,
         odom_timeout_s: parameters.f64("odom_timeout_s")?,
         reference_wait_s: parameters.f64("reference_wait_s")?,
-        reference_mode: parameters.string("reference_mode")?.parse().map_err(anyhow::Error::msg)?,
+        reference_mode: parameters
+            .string("reference_mode")?
+            .parse()
+            .map_err(anyhow::Error::msg)?,
         setpoint_timeout_s: parameters.f64("setpoint_timeout_s")?,
         status_period_s: parameters.f64("status_period_s")?,
         reconnect_after_s: parameters.f64("reconnect_after_s")?,

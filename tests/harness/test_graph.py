@@ -44,11 +44,6 @@ def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, 
         for kind in ("pub", "sub"):
             for topic, msg_type in expected[kind].items():
                 types = shown[name][kind][topic]
-                if topic == "/clock" and kind == "sub":
-                    # ros2-client's own spinner also subscribes /clock as
-                    # builtin_interfaces/msg/Time (its use_sim_time reader, see
-                    # /work/shared/docs/ros2-client-notes.md); the node's reader is Clock.
-                    types = types - {"builtin_interfaces/msg/Time"}
                 assert types == {msg_type}, f"{name} {kind} {topic}: {types}"
         # Not asserted: the node's /rosout writer. When rclpy starts at the same
         # moment as the nodes, rustdds sometimes never announces a participant's

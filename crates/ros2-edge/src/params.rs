@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use ros2_client::parameters::{NumericRange, ParameterDescriptor};
 use ros2_client::ParameterValue;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -627,6 +628,62 @@ impl ParameterSet {
         }
     }
 
+    /// The descriptor `describe_parameters` answers for `name` (`ros2 param
+    /// describe`), from its declaration: the description, `read_only` for a
+    /// start-up parameter, a range as `floating_point_range` or `integer_range`,
+    /// and in `additional_constraints` what a range cannot say (choices, an
+    /// excluded lower bound, the group check). `None` for an undeclared name.
+    pub fn descriptor(&self, name: &str) -> Option<ParameterDescriptor> {
+        let d = self.declarations.get(name)?;
+        let mut constraints = Vec::new();
+        let range = match &d.constraint {
+            Constraint::Any => NumericRange::NotSpecified,
+            Constraint::Range {
+                min,
+                max,
+                min_exclusive,
+            } => {
+                if *min_exclusive {
+                    // rcl_interfaces ranges include both bounds.
+                    constraints.push(format!("greater than {min}"));
+                }
+                NumericRange::FloatingPointRange {
+                    from_value: *min,
+                    to_value: *max,
+                    step: 0.0,
+                }
+            }
+            Constraint::IntegerRange { min, max } => NumericRange::IntegerRange {
+                from_value: *min,
+                to_value: *max,
+                step: 1,
+            },
+            Constraint::OneOf { choices, .. } => {
+                constraints.push(format!("one of: {}", choices.join(", ")));
+                NumericRange::NotSpecified
+            }
+        };
+        if let ParameterValue::DoubleArray(xs) = &d.default {
+            constraints.push(format!("exactly {} values", xs.len()));
+        }
+        if let Some((prefix, _)) = self
+            .group_checks
+            .iter()
+            .find(|(p, _)| name.starts_with(&format!("{p}.")))
+        {
+            constraints.push(format!("checked together with the rest of `{prefix}.*`"));
+        }
+        Some(ParameterDescriptor {
+            name: name.to_owned(),
+            param_type: d.default.to_parameter_type(),
+            description: d.description.clone(),
+            additional_constraints: constraints.join("; "),
+            read_only: d.mutability == Mutability::StartUp,
+            dynamic_typing: false,
+            range,
+        })
+    }
+
     /// The parameter list of `--help`: one line a parameter (a declared struct's
     /// fields are summarised as one line per group).
     pub fn help(&self) -> String {
@@ -805,6 +862,30 @@ mod tests {
             set.set("controller_type", ParameterValue::String("backstepping".into())),
             Ok(ParameterValue::String("backstepping".into()))
         );
+    }
+
+    #[test]
+    fn descriptors_come_from_the_declarations() {
+        let set = set_for_tests();
+        let d = set.descriptor("odom_timeout_s").expect("declared");
+        assert_eq!(d.description, "odometry age that triggers the failsafe, s");
+        assert!(d.read_only, "start-up only");
+        assert!(matches!(
+            d.range,
+            NumericRange::FloatingPointRange { from_value, to_value, .. } if from_value == 0.0 && to_value == 60.0
+        ));
+        assert_eq!(d.additional_constraints, "greater than 0");
+        let d = set.descriptor("controller_type").expect("declared");
+        assert!(!d.read_only, "live");
+        assert_eq!(d.additional_constraints, "one of: pid, backstepping");
+        let d = set.descriptor("vehicle.mass_kg").expect("declared");
+        assert_eq!(d.description, "vehicle model: mass_kg");
+        assert!(
+            d.additional_constraints.contains("`vehicle.*`"),
+            "{}",
+            d.additional_constraints
+        );
+        assert!(set.descriptor("nope").is_none());
     }
 
     #[test]

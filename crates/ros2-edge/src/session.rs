@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::anyhow;
+use ros2_client::node_options::ParameterDescriber;
 use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, ParameterValue};
 use tokio::sync::mpsc::UnboundedSender;
 
@@ -77,11 +78,24 @@ impl Session {
                 Ok(())
             })
         };
+        // The descriptors of `describe_parameters` come from the declarations
+        // (ros2-client 0.12.1 answers a placeholder description otherwise; the
+        // describer hook is our patch of it, patches/ros2-client-0.12.1).
+        let describer: Box<ParameterDescriber> = {
+            let parameters = parameters.clone();
+            Box::new(move |name, value| {
+                if name == USE_SIM_TIME {
+                    return Some(use_sim_time_descriptor(value));
+                }
+                parameters.lock().ok()?.descriptor(name)
+            })
+        };
         let mut options = NodeOptions::new()
             .enable_rosout(true)
             .start_parameter_services(true)
             .parameter_validator(validator)
-            .parameter_set_action(set_action);
+            .parameter_set_action(set_action)
+            .parameter_describer(describer);
         {
             let set = parameters.lock().map_err(|_| anyhow!("parameter store poisoned"))?;
             for (name, value) in set.values() {
@@ -115,6 +129,24 @@ impl Session {
         }
         self.node.stop_spinner();
         let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.spin_task).await;
+    }
+}
+
+/// The parameter ros2-client declares on every node, beside ours.
+const USE_SIM_TIME: &str = "use_sim_time";
+
+/// `use_sim_time` is ros2-client's, not declared by the nodes: say what it does here.
+fn use_sim_time_descriptor(value: &ParameterValue) -> ros2_client::parameters::ParameterDescriptor {
+    ros2_client::parameters::ParameterDescriptor {
+        name: USE_SIM_TIME.to_owned(),
+        param_type: value.to_parameter_type(),
+        description: "ros2-client's clock switch (node time from /clock); this node keeps simulated time \
+                      from the message stamps and does not read it"
+            .to_owned(),
+        additional_constraints: String::new(),
+        read_only: false,
+        dynamic_typing: false,
+        range: ros2_client::parameters::NumericRange::NotSpecified,
     }
 }
 

@@ -13,10 +13,14 @@
 //!   velocity and acceleration as feed-forward if it has them) until a newer one
 //!   arrives. This is how a planner, a joystick node or `ros2 topic pub` drives
 //!   the vehicle, at any rate.
-//! - `auto` (the default): `stamped` while a reference stream runs ahead of the
-//!   odometry (a reference arrived within the last second stamped later than
-//!   the newest odometry, and less than [`AHEAD_HORIZON_S`] later: the
-//!   `reference` node), `latest` otherwise.
+//! - `auto` (the default): `stamped` while a per-step reference stream runs,
+//!   `latest` otherwise. A per-step stream (the `reference` node) is one that
+//!   answered an odometry of the last [`PER_STEP_MEMORY_S`] of simulated time
+//!   by its exact stamp while it held references for later steps too.
+//!   Simulated time, not wall time: a lock-step flight that stands still (a
+//!   controller re-connecting for seconds) keeps its stream. When the wait for
+//!   a missing stamped reference ends (`reference_wait_s`), the stream counts
+//!   as stopped (a reference node that died), and `latest` flies on at once.
 //!
 //! A held set-point older than `setpoint_timeout_s` (wall time since it
 //! arrived) is stale: the vehicle holds the set-point's position and yaw with
@@ -110,14 +114,9 @@ impl std::str::FromStr for ReferenceMode {
     }
 }
 
-/// A reference stamped later than the newest odometry by less than this comes
-/// from a stream that runs ahead of the plant (the `reference` node publishes
-/// 0.1 s ahead); later than this it is a sender's own clock (wall time), not
-/// the plant's.
-pub const AHEAD_HORIZON_S: f64 = 2.0;
-
-/// How long a reference stream that ran ahead counts as running, wall s.
-const AHEAD_MEMORY: Duration = Duration::from_secs(1);
+/// How long, in simulated seconds, a reference stream that paired an odometry
+/// by its exact stamp counts as a per-step stream.
+pub const PER_STEP_MEMORY_S: f64 = 1.0;
 
 /// The longest time step the law is integrated over in one update, s: 20 steps
 /// of the paper's 1 kHz. A longer gap between two answered odometries (a plant
@@ -304,8 +303,11 @@ pub struct ControllerCore {
     reconnection: Reconnection,
     latest: Option<Latest>,
     /// When a reference stamped ahead of the newest odometry last arrived.
-    ahead_seen: Option<Instant>,
-    newest_odometry_s: Option<f64>,
+    /// Simulated time of the last odometry answered with the reference of its
+    /// own stamp.
+    last_exact_s: Option<f64>,
+    /// The latest stamp of any `reference` message received, s.
+    newest_reference_s: Option<f64>,
     stale_setpoint: bool,
     clamped_steps: u64,
     throttles: Throttles,
@@ -358,8 +360,8 @@ impl ControllerCore {
             state_limits: StateLimits::default(),
             reference_limits: ReferenceLimits::default(),
             latest: None,
-            ahead_seen: None,
-            newest_odometry_s: None,
+            last_exact_s: None,
+            newest_reference_s: None,
             stale_setpoint: false,
             clamped_steps: 0,
             throttles: Throttles::default(),
@@ -426,6 +428,8 @@ impl ControllerCore {
                 // would be taken for a stale repeat and never answered.
                 self.last_answer = None;
                 self.pending = None;
+                self.last_exact_s = None;
+                self.newest_reference_s = None;
                 out.push(Output::Notice(Notice::info(format!(
                     "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
                 ))));
@@ -442,8 +446,6 @@ impl ControllerCore {
                 return out;
             }
         }
-        let t = stamp.as_seconds();
-        self.newest_odometry_s = Some(self.newest_odometry_s.map_or(t, |n| n.max(t)));
         // The wait for a reference runs from the first odometry left unanswered:
         // in real time a new odometry comes every step, and restarting the wait
         // with each would never let it end.
@@ -459,10 +461,7 @@ impl ControllerCore {
         match reference_from_msg(msg, &self.reference_limits) {
             Ok(r) => {
                 let stamp_s = msg.header.stamp.as_seconds();
-                let ahead_s = self.newest_odometry_s.map_or(f64::NAN, |t| stamp_s - t);
-                if ahead_s > 0.0 && ahead_s < AHEAD_HORIZON_S {
-                    self.ahead_seen = Some(now);
-                }
+                self.newest_reference_s = Some(self.newest_reference_s.map_or(stamp_s, |n| n.max(stamp_s)));
                 // Stamped references are kept for the pairing only while they can
                 // still be asked for, and only as many as a lookahead window.
                 if self.references.len() >= MAX_STAMPED_REFERENCES {
@@ -604,14 +603,14 @@ impl ControllerCore {
         status_to_msg(stamp, self.kind, &self.law.status(), &self.counters())
     }
 
-    /// Whether the odometry stamped `stamp` is answered by stamp (see the module docs).
-    fn pairs_by_stamp(&self, now: Instant) -> bool {
+    /// Whether the odometry at `t_s` is answered by its stamp (see the module docs).
+    fn pairs_by_stamp(&self, t_s: f64) -> bool {
         match self.config.reference_mode {
             ReferenceMode::Stamped => true,
             ReferenceMode::Latest => false,
             ReferenceMode::Auto => self
-                .ahead_seen
-                .is_some_and(|t| now.saturating_duration_since(t) < AHEAD_MEMORY),
+                .last_exact_s
+                .is_some_and(|e| t_s >= e && t_s - e <= PER_STEP_MEMORY_S),
         }
     }
 
@@ -619,19 +618,33 @@ impl ControllerCore {
     fn reference_for(&mut self, stamp: Time, now: Instant, give_up: bool, out: &mut Vec<Output>) -> Option<Reference> {
         if let Some(r) = self.references.get(&stamp_key(&stamp)) {
             if self.config.reference_mode != ReferenceMode::Latest {
+                let t_s = stamp.as_seconds();
+                // A stream with references for later steps too: a per-step one.
+                if self.newest_reference_s.is_some_and(|n| n > t_s) {
+                    self.last_exact_s = Some(t_s);
+                }
                 return Some(*r);
             }
         }
-        if self.pairs_by_stamp(now) {
+        if self.pairs_by_stamp(stamp.as_seconds()) {
             if !give_up {
                 return None;
             }
             let (_, r) = self.references.range(..stamp_key(&stamp)).next_back()?;
-            let notice = Notice::warn(format!(
-                "no reference for t = {:.3} s in time: using the newest earlier one",
-                stamp.as_seconds()
-            ));
             let r = *r;
+            let notice = if self.config.reference_mode == ReferenceMode::Auto {
+                self.last_exact_s = None;
+                Notice::warn(format!(
+                    "no reference for t = {:.3} s in time: the per-step reference stream has stopped; flying \
+                     the newest reference or set-point, held",
+                    stamp.as_seconds()
+                ))
+            } else {
+                Notice::warn(format!(
+                    "no reference for t = {:.3} s in time: using the newest earlier one",
+                    stamp.as_seconds()
+                ))
+            };
             self.throttles.fallback.say(now, notice, out);
             return Some(r);
         }
@@ -774,10 +787,11 @@ mod tests {
     fn with_a_stream_ahead_a_missing_reference_is_waited_for_then_the_newest_earlier_one_flies() {
         let (mut core, scenario) = core_with(ControllerKind::Backstepping, 2.0);
         let t0 = Instant::now();
-        core.on_odometry(&odometry(&scenario, 0), t0);
+        // References for steps 0 and 2, ahead of the odometry: a reference node;
+        // step 1's is lost.
         core.on_reference(&reference(&scenario, 0), t0);
-        // Step 2's reference, ahead of the odometry: a reference node; step 1's is lost.
         core.on_reference(&reference(&scenario, 2), t0);
+        assert_eq!(commands(&core.on_odometry(&odometry(&scenario, 0), t0)).len(), 1);
         // In real time odometry keeps coming; the wait runs from the first one.
         for ms in 1..=5 {
             let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(ms));
@@ -791,7 +805,36 @@ mod tests {
         assert_eq!(commands(&out).len(), 1);
         assert!(out
             .iter()
-            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("newest earlier"))));
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("stream has stopped"))));
+    }
+
+    #[test]
+    fn a_per_step_stream_keeps_pairing_while_the_flight_stands_still_and_is_left_once_it_ends() {
+        let (mut core, scenario) = core_with(ControllerKind::IntegralBackstepping, 60.0);
+        let t0 = Instant::now();
+        for k in (0..=20).filter(|k| *k != 5) {
+            core.on_reference(&reference(&scenario, k), t0);
+        }
+        for k in 0..5 {
+            assert_eq!(commands(&core.on_odometry(&odometry(&scenario, k), t0)).len(), 1);
+        }
+        // Seconds of wall time without anything (a re-connecting controller, a
+        // waiting lock-step plant): step 5's reference is still waited for.
+        let later = t0 + Duration::from_secs(5);
+        assert!(commands(&core.on_odometry(&odometry(&scenario, 5), later)).is_empty());
+        core.on_reference(&reference(&scenario, 5), later);
+        for k in 6..=20 {
+            assert_eq!(commands(&core.on_odometry(&odometry(&scenario, k), later)).len(), 1);
+        }
+        // The stream ended at step 20 (a reference node that died): step 21 waits
+        // `reference_wait_s`, then flies the last reference; step 22 at once.
+        assert!(commands(&core.on_odometry(&odometry(&scenario, 21), later)).is_empty());
+        let out = core.on_tick(later + Duration::from_millis(600));
+        assert_eq!(commands(&out).len(), 1);
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("stream has stopped"))));
+        assert_eq!(commands(&core.on_odometry(&odometry(&scenario, 22), later)).len(), 1);
     }
 
     #[test]

@@ -128,9 +128,11 @@ def test_bad_input_is_rejected_and_the_vehicle_keeps_flying(ros, launcher, in_pr
     assert (last.rejected_odometry, last.rejected_references) == want, \
         f"counted {(last.rejected_odometry, last.rejected_references)}, sent {want}"
     assert not last.failsafe_active
-    # The controller logged each refusal to /rosout (and stderr).
-    assert flight.controller.stderr().count("rejected odometry") == want[0]
-    assert flight.controller.stderr().count("rejected reference") == want[1]
+    # The controller logged the refusals to /rosout (and stderr), throttled: the
+    # first of each kind at once, the rest counted (every one is in `status`).
+    log = flight.controller.stderr()
+    assert 1 <= log.count("rejected odometry") <= want[0], log
+    assert 1 <= log.count("rejected reference") <= want[1], log
 
     # It kept flying: every step, and the same flight as without the bad input.
     assert report.steps == report.planned_steps and not report.figures["diverged"], report.text

@@ -248,6 +248,11 @@ impl PlantCore {
         &self.config.scenario
     }
 
+    /// Whether references are paired with the flown steps for the figures.
+    pub fn records_reference(&self) -> bool {
+        self.config.record_reference
+    }
+
     /// Lock-step or real time.
     pub fn timing(&self) -> Timing {
         self.config.timing

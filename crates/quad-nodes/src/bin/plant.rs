@@ -220,6 +220,7 @@ async fn fly(
     let scenario = core.scenario().clone();
     let dt = scenario.dt_s;
     let realtime = core.timing() == Timing::RealTime;
+    let record_reference = core.records_reference();
     log(
         node,
         LogLevel::Info,
@@ -273,7 +274,9 @@ async fn fly(
                     say(node, notices);
                 }
             }
-            Some(received) = references.next() => {
+            // Not read at all when the figures are off: decoding 1,000
+            // references a second costs the lock-step loop a tenth of its rate.
+            Some(received) = references.next(), if record_reference => {
                 if let Ok((reference, _)) = received {
                     say(node, core.on_reference(&reference));
                 }
@@ -286,8 +289,11 @@ async fn fly(
                 say(node, core.on_period(deadline.elapsed()));
             }
         }
+        // Taken every time, written when there is an output: the core keeps
+        // nothing it has handed over.
+        let recorded = core.take_recorded();
         if let Some(o) = output {
-            o.write(&core.take_recorded())?;
+            o.write(&recorded)?;
         }
         if core.steps() > steps_before {
             first_step_wall.get_or_insert_with(Instant::now);
@@ -311,8 +317,9 @@ async fn fly(
             _ => break,
         }
     }
+    let recorded = core.take_recorded();
     if let Some(o) = output {
-        o.write(&core.take_recorded())?;
+        o.write(&recorded)?;
     }
     Ok(run)
 }

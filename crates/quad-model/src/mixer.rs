@@ -61,8 +61,14 @@ pub struct Allocation {
     pub rotor_thrusts_n: [f64; 4],
     /// The wrench those rotor thrusts produce (equal to the request unless saturated).
     pub achieved: Wrench,
-    /// True when the request had to be changed to fit the rotor limits.
+    /// True when the request had to be changed to fit the rotor limits
+    /// (`rotor_floor || rotor_ceiling`, or a request that is not a number).
     pub saturated: bool,
+    /// True when the exact solution asked a rotor for less than 0 N (rotors only
+    /// push: the law asked for less thrust, or more moment, than they can give).
+    pub rotor_floor: bool,
+    /// True when the exact solution asked a rotor for more than its maximum thrust.
+    pub rotor_ceiling: bool,
 }
 
 /// The linear map between the four rotor thrusts and the wrench, with its inverse.
@@ -140,8 +146,12 @@ impl Mixer {
                 rotor_thrusts_n: exact,
                 achieved: *wrench,
                 saturated: false,
+                rotor_floor: false,
+                rotor_ceiling: false,
             };
         }
+        let rotor_floor = exact.iter().any(|t| *t < 0.0);
+        let rotor_ceiling = exact.iter().any(|t| *t > max);
         let column = |w: Wrench| self.rotor_thrusts_unlimited(&w);
         let roll_pitch = column(Wrench {
             thrust_n: 0.0,
@@ -192,6 +202,8 @@ impl Mixer {
             achieved: self.wrench(&rotor_thrusts_n),
             // The exact solution did not fit, so something gave way.
             saturated: true,
+            rotor_floor,
+            rotor_ceiling,
         }
     }
 }

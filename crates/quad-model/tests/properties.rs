@@ -268,3 +268,29 @@ fn yaw_gives_way_first_when_rotors_saturate() {
         "yaw reduced"
     );
 }
+
+#[test]
+fn allocation_says_which_rotor_limit_bound() {
+    let model = Quadrotor::new(VehicleParams::nominal()).expect("valid");
+    let mixer = model.mixer();
+    let allocate = |thrust_n: f64, roll_nm: f64| {
+        mixer.allocate(&Wrench {
+            thrust_n,
+            moment_nm: Vector3::new(roll_nm, 0.0, 0.0),
+        })
+    };
+    // Less than nothing: every rotor at 0 N, the floor bound.
+    let down = allocate(-5.0, 0.0);
+    assert_eq!(down.rotor_thrusts_n, [0.0; 4]);
+    assert!(down.saturated && down.rotor_floor && !down.rotor_ceiling);
+    // More than four full rotors: the ceiling.
+    let up = allocate(50.0, 0.0);
+    assert_eq!(up.rotor_thrusts_n, [10.0; 4]);
+    assert!(up.saturated && up.rotor_ceiling && !up.rotor_floor);
+    // A roll moment larger than the rotors' range at hover thrust: both ends.
+    let both = allocate(20.0, 5.0);
+    assert!(both.saturated && both.rotor_floor && both.rotor_ceiling);
+    // Inside the limits: neither.
+    let fine = allocate(20.0, 0.1);
+    assert!(!fine.saturated && !fine.rotor_floor && !fine.rotor_ceiling);
+}

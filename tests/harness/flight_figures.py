@@ -53,6 +53,8 @@ class MetricsParams:
     recovery_band_m: float = 0.1
     steady_state_window_s: float = 5.0
     divergence_error_m: float = 10.0
+    lost_track_error_m: float = 1.0
+    lost_track_time_s: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -269,6 +271,11 @@ def build_track(odometry: Iterable[Any], references: Iterable[Any], steps: int, 
 # --------------------------------------------------------------------------------
 
 
+#: The limit columns of quadsim's CSV (and quad_sim's `BindingLimits`), in the
+#: order of the `*_fraction` keys of metrics.json.
+LIMITS = ("rotor_floor", "rotor_ceiling", "tilt_limit", "thrust_boost_cap")
+
+
 @dataclass(frozen=True)
 class Track:
     """Position, reference and tilt at some steps (in step order), as arrays for
@@ -282,10 +289,13 @@ class Track:
     tilt_rad: np.ndarray  # (n,)
     dt_s: float
     saturated: Optional[np.ndarray] = None  # bool, (n,)
+    #: Which limits bound, per step: (n, 4) bool, columns LIMITS; only with `saturated`.
+    limits: Optional[np.ndarray] = None
 
     @staticmethod
     def from_steps(steps: Sequence[int], dt_s: float, positions: Sequence[Vec3], references: Sequence[Vec3],
-                   tilts: Sequence[float], saturated: Optional[Sequence[bool]] = None) -> "Track":
+                   tilts: Sequence[float], saturated: Optional[Sequence[bool]] = None,
+                   limits: Optional[Sequence[Sequence[bool]]] = None) -> "Track":
         ks = np.asarray(steps, dtype=np.int64)
         return Track(
             steps=ks,
@@ -296,6 +306,7 @@ class Track:
             tilt_rad=np.asarray(tilts, dtype=np.float64),
             dt_s=dt_s,
             saturated=None if saturated is None else np.asarray(saturated, dtype=bool),
+            limits=None if limits is None else np.asarray(limits, dtype=bool).reshape(-1, len(LIMITS)),
         )
 
     def __len__(self) -> int:
@@ -326,7 +337,14 @@ class Metrics:
     max_tilt_rad: float
     #: None when the series does not say which steps saturated (messages do not).
     saturation_fraction: Optional[float]
+    #: The share of each limit (None as `saturation_fraction`).
+    rotor_floor_fraction: Optional[float]
+    rotor_ceiling_fraction: Optional[float]
+    tilt_limit_fraction: Optional[float]
+    thrust_boost_cap_fraction: Optional[float]
     diverged: bool
+    #: The error stayed above `lost_track_error_m` for `lost_track_time_s` after the transient.
+    lost_track: bool
     steps: int
 
     def as_dict(self) -> dict[str, Any]:
@@ -348,6 +366,9 @@ class MetricsRecorder:
         self.max_tilt = 0.0
         self.last_outside_band_s: Optional[float] = None
         self.saturated_steps = 0
+        self.limit_steps = [0] * len(LIMITS)
+        self.steps_outside_track = 0
+        self.lost_track = False
 
     def diverges(self, position_m: Sequence[float], tilt_rad: float, error_m: float) -> bool:
         """`MetricsRecorder::diverges` on what a message carries: non-finite position
@@ -356,11 +377,14 @@ class MetricsRecorder:
                 or tilt_rad > math.pi / 2
                 or not error_m <= self.params.divergence_error_m)
 
-    def record(self, t_s: float, error_m: float, tilt_rad: float, saturated: bool = False) -> None:
+    def record(self, t_s: float, error_m: float, tilt_rad: float, saturated: bool = False,
+               limits: Sequence[bool] = (False,) * len(LIMITS)) -> None:
         e2 = error_m * error_m
         if tilt_rad > self.max_tilt:  # f64::max
             self.max_tilt = tilt_rad
         self.saturated_steps += int(saturated)
+        for i, bound in enumerate(limits):
+            self.limit_steps[i] += int(bound)
         if t_s >= self.steady_from_s:
             self.sum_steady += error_m
             self.n_steady += 1
@@ -378,6 +402,13 @@ class MetricsRecorder:
             if not after_onset:
                 self.sum_sq_before += e2
                 self.n_before += 1
+            # counted in steps, as Rust does
+            if error_m > self.params.lost_track_error_m:
+                self.steps_outside_track += 1
+                if self.steps_outside_track * self.dt_s >= self.params.lost_track_time_s - 0.5 * self.dt_s:
+                    self.lost_track = True
+            else:
+                self.steps_outside_track = 0
 
     def recovery_time_s(self, diverged: bool) -> Optional[float]:
         """From the onset until the error stays inside the band; None when it is
@@ -395,6 +426,9 @@ class MetricsRecorder:
         def rms(total: float, n: int) -> Optional[float]:
             return math.sqrt(total / n) if n > 0 else None
 
+        def fraction(n: int) -> Optional[float]:
+            return (n / steps if steps > 0 else 0.0) if saturation_known else None
+
         return Metrics(
             rmse_m=rms(self.sum_sq_all, self.n_all),
             rmse_before_disturbance_m=rms(self.sum_sq_before, self.n_before),
@@ -403,8 +437,13 @@ class MetricsRecorder:
             recovery_time_s=self.recovery_time_s(diverged),
             steady_state_error_m=self.sum_steady / self.n_steady if self.n_steady > 0 else None,
             max_tilt_rad=self.max_tilt,
-            saturation_fraction=(self.saturated_steps / steps if steps > 0 else 0.0) if saturation_known else None,
+            saturation_fraction=fraction(self.saturated_steps),
+            rotor_floor_fraction=fraction(self.limit_steps[0]),
+            rotor_ceiling_fraction=fraction(self.limit_steps[1]),
+            tilt_limit_fraction=fraction(self.limit_steps[2]),
+            thrust_boost_cap_fraction=fraction(self.limit_steps[3]),
             diverged=diverged,
+            lost_track=self.lost_track,
             steps=steps,
         )
 
@@ -414,13 +453,14 @@ def tracking_figures(track: Track, scenario: Scenario) -> Metrics:
     order, stopping (diverged) at the first step that diverges."""
     recorder = MetricsRecorder(scenario)
     saturated = track.saturated.tolist() if track.saturated is not None else [False] * len(track)
+    limits = track.limits.tolist() if track.limits is not None else [[False] * len(LIMITS)] * len(track)
     done, diverged = 0, False
-    for t, p, e, tilt, sat in zip(track.t_s.tolist(), track.position_m.tolist(), track.error_m.tolist(),
-                                  track.tilt_rad.tolist(), saturated):
+    for t, p, e, tilt, sat, bound in zip(track.t_s.tolist(), track.position_m.tolist(), track.error_m.tolist(),
+                                         track.tilt_rad.tolist(), saturated, limits):
         if recorder.diverges(p, tilt, e):
             diverged = True
             break
-        recorder.record(t, e, tilt, sat)
+        recorder.record(t, e, tilt, sat, bound)
         done += 1
     return recorder.finish(done, diverged, saturation_known=track.saturated is not None)
 
@@ -490,8 +530,9 @@ def hold_window_figures(pairing: Pairing, track: Track, scenario: Scenario, star
 def read_quadsim_csv(path: str | Path, dt_s: float) -> Track:
     """A CSV time series of `quadsim` or the plant (one row per recorded step;
     columns by name: t_s, ref_{x,y,z}_m, {x,y,z}_m, roll_rad, pitch_rad, saturated,
-    ... as crates/quadsim/src/report.rs `CSV_COLUMNS` documents them)."""
-    steps, positions, references, tilts, saturated = [], [], [], [], []
+    ... as crates/quad-sim/src/record/samples.rs `CSV_COLUMNS` documents them;
+    the limit columns LIMITS read as 0 where a file has none)."""
+    steps, positions, references, tilts, saturated, limits = [], [], [], [], [], []
     with open(path, newline="", encoding="utf-8") as f:
         for row in csv.DictReader(f):
             steps.append(round_half_away(float(row["t_s"]) / dt_s))
@@ -499,7 +540,8 @@ def read_quadsim_csv(path: str | Path, dt_s: float) -> Track:
             references.append((float(row["ref_x_m"]), float(row["ref_y_m"]), float(row["ref_z_m"])))
             tilts.append(tilt_from_euler(float(row["roll_rad"]), float(row["pitch_rad"])))
             saturated.append(row["saturated"] == "1")
-    return Track.from_steps(steps, dt_s, positions, references, tilts, saturated)
+            limits.append([row.get(name, "0") == "1" for name in LIMITS])
+    return Track.from_steps(steps, dt_s, positions, references, tilts, saturated, limits)
 
 
 def max_deviation(track: Track, other: Track, first_step: int = 0) -> float:

@@ -5,6 +5,7 @@ series against the metrics.json it wrote (the Rust recorder), to 1e-9."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import subprocess
@@ -58,7 +59,8 @@ def test_figures_of_a_small_series_are_the_hand_computed_ones():
     assert m.steady_state_error_m == pytest.approx((0.08 + 0.0) / 2)
     assert m.max_tilt_rad == 0.35
     assert m.saturation_fraction is None  # a track from messages does not know
-    assert (m.diverged, m.steps) == (False, 10)
+    assert m.tilt_limit_fraction is None and m.rotor_floor_fraction is None
+    assert (m.diverged, m.lost_track, m.steps) == (False, False, 10)
 
 
 def test_the_transient_is_left_out_of_every_rmse_but_not_of_the_peak_after_onset():
@@ -101,6 +103,28 @@ def test_saturation_fraction_when_the_series_has_it():
     t = ff.Track.from_steps(t.steps, t.dt_s, t.position_m, t.reference_m, t.tilt_rad,
                             saturated=[True, False, True] + [False] * 7)
     assert ff.tracking_figures(t, SMALL).saturation_fraction == pytest.approx(0.2)
+    t = ff.Track.from_steps(t.steps, t.dt_s, t.position_m, t.reference_m, t.tilt_rad,
+                            saturated=[True, False, True] + [False] * 7,
+                            limits=[[True, False, False, False], [False] * 4,
+                                    [False, False, True, False]] + [[False] * 4] * 7)
+    m = ff.tracking_figures(t, SMALL)
+    assert (m.rotor_floor_fraction, m.rotor_ceiling_fraction) == (pytest.approx(0.1), 0.0)
+    assert (m.tilt_limit_fraction, m.thrust_boost_cap_fraction) == (pytest.approx(0.1), 0.0)
+
+
+def test_lost_track_needs_the_error_above_its_bound_for_the_whole_time():
+    # 0.5 s steps, transient 1 s; 1.5 m for 1.5 s (3 steps) then 0: lost with a
+    # 1.5 s time, not with 2 s; nor when the run of steps is broken.
+    def figures(errors, time_s):
+        metrics = dataclasses.replace(SMALL.metrics, lost_track_error_m=1.0, lost_track_time_s=time_s)
+        return ff.tracking_figures(track_of(errors), dataclasses.replace(SMALL, metrics=metrics))
+
+    errors = [0.0, 0.0, 1.5, 1.5, 1.5] + [0.0] * 5
+    assert figures(errors, 1.5).lost_track
+    assert not figures(errors, 2.0).lost_track
+    assert not figures([0.0, 0.0, 1.5, 0.5, 1.5, 1.5] + [0.0] * 4, 1.5).lost_track
+    # before the transient it does not count
+    assert not figures([1.5, 1.5, 1.5] + [0.0] * 7, 1.5).lost_track
 
 
 def test_after_a_failsafe_back_inside_the_band_counts_once_it_stays_there():

@@ -35,6 +35,10 @@ def test_the_custom_messages_have_the_fields_of_the_msg_files():
         "moment_nm": "geometry_msgs/Vector3",
         "rotor_thrusts_n": "double[4]",
         "saturated": "boolean",
+        "rotor_floor": "boolean",
+        "rotor_ceiling": "boolean",
+        "tilt_limit": "boolean",
+        "thrust_boost_cap": "boolean",
     }
     assert list(TrajectoryReference.get_fields_and_field_types()) == [
         "header", "position", "velocity", "acceleration", "jerk", "yaw", "yaw_rate", "yaw_acceleration",
@@ -51,6 +55,10 @@ def test_the_custom_messages_have_the_fields_of_the_msg_files():
         "rejected_odometry": "uint64",
         "rejected_references": "uint64",
         "failsafe_active": "boolean",
+        "rotor_floor": "boolean",
+        "rotor_ceiling": "boolean",
+        "tilt_limit": "boolean",
+        "thrust_boost_cap": "boolean",
     }
 
 

@@ -42,7 +42,9 @@
 //! `x''_des = x''_r + c_i e_i' + lambda_i e_i + e_i - c_{i+1} e_{i+1}`; then
 //! `V = (e_i^2 + lambda_i chi^2 + e_{i+1}^2) / 2` has `V' = -c_i e_i^2 - c_{i+1} e_{i+1}^2`,
 //! and a constant disturbance leaves no steady-state error. Integrators are clamped
-//! (`integral_limit_*`) and frozen while the rotors saturate (anti-windup).
+//! (`integral_limit_*`) and, by conditional integration, held while a limit (rotor
+//! floor or ceiling, tilt limit, thrust boost cap) cuts the demand they drive in
+//! the direction they would push it (`common::WindupGuard`, the PID's rule too).
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -51,8 +53,8 @@ use quad_model::validate::{all_in_range, all_in_range_open_min, in_range_open_mi
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::common::{
-    check_inputs, collective_thrust_n, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput,
-    Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
+    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, wrap_angle, ControlError,
+    ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators, WindupGuard,
 };
 use crate::trajectory::Reference;
 
@@ -223,7 +225,7 @@ pub struct BacksteppingController {
     roll_filter: CommandFilter,
     pitch_filter: CommandFilter,
     filters_initialised: bool,
-    last_saturated: bool,
+    guard: WindupGuard,
     status: ControllerStatus,
 }
 
@@ -277,7 +279,7 @@ impl BacksteppingController {
             roll_filter: CommandFilter::default(),
             pitch_filter: CommandFilter::default(),
             filters_initialised: false,
-            last_saturated: false,
+            guard: WindupGuard::default(),
             status: ControllerStatus::default(),
         }
     }
@@ -291,6 +293,13 @@ impl BacksteppingController {
 /// One backstepping step on a scalar subsystem with `error = x_r - x`,
 /// `error_rate = x'_r - x'`: returns (desired second derivative, the rate error
 /// `e_{i+1} = x' - x'_r - c_i e_i - lambda chi`, the Lyapunov value).
+///
+/// `integral_rate` is `chi'` on this step: `e_i` while the integrator runs, 0
+/// while the anti-windup holds it (or its clamp stops it). The law's
+/// `lambda e_i` term is the derivative of the virtual control's `lambda chi`,
+/// so it is `lambda chi'`: with the integrator held, the law is plain
+/// backstepping with the held `lambda chi` as an offset, not a stiffer one.
+#[allow(clippy::too_many_arguments)] // One scalar per term of the law.
 fn backstep_axis(
     error: f64,
     error_rate: f64,
@@ -299,9 +308,10 @@ fn backstep_axis(
     c_next: f64,
     lambda: f64,
     integral: f64,
+    integral_rate: f64,
 ) -> (f64, f64, f64) {
     let e_next = -error_rate - c_i * error - lambda * integral;
-    let accel = reference_accel + c_i * error_rate + lambda * error + error - c_next * e_next;
+    let accel = reference_accel + c_i * error_rate + lambda * integral_rate + error - c_next * e_next;
     let lyapunov = 0.5 * (error * error + lambda * integral * integral + e_next * e_next);
     (accel, e_next, lyapunov)
 }
@@ -319,8 +329,7 @@ impl Controller for BacksteppingController {
         // Position and altitude subsystems (x, y: ours; z: eq. (20), u1).
         let position_error = reference.position_m - state.position_m;
         let velocity_error = reference.velocity_mps - state.velocity_mps;
-        self.integrators
-            .integrate_position(&position_error, dt_s, self.last_saturated);
+        let position_integral_rate = self.integrators.integrate_position(&position_error, dt_s, &self.guard);
         let mut accel_des = Vector3::zeros();
         let mut lyapunov = [0.0; 6];
         for axis in 0..3 {
@@ -332,14 +341,16 @@ impl Controller for BacksteppingController {
                 self.gains.velocity[axis],
                 self.lambda.position[axis],
                 self.integrators.position_m_s[axis],
+                position_integral_rate[axis],
             );
             accel_des[axis] = a;
             lyapunov[axis] = v;
         }
-        let thrust_n = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
+        let thrust = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
 
         // Desired roll and pitch, smoothed with their derivatives by the command filter.
-        let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, self.gains.max_tilt_rad, 0.2 * g);
+        let desired = desired_attitude(&accel_des, g, angles.yaw_rad, self.gains.max_tilt_rad, 0.2 * g);
+        let (roll_des, pitch_des) = (desired.roll_rad, desired.pitch_rad);
         if !self.filters_initialised {
             // Start the filters at the vehicle's own attitude, at rest, so the
             // commanded attitude leaves from where the vehicle is (no jump at start-up
@@ -367,8 +378,7 @@ impl Controller for BacksteppingController {
         let mut attitude_error = eta_r - eta;
         attitude_error.z = wrap_angle(attitude_error.z);
         let attitude_rate_error = eta_rate_r - euler_rates;
-        self.integrators
-            .integrate_attitude(&attitude_error, dt_s, self.last_saturated);
+        let attitude_integral_rate = self.integrators.integrate_attitude(&attitude_error, dt_s, &self.guard);
         let mut eta_accel_des = Vector3::zeros();
         for axis in 0..3 {
             let (a, _, v) = backstep_axis(
@@ -379,6 +389,7 @@ impl Controller for BacksteppingController {
                 self.gains.rate[axis],
                 self.lambda.attitude[axis],
                 self.integrators.attitude_rad_s[axis],
+                attitude_integral_rate[axis],
             );
             eta_accel_des[axis] = a;
             lyapunov[3 + axis] = v;
@@ -403,17 +414,26 @@ impl Controller for BacksteppingController {
         let angular_accel_des = e * eta_accel_des + e_dot * euler_rates;
         let moment_nm = self.inertia * angular_accel_des + w.cross(&(self.inertia * w));
 
-        let requested = Wrench { thrust_n, moment_nm };
+        let requested = Wrench {
+            thrust_n: thrust.thrust_n,
+            moment_nm,
+        };
         let allocation = self.mixer.allocate(&requested);
-        self.last_saturated = allocation.saturated;
+        let limits = binding_limits(&desired, &thrust, &allocation);
+        self.guard = WindupGuard::after(desired.tilt_cut_mps2, &thrust, &requested, &allocation);
         self.status = ControllerStatus {
             position_error_m: position_error,
             attitude_error_rad: attitude_error,
             lyapunov: Some(lyapunov),
-            saturated: allocation.saturated,
+            saturated: limits.any(),
             desired_roll_pitch_rad: [roll_des, pitch_des],
+            limits,
         };
-        Ok(ControlOutput { requested, allocation })
+        Ok(ControlOutput {
+            requested,
+            allocation,
+            limits,
+        })
     }
 
     fn reset(&mut self) {
@@ -421,7 +441,7 @@ impl Controller for BacksteppingController {
         self.roll_filter = CommandFilter::default();
         self.pitch_filter = CommandFilter::default();
         self.filters_initialised = false;
-        self.last_saturated = false;
+        self.guard = WindupGuard::default();
         self.status = ControllerStatus::default();
     }
 

@@ -17,7 +17,8 @@ pub mod trajectory;
 
 pub use backstepping::{BacksteppingController, BacksteppingGains, IntegralBacksteppingGains};
 pub use common::{
-    ControlError, ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, UnknownController,
+    BindingLimits, ControlError, ControlOutput, Controller, ControllerKind, ControllerStatus, DesiredAttitude,
+    FlightState, Handover, UnknownController,
 };
 pub use pid::{PidController, PidGains};
 pub use trajectory::{Reference, Trajectory, TrajectoryParams};

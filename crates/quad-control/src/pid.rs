@@ -12,7 +12,9 @@
 //!   `M_i = I_i (kp e + ki integral(e) + kd (eta'_d - eta'))`, with `eta'_d` zero for
 //!   roll and pitch (the PID does not know how its set-point moves) and the
 //!   reference yaw rate for yaw. Gains are per unit inertia (1/s^2, 1/s^3, 1/s).
-//! - Anti-windup: each integrator is clamped and frozen while the rotors saturate.
+//! - Anti-windup: each integrator is clamped and, by conditional integration, held
+//!   while a limit cuts its demand in the direction it would push it (the rule of
+//!   integral backstepping too: `common::WindupGuard`).
 //!
 //! # Fair tuning
 //!
@@ -31,8 +33,8 @@ use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::IntegralBacksteppingGains;
 use crate::common::{
-    check_inputs, collective_thrust_n, desired_roll_pitch, euler_state, wrap_angle, ControlError, ControlOutput,
-    Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
+    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, wrap_angle, ControlError,
+    ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators, WindupGuard,
 };
 use crate::trajectory::Reference;
 
@@ -114,7 +116,7 @@ pub struct PidController {
     mixer: Mixer,
     inertia: Matrix3<f64>,
     integrators: Integrators,
-    last_saturated: bool,
+    guard: WindupGuard,
     status: ControllerStatus,
 }
 
@@ -128,7 +130,7 @@ impl PidController {
             vehicle: vehicle.clone(),
             mixer: Mixer::new(vehicle),
             inertia: Matrix3::from_diagonal(&Vector3::from(vehicle.inertia_kg_m2)),
-            last_saturated: false,
+            guard: WindupGuard::default(),
             status: ControllerStatus::default(),
         })
     }
@@ -152,41 +154,49 @@ impl Controller for PidController {
 
         let position_error = reference.position_m - state.position_m;
         let velocity_error = reference.velocity_mps - state.velocity_mps;
-        self.integrators
-            .integrate_position(&position_error, dt_s, self.last_saturated);
+        self.integrators.integrate_position(&position_error, dt_s, &self.guard);
         let accel_des = Vector3::from(k.position_kp).component_mul(&position_error)
             + Vector3::from(k.position_ki).component_mul(&self.integrators.position_m_s)
             + Vector3::from(k.position_kd).component_mul(&velocity_error);
-        let thrust_n = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
-        let (roll_des, pitch_des) = desired_roll_pitch(&accel_des, g, angles.yaw_rad, k.max_tilt_rad, 0.2 * g);
+        let thrust = collective_thrust_n(&self.vehicle, accel_des.z, &angles);
+        let desired = desired_attitude(&accel_des, g, angles.yaw_rad, k.max_tilt_rad, 0.2 * g);
+        let (roll_des, pitch_des) = (desired.roll_rad, desired.pitch_rad);
 
         let mut attitude_error = Vector3::new(roll_des, pitch_des, reference.yaw_rad)
             - Vector3::new(angles.roll_rad, angles.pitch_rad, angles.yaw_rad);
         attitude_error.z = wrap_angle(attitude_error.z);
-        self.integrators
-            .integrate_attitude(&attitude_error, dt_s, self.last_saturated);
+        self.integrators.integrate_attitude(&attitude_error, dt_s, &self.guard);
         let rate_error = Vector3::new(0.0, 0.0, reference.yaw_rate_radps) - euler_rates;
         let angular_accel_des = Vector3::from(k.attitude_kp).component_mul(&attitude_error)
             + Vector3::from(k.attitude_ki).component_mul(&self.integrators.attitude_rad_s)
             + Vector3::from(k.attitude_kd).component_mul(&rate_error);
         let moment_nm = self.inertia * angular_accel_des;
 
-        let requested = Wrench { thrust_n, moment_nm };
+        let requested = Wrench {
+            thrust_n: thrust.thrust_n,
+            moment_nm,
+        };
         let allocation = self.mixer.allocate(&requested);
-        self.last_saturated = allocation.saturated;
+        let limits = binding_limits(&desired, &thrust, &allocation);
+        self.guard = WindupGuard::after(desired.tilt_cut_mps2, &thrust, &requested, &allocation);
         self.status = ControllerStatus {
             position_error_m: position_error,
             attitude_error_rad: attitude_error,
             lyapunov: None,
-            saturated: allocation.saturated,
+            saturated: limits.any(),
             desired_roll_pitch_rad: [roll_des, pitch_des],
+            limits,
         };
-        Ok(ControlOutput { requested, allocation })
+        Ok(ControlOutput {
+            requested,
+            allocation,
+            limits,
+        })
     }
 
     fn reset(&mut self) {
         self.integrators.clear();
-        self.last_saturated = false;
+        self.guard = WindupGuard::default();
         self.status = ControllerStatus::default();
     }
 

@@ -33,7 +33,7 @@
 use nalgebra::{Quaternion as NaQuaternion, UnitQuaternion, Vector3 as NaVector3};
 use serde::{Deserialize, Serialize};
 
-use quad_control::{ControlOutput, ControllerKind, FlightState, Reference};
+use quad_control::{BindingLimits, ControlOutput, ControllerKind, FlightState, Reference};
 
 use crate::quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
 use crate::std_types::{Header, Odometry, Pose, PoseWithCovariance, Time, Twist, TwistWithCovariance, Vector3};
@@ -399,16 +399,32 @@ pub fn reference_from_msg(msg: &TrajectoryReference, limits: &ReferenceLimits) -
 }
 
 /// The rotor command of a controller output, in frame `base_link`: the rotor
-/// thrusts of the allocation and the wrench they achieve (equal to the requested
-/// wrench unless `saturated`).
+/// thrusts of the allocation, the wrench they achieve (equal to the requested
+/// wrench unless a rotor limit bound) and which limits bound.
 pub fn rotor_command_from_output(stamp: Time, output: &ControlOutput) -> RotorCommand {
     let allocation = &output.allocation;
+    let limits = &output.limits;
     RotorCommand {
         header: Header::new(stamp, BASE_LINK_FRAME),
         collective_thrust_n: allocation.achieved.thrust_n,
         moment_nm: allocation.achieved.moment_nm.into(),
         rotor_thrusts_n: allocation.rotor_thrusts_n,
-        saturated: allocation.saturated,
+        saturated: output.saturated(),
+        rotor_floor: limits.rotor_floor,
+        rotor_ceiling: limits.rotor_ceiling,
+        tilt_limit: limits.tilt,
+        thrust_boost_cap: limits.thrust_boost,
+    }
+}
+
+/// The limits a command says bound (the plant records them with the step it
+/// flies on the command, as the in-process loop does with the controller's output).
+pub fn limits_from_command(command: &RotorCommand) -> BindingLimits {
+    BindingLimits {
+        rotor_floor: command.rotor_floor,
+        rotor_ceiling: command.rotor_ceiling,
+        tilt: command.tilt_limit,
+        thrust_boost: command.thrust_boost_cap,
     }
 }
 
@@ -483,6 +499,10 @@ pub fn status_to_msg(
         rejected_odometry: counters.rejected_odometry,
         rejected_references: counters.rejected_references,
         failsafe_active: counters.failsafe_active,
+        rotor_floor: status.limits.rotor_floor,
+        rotor_ceiling: status.limits.rotor_ceiling,
+        tilt_limit: status.limits.tilt,
+        thrust_boost_cap: status.limits.thrust_boost,
     }
 }
 
@@ -766,9 +786,15 @@ mod tests {
     fn nominal_output(wrench: Wrench) -> (ControlOutput, f64) {
         let params = VehicleParams::default();
         let mixer = Mixer::new(&params);
+        let allocation = mixer.allocate(&wrench);
         let output = ControlOutput {
             requested: wrench,
-            allocation: mixer.allocate(&wrench),
+            allocation,
+            limits: BindingLimits {
+                rotor_floor: allocation.rotor_floor,
+                rotor_ceiling: allocation.rotor_ceiling,
+                ..BindingLimits::default()
+            },
         };
         (output, mixer.max_thrust_n())
     }
@@ -797,7 +823,8 @@ mod tests {
             moment_nm: NaVector3::new(0.0, 0.0, 5.0),
         });
         let command = rotor_command_from_output(stamp(), &saturated);
-        assert!(command.saturated);
+        assert!(command.saturated && command.rotor_ceiling && !command.rotor_floor);
+        assert_eq!(limits_from_command(&command), saturated.limits);
         assert_eq!(command.collective_thrust_n, saturated.allocation.achieved.thrust_n);
         assert!(command.collective_thrust_n < 1e3);
         assert_eq!(
@@ -805,6 +832,20 @@ mod tests {
             saturated.allocation.achieved.moment_nm
         );
         assert!(rotor_thrusts_from_command(&command, max).is_ok());
+
+        // A limit of the law (here the tilt limit) saturates a command whose
+        // rotors fit: `saturated` is any limit, and each is carried.
+        let tilted = ControlOutput {
+            limits: BindingLimits {
+                tilt: true,
+                ..BindingLimits::default()
+            },
+            ..output
+        };
+        let command = rotor_command_from_output(stamp(), &tilted);
+        assert!(command.saturated && command.tilt_limit);
+        assert!(!(command.rotor_floor || command.rotor_ceiling || command.thrust_boost_cap));
+        assert_eq!(limits_from_command(&command), tilted.limits);
     }
 
     #[test]
@@ -874,6 +915,11 @@ mod tests {
             lyapunov: None,
             saturated: true,
             desired_roll_pitch_rad: [0.05, -0.04],
+            limits: BindingLimits {
+                rotor_floor: true,
+                thrust_boost: true,
+                ..BindingLimits::default()
+            },
         };
         let msg = status_to_msg(stamp(), ControllerKind::Pid, &pid, &counters);
         assert_eq!(msg.active_controller, "pid");
@@ -886,6 +932,7 @@ mod tests {
         assert_eq!(msg.desired_roll_pitch, [0.05, -0.04]);
         assert_eq!((msg.rejected_odometry, msg.rejected_references), (3, 1));
         assert!(msg.failsafe_active);
+        assert!(msg.rotor_floor && msg.thrust_boost_cap && !msg.rotor_ceiling && !msg.tilt_limit);
 
         let backstepping = quad_control::ControllerStatus {
             lyapunov: Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),

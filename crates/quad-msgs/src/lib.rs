@@ -26,9 +26,9 @@ pub mod quadrotor;
 pub mod std_types;
 
 pub use convert::{
-    flight_state_from_odometry, frame_matches, odometry_from_state, reference_from_msg, reference_to_msg,
-    rotor_command_from_output, rotor_thrusts_from_command, status_to_msg, InputError, ReferenceLimits, StateLimits,
-    StatusCounters, BASE_LINK_FRAME, ODOM_FRAME, ROTOR_THRUST_TOLERANCE,
+    flight_state_from_odometry, frame_matches, limits_from_command, odometry_from_state, reference_from_msg,
+    reference_to_msg, rotor_command_from_output, rotor_thrusts_from_command, status_to_msg, InputError,
+    ReferenceLimits, StateLimits, StatusCounters, BASE_LINK_FRAME, ODOM_FRAME, ROTOR_THRUST_TOLERANCE,
 };
 pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
 pub use std_types::{

@@ -20,8 +20,16 @@ pub struct RotorCommand {
     /// Per-rotor thrust commands, N, in PX4 "Quadrotor X" numbering (see
     /// [`quad_model::mixer`]); each in [0, rotor max thrust].
     pub rotor_thrusts_n: [f64; 4],
-    /// True when the allocation had to change the request to fit the rotor limits.
+    /// True when a limit cut what the law asked for (any of the four below).
     pub saturated: bool,
+    /// A rotor was asked for less than 0 N.
+    pub rotor_floor: bool,
+    /// A rotor was asked for more than its maximum thrust.
+    pub rotor_ceiling: bool,
+    /// The tilt limit cut the position loop's acceleration.
+    pub tilt_limit: bool,
+    /// The thrust law's tilt compensation was capped.
+    pub thrust_boost_cap: bool,
 }
 
 /// `quadrotor_msgs/msg/TrajectoryReference`: the desired flight state, world frame
@@ -61,7 +69,7 @@ pub struct ControllerStatus {
     pub has_lyapunov: bool,
     /// V of the x, y, z, roll, pitch, yaw subsystems (0 when `has_lyapunov` is false).
     pub lyapunov: [f64; 6],
-    /// True when the last command had to be changed to fit the rotor limits.
+    /// True when a limit cut the last command (any of the four at the end).
     pub saturated: bool,
     /// Desired roll and pitch from the position loop, rad.
     pub desired_roll_pitch: [f64; 2],
@@ -71,6 +79,14 @@ pub struct ControllerStatus {
     pub rejected_references: u64,
     /// True while the controller commands its failsafe output (stale odometry).
     pub failsafe_active: bool,
+    /// Last command: a rotor was asked for less than 0 N.
+    pub rotor_floor: bool,
+    /// Last command: a rotor was asked for more than its maximum thrust.
+    pub rotor_ceiling: bool,
+    /// Last command: the tilt limit cut the position loop's acceleration.
+    pub tilt_limit: bool,
+    /// Last command: the thrust law's tilt compensation was capped.
+    pub thrust_boost_cap: bool,
 }
 
 crate::ros_message_types! {

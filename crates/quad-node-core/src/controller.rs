@@ -381,6 +381,10 @@ impl ControllerCore {
             moment_nm: allocation.achieved.moment_nm.into(),
             rotor_thrusts_n: allocation.rotor_thrusts_n,
             saturated: allocation.saturated,
+            rotor_floor: allocation.rotor_floor,
+            rotor_ceiling: allocation.rotor_ceiling,
+            tilt_limit: false,
+            thrust_boost_cap: false,
         }));
         out.push(Output::Status(self.status(stamp)));
         out

@@ -23,12 +23,12 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
-use quad_control::{build_controller, Controller, ControllerKind, FlightState, Reference};
+use quad_control::{build_controller, BindingLimits, Controller, ControllerKind, FlightState, Reference};
 use quad_model::attitude::tilt_rad;
 use quad_model::{EulerAngles, ParamError, Quadrotor, VehicleState, Wind};
 use quad_msgs::{
-    odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Odometry, ReferenceLimits, RotorCommand, Time,
-    TrajectoryReference,
+    limits_from_command, odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Odometry,
+    ReferenceLimits, RotorCommand, Time, TrajectoryReference,
 };
 use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
 
@@ -86,15 +86,21 @@ struct Failsafe {
 }
 
 impl Failsafe {
-    fn rotor_thrusts(&mut self, state: &VehicleState, dt_s: f64) -> [f64; 4] {
+    /// The failsafe's actuation: its rotor thrusts and the limits that cut them,
+    /// recorded like a controller's.
+    fn actuation(&mut self, state: &VehicleState, dt_s: f64) -> Actuation {
         let hold = *self.hold.get_or_insert_with(|| {
             let yaw = EulerAngles::from_quaternion(&state.attitude).yaw_rad;
             Reference::hold(state.position_m, yaw)
         });
         match self.controller.update(&FlightState::from(state), &hold, dt_s) {
-            Ok(out) => out.allocation.rotor_thrusts_n,
+            Ok(out) => Actuation::of(&out),
             // Only a non-finite state gets here; nothing can fly it.
-            Err(_) => [0.0; 4],
+            Err(_) => Actuation {
+                rotor_thrusts_n: [0.0; 4],
+                saturated: false,
+                limits: BindingLimits::default(),
+            },
         }
     }
 
@@ -186,8 +192,8 @@ pub struct PlantCore {
     failsafe: Failsafe,
     max_thrust_n: f64,
     reference_limits: ReferenceLimits,
-    /// Real time: the latest valid command and the simulated time it came at.
-    latest_command: Option<([f64; 4], bool, f64)>,
+    /// Real time: the latest valid command (as flown) and the simulated time it came at.
+    latest_command: Option<(Actuation, f64)>,
     /// Flown steps waiting for their reference.
     pending: VecDeque<Sample>,
     references: BTreeMap<(i32, u32), [f64; 3]>,
@@ -309,15 +315,12 @@ impl PlantCore {
         };
         match self.config.timing {
             Timing::LockStep if command.header.stamp == self.stamp() && !self.is_over() => {
-                let notices = self.fly(&Actuation {
-                    rotor_thrusts_n: thrusts,
-                    saturated: command.saturated,
-                });
+                let notices = self.fly(&actuation_of_command(command, thrusts));
                 (CommandOutcome::Stepped, notices)
             }
             Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
             Timing::RealTime => {
-                self.latest_command = Some((thrusts, command.saturated, self.t_s()));
+                self.latest_command = Some((actuation_of_command(command, thrusts), self.t_s()));
                 (CommandOutcome::Kept, Vec::new())
             }
         }
@@ -337,19 +340,16 @@ impl PlantCore {
         let mut notices = Vec::new();
         let fresh = self
             .latest_command
-            .filter(|(_, _, received_t)| t - received_t <= self.config.command_timeout_s);
+            .filter(|(_, received_t)| t - received_t <= self.config.command_timeout_s);
         let actuation = match fresh {
-            Some((thrusts, saturated, _)) => {
+            Some((actuation, _)) => {
                 if self.failsafe.active {
                     self.failsafe.release();
                     notices.push(Notice::info(format!(
                         "commands are back at t = {t:.3} s: failsafe released"
                     )));
                 }
-                Actuation {
-                    rotor_thrusts_n: thrusts,
-                    saturated,
-                }
+                actuation
             }
             None => {
                 if !self.failsafe.active {
@@ -361,10 +361,7 @@ impl PlantCore {
                 }
                 self.failsafe_steps += 1;
                 let state = *self.flight.state();
-                Actuation {
-                    rotor_thrusts_n: self.failsafe.rotor_thrusts(&state, dt_s),
-                    saturated: false,
-                }
+                self.failsafe.actuation(&state, dt_s)
             }
         };
         notices.extend(self.fly(&actuation));
@@ -481,6 +478,17 @@ impl PlantCore {
     }
 }
 
+/// What the plant flies on a checked command: its rotor thrusts, and the limits
+/// the sender says bound (recorded with the step, as the in-process loop records
+/// the controller's own).
+fn actuation_of_command(command: &RotorCommand, rotor_thrusts_n: [f64; 4]) -> Actuation {
+    Actuation {
+        rotor_thrusts_n,
+        saturated: command.saturated,
+        limits: limits_from_command(command),
+    }
+}
+
 /// The stamp of the step a sample records.
 fn step_stamp_of(sample: &Sample, dt_s: f64) -> Time {
     step_stamp((sample.t_s / dt_s).round() as usize, dt_s)
@@ -548,6 +556,47 @@ mod tests {
         assert!(largest <= 1e-12, "largest position difference {largest} m");
         assert!((summary.metrics.rmse_m - in_process.metrics.rmse_m).abs() <= 1e-12);
         assert_eq!(summary.steps_without_reference, 0);
+    }
+
+    #[test]
+    fn a_lockstep_flight_at_the_limits_records_them_as_the_in_process_flight_does() {
+        // A circle out of tilt reach, with an updraft step: tilt limit and rotor floor bind.
+        let mut config = config(Timing::LockStep, 5.0);
+        config.scenario.trajectory = quad_control::TrajectoryParams::Spiral {
+            center_m: [0.0, 0.0, 1.0],
+            radius_m: 2.0,
+            angular_rate_radps: std::f64::consts::TAU / 3.5,
+            climb_rate_mps: 0.0,
+            yaw_rad: 0.0,
+        };
+        config.scenario.wind = quad_model::WindParams::Step {
+            onset_s: 3.5,
+            initial_speed_mps: 0.0,
+            final_speed_mps: 25.0,
+            direction: [0.0, 0.0, 1.0],
+        };
+        let kind = ControllerKind::IntegralBackstepping;
+        let scenario = config.scenario.clone();
+        let (summary, samples) = fly_lockstep(config, kind);
+        let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+        let m = &in_process.metrics;
+        assert!(m.tilt_limit_fraction > 0.3 && m.rotor_floor_fraction > 0.1, "{m:?}");
+        assert!(!m.diverged, "a diverged run ends a step apart in the two loops");
+        assert_eq!(samples.len(), in_process.samples.len());
+        for (a, b) in samples.iter().zip(&in_process.samples) {
+            assert_eq!((a.saturated, a.limits), (b.saturated, b.limits), "t = {}", a.t_s);
+        }
+        let fractions = |m: &Metrics| {
+            [
+                m.saturation_fraction,
+                m.rotor_floor_fraction,
+                m.rotor_ceiling_fraction,
+                m.tilt_limit_fraction,
+                m.thrust_boost_cap_fraction,
+            ]
+        };
+        assert_eq!(fractions(&summary.metrics), fractions(m));
+        assert_eq!(summary.metrics.lost_track, m.lost_track);
     }
 
     #[test]

@@ -4,19 +4,39 @@ use quad_sim::record::ControllerMetrics;
 
 use crate::FlightRecord;
 
+/// A figure, or `-` where it has no value: `None`, or a number that is not
+/// finite (an RMSE with no step after the transient), which metrics.json writes
+/// as `null`. Never `NaN`, which would read as a computed result.
 fn opt(v: Option<f64>, decimals: usize) -> String {
     match v {
         Some(x) if x.is_finite() => format!("{x:.decimals$}"),
-        Some(_) => "NaN".to_owned(),
-        None => "-".to_owned(),
+        _ => "-".to_owned(),
     }
 }
 
-/// The stdout summary: one row per controller (`-` where a figure does not apply,
-/// `never` for a recovery that did not happen).
+fn percent(fraction: f64) -> String {
+    if fraction.is_finite() {
+        format!("{:.1}%", 100.0 * fraction)
+    } else {
+        "-".to_owned()
+    }
+}
+
+fn yes_no(v: bool) -> &'static str {
+    if v {
+        "yes"
+    } else {
+        "no"
+    }
+}
+
+/// The stdout summary: one row per controller (`-` where a figure does not apply
+/// or has no value, `never` for a recovery that did not happen). `saturated` is
+/// the share of steps on which any limit cut the command, then the share of each:
+/// rotor floor, rotor ceiling, tilt limit, thrust boost cap.
 pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
     let mut out = format!(
-        "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13} {:>10} {:>9} {:>8} {:>8}\n",
+        "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13} {:>10} {:>7} {:>7} {:>7} {:>7} {:>9} {:>5} {:>8} {:>8}\n",
         "controller",
         "rmse_m",
         "before_m",
@@ -26,7 +46,12 @@ pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
         "steady_m",
         "max_tilt_deg",
         "saturated",
+        "floor",
+        "ceiling",
+        "tilt",
+        "boost",
         "diverged",
+        "lost",
         "steps",
         "wall_ms"
     );
@@ -38,7 +63,7 @@ pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
             (None, None) => "-".to_owned(),
         };
         out.push_str(&format!(
-            "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13.2} {:>9.1}% {:>9} {:>8} {:>8.1}\n",
+            "{:<22} {:>8} {:>9} {:>9} {:>12} {:>11} {:>9} {:>13} {:>10} {:>7} {:>7} {:>7} {:>7} {:>9} {:>5} {:>8} {:>8}\n",
             flight.kind.as_str(),
             opt(Some(m.rmse_m), 4),
             opt(m.rmse_before_disturbance_m, 4),
@@ -46,14 +71,23 @@ pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
             opt(m.max_error_after_disturbance_m, 4),
             recovery,
             opt(Some(m.steady_state_error_m), 4),
-            m.max_tilt_rad.to_degrees(),
-            100.0 * m.saturation_fraction,
-            if m.diverged { "yes" } else { "no" },
+            opt(Some(m.max_tilt_rad.to_degrees()), 2),
+            percent(m.saturation_fraction),
+            percent(m.rotor_floor_fraction),
+            percent(m.rotor_ceiling_fraction),
+            percent(m.tilt_limit_fraction),
+            percent(m.thrust_boost_cap_fraction),
+            yes_no(m.diverged),
+            yes_no(m.lost_track),
             m.steps,
-            1e3 * flight.wall_time_s,
+            opt(Some(1e3 * flight.wall_time_s), 1),
         ));
     }
     out
+}
+
+fn fraction4(v: f64) -> String {
+    opt(Some(v), 4)
 }
 
 /// The metrics as a Markdown table, one column per controller and one row per
@@ -68,7 +102,7 @@ pub fn markdown_table(flights: &[FlightRecord<'_>]) -> String {
     out.push_str(&"---:|".repeat(flights.len()));
     out.push('\n');
     type Row = (&'static str, fn(&ControllerMetrics) -> String);
-    let rows: [Row; 11] = [
+    let rows: [Row; 16] = [
         ("`rmse_m`", |m| opt(Some(m.metrics.rmse_m), 4)),
         ("`rmse_before_disturbance_m`", |m| {
             opt(m.metrics.rmse_before_disturbance_m, 4)
@@ -86,19 +120,23 @@ pub fn markdown_table(flights: &[FlightRecord<'_>]) -> String {
         ("`steady_state_error_m`", |m| {
             opt(Some(m.metrics.steady_state_error_m), 4)
         }),
-        ("`max_tilt_rad`", |m| {
-            format!(
-                "{:.4} ({:.1} deg)",
-                m.metrics.max_tilt_rad,
-                m.metrics.max_tilt_rad.to_degrees()
-            )
+        ("`max_tilt_rad`", |m| match m.metrics.max_tilt_rad {
+            t if t.is_finite() => format!("{t:.4} ({:.1} deg)", t.to_degrees()),
+            _ => "-".to_owned(),
         }),
-        ("`saturation_fraction`", |m| {
-            format!("{:.4}", m.metrics.saturation_fraction)
+        ("`saturation_fraction`", |m| fraction4(m.metrics.saturation_fraction)),
+        ("`rotor_floor_fraction`", |m| fraction4(m.metrics.rotor_floor_fraction)),
+        ("`rotor_ceiling_fraction`", |m| {
+            fraction4(m.metrics.rotor_ceiling_fraction)
+        }),
+        ("`tilt_limit_fraction`", |m| fraction4(m.metrics.tilt_limit_fraction)),
+        ("`thrust_boost_cap_fraction`", |m| {
+            fraction4(m.metrics.thrust_boost_cap_fraction)
         }),
         ("`diverged`", |m| m.metrics.diverged.to_string()),
+        ("`lost_track`", |m| m.metrics.lost_track.to_string()),
         ("`steps`", |m| m.metrics.steps.to_string()),
-        ("`wall_time_s`", |m| format!("{:.3}", m.wall_time_s)),
+        ("`wall_time_s`", |m| opt(Some(m.wall_time_s), 3)),
     ];
     for (name, cell) in rows {
         out.push_str(&format!("| {name} |"));
@@ -126,7 +164,12 @@ mod tests {
             steady_state_error_m: f64::NAN,
             max_tilt_rad: 0.25,
             saturation_fraction: 0.125,
+            rotor_floor_fraction: 0.0,
+            rotor_ceiling_fraction: 0.025,
+            tilt_limit_fraction: 0.1,
+            thrust_boost_cap_fraction: 0.0,
             diverged: false,
+            lost_track: recovery_time_s.is_none() && after.is_some(),
             steps: 60_000,
         }
     }
@@ -154,9 +197,14 @@ mod tests {
         assert_eq!(
             cells(lines[1]),
             [
-                "pid", "0.0224", "0.0127", "0.0264", "0.1056", "1.370", "NaN", "14.32", "12.5%", "no", "60000",
-                "3730.1"
+                "pid", "0.0224", "0.0127", "0.0264", "0.1056", "1.370", "-", "14.32", "12.5%", "0.0%", "2.5%", "10.0%",
+                "0.0%", "no", "no", "60000", "3730.1"
             ]
+        );
+        assert_eq!(cells(lines[2])[14], "yes", "lost track");
+        assert!(
+            !text.contains("NaN"),
+            "a value that is null in metrics.json is `-`: {text}"
         );
         assert_eq!(cells(lines[2])[5], "never", "an onset and no recovery");
         assert_eq!(cells(lines[3])[5], "-", "no onset");
@@ -181,5 +229,12 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("| `wall_time_s` | 3.730 | 3.730 | 3.730 |"), "{text}");
+        assert!(text.contains("| `steady_state_error_m` | - | - | - |"), "{text}");
+        assert!(
+            text.contains("| `tilt_limit_fraction` | 0.1000 | 0.1000 | 0.1000 |"),
+            "{text}"
+        );
+        assert!(text.contains("| `lost_track` | false | true | false |"), "{text}");
+        assert!(!text.contains("NaN"), "{text}");
     }
 }

@@ -10,7 +10,7 @@
 
 use nalgebra::Vector3;
 
-use quad_control::Trajectory;
+use quad_control::{BindingLimits, ControlOutput, Trajectory};
 use quad_model::{EulerAngles, Quadrotor, VehicleState, WindModel};
 
 use crate::scenario::Scenario;
@@ -32,8 +32,22 @@ pub fn initial_state(scenario: &Scenario) -> VehicleState {
 pub struct Actuation {
     /// Per-rotor thrust commands, N.
     pub rotor_thrusts_n: [f64; 4],
-    /// Whether the allocation that produced them saturated a rotor.
+    /// Whether a limit cut the command that produced them.
     pub saturated: bool,
+    /// Which limits cut it.
+    pub limits: BindingLimits,
+}
+
+impl Actuation {
+    /// The actuation of a controller's output: its allocated rotor thrusts and
+    /// the limits that bound.
+    pub fn of(output: &ControlOutput) -> Self {
+        Self {
+            rotor_thrusts_n: output.allocation.rotor_thrusts_n,
+            saturated: output.saturated(),
+            limits: output.limits,
+        }
+    }
 }
 
 /// The vehicle flying under the scenario's wind at fixed steps.
@@ -133,6 +147,7 @@ impl<W: WindModel> Flight<W> {
             wind_mps: self.wind_mps.into(),
             error_m: f64::NAN,
             saturated: actuation.saturated,
+            limits: actuation.limits,
             lyapunov: None,
         };
         self.state = self
@@ -182,6 +197,7 @@ mod tests {
             let sample = flight.step(&Actuation {
                 rotor_thrusts_n: [hover * 1.05, hover * 0.95, hover, hover],
                 saturated: false,
+                limits: BindingLimits::default(),
             });
             // The state's tilt is an arc cosine, good to about 1e-8 rad near level.
             assert!((sample.tilt_rad() - tilt_rad(&before.attitude)).abs() < 1e-7);
@@ -205,6 +221,7 @@ mod tests {
             flight.step(&Actuation {
                 rotor_thrusts_n: [hover; 4],
                 saturated: false,
+                limits: BindingLimits::default(),
             });
         }
         assert_eq!(flight.step_index(), 10);

@@ -12,4 +12,7 @@ pub mod sim;
 
 pub use flight::{initial_state, Actuation, Flight};
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
-pub use sim::{run_loop, simulate, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult};
+pub use sim::{
+    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, Metrics, MetricsRecorder, RecordOptions, Sample,
+    SimError, SimResult, StreamError,
+};

@@ -27,6 +27,12 @@ pub struct MetricsParams {
     pub steady_state_window_s: f64,
     /// Position error past which the run counts as diverged and stops, m. Default 10.
     pub divergence_error_m: f64,
+    /// Position error above which, held for `lost_track_time_s` after the
+    /// transient, the flight has lost the reference (`lost_track`), m. Default 1.
+    pub lost_track_error_m: f64,
+    /// How long the error must stay above `lost_track_error_m`, without a break,
+    /// for the verdict, s. Default 5.
+    pub lost_track_time_s: f64,
 }
 
 impl Default for MetricsParams {
@@ -36,6 +42,8 @@ impl Default for MetricsParams {
             recovery_band_m: 0.1,
             steady_state_window_s: 5.0,
             divergence_error_m: 10.0,
+            lost_track_error_m: 1.0,
+            lost_track_time_s: 5.0,
         }
     }
 }
@@ -46,7 +54,9 @@ impl MetricsParams {
         in_range("transient_s", self.transient_s, 0.0, 1.0e6)?;
         in_range_open_min("recovery_band_m", self.recovery_band_m, 0.0, 1.0e3)?;
         in_range_open_min("steady_state_window_s", self.steady_state_window_s, 0.0, 1.0e6)?;
-        in_range_open_min("divergence_error_m", self.divergence_error_m, 0.0, 1.0e6)
+        in_range_open_min("divergence_error_m", self.divergence_error_m, 0.0, 1.0e6)?;
+        in_range_open_min("lost_track_error_m", self.lost_track_error_m, 0.0, 1.0e6)?;
+        in_range_open_min("lost_track_time_s", self.lost_track_time_s, 0.0, 1.0e6)
     }
 }
 

@@ -3,7 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use quad_control::{build_controller, ControlError, Controller, ControllerKind, FlightState, Trajectory};
+use quad_control::{
+    build_controller, BindingLimits, ControlError, Controller, ControllerKind, FlightState, Trajectory,
+};
 use quad_model::attitude::tilt_rad;
 use quad_model::{ParamError, Quadrotor, VehicleState, Wind, WindModel};
 
@@ -35,8 +37,12 @@ pub struct Sample {
     pub wind_mps: [f64; 3],
     /// Norm of the position error, m.
     pub error_m: f64,
-    /// Whether the allocation saturated.
+    /// Whether a limit cut the command: in-process `limits.any()`; from a
+    /// `command` message, the sender's flag.
     pub saturated: bool,
+    /// Which limits cut the command (rotor floor and ceiling, tilt limit, thrust
+    /// boost cap).
+    pub limits: BindingLimits,
     /// Lyapunov values x, y, z, roll, pitch, yaw (backstepping only).
     pub lyapunov: Option<[f64; 6]>,
 }
@@ -60,11 +66,23 @@ pub struct Metrics {
     pub steady_state_error_m: f64,
     /// Largest tilt of the body z axis from vertical, rad.
     pub max_tilt_rad: f64,
-    /// Fraction of steps on which the allocation saturated a rotor.
+    /// Fraction of steps on which a limit cut the command (any of the four below).
     pub saturation_fraction: f64,
+    /// Fraction of steps on which a rotor was asked for less than 0 N.
+    pub rotor_floor_fraction: f64,
+    /// Fraction of steps on which a rotor was asked for more than its maximum.
+    pub rotor_ceiling_fraction: f64,
+    /// Fraction of steps on which the tilt limit cut the position loop's demand.
+    pub tilt_limit_fraction: f64,
+    /// Fraction of steps on which the thrust law's tilt compensation was capped.
+    pub thrust_boost_cap_fraction: f64,
     /// True when the state went non-finite, tilted past 90 degrees, or the error
     /// passed the divergence bound (the run stops there).
     pub diverged: bool,
+    /// True when, after the transient, the error stayed above the lost-track
+    /// bound for the lost-track time without a break (the vehicle flew on, but
+    /// not along the reference); separate from `diverged`.
+    pub lost_track: bool,
     /// Number of steps simulated.
     pub steps: usize,
 }
@@ -129,17 +147,22 @@ impl MetricsRecorder {
         }
     }
 
-    /// Adds one step: its time, position error, tilt and whether it saturated.
-    pub fn record(&mut self, t_s: f64, error_m: f64, tilt_rad: f64, saturated: bool) {
+    /// Adds one step: its time, position error, tilt, whether it saturated and
+    /// which limits bound.
+    pub fn record(&mut self, t_s: f64, error_m: f64, tilt_rad: f64, saturated: bool, limits: &BindingLimits) {
         accumulate(
             &mut self.acc,
-            t_s,
-            error_m,
-            tilt_rad,
-            saturated,
+            &Step {
+                t: t_s,
+                error_m,
+                tilt: tilt_rad,
+                saturated,
+                limits,
+            },
             self.onset,
             &self.params,
             self.steady_from,
+            self.dt_s,
         );
     }
 
@@ -147,8 +170,19 @@ impl MetricsRecorder {
     /// not finite (no reference known for it) is left out of the figures.
     pub fn record_sample(&mut self, sample: &Sample) {
         if sample.error_m.is_finite() {
-            self.record(sample.t_s, sample.error_m, sample.tilt_rad(), sample.saturated);
+            self.record(
+                sample.t_s,
+                sample.error_m,
+                sample.tilt_rad(),
+                sample.saturated,
+                &sample.limits,
+            );
         }
+    }
+
+    /// Whether the vehicle has lost the reference so far (see [`Metrics::lost_track`]).
+    pub fn lost_track(&self) -> bool {
+        self.acc.lost_track
     }
 
     /// True when this state ends the run as diverged (non-finite, tilted past 90
@@ -179,15 +213,87 @@ struct MetricsAccumulator {
     n_steady: usize,
     max_tilt: f64,
     saturated_steps: usize,
+    rotor_floor_steps: usize,
+    rotor_ceiling_steps: usize,
+    tilt_limit_steps: usize,
+    thrust_boost_cap_steps: usize,
+    /// Consecutive steps (after the transient) with the error above the lost-track bound.
+    steps_outside_track: usize,
+    lost_track: bool,
 }
 
-/// Runs `scenario` with the controller `kind`.
+/// One recorded step, as the accumulator needs it.
+struct Step<'a> {
+    t: f64,
+    error_m: f64,
+    tilt: f64,
+    saturated: bool,
+    limits: &'a BindingLimits,
+}
+
+/// Runs `scenario` with the controller `kind`, keeping the samples in memory
+/// (see [`simulate_into`] to stream them instead).
 pub fn simulate(scenario: &Scenario, kind: ControllerKind, options: RecordOptions) -> Result<SimResult, SimError> {
-    scenario.validate()?;
-    let model = Quadrotor::new(scenario.vehicle.clone())?;
-    let mut controller = build_controller(kind, &scenario.gains, &scenario.vehicle)?;
+    let mut samples = Vec::new();
+    let outcome = simulate_into(scenario, kind, options, |s| {
+        samples.push(*s);
+        Ok::<(), std::convert::Infallible>(())
+    })
+    .map_err(|e| match e {
+        StreamError::Invalid(e) => e,
+        StreamError::Sink(never) => match never {},
+    })?;
+    Ok(outcome.with_samples(samples))
+}
+
+/// What a flight leaves besides its samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightOutcome {
+    /// Which controller flew.
+    pub controller: ControllerKind,
+    /// Tracking figures (of every step, whatever was recorded).
+    pub metrics: Metrics,
+    /// The final state.
+    pub final_state: VehicleState,
+}
+
+impl FlightOutcome {
+    /// The [`SimResult`] of this outcome with `samples`.
+    pub fn with_samples(self, samples: Vec<Sample>) -> SimResult {
+        SimResult {
+            controller: self.controller,
+            samples,
+            metrics: self.metrics,
+            final_state: self.final_state,
+        }
+    }
+}
+
+/// Why a streamed run did not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum StreamError<E> {
+    /// The scenario is invalid (nothing was flown).
+    #[error(transparent)]
+    Invalid(#[from] SimError),
+    /// The sink refused a sample; the flight stopped there.
+    #[error(transparent)]
+    Sink(E),
+}
+
+/// Runs `scenario` with the controller `kind`, handing every recorded sample
+/// (every `options.record_every` steps) to `sink` as it is flown, so memory does
+/// not grow with the run. The first error of `sink` stops the flight.
+pub fn simulate_into<E>(
+    scenario: &Scenario,
+    kind: ControllerKind,
+    options: RecordOptions,
+    mut sink: impl FnMut(&Sample) -> Result<(), E>,
+) -> Result<FlightOutcome, StreamError<E>> {
+    scenario.validate().map_err(SimError::from)?;
+    let model = Quadrotor::new(scenario.vehicle.clone()).map_err(SimError::from)?;
+    let mut controller = build_controller(kind, &scenario.gains, &scenario.vehicle).map_err(SimError::from)?;
     let mut wind = Wind::new(scenario.wind.clone());
-    Ok(run_loop(scenario, &model, controller.as_mut(), &mut wind, options))
+    run_loop_into(scenario, &model, controller.as_mut(), &mut wind, options, &mut sink).map_err(StreamError::Sink)
 }
 
 /// The loop itself, for callers that bring their own controller or wind model.
@@ -198,15 +304,31 @@ pub fn run_loop(
     wind: &mut dyn WindModel,
     options: RecordOptions,
 ) -> SimResult {
+    let capacity = scenario.steps().checked_div(options.record_every).map_or(0, |n| n + 1);
+    let mut samples = Vec::with_capacity(capacity);
+    let outcome = run_loop_into(scenario, model, controller, wind, options, &mut |s: &Sample| {
+        samples.push(*s);
+        Ok::<(), std::convert::Infallible>(())
+    });
+    match outcome {
+        Ok(outcome) => outcome.with_samples(samples),
+        Err(never) => match never {},
+    }
+}
+
+/// [`run_loop`] handing each recorded sample to `sink` instead of keeping it.
+pub fn run_loop_into<E>(
+    scenario: &Scenario,
+    model: &Quadrotor,
+    controller: &mut dyn Controller,
+    wind: &mut dyn WindModel,
+    options: RecordOptions,
+    sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
+) -> Result<FlightOutcome, E> {
     let dt = scenario.dt_s;
     let trajectory = &scenario.trajectory;
     let mut flight = Flight::new(scenario, model.clone(), wind);
     let mut recorder = MetricsRecorder::new(scenario, flight.onset_s());
-    let capacity = flight
-        .planned_steps()
-        .checked_div(options.record_every)
-        .map_or(0, |n| n + 1);
-    let mut samples = Vec::with_capacity(capacity);
     let mut diverged = false;
     while !flight.is_over() {
         let k = flight.step_index();
@@ -225,41 +347,39 @@ pub fn run_loop(
             break;
         }
         let sample = flight
-            .step(&Actuation {
-                rotor_thrusts_n: output.allocation.rotor_thrusts_n,
-                saturated: output.allocation.saturated,
-            })
+            .step(&Actuation::of(&output))
             .with_reference(reference.position_m.into());
         recorder.record_sample(&sample);
         if options.record_every > 0 && k.is_multiple_of(options.record_every) {
-            samples.push(Sample {
+            sink(&Sample {
                 lyapunov: controller.status().lyapunov,
                 ..sample
-            });
+            })?;
         }
     }
-    SimResult {
+    Ok(FlightOutcome {
         controller: controller.kind(),
-        samples,
         metrics: recorder.finish(flight.step_index(), diverged),
         final_state: *flight.state(),
-    }
+    })
 }
 
-#[allow(clippy::too_many_arguments)] // Private helper of the loop above.
 fn accumulate(
     acc: &mut MetricsAccumulator,
-    t: f64,
-    error_m: f64,
-    tilt: f64,
-    saturated: bool,
+    step: &Step<'_>,
     onset: Option<f64>,
     m: &crate::scenario::MetricsParams,
     steady_from: f64,
+    dt_s: f64,
 ) {
+    let (t, error_m) = (step.t, step.error_m);
     let e2 = error_m * error_m;
-    acc.max_tilt = acc.max_tilt.max(tilt);
-    acc.saturated_steps += usize::from(saturated);
+    acc.max_tilt = acc.max_tilt.max(step.tilt);
+    acc.saturated_steps += usize::from(step.saturated);
+    acc.rotor_floor_steps += usize::from(step.limits.rotor_floor);
+    acc.rotor_ceiling_steps += usize::from(step.limits.rotor_ceiling);
+    acc.tilt_limit_steps += usize::from(step.limits.tilt);
+    acc.thrust_boost_cap_steps += usize::from(step.limits.thrust_boost);
     if t >= steady_from {
         acc.sum_steady += error_m;
         acc.n_steady += 1;
@@ -280,6 +400,16 @@ fn accumulate(
             acc.sum_sq_before += e2;
             acc.n_before += 1;
         }
+        // Counted in steps, not by subtracting times, so that the verdict does
+        // not depend on how the times of the steps round.
+        if error_m > m.lost_track_error_m {
+            acc.steps_outside_track += 1;
+            if acc.steps_outside_track as f64 * dt_s >= m.lost_track_time_s - 0.5 * dt_s {
+                acc.lost_track = true;
+            }
+        } else {
+            acc.steps_outside_track = 0;
+        }
     }
 }
 
@@ -292,6 +422,7 @@ fn finish_metrics(
     duration_s: f64,
 ) -> Metrics {
     let rms = |sum: f64, n: usize| (n > 0).then(|| (sum / n as f64).sqrt());
+    let fraction = |n: usize| if steps > 0 { n as f64 / steps as f64 } else { 0.0 };
     let recovery_time_s = match (onset, diverged) {
         (Some(o), false) if acc.n_after > 0 => match acc.last_outside_band_s {
             None => Some(0.0),
@@ -313,12 +444,13 @@ fn finish_metrics(
             f64::NAN
         },
         max_tilt_rad: acc.max_tilt,
-        saturation_fraction: if steps > 0 {
-            acc.saturated_steps as f64 / steps as f64
-        } else {
-            0.0
-        },
+        saturation_fraction: fraction(acc.saturated_steps),
+        rotor_floor_fraction: fraction(acc.rotor_floor_steps),
+        rotor_ceiling_fraction: fraction(acc.rotor_ceiling_steps),
+        tilt_limit_fraction: fraction(acc.tilt_limit_steps),
+        thrust_boost_cap_fraction: fraction(acc.thrust_boost_cap_steps),
         diverged,
+        lost_track: acc.lost_track,
         steps,
     }
 }

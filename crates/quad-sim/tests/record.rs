@@ -61,6 +61,11 @@ fn sample_of(v: &[f64; 27], saturated: bool) -> Sample {
         wind_mps: three(24),
         error_m: v[0] * 0.5,
         saturated,
+        limits: quad_control::BindingLimits {
+            rotor_floor: saturated,
+            tilt: !saturated,
+            ..Default::default()
+        },
         lyapunov: None,
     }
 }
@@ -112,6 +117,7 @@ proptest! {
             prop_assert!(same(a, b), "{} read back as {}", a, b);
         }
         prop_assert_eq!(back[0].saturated, saturated);
+        prop_assert_eq!(back[0].limits, sample.limits);
     }
 
     #[test]
@@ -131,7 +137,12 @@ proptest! {
             steady_state_error_m: v[5],
             max_tilt_rad: v[6],
             saturation_fraction: v[7],
+            rotor_floor_fraction: v[7] * 0.5,
+            rotor_ceiling_fraction: v[1],
+            tilt_limit_fraction: v[2],
+            thrust_boost_cap_fraction: v[3],
             diverged,
+            lost_track: !diverged,
             steps: steps as usize,
         };
         let mut file = MetricsFile::new("s");
@@ -146,7 +157,14 @@ proptest! {
                 [o(m.metrics.max_error_after_disturbance_m), o(m.metrics.recovery_time_s)],
                 [m.metrics.steady_state_error_m, m.metrics.max_tilt_rad, m.metrics.saturation_fraction, m.wall_time_s]
                     .map(f64::to_bits),
-                (m.metrics.diverged, m.metrics.steps),
+                [
+                    m.metrics.rotor_floor_fraction,
+                    m.metrics.rotor_ceiling_fraction,
+                    m.metrics.tilt_limit_fraction,
+                    m.metrics.thrust_boost_cap_fraction,
+                ]
+                .map(f64::to_bits),
+                (m.metrics.diverged, m.metrics.lost_track, m.metrics.steps),
             )
         };
         prop_assert_eq!(bits(a), bits(b));

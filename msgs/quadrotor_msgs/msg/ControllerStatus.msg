@@ -7,8 +7,12 @@ geometry_msgs/Vector3 position_error     # reference minus measured, world ENU, 
 geometry_msgs/Vector3 attitude_error     # reference minus measured roll, pitch, yaw, rad (yaw wrapped to [-pi, pi])
 bool has_lyapunov                    # false for pid
 float64[6] lyapunov                  # V of the x, y, z, roll, pitch, yaw subsystems (0 when has_lyapunov is false)
-bool saturated                       # true when the last command had to be changed to fit the rotor limits
+bool saturated                       # true when a limit cut the last command (any of the four at the end)
 float64[2] desired_roll_pitch        # from the position loop, rad
 uint64 rejected_odometry             # count of odometry messages rejected (non-finite or absurd)
 uint64 rejected_references           # count of references rejected
 bool failsafe_active                 # true while the controller commands its failsafe output (stale odometry)
+bool rotor_floor                     # last command: a rotor was asked for less than 0 N
+bool rotor_ceiling                   # last command: a rotor was asked for more than its maximum thrust
+bool tilt_limit                      # last command: the tilt limit cut the position loop's acceleration
+bool thrust_boost_cap                # last command: the thrust law's tilt compensation was capped

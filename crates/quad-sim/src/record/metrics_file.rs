@@ -16,7 +16,7 @@ use crate::Metrics;
 /// contract the `quadsim` README documents, which the tests hold the serialised
 /// [`ControllerMetrics`] to (a field added to [`Metrics`] must be added here, and
 /// to the README, on purpose).
-pub const METRICS_JSON_KEYS: [&str; 11] = [
+pub const METRICS_JSON_KEYS: [&str; 16] = [
     "rmse_m",
     "rmse_before_disturbance_m",
     "rmse_after_disturbance_m",
@@ -25,7 +25,12 @@ pub const METRICS_JSON_KEYS: [&str; 11] = [
     "steady_state_error_m",
     "max_tilt_rad",
     "saturation_fraction",
+    "rotor_floor_fraction",
+    "rotor_ceiling_fraction",
+    "tilt_limit_fraction",
+    "thrust_boost_cap_fraction",
     "diverged",
+    "lost_track",
     "steps",
     "wall_time_s",
 ];
@@ -200,7 +205,16 @@ struct Entry {
     max_tilt_rad: f64,
     #[serde(deserialize_with = "number")]
     saturation_fraction: f64,
+    #[serde(deserialize_with = "number")]
+    rotor_floor_fraction: f64,
+    #[serde(deserialize_with = "number")]
+    rotor_ceiling_fraction: f64,
+    #[serde(deserialize_with = "number")]
+    tilt_limit_fraction: f64,
+    #[serde(deserialize_with = "number")]
+    thrust_boost_cap_fraction: f64,
     diverged: bool,
+    lost_track: bool,
     steps: usize,
     #[serde(deserialize_with = "number")]
     wall_time_s: f64,
@@ -227,7 +241,12 @@ impl From<Entry> for ControllerMetrics {
                 steady_state_error_m: e.steady_state_error_m,
                 max_tilt_rad: e.max_tilt_rad,
                 saturation_fraction: e.saturation_fraction,
+                rotor_floor_fraction: e.rotor_floor_fraction,
+                rotor_ceiling_fraction: e.rotor_ceiling_fraction,
+                tilt_limit_fraction: e.tilt_limit_fraction,
+                thrust_boost_cap_fraction: e.thrust_boost_cap_fraction,
                 diverged: e.diverged,
+                lost_track: e.lost_track,
                 steps: e.steps,
             },
             wall_time_s: e.wall_time_s,
@@ -248,8 +267,13 @@ mod tests {
             recovery_time_s: None,
             steady_state_error_m: 1e-17,
             max_tilt_rad: 0.2,
-            saturation_fraction: 0.0,
+            saturation_fraction: 0.25,
+            rotor_floor_fraction: 0.125,
+            rotor_ceiling_fraction: 0.0,
+            tilt_limit_fraction: 0.2,
+            thrust_boost_cap_fraction: 1.0 / 3.0,
             diverged: false,
+            lost_track: true,
             steps: 60_000,
         }
     }

@@ -6,16 +6,20 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize, Serializer};
 
+use quad_control::BindingLimits;
+
 use super::{ReadError, WriteError};
 use crate::Sample;
 
 /// Columns of the CSV time series, in the order written. Frames: world ENU for
 /// positions, velocities and wind; body FLU for rates and moments; Euler angles
 /// ZYX (roll, pitch, yaw). `error_*` is reference minus actual position;
-/// `saturated` is 1 on steps where the allocation had to change the command to
-/// fit the rotor limits. Tools outside this crate (the Python harness, notebooks)
-/// read these names, so a change here is a change of the file format.
-pub const CSV_COLUMNS: [&str; 32] = [
+/// `saturated` is 1 on steps where a limit cut the command, and the last four
+/// columns say which (0 or 1 each: a rotor asked for less than 0 N, more than its
+/// maximum, the tilt limit, the thrust boost cap). Tools outside this crate (the
+/// Python harness, notebooks) read these names, so a change here is a change of
+/// the file format: columns are added at the end, never renamed.
+pub const CSV_COLUMNS: [&str; 36] = [
     "t_s",
     "ref_x_m",
     "ref_y_m",
@@ -48,6 +52,23 @@ pub const CSV_COLUMNS: [&str; 32] = [
     "error_z_m",
     "error_norm_m",
     "saturated",
+    "rotor_floor",
+    "rotor_ceiling",
+    "tilt_limit",
+    "thrust_boost_cap",
+];
+
+/// The columns a file must have to be read: those of the format before the
+/// limit columns were added (files without those read as "no limit bound").
+const REQUIRED_COLUMNS: usize = 32;
+
+/// The 0/1 columns, checked after parsing.
+const FLAG_COLUMNS: [&str; 5] = [
+    "saturated",
+    "rotor_floor",
+    "rotor_ceiling",
+    "tilt_limit",
+    "thrust_boost_cap",
 ];
 
 /// A number as the CSV holds it. Written with `Display`, Rust's shortest form that
@@ -100,6 +121,18 @@ struct Row {
     error_norm_m: Num,
     /// 0 or 1, checked after parsing (serde's custom errors would lose the column).
     saturated: u8,
+    /// 0 or 1, as `saturated`; absent from files written before the column was.
+    #[serde(default)]
+    rotor_floor: u8,
+    /// As `rotor_floor`.
+    #[serde(default)]
+    rotor_ceiling: u8,
+    /// As `rotor_floor`.
+    #[serde(default)]
+    tilt_limit: u8,
+    /// As `rotor_floor`.
+    #[serde(default)]
+    thrust_boost_cap: u8,
 }
 
 impl From<&Sample> for Row {
@@ -146,21 +179,33 @@ impl From<&Sample> for Row {
             error_z_m: error(2),
             error_norm_m: Num(s.error_m),
             saturated: u8::from(s.saturated),
+            rotor_floor: u8::from(s.limits.rotor_floor),
+            rotor_ceiling: u8::from(s.limits.rotor_ceiling),
+            tilt_limit: u8::from(s.limits.tilt),
+            thrust_boost_cap: u8::from(s.limits.thrust_boost),
         }
     }
 }
 
 impl Row {
-    /// The sample of this row, or the message for a `saturated` cell that is
+    /// The sample of this row, or the column and message of a flag cell that is
     /// neither 0 nor 1. The `error_*` columns are reference minus position, so
     /// they are not read back; the Lyapunov values are not in the CSV.
-    fn into_sample(self) -> Result<Sample, String> {
+    fn into_sample(self) -> Result<Sample, (&'static str, String)> {
         let r = self;
-        let saturated = match r.saturated {
-            0 => false,
-            1 => true,
-            other => return Err(format!("expected 0 or 1, found {other}")),
+        let flag = |name: &'static str, value: u8| match value {
+            0 => Ok(false),
+            1 => Ok(true),
+            other => Err((name, format!("expected 0 or 1, found {other}"))),
         };
+        let [saturated, rotor_floor, rotor_ceiling, tilt, thrust_boost] = FLAG_COLUMNS;
+        let limits = BindingLimits {
+            rotor_floor: flag(rotor_floor, r.rotor_floor)?,
+            rotor_ceiling: flag(rotor_ceiling, r.rotor_ceiling)?,
+            tilt: flag(tilt, r.tilt_limit)?,
+            thrust_boost: flag(thrust_boost, r.thrust_boost_cap)?,
+        };
+        let saturated = flag(saturated, r.saturated)?;
         Ok(Sample {
             t_s: r.t_s.0,
             reference_position_m: [r.ref_x_m.0, r.ref_y_m.0, r.ref_z_m.0],
@@ -179,6 +224,7 @@ impl Row {
             wind_mps: [r.wind_x_mps.0, r.wind_y_mps.0, r.wind_z_mps.0],
             error_m: r.error_norm_m.0,
             saturated,
+            limits,
             lyapunov: None,
         })
     }
@@ -273,25 +319,42 @@ pub fn write_samples(path: &Path, samples: &[Sample]) -> Result<(), WriteError> 
 
 /// Reads a CSV time series written by [`CsvSink`]. Columns are found by name, so
 /// their order does not matter and columns outside [`CSV_COLUMNS`] are ignored;
-/// every column of the schema must be there. The `error_x_m`..`error_z_m` cells
-/// are not read (they are reference minus position), and `lyapunov` is `None`.
+/// every column of the schema must be there, except the four limit columns
+/// (files written before them read as "no limit bound"). The
+/// `error_x_m`..`error_z_m` cells are not read (they are reference minus
+/// position), and `lyapunov` is `None`.
 pub fn read_samples(path: &Path) -> Result<Vec<Sample>, ReadError> {
+    let mut samples = Vec::new();
+    read_samples_with(path, |s| samples.push(s))?;
+    Ok(samples)
+}
+
+/// [`read_samples`] one sample at a time, in file order, without keeping them:
+/// memory does not grow with the file. Returns the number of samples read.
+pub fn read_samples_with(path: &Path, each: impl FnMut(Sample)) -> Result<u64, ReadError> {
     let file = File::open(path).map_err(|error| ReadError::Io {
         path: path.to_owned(),
         error,
     })?;
-    read_samples_from(file, path)
+    read_rows(std::io::BufReader::new(file), path, each)
 }
 
 /// [`read_samples`] from any reader; `path` is the name errors give it.
 pub fn read_samples_from<R: Read>(input: R, path: &Path) -> Result<Vec<Sample>, ReadError> {
+    let mut samples = Vec::new();
+    read_rows(input, path, |s| samples.push(s))?;
+    Ok(samples)
+}
+
+fn read_rows<R: Read>(input: R, path: &Path, mut each: impl FnMut(Sample)) -> Result<u64, ReadError> {
     let mut reader = csv::ReaderBuilder::new().has_headers(true).from_reader(input);
     let header = reader.headers().map_err(|e| csv_error(e, path, None))?.clone();
     if header.is_empty() {
         return Err(ReadError::Empty { path: path.to_owned() });
     }
-    let columns: Vec<&'static str> = CSV_COLUMNS
-        .into_iter()
+    let columns: Vec<&'static str> = CSV_COLUMNS[..REQUIRED_COLUMNS]
+        .iter()
+        .copied()
         .filter(|c| !header.iter().any(|h| h == *c))
         .collect();
     if !columns.is_empty() {
@@ -300,24 +363,89 @@ pub fn read_samples_from<R: Read>(input: R, path: &Path) -> Result<Vec<Sample>, 
             columns,
         });
     }
-    // Present: the missing columns were refused above.
-    let saturated_column = header.iter().position(|h| h == "saturated").map_or(0, |i| i as u64 + 1);
-    let mut samples = Vec::new();
+    let column_of = |name: &str| header.iter().position(|h| h == name).map_or(0, |i| i as u64 + 1);
+    let mut rows = 0;
     for record in reader.records() {
         let record = record.map_err(|e| csv_error(e, path, Some(&header)))?;
         let row: Row = record
             .deserialize(Some(&header))
             .map_err(|e| csv_error(e, path, Some(&header)))?;
-        let sample = row.into_sample().map_err(|message| ReadError::Cell {
+        let sample = row.into_sample().map_err(|(name, message)| ReadError::Cell {
             path: path.to_owned(),
             line: record.position().map_or(0, csv::Position::line),
-            column: saturated_column,
-            name: "saturated".to_owned(),
+            column: column_of(name),
+            name: name.to_owned(),
             message,
         })?;
-        samples.push(sample);
+        each(sample);
+        rows += 1;
     }
-    Ok(samples)
+    Ok(rows)
+}
+
+/// A time series of at most `capacity` samples, however many are pushed: every
+/// `stride`-th sample is kept, and when the series is full every other kept
+/// sample is dropped and the stride doubles. So the samples kept are evenly
+/// spaced over the whole run (the first one always among them), and a plot of a
+/// long flight costs bounded memory. Until `capacity` samples have been pushed
+/// it keeps every one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundedSeries {
+    samples: Vec<Sample>,
+    capacity: usize,
+    stride: usize,
+    pushed: usize,
+}
+
+impl BoundedSeries {
+    /// An empty series that will hold at most `capacity` samples (at least 2).
+    pub fn new(capacity: usize) -> Self {
+        let capacity = capacity.max(2);
+        Self {
+            samples: Vec::with_capacity(capacity.min(1 << 16)),
+            capacity,
+            stride: 1,
+            pushed: 0,
+        }
+    }
+
+    /// Offers one sample (in time order).
+    pub fn push(&mut self, sample: Sample) {
+        let index = self.pushed;
+        self.pushed += 1;
+        if !index.is_multiple_of(self.stride) {
+            return;
+        }
+        if self.samples.len() == self.capacity {
+            // Keep the even ones: the kept indices become multiples of 2 * stride.
+            let mut i = 0;
+            self.samples.retain(|_| {
+                let keep = i % 2 == 0;
+                i += 1;
+                keep
+            });
+            self.stride *= 2;
+            if !index.is_multiple_of(self.stride) {
+                return;
+            }
+        }
+        self.samples.push(sample);
+    }
+
+    /// The samples kept, in time order.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// One kept sample for every this many pushed.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// Samples pushed so far.
+    pub fn pushed(&self) -> usize {
+        self.pushed
+    }
 }
 
 fn csv_error(error: csv::Error, path: &Path, header: Option<&csv::StringRecord>) -> ReadError {
@@ -366,7 +494,8 @@ mod tests {
     /// change this line on purpose.
     const HEADER: &str = "t_s,ref_x_m,ref_y_m,ref_z_m,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,roll_rad,pitch_rad,yaw_rad,\
 p_radps,q_radps,r_radps,thrust_n,moment_x_nm,moment_y_nm,moment_z_nm,rotor1_thrust_n,rotor2_thrust_n,\
-rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error_y_m,error_z_m,error_norm_m,saturated";
+rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error_y_m,error_z_m,error_norm_m,saturated,\
+rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
 
     fn sample(k: u32) -> Sample {
         let x = f64::from(k);
@@ -383,6 +512,12 @@ rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error
             wind_mps: [6.0, 0.0, -0.0],
             error_m: 0.5,
             saturated: k % 2 == 1,
+            limits: BindingLimits {
+                rotor_floor: k % 3 == 1,
+                rotor_ceiling: k % 5 == 1,
+                tilt: k % 2 == 1,
+                thrust_boost: k % 7 == 1,
+            },
             lyapunov: None,
         }
     }
@@ -443,6 +578,7 @@ rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error
         for (a, b) in samples.iter().zip(&back) {
             assert_eq!(bits(a), bits(b), "{a:?}\n{b:?}");
             assert_eq!(a.saturated, b.saturated);
+            assert_eq!(a.limits, b.limits);
             assert_eq!(b.lyapunov, None);
         }
         assert!(back[3].position_m[0].is_nan() && back[4].error_m.is_nan());
@@ -472,6 +608,15 @@ rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error
             row.extend((0..3).map(|i| (s.reference_position_m[i] - s.position_m[i]).to_string()));
             row.push(s.error_m.to_string());
             row.push(u8::from(s.saturated).to_string());
+            // The limit columns, added at the end.
+            for flag in [
+                s.limits.rotor_floor,
+                s.limits.rotor_ceiling,
+                s.limits.tilt,
+                s.limits.thrust_boost,
+            ] {
+                row.push(u8::from(flag).to_string());
+            }
             expected.push_str(&row.join(","));
             expected.push('\n');
         }
@@ -532,9 +677,55 @@ rotor3_thrust_n,rotor4_thrust_n,wind_x_mps,wind_y_mps,wind_z_mps,error_x_m,error
         );
 
         lines[3].push_str(",1");
+        let mut cells: Vec<String> = lines[2].split(',').map(str::to_owned).collect();
+        cells[31] = "1".into();
+        cells[34] = "x".into();
+        lines[2] = cells.join(",");
+        let err = read(lines.join("\n").as_bytes()).expect_err("not a number");
+        assert!(err.to_string().contains("column 35 `tilt_limit`"), "{err}");
+        cells[34] = "3".into();
+        lines[2] = cells.join(",");
+        let err = read(lines.join("\n").as_bytes()).expect_err("not a flag");
+        assert!(
+            err.to_string()
+                .contains("column 35 `tilt_limit`: expected 0 or 1, found 3"),
+            "{err}"
+        );
+
         lines[2] = text.lines().nth(2).expect("line 3").to_owned();
         let err = read(lines.join("\n").as_bytes()).expect_err("a field too many");
-        assert_eq!(err.to_string(), "test.csv: line 4: 33 fields, the header has 32");
+        assert_eq!(err.to_string(), "test.csv: line 4: 37 fields, the header has 36");
+    }
+
+    #[test]
+    fn a_file_of_the_format_before_the_limit_columns_reads_as_no_limit_bound() {
+        let text = String::from_utf8(to_bytes(&[sample(1), sample(2)])).expect("utf8");
+        let old: String = text
+            .lines()
+            .map(|l| format!("{}\n", l.split(',').take(32).collect::<Vec<_>>().join(",")))
+            .collect();
+        let back = read(old.as_bytes()).expect("reads");
+        assert!(back[0].saturated && back[0].limits == BindingLimits::default());
+        assert_eq!(bits(&back[1]), bits(&sample(2)));
+    }
+
+    #[test]
+    fn a_bounded_series_keeps_evenly_spaced_samples_of_the_whole_run() {
+        let mut series = BoundedSeries::new(10);
+        for k in 0..9 {
+            series.push(sample(k));
+        }
+        assert_eq!(series.samples().len(), 9, "below capacity every sample is kept");
+        for k in 9..1000 {
+            series.push(sample(k));
+        }
+        let times: Vec<f64> = series.samples().iter().map(|s| s.t_s).collect();
+        assert!(times.len() <= 10 && times.len() >= 5, "{times:?}");
+        assert_eq!(series.stride(), 128);
+        // Every kept sample is a multiple of the stride, in order, from the first.
+        let expected: Vec<f64> = (0..1000).step_by(128).map(|k| f64::from(k) * 1e-3).collect();
+        assert_eq!(times, expected);
+        assert_eq!(series.pushed(), 1000);
     }
 
     #[test]

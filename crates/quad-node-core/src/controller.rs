@@ -163,12 +163,12 @@ impl Reconnection {
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
     /// The gains or the vehicle do not make a law.
-    #[error("cannot build the {kind} law: {source}")]
+    #[error("cannot build the {kind} law: {error}")]
     Law {
         /// Which law.
         kind: ControllerKind,
-        /// Why.
-        source: quad_model::ParamError,
+        /// Why (in the message, not as `source()`: printed once).
+        error: quad_model::ParamError,
     },
 }
 
@@ -219,7 +219,7 @@ impl ControllerCore {
         gains: ControllerGains,
         vehicle: VehicleParams,
     ) -> Result<Self, ControllerError> {
-        let law = build_controller(kind, &gains, &vehicle).map_err(|source| ControllerError::Law { kind, source })?;
+        let law = build_controller(kind, &gains, &vehicle).map_err(|error| ControllerError::Law { kind, error })?;
         Ok(Self {
             reconnection: Reconnection::new(config.reconnect_after_s),
             config,

@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::de::DeserializeOwned;
+use serde::de::{DeserializeOwned, DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
 use quad_control::{ControllerGains, TrajectoryParams};
@@ -112,11 +112,37 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), ParamError> {
         in_range_open_min("dt_s", self.dt_s, 0.0, 0.1)?;
         in_range_open_min("duration_s", self.duration_s, 0.0, 1.0e5)?;
-        if self.duration_s / self.dt_s > 1.0e8 {
+        let steps = self.duration_s / self.dt_s;
+        if steps > 1.0e8 {
             return Err(ParamError::new(
                 "duration_s",
                 self.duration_s,
                 format!("at most {} s at dt_s = {} (10^8 steps)", 1.0e8 * self.dt_s, self.dt_s),
+            ));
+        }
+        // The loop flies whole steps: a run shorter than one would fly none (and
+        // "succeed" with no figures), one between two whole numbers would be
+        // rounded without a word. The tolerance is rounding in the division
+        // (60 s / 0.001 s is 60000.000000000004).
+        let whole = steps.round();
+        if whole < 1.0 {
+            return Err(ParamError::new(
+                "duration_s",
+                self.duration_s,
+                format!("at least one step of dt_s = {} s", self.dt_s),
+            ));
+        }
+        if (steps - whole).abs() > 1e-6 {
+            return Err(ParamError::new(
+                "duration_s",
+                self.duration_s,
+                format!(
+                    "a whole number of steps of dt_s = {} s (it is {} steps; {} or {} s would do)",
+                    self.dt_s,
+                    (steps * 1e6).round() / 1e6,
+                    steps.floor().max(1.0) * self.dt_s,
+                    steps.ceil() * self.dt_s
+                ),
             ));
         }
         self.vehicle.validate().map_err(|e| e.within("vehicle"))?;
@@ -127,7 +153,8 @@ impl Scenario {
         self.metrics.validate().map_err(|e| e.within("metrics"))
     }
 
-    /// Number of fixed steps in the run.
+    /// Number of fixed steps in the run (`validate` refuses a duration that is
+    /// not a whole number of them).
     pub fn steps(&self) -> usize {
         (self.duration_s / self.dt_s).round() as usize
     }
@@ -154,15 +181,18 @@ struct ScenarioFile {
 }
 
 /// Why a configuration file could not be used.
+///
+/// Each variant says its cause in its message and carries no `source()`, so that
+/// a chain printed with anyhow's `{:#}` says it once.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    /// The file could not be read (missing, a directory, not a regular file, unreadable).
+    #[error("cannot read {path}: {reason}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// What went wrong.
+        reason: String,
     },
     /// The YAML does not parse, or does not have the expected shape (unknown key,
     /// wrong type); line and column when the parser knows them.
@@ -184,28 +214,150 @@ pub enum ConfigError {
         message: String,
     },
     /// A value is out of range.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Invalid {
         /// The file.
         path: PathBuf,
         /// Field, value and allowed range.
-        source: ParamError,
+        error: ParamError,
     },
 }
 
+/// Reads a configuration file: only a regular file (a FIFO or a device would
+/// block or never end), of at most `ros2_common::MAX_FILE_BYTES`, as the
+/// parameter files are read.
 fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+    ros2_common::read_text_file(path).map_err(|reason| ConfigError::Io {
         path: path.to_owned(),
-        source,
+        reason,
     })
 }
 
+/// The sections of a scenario file that are tagged enums (`type:`, `model:`).
+/// serde reads them through a buffer, so the parser's errors inside them carry
+/// no place in the file (it reports 1:1); [`locate_nested_key`] finds it.
+const TAGGED_SECTIONS: [&str; 2] = ["trajectory", "wind"];
+
 fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
-    serde_yaml_ng::from_str(text).map_err(|e| ConfigError::Parse {
-        path: path.to_owned(),
-        location: e.location().map(|l| (l.line(), l.column())),
-        message: e.to_string(),
+    serde_yaml_ng::from_str(text).map_err(|e| {
+        let mut location = e.location().map(|l| (l.line(), l.column()));
+        let mut message = e.to_string();
+        // serde_yaml_ng appends " at line L column C" to messages it has a place for.
+        if let Some(at) = message.find(" at line ") {
+            message.truncate(at);
+        }
+        if location.is_none_or(|l| l == (1, 1)) {
+            if let Some(key) = unknown_field(&message) {
+                if let Some((section, place)) = TAGGED_SECTIONS
+                    .iter()
+                    .find_map(|section| locate_nested_key(text, section, key).map(|p| (section, p)))
+                {
+                    location = Some(place);
+                    message = format!("{section}: {message}");
+                }
+            }
+        }
+        ConfigError::Parse {
+            path: path.to_owned(),
+            location,
+            message,
+        }
     })
+}
+
+/// The key of serde's "unknown field `key`, expected ..." message.
+fn unknown_field(message: &str) -> Option<&str> {
+    let rest = message.strip_prefix("unknown field `")?;
+    rest.split_once('`').map(|(key, _)| key)
+}
+
+/// Line and column (1-based) of `key` inside the top-level mapping `section` of
+/// the YAML document `text`, found by walking the document with the parser (so
+/// flow and block style, comments and quoting are the parser's business) and
+/// stopping with an error at that key, which the parser locates.
+fn locate_nested_key(text: &str, section: &str, key: &str) -> Option<(usize, usize)> {
+    const FOUND: &str = "quad-sim: the key is here";
+
+    struct Document<'a> {
+        section: &'a str,
+        key: &'a str,
+    }
+    struct Section<'a> {
+        key: &'a str,
+    }
+    impl<'de> DeserializeSeed<'de> for Document<'_> {
+        type Value = ();
+        fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            deserializer.deserialize_map(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Document<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("a mapping")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            while let Some(name) = map.next_key::<String>()? {
+                if name == self.section {
+                    map.next_value_seed(Section { key: self.key })?;
+                } else {
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+            Ok(())
+        }
+    }
+    impl<'de> DeserializeSeed<'de> for Section<'_> {
+        type Value = ();
+        fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            deserializer.deserialize_map(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Section<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("a mapping")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            // The error is raised while the parser stands on the key itself, so
+            // that it is the key's place that the error carries.
+            while map.next_key_seed(Key { key: self.key })?.is_some() {
+                map.next_value::<IgnoredAny>()?;
+            }
+            Ok(())
+        }
+    }
+    struct Key<'a> {
+        key: &'a str,
+    }
+    impl<'de> DeserializeSeed<'de> for Key<'_> {
+        type Value = ();
+        fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            deserializer.deserialize_str(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Key<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("a key")
+        }
+        fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<(), E> {
+            if name == self.key {
+                Err(E::custom(FOUND))
+            } else {
+                Ok(())
+            }
+        }
+    }
+
+    let error = Document { section, key }
+        .deserialize(serde_yaml_ng::Deserializer::from_str(text))
+        .err()?;
+    // serde_yaml_ng prefixes the path of the section ("trajectory: ").
+    if !error.to_string().contains(FOUND) {
+        return None;
+    }
+    error.location().map(|l| (l.line(), l.column()))
 }
 
 /// Reads a ROS 2 parameter file and returns the parameters of the node `node`
@@ -221,10 +373,7 @@ impl From<ros2_common::ParamFileError> for ConfigError {
     fn from(e: ros2_common::ParamFileError) -> Self {
         use ros2_common::ParamFileError as E;
         match e {
-            E::Io { path, reason } => ConfigError::Io {
-                path,
-                source: std::io::Error::other(reason),
-            },
+            E::Io { path, reason } => ConfigError::Io { path, reason },
             E::Parse {
                 path,
                 location,
@@ -256,7 +405,7 @@ pub fn load_vehicle(path: &Path) -> Result<VehicleParams, ConfigError> {
     let section: VehicleSection = load_ros_parameters(path, "plant")?;
     section.vehicle.validate().map_err(|e| ConfigError::Invalid {
         path: path.to_owned(),
-        source: e.within("vehicle"),
+        error: e.within("vehicle"),
     })?;
     Ok(section.vehicle)
 }
@@ -266,7 +415,7 @@ pub fn load_gains(path: &Path) -> Result<ControllerGains, ConfigError> {
     let section: GainsSection = load_ros_parameters(path, "controller")?;
     section.gains.validate().map_err(|e| ConfigError::Invalid {
         path: path.to_owned(),
-        source: e.within("gains"),
+        error: e.within("gains"),
     })?;
     Ok(section.gains)
 }
@@ -288,9 +437,9 @@ pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
         initial_offset_m: file.initial_offset_m,
         metrics: file.metrics,
     };
-    scenario.validate().map_err(|source| ConfigError::Invalid {
+    scenario.validate().map_err(|error| ConfigError::Invalid {
         path: path.to_owned(),
-        source,
+        error,
     })?;
     Ok(scenario)
 }

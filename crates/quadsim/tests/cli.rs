@@ -693,3 +693,176 @@ fn report_has_help() {
     let top = stdout(&quadsim(&["--help"]));
     assert!(top.contains("report") && top.contains("5 recorded flights"), "{top}");
 }
+
+// --- issue 11: the flight core at its limits, odd inputs, whole outputs ---------
+
+#[test]
+fn a_hover_in_an_updraft_reports_the_rotor_floor_in_metrics_json_the_csv_and_the_table() {
+    let dir = temp_dir("updraft");
+    let body = "duration_s: 4.0\ndt_s: 0.001\ntrajectory:\n  type: hover\n  position_m: [0.0, 0.0, 1.0]\n\
+                wind:\n  model: constant\n  velocity_mps: [0.0, 0.0, 20.0]\n";
+    let path = scenario_file(&dir, "updraft.yaml", body);
+    let out = run(&path, "integral_backstepping", &[], &dir.join("out"));
+    assert_succeeds(&out);
+    let json = read_json(&dir.join("out/metrics.json"));
+    let m = &json["controllers"]["integral_backstepping"];
+    let floor = m["rotor_floor_fraction"].as_f64().expect("a number");
+    // Before the fix: saturation_fraction 0.0, with every rotor at 0 N.
+    assert!(floor > 0.8, "{m}");
+    assert_eq!(m["saturation_fraction"].as_f64(), Some(floor));
+    assert_eq!(m["tilt_limit_fraction"].as_f64(), Some(0.0));
+    let csv = std::fs::read_to_string(dir.join("out/integral_backstepping.csv")).expect("csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let column = |name: &str| header.iter().position(|c| *c == name).expect(name);
+    let (saturated, rotor_floor) = (column("saturated"), column("rotor_floor"));
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let pinned = rows.iter().filter(|r| r[rotor_floor] == "1").count();
+    assert!(pinned as f64 > 0.8 * rows.len() as f64, "{pinned} of {}", rows.len());
+    assert!(rows.iter().all(|r| r[rotor_floor] == "0" || r[saturated] == "1"));
+    let table = stdout(&out);
+    let row = table
+        .lines()
+        .find(|l| l.starts_with("integral_backstepping"))
+        .expect("a row");
+    assert!(
+        row.split_whitespace()
+            .nth(9)
+            .is_some_and(|c| c.ends_with('%') && c != "0.0%"),
+        "{table}"
+    );
+}
+
+#[test]
+fn a_pid_behind_a_fast_circle_has_lost_track_in_metrics_json_and_the_table() {
+    let dir = temp_dir("lost");
+    let body = "duration_s: 20.0\ndt_s: 0.001\ntrajectory:\n  type: spiral\n  center_m: [0.0, 0.0, 1.0]\n  \
+                radius_m: 2.0\n  angular_rate_radps: 1.5707963267948966\n  climb_rate_mps: 0.0\n";
+    let path = scenario_file(&dir, "fast.yaml", body);
+    let out = compare(
+        &path,
+        &["--controllers", "pid,backstepping", "--no-plots", "--no-csv"],
+        &dir.join("out"),
+    );
+    assert_succeeds(&out);
+    let json = read_json(&dir.join("out/metrics.json"));
+    // Before the fix there was no verdict: `diverged` false, the error metres off.
+    assert_eq!(json["controllers"]["pid"]["lost_track"], true);
+    assert_eq!(json["controllers"]["pid"]["diverged"], false);
+    assert_eq!(json["controllers"]["backstepping"]["lost_track"], false);
+    let table = stdout(&out);
+    let lost = |name: &str| {
+        table
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .and_then(|l| l.split_whitespace().nth(14))
+            .map(str::to_owned)
+    };
+    assert_eq!(lost("pid").as_deref(), Some("yes"), "{table}");
+    assert_eq!(lost("backstepping").as_deref(), Some("no"), "{table}");
+}
+
+#[test]
+fn zero_steps_and_a_fraction_of_a_step_are_exit_3_naming_duration_s() {
+    let dir = temp_dir("steps");
+    let paper = config_scenario("paper");
+    let out = run(
+        &paper,
+        "pid",
+        &["--dt-s", "0.1", "--duration-s", "0.01"],
+        &dir.join("zero"),
+    );
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["`duration_s` = 0.01", "at least one step"],
+    );
+    assert!(!dir.join("zero/metrics.json").exists(), "nothing written");
+    let out = run(
+        &paper,
+        "pid",
+        &["--dt-s", "0.1", "--duration-s", "0.15"],
+        &dir.join("half"),
+    );
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["`duration_s` = 0.15", "whole number of steps", "1.5 steps"],
+    );
+}
+
+#[test]
+fn an_unknown_key_inside_trajectory_or_wind_is_reported_at_its_own_line() {
+    let dir = temp_dir("nested-key");
+    // Line 9: the typo inside `trajectory:` (3 header lines, then 5 of HOVER_BODY).
+    let path = scenario_file(&dir, "t.yaml", &format!("{HOVER_BODY}  positon_m: [0.0, 0.0, 1.0]\n"));
+    let out = quadsim(&["check", "--scenario", &path]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["t.yaml:9:3: trajectory: unknown field `positon_m`"],
+    );
+    let body = format!("{HOVER_BODY}wind: {{model: constant, velocity_mps: [1.0, 0.0, 0.0], gust: 2.0}}\n");
+    let path = scenario_file(&dir, "w.yaml", &body);
+    let out = quadsim(&["check", "--scenario", &path]);
+    assert_fails(
+        &out,
+        EXIT_INVALID_SCENARIO,
+        &["w.yaml:9:", "wind: unknown field `gust`"],
+    );
+}
+
+#[test]
+fn a_scenario_that_is_not_a_regular_file_is_exit_3_and_each_cause_is_said_once() {
+    let dir = temp_dir("not-regular");
+    let fifo = dir.join("fifo.yaml");
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(made.success());
+    // Before the fix this waited for a writer forever.
+    let out = quadsim(&["check", "--scenario", &fifo.display().to_string()]);
+    assert_fails(&out, EXIT_INVALID_SCENARIO, &["fifo.yaml", "not a regular file"]);
+    let a_dir = dir.join("dir.yaml");
+    std::fs::create_dir(&a_dir).expect("dir");
+    let vehicle_dir = dir.join("vehicle.yaml");
+    std::fs::create_dir(&vehicle_dir).expect("dir");
+    let with_vehicle_dir = dir.join("s.yaml");
+    std::fs::write(
+        &with_vehicle_dir,
+        format!(
+            "name: t\nvehicle_file: vehicle.yaml\ngains_file: {}\n{HOVER_BODY}",
+            config("controllers/gains.yaml")
+        ),
+    )
+    .expect("write");
+    for path in [&a_dir, &with_vehicle_dir, &dir.join("missing.yaml")] {
+        let out = quadsim(&["check", "--scenario", &path.display().to_string()]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(EXIT_INVALID_SCENARIO), "{err}");
+        // "a: b: b" would repeat the cause: no segment after the first may repeat.
+        let segments: Vec<&str> = err.trim_end().split(": ").collect();
+        for (i, s) in segments.iter().enumerate().skip(2) {
+            assert!(!segments[2..i].contains(s), "`{s}` said twice: {err}");
+        }
+    }
+}
+
+#[test]
+fn metrics_json_and_metrics_md_agree_on_values_that_are_null() {
+    // Shorter than the 5 s transient: no RMSE (null in metrics.json).
+    let dir = temp_dir("null");
+    let out = run(
+        &config_scenario("paper"),
+        "pid",
+        &["--duration-s", "2", "--no-plots"],
+        &dir,
+    );
+    assert_succeeds(&out);
+    let json = read_json(&dir.join("metrics.json"));
+    assert!(json["controllers"]["pid"]["rmse_m"].is_null());
+    let md = std::fs::read_to_string(dir.join("metrics.md")).expect("md");
+    assert!(md.contains("| `rmse_m` | - |"), "{md}");
+    assert!(
+        !md.contains("NaN") && !stdout(&out).contains("NaN"),
+        "{md}\n{}",
+        stdout(&out)
+    );
+}

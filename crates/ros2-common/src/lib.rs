@@ -10,4 +10,4 @@ pub mod message;
 pub mod param_file;
 
 pub use message::RosMessageType;
-pub use param_file::{entry_applies, fully_qualified_name, ParamFile, ParamFileError, MAX_FILE_BYTES};
+pub use param_file::{entry_applies, fully_qualified_name, read_text_file, ParamFile, ParamFileError, MAX_FILE_BYTES};

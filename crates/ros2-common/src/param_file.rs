@@ -71,6 +71,23 @@ pub enum ParamFileError {
 /// a few kilobytes, and a mistaken path (a log, a device) must not be slurped.
 pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
 
+/// Reads a configuration file as text: a regular file only (a FIFO or a device
+/// would block or never end) of at most [`MAX_FILE_BYTES`]. The error is the
+/// reason alone (the caller names the file).
+pub fn read_text_file(path: &Path) -> Result<String, String> {
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if meta.is_dir() {
+        return Err("it is a directory".into());
+    }
+    if !meta.is_file() {
+        return Err("not a regular file".into());
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(format!("{} bytes, more than {MAX_FILE_BYTES}", meta.len()));
+    }
+    std::fs::read_to_string(path).map_err(|e| e.to_string())
+}
+
 /// A parameter file, read and parsed.
 #[derive(Debug, Clone)]
 pub struct ParamFile {
@@ -136,18 +153,7 @@ impl ParamFile {
             path: path.to_owned(),
             reason,
         };
-        // Only regular files: a FIFO or a device would block or never end.
-        let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
-        if meta.is_dir() {
-            return Err(io("it is a directory".into()));
-        }
-        if !meta.is_file() {
-            return Err(io("not a regular file".into()));
-        }
-        if meta.len() > MAX_FILE_BYTES {
-            return Err(io(format!("{} bytes, more than {MAX_FILE_BYTES}", meta.len())));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| io(e.to_string()))?;
+        let text = read_text_file(path).map_err(io)?;
         Self::parse(path, text)
     }
 

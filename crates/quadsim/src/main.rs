@@ -25,8 +25,8 @@ use clap::{Args, Parser, Subcommand};
 use quad_control::{ControllerKind, TrajectoryParams};
 use quad_model::{ParamError, WindParams};
 use quad_report::{markdown_table, metrics_file, summary_table, write_figures, Disturbance, FlightRecord, ReportError};
-use quad_sim::record::{self, ReadError, WriteError};
-use quad_sim::{load_scenario, simulate, ConfigError, RecordOptions, Sample, Scenario, SimError, SimResult};
+use quad_sim::record::{self, BoundedSeries, CsvSink, ReadError, WriteError};
+use quad_sim::{load_scenario, simulate_into, ConfigError, Metrics, RecordOptions, Scenario, SimError, StreamError};
 
 /// Exit code for an unusable scenario.
 const EXIT_INVALID_SCENARIO: u8 = 3;
@@ -34,6 +34,19 @@ const EXIT_INVALID_SCENARIO: u8 = 3;
 const EXIT_OUTPUT: u8 = 4;
 /// Exit code for recorded flights that cannot be read.
 const EXIT_FLIGHTS: u8 = 5;
+
+/// Samples the plots keep per controller, at the most: a long flight's figures
+/// come from evenly spaced samples of the whole run (`BoundedSeries`), so memory
+/// does not grow with the run. More than a figure's 1400 pixels can show, and
+/// more than the paper scenario's 6,000 samples (its figures use every one).
+const PLOT_SAMPLES: usize = 20_000;
+
+/// Bytes of one CSV row, about (36 numbers in their shortest form; measured on
+/// the paper scenario): for the note on how large the CSV files will be.
+const CSV_ROW_BYTES: f64 = 580.0;
+
+/// CSV files larger than this together are announced before the flight.
+const LARGE_CSV_BYTES: f64 = 100.0e6;
 
 /// An output directory or file that cannot be created or written (exit 4).
 #[derive(Debug, thiserror::Error)]
@@ -378,6 +391,12 @@ fn create_dir(dir: &Path) -> Result<()> {
 }
 
 /// Runs the controllers through the scenario, prints the table, writes the files.
+///
+/// Each flight streams its CSV as it flies and keeps a bounded series for the
+/// plots, so memory does not grow with the run. Every file is written into a
+/// staging directory inside the output directory and moved into place only once
+/// all are whole (metrics.json last): a failure leaves the files of any earlier
+/// run as they were, and nothing that looks like a complete new one.
 fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Result<()> {
     let (scenario, note) = prepare(args)?;
     if let Some(note) = note {
@@ -392,22 +411,142 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
             record_every
         },
     };
-    let mut runs: Vec<(SimResult, f64)> = Vec::with_capacity(kinds.len());
+    if !output.no_csv {
+        let rows = scenario.steps().div_ceil(record_every) as f64;
+        let bytes = rows * CSV_ROW_BYTES * kinds.len() as f64;
+        if bytes > LARGE_CSV_BYTES {
+            let _ = writeln!(
+                std::io::stderr(),
+                "quadsim: note: the CSV files will take about {:.0} MB ({} rows each, one every {} s); \
+                 a larger --sample-period-s or --no-csv makes them smaller",
+                bytes / 1e6,
+                rows,
+                record_every as f64 * scenario.dt_s
+            );
+        }
+    }
+    let staging = Staging::new(&output.out)?;
+    let mut runs: Vec<(ControllerKind, Metrics, BoundedSeries, f64)> = Vec::with_capacity(kinds.len());
     for &kind in kinds {
+        let mut csv = if output.no_csv {
+            None
+        } else {
+            let path = staging.file(&format!("{kind}.csv"));
+            Some(CsvSink::create(&path)?)
+        };
+        let mut series = BoundedSeries::new(if output.no_plots { 2 } else { PLOT_SAMPLES });
+        // The wall time is the flight's: the time spent writing its CSV is left out.
+        let mut writing = std::time::Duration::ZERO;
         let start = Instant::now();
-        let result = simulate(&scenario, kind, options).with_context(|| format!("cannot simulate {kind}"))?;
-        runs.push((result, start.elapsed().as_secs_f64()));
+        let outcome = simulate_into(&scenario, kind, options, |sample| {
+            let written = Instant::now();
+            if let Some(csv) = csv.as_mut() {
+                csv.write(sample)?;
+            }
+            if !output.no_plots {
+                series.push(*sample);
+            }
+            writing += written.elapsed();
+            Ok::<(), WriteError>(())
+        });
+        let wall_time_s = start.elapsed().saturating_sub(writing).as_secs_f64();
+        let outcome = match outcome {
+            Ok(outcome) => outcome,
+            Err(StreamError::Invalid(e)) => return Err(e).with_context(|| format!("cannot simulate {kind}")),
+            Err(StreamError::Sink(e)) => return Err(e.into()),
+        };
+        if let Some(csv) = csv {
+            csv.finish()?;
+        }
+        runs.push((kind, outcome.metrics, series, wall_time_s));
     }
     let flights: Vec<FlightRecord> = runs
         .iter()
-        .map(|(result, wall_time_s)| FlightRecord {
-            kind: result.controller,
-            samples: &result.samples,
-            metrics: result.metrics,
+        .map(|(kind, metrics, series, wall_time_s)| FlightRecord {
+            kind: *kind,
+            samples: series.samples(),
+            metrics: *metrics,
             wall_time_s: *wall_time_s,
         })
         .collect();
-    write_report(&output.out, &scenario, &flights, !output.no_csv, !output.no_plots)
+    let csv_files: Vec<String> = if output.no_csv {
+        Vec::new()
+    } else {
+        kinds.iter().map(|k| format!("{k}.csv")).collect()
+    };
+    write_report(staging, &scenario, &flights, csv_files, !output.no_plots)
+}
+
+/// Files written under a temporary name inside the output directory, moved into
+/// place by [`Staging::commit`]; removed again if the report is never committed.
+#[derive(Debug)]
+struct Staging {
+    out: PathBuf,
+    dir: PathBuf,
+    committed: bool,
+}
+
+impl Staging {
+    /// A fresh staging directory in `out` (on the same file system, so that the
+    /// files move into place by renaming).
+    fn new(out: &Path) -> Result<Self> {
+        let dir = out.join(format!(".quadsim-{}.partial", std::process::id()));
+        // A leftover of a killed run with our process id: not ours to keep.
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir(&dir)
+            .map_err(|error| OutputError {
+                path: dir.clone(),
+                error,
+            })
+            .context("cannot create the staging directory in the output directory")?;
+        Ok(Self {
+            out: out.to_owned(),
+            dir,
+            committed: false,
+        })
+    }
+
+    /// Where the file `name` is written before it is committed.
+    fn file(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Moves `names` (in `dir`) into the output directory in this order. The
+    /// earlier run's metrics.json goes first, so that while the files move, and
+    /// if a move fails, no metrics.json vouches for a mix of two runs; the new
+    /// one should be the last name.
+    fn commit(mut self, names: &[String]) -> Result<Vec<PathBuf>> {
+        let stale = self.out.join("metrics.json");
+        match std::fs::remove_file(&stale) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(OutputError { path: stale, error: e }).context("cannot replace the earlier metrics.json");
+            }
+            _ => {}
+        }
+        let mut moved = Vec::with_capacity(names.len());
+        for name in names {
+            let to = self.out.join(name);
+            std::fs::rename(self.dir.join(name), &to)
+                .map_err(|error| OutputError {
+                    path: to.clone(),
+                    error,
+                })
+                .context("cannot move a finished file into the output directory")?;
+            moved.push(to);
+        }
+        self.committed = true;
+        let _ = std::fs::remove_dir_all(&self.dir);
+        Ok(moved)
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            // Whatever was written is incomplete: none of it stays.
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
 }
 
 /// Reads the flights recorded under `flights_dir`, one directory per controller,
@@ -431,7 +570,7 @@ fn report(args: &ScenarioArgs, flights_dir: &Path, out: &Path, kinds: &[Controll
     if kinds.is_empty() {
         return Err(FlightsError::NoFlights(flights_dir.to_owned()).into());
     }
-    let mut recorded: Vec<(ControllerKind, record::ControllerMetrics, Vec<Sample>)> = Vec::with_capacity(kinds.len());
+    let mut recorded: Vec<(ControllerKind, record::ControllerMetrics, BoundedSeries)> = Vec::with_capacity(kinds.len());
     for kind in kinds {
         let dir = flights_dir.join(kind.as_str());
         let metrics_path = dir.join("metrics.json");
@@ -448,58 +587,71 @@ fn report(args: &ScenarioArgs, flights_dir: &Path, out: &Path, kinds: &[Controll
             path: metrics_path.clone(),
             kind,
         })?;
-        let samples = record::read_samples(&dir.join(format!("{kind}.csv")))
+        // Read one row at a time into a bounded series: a long flight's CSV is
+        // never held whole.
+        let mut series = BoundedSeries::new(if no_plots { 2 } else { PLOT_SAMPLES });
+        record::read_samples_with(&dir.join(format!("{kind}.csv")), |s| series.push(s))
             .with_context(|| format!("cannot read the flight of {kind}"))?;
-        recorded.push((kind, entry, samples));
+        recorded.push((kind, entry, series));
     }
     create_dir(out)?;
     let flights: Vec<FlightRecord> = recorded
         .iter()
-        .map(|(kind, entry, samples)| FlightRecord {
+        .map(|(kind, entry, series)| FlightRecord {
             kind: *kind,
-            samples,
+            samples: series.samples(),
             metrics: entry.metrics,
             wall_time_s: entry.wall_time_s,
         })
         .collect();
-    write_report(out, &scenario, &flights, false, !no_plots)
+    write_report(Staging::new(out)?, &scenario, &flights, Vec::new(), !no_plots)
 }
 
-/// Writes metrics.json, metrics.md and, if asked, the CSV files and the figures
-/// of `flights` to `out`, then prints the summary table and what was written.
-fn write_report(out: &Path, scenario: &Scenario, flights: &[FlightRecord], csv: bool, plots: bool) -> Result<()> {
-    let mut written: Vec<PathBuf> = Vec::new();
-    let metrics_path = out.join("metrics.json");
-    record::write_metrics(&metrics_path, &metrics_file(&scenario.name, flights))?;
-    written.push(metrics_path);
-    let table_path = out.join("metrics.md");
+/// Writes metrics.json, metrics.md and, if asked, the figures of `flights` into
+/// `staging` (beside the CSV files `csv_files` already there), commits them all
+/// (metrics.json last), then prints the summary table and what was written.
+fn write_report(
+    staging: Staging,
+    scenario: &Scenario,
+    flights: &[FlightRecord],
+    csv_files: Vec<String>,
+    plots: bool,
+) -> Result<()> {
+    let mut names = csv_files;
+    if plots {
+        for path in write_figures(&staging.dir, scenario, flights)? {
+            names.push(file_name(&path));
+        }
+    }
+    let table_path = staging.file("metrics.md");
     std::fs::write(&table_path, markdown_table(flights)).map_err(|error| OutputError {
         path: table_path.clone(),
         error,
     })?;
-    written.push(table_path);
-    if csv {
-        for flight in flights {
-            let path = out.join(format!("{}.csv", flight.kind));
-            record::write_samples(&path, flight.samples)?;
-            written.push(path);
-        }
-    }
-    if plots {
-        written.extend(write_figures(out, scenario, flights)?);
-    }
-    let names: Vec<String> = written
-        .iter()
-        .map(|p| {
-            p.file_name()
-                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())
-        })
-        .collect();
+    names.push("metrics.md".to_owned());
+    record::write_metrics(&staging.file("metrics.json"), &metrics_file(&scenario.name, flights))?;
+    names.push("metrics.json".to_owned());
+    let out = staging.out.clone();
+    let written = staging.commit(&names)?;
+    // Listed as a user reads them: metrics.json, metrics.md, then the series and
+    // the figures (committed in the opposite order).
+    let mut listed: Vec<String> = written.iter().rev().take(2).map(|p| file_name(p)).collect();
+    listed.extend(
+        written
+            .iter()
+            .take(written.len().saturating_sub(2))
+            .map(|p| file_name(p)),
+    );
     emit(&format!(
         "{}\n\n{}\nwrote to {}: {}\n",
         describe(scenario),
         summary_table(flights),
         out.display(),
-        names.join(", ")
+        listed.join(", ")
     ))
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
 }

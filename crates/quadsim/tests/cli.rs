@@ -846,6 +846,29 @@ fn a_scenario_that_is_not_a_regular_file_is_exit_3_and_each_cause_is_said_once()
 }
 
 #[test]
+fn a_write_failure_leaves_no_metrics_behind_and_no_partial_files() {
+    let dir = temp_dir("disk-full");
+    let out_dir = dir.join("out");
+    // A file size limit of 200 blocks (512 or 1024 bytes each): the CSV (3.5 MB)
+    // cannot be written whole. SIGXFSZ ignored, so the write fails with EFBIG
+    // as on a full disk instead of killing the process.
+    let cmd = format!(
+        "ulimit -f 200; trap '' XFSZ; exec '{}' run --scenario '{}' --controller pid --out '{}'",
+        env!("CARGO_BIN_EXE_quadsim"),
+        config_scenario("paper"),
+        out_dir.display()
+    );
+    let out = Command::new("sh").arg("-c").arg(&cmd).output().expect("sh");
+    assert_fails(&out, EXIT_OUTPUT, &["pid.csv"]);
+    let left: Vec<String> = std::fs::read_dir(&out_dir)
+        .expect("the directory was created")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    // Before the fix: metrics.json and metrics.md looking whole, a cut pid.csv.
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
 fn metrics_json_and_metrics_md_agree_on_values_that_are_null() {
     // Shorter than the 5 s transient: no RMSE (null in metrics.json).
     let dir = temp_dir("null");

@@ -265,12 +265,12 @@ impl Reconnection {
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
     /// The gains or the vehicle do not make a law.
-    #[error("cannot build the {kind} law: {source}")]
+    #[error("cannot build the {kind} law: {error}")]
     Law {
         /// Which law.
         kind: ControllerKind,
-        /// Why.
-        source: quad_model::ParamError,
+        /// Why (in the message, not as `source()`: printed once).
+        error: quad_model::ParamError,
     },
 }
 
@@ -340,7 +340,7 @@ impl ControllerCore {
         gains: ControllerGains,
         vehicle: VehicleParams,
     ) -> Result<Self, ControllerError> {
-        let law = build_controller(kind, &gains, &vehicle).map_err(|source| ControllerError::Law { kind, source })?;
+        let law = build_controller(kind, &gains, &vehicle).map_err(|error| ControllerError::Law { kind, error })?;
         Ok(Self {
             reconnection: Reconnection::new(config.reconnect_after_s),
             config,
@@ -550,6 +550,10 @@ impl ControllerCore {
             moment_nm: allocation.achieved.moment_nm.into(),
             rotor_thrusts_n: allocation.rotor_thrusts_n,
             saturated: allocation.saturated,
+            rotor_floor: allocation.rotor_floor,
+            rotor_ceiling: allocation.rotor_ceiling,
+            tilt_limit: false,
+            thrust_boost_cap: false,
         }));
         out.push(Output::Status(self.status(stamp)));
         out

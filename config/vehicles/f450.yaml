@@ -16,3 +16,4 @@
       drag:                         # on the air-relative velocity, body axes (not in the paper)
         linear_n_per_mps: [0.25, 0.25, 0.1]
         quadratic_n_per_mps2: [0.03, 0.03, 0.06]
+        quadratic_form: per_axis    # per_axis: k_i |v_i| v_i (the paper figures); isotropic: k_i |v| v_i

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 use crate::mixer::{Mixer, Wrench};
-use crate::params::VehicleParams;
+use crate::params::{QuadraticDrag, VehicleParams};
 use crate::validate::ParamError;
 
 /// Full state of the simulated vehicle.
@@ -99,7 +99,11 @@ impl Quadrotor {
         let air_body = attitude.inverse_transform_vector(&(velocity_mps - wind_mps));
         let lin = Vector3::from(self.params.drag.linear_n_per_mps);
         let quad = Vector3::from(self.params.drag.quadratic_n_per_mps2);
-        let force_body = -(lin.component_mul(&air_body) + quad.component_mul(&air_body.abs()).component_mul(&air_body));
+        let speed = match self.params.drag.quadratic_form {
+            QuadraticDrag::PerAxis => air_body.abs(),
+            QuadraticDrag::Isotropic => Vector3::repeat(air_body.norm()),
+        };
+        let force_body = -(lin.component_mul(&air_body) + quad.component_mul(&speed).component_mul(&air_body));
         attitude.transform_vector(&force_body)
     }
 

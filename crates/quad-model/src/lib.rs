@@ -22,6 +22,6 @@ pub mod wind;
 pub use attitude::EulerAngles;
 pub use dynamics::{Quadrotor, VehicleState};
 pub use mixer::{Allocation, Mixer, Wrench};
-pub use params::{DragParams, FrameConfig, VehicleParams};
+pub use params::{DragParams, FrameConfig, QuadraticDrag, VehicleParams};
 pub use validate::ParamError;
 pub use wind::{Wind, WindModel, WindParams};

@@ -18,10 +18,26 @@ pub enum FrameConfig {
     Plus,
 }
 
+/// How the quadratic drag term scales with the air-relative velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum QuadraticDrag {
+    /// `k_i |v_i| v_i` on each body axis: a flat plate per axis. The same airspeed
+    /// off-axis gives less drag (12 % less at 45 degrees). The paper scenario's
+    /// figures were produced with it (docs/paper-errata.md).
+    #[default]
+    PerAxis,
+    /// `k_i |v| v_i` with `|v|` the norm of the air-relative velocity: the
+    /// form RotorPy and most models use; the drag of a given airspeed along a
+    /// body axis does not depend on where in the horizontal plane it comes from.
+    Isotropic,
+}
+
 /// Aerodynamic drag on the air-relative velocity, per body axis (FLU).
 ///
-/// `F_body = -(linear ⊙ v_air + quadratic ⊙ |v_air| ⊙ v_air)`, with
-/// `v_air = R^T (v - wind)`. The linear term stands for rotor (induced) drag, which
+/// `F_body = -(linear ⊙ v_air + quadratic ⊙ s ⊙ v_air)`, with
+/// `v_air = R^T (v - wind)` and `s = |v_air|` per axis or the norm of `v_air`
+/// ([`QuadraticDrag`]). The linear term stands for rotor (induced) drag, which
 /// dominates for multirotors at low airspeed; the quadratic term is the frame's
 /// parasitic drag `rho * C_d * A / 2`. Drag acts at the centre of mass (no moment).
 /// The paper gives no drag model (it says only that wind *velocity* steps to 6 m/s),
@@ -34,6 +50,8 @@ pub struct DragParams {
     /// Quadratic drag per body axis, N/(m/s)^2. Default [0.03, 0.03, 0.06]
     /// (`0.5 * 1.225 kg/m^3 * C_d 1.0 * A`, A = 0.05 m^2 side, 0.1 m^2 top).
     pub quadratic_n_per_mps2: [f64; 3],
+    /// `per_axis` (default) or `isotropic`: see [`QuadraticDrag`].
+    pub quadratic_form: QuadraticDrag,
 }
 
 impl Default for DragParams {
@@ -41,6 +59,7 @@ impl Default for DragParams {
         Self {
             linear_n_per_mps: [0.25, 0.25, 0.1],
             quadratic_n_per_mps2: [0.03, 0.03, 0.06],
+            quadratic_form: QuadraticDrag::PerAxis,
         }
     }
 }
@@ -138,6 +157,7 @@ impl VehicleParams {
             drag: DragParams {
                 linear_n_per_mps: [0.0; 3],
                 quadratic_n_per_mps2: [0.0; 3],
+                ..DragParams::default()
             },
             ..Self::default()
         }

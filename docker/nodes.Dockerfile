@@ -19,6 +19,8 @@ FROM ${BUILD_IMAGE} AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY crates crates
+# The upstream fixes carried with [patch.crates-io] (patches/*/README.md).
+COPY patches patches
 COPY docker/offline/cargo docker/offline/cargo
 # Release build without debug info (the workspace profile keeps line tables,
 # which only make the image larger).

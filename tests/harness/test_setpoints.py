@@ -64,7 +64,7 @@ class ClockStampedPublisher:
 
 
 def test_a_reference_publisher_at_50_hz_flies_the_realtime_vehicle(ros, launcher):
-    duration_s = 8.0
+    duration_s = 12.0
     odom = ros.record(Odometry, "odom")
     sender = ClockStampedPublisher(ros, 0.02)
     launcher.start("controller")

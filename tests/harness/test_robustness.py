@@ -85,8 +85,12 @@ def now_ns(flight) -> int:
     return round(flight.sim_time_s() / qh.DT_S) * qh.STEP_NS
 
 
-def latest_status(flight):
-    msgs = flight.status.messages()
+def latest_status(flight, until_s: float | None = None):
+    """The newest status, or the newest stamped at or before `until_s` (the
+    flight's end: once the plant has flown its last step the controller, left
+    without odometry, goes to its failsafe half a step later)."""
+    msgs = [m for m in flight.status.messages()
+            if until_s is None or qh.stamp_ns(m[0].header) <= round(until_s * 1e9)]
     return max(msgs, key=lambda m: qh.stamp_ns(m[0].header))[0] if msgs else None
 
 
@@ -124,7 +128,7 @@ def test_bad_input_is_rejected_and_the_vehicle_keeps_flying(ros, launcher, in_pr
                   "status counting every rejected message",
                   context=lambda: f"latest status: {latest_status(flight)}")
     report = flight.finish()
-    last = latest_status(flight)
+    last = latest_status(flight, until_s=duration_s)
     assert (last.rejected_odometry, last.rejected_references) == want, \
         f"counted {(last.rejected_odometry, last.rejected_references)}, sent {want}"
     assert not last.failsafe_active

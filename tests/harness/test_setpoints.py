@@ -81,9 +81,10 @@ def test_a_reference_publisher_at_50_hz_flies_the_realtime_vehicle(ros, launcher
     print(f"\nsent {sender.sent} references; failsafe steps {failsafe_steps(report)} of {report.steps}; "
           f"ended {distance_to_target(last):.3f} m from the set-point")
     assert distance_to_target(last) < ARRIVED_M, last.pose.pose.position
-    # The controller answered: the plant's own failsafe covered only the start
-    # (until the first command came), not the flight.
-    assert failsafe_steps(report) < 0.05 * report.steps, report.text
+    # The controller answered: the plant's own failsafe covered the start (until
+    # discovery matched the new plant with the controller, 0.1 to 2 s) and no
+    # more than that.
+    assert failsafe_steps(report) < 0.25 * report.steps, report.text
 
 
 def test_a_pose_setpoint_flies_the_lockstep_vehicle_every_step(ros, launcher):

@@ -123,7 +123,7 @@ impl Latency {
             published_at: BTreeMap::new(),
             // 1 us to 1000 s at 3 significant figures: a few tens of kilobytes.
             histogram: hdrhistogram::Histogram::new_with_bounds(1, 1_000_000_000, 3)
-                .unwrap_or_else(|_| hdrhistogram::Histogram::new(3).unwrap_or_else(|_| unreachable!())),
+                .expect("constant bounds: low >= 1, high >= 2 low, 3 significant figures"),
         }
     }
 

@@ -513,6 +513,8 @@ pub struct StatusCounters {
     pub rejected_references: u64,
     /// True while the controller commands its failsafe output (stale odometry).
     pub failsafe_active: bool,
+    /// The flight has lost the reference so far (see `ControllerStatus::lost_track`).
+    pub lost_track: bool,
 }
 
 /// The status message of a controller's telemetry, in frame `odom`. A controller
@@ -539,6 +541,7 @@ pub fn status_to_msg(
         rotor_ceiling: status.limits.rotor_ceiling,
         tilt_limit: status.limits.tilt,
         thrust_boost_cap: status.limits.thrust_boost,
+        lost_track: counters.lost_track,
     }
 }
 
@@ -944,6 +947,7 @@ mod tests {
             rejected_odometry: 3,
             rejected_references: 1,
             failsafe_active: true,
+            lost_track: true,
         };
         let pid = quad_control::ControllerStatus {
             position_error_m: NaVector3::new(0.1, -0.2, 0.3),

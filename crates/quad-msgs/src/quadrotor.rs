@@ -87,6 +87,10 @@ pub struct ControllerStatus {
     pub tilt_limit: bool,
     /// Last command: the thrust law's tilt compensation was capped.
     pub thrust_boost_cap: bool,
+    /// The flight so far: after the scenario's transient, the position error stayed
+    /// above `lost_track_error_m` for `lost_track_time_s` without a break (the
+    /// verdict `lost_track` of metrics.json, as the controller sees it).
+    pub lost_track: bool,
 }
 
 crate::ros_message_types! {

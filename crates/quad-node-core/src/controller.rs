@@ -87,6 +87,9 @@ pub struct ControllerConfig {
     /// Once it has flown: odometry age (wall s) after which the DDS participant
     /// is re-created; 0 = never.
     pub reconnect_after_s: f64,
+    /// The scenario's figures of merit: `status.lost_track` uses its transient and
+    /// lost-track bounds, so the controller's verdict is the plant's metrics.json's.
+    pub metrics: quad_sim::MetricsParams,
 }
 
 /// Which reference an odometry is answered with (see the module docs).
@@ -311,6 +314,7 @@ pub struct ControllerCore {
     stale_setpoint: bool,
     clamped_steps: u64,
     throttles: Throttles,
+    track: quad_sim::LostTrackMonitor,
 }
 
 /// One throttle per kind of repeated notice.
@@ -365,6 +369,7 @@ impl ControllerCore {
             stale_setpoint: false,
             clamped_steps: 0,
             throttles: Throttles::default(),
+            track: quad_sim::LostTrackMonitor::default(),
         })
     }
 
@@ -387,6 +392,7 @@ impl ControllerCore {
     pub fn counters(&self) -> StatusCounters {
         StatusCounters {
             failsafe_active: self.failsafe,
+            lost_track: self.track.lost_track(),
             ..self.counters
         }
     }
@@ -423,6 +429,7 @@ impl ControllerCore {
             } else {
                 self.law.reset();
                 self.last_stamp_s = None;
+                self.track = quad_sim::LostTrackMonitor::default();
                 // The odometry may come from a restarted plant, whose time starts
                 // again at 0: forget the last answer, or every stamp before it
                 // would be taken for a stale repeat and never answered.
@@ -678,6 +685,9 @@ impl ControllerCore {
         };
         self.pending = None;
         let t = stamp.as_seconds();
+        // The time this answer stands for in the lost-track verdict: the whole gap,
+        // even when the law's step is cut below.
+        let gap_s = self.last_stamp_s.map_or(self.config.dt_s, |prev| t - prev);
         // The step the plant took; snapped to the scenario's dt when it is that
         // one, so a lock-step run computes exactly what the in-process loop does.
         let dt = match self.last_stamp_s {
@@ -699,6 +709,16 @@ impl ControllerCore {
         self.last_stamp_s = Some(t);
         match self.law.update(&state, &reference, dt) {
             Ok(law_output) => {
+                let was_lost = self.track.lost_track();
+                let error_m = self.law.status().position_error_m.norm();
+                self.track.observe(t, error_m, gap_s, &self.config.metrics);
+                if self.track.lost_track() && !was_lost {
+                    out.push(Output::Notice(Notice::warn(format!(
+                        "lost track at t = {t:.3} s: the position error has stayed above {} m for {} s \
+                         (status.lost_track is set for the rest of the flight)",
+                        self.config.metrics.lost_track_error_m, self.config.metrics.lost_track_time_s
+                    ))));
+                }
                 let command = rotor_command_from_output(stamp, &law_output);
                 out.push(Output::Command(command.clone()));
                 self.last_answer = Some(command);
@@ -742,6 +762,7 @@ mod tests {
             setpoint_timeout_s: 1.0,
             status_period_s: 0.02,
             reconnect_after_s: 4.0,
+            metrics: scenario.metrics.clone(),
         };
         let core = ControllerCore::new(config, kind, scenario.gains.clone(), scenario.vehicle.clone()).expect("valid");
         (core, scenario)
@@ -839,6 +860,38 @@ mod tests {
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("stream has stopped"))));
         assert_eq!(commands(&core.on_odometry(&odometry(&scenario, 22), later)).len(), 1);
+    }
+
+    #[test]
+    fn a_vehicle_held_far_from_its_set_point_is_lost_once_the_bound_has_held_after_the_transient() {
+        let (mut core, scenario) = core_with(ControllerKind::Pid, 1e3);
+        let m = &scenario.metrics;
+        let t0 = Instant::now();
+        // The vehicle never moves (the odometry is the start state), the set-point is 3 m away.
+        let mut setpoint = reference(&scenario, 0);
+        setpoint.position.z += 3.0;
+        core.on_reference(&setpoint, t0);
+        let steps_to = |t_s: f64| (t_s / scenario.dt_s).round() as usize;
+        let lost_at = steps_to(m.transient_s + m.lost_track_time_s);
+        let mut notices = 0;
+        for k in 0..lost_at + 10 {
+            let out = core.on_odometry(&odometry(&scenario, k), t0);
+            assert_eq!(commands(&out).len(), 1, "step {k}");
+            notices += out
+                .iter()
+                .filter(|o| matches!(o, Output::Notice(n) if n.text.contains("lost track")))
+                .count();
+            let lost = core.counters().lost_track;
+            // Lost only after the transient plus the whole time bound (half a step of
+            // slack, and the step at the transient counts), then for good.
+            if k + 2 < lost_at {
+                assert!(!lost, "step {k}: lost too early");
+            } else if k >= lost_at {
+                assert!(lost, "step {k}: not lost yet");
+            }
+        }
+        assert_eq!(notices, 1, "said once");
+        assert!(core.status(crate::step_stamp(lost_at, scenario.dt_s)).lost_track);
     }
 
     #[test]

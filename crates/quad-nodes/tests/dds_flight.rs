@@ -314,7 +314,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     let seen = probe.recv_timeout(Duration::from_secs(15));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the first controller never flew: {other:?}"),
     };
     // Its window fills 8.2 s after the stop: it must come early enough for the
@@ -344,9 +344,22 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
 
 /// A best-effort reader (it never holds a reliable writer back) of the
 /// controller status topic `topic` on `domain_id`, on its own thread; returns
-/// once it is subscribed, with a receiver of the stamp (s) of the first status
-/// at or after `t_s`.
-fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mpsc::Receiver<f64> {
+/// once it is subscribed, with a receiver of the first status stamped at or
+/// after `t_s`.
+fn probe_status(
+    domain_id: u16,
+    topic: &'static str,
+    t_s: f64,
+) -> std::sync::mpsc::Receiver<quad_msgs::ControllerStatus> {
+    probe_status_where(domain_id, topic, move |s| s.header.stamp.as_seconds() >= t_s)
+}
+
+/// As [`probe_status`], for the first status that `wanted` accepts.
+fn probe_status_where(
+    domain_id: u16,
+    topic: &'static str,
+    wanted: impl Fn(&quad_msgs::ControllerStatus) -> bool + Send + 'static,
+) -> std::sync::mpsc::Receiver<quad_msgs::ControllerStatus> {
     use quad_msgs::ControllerStatus;
     let (tx, rx) = std::sync::mpsc::channel();
     let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
@@ -374,9 +387,8 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
             futures::pin_mut!(stream);
             while let Some(received) = stream.next().await {
                 if let Ok((msg, _)) = received {
-                    let stamp_s = msg.header.stamp.as_seconds();
-                    if stamp_s >= t_s {
-                        let _ = tx.send(stamp_s);
+                    if wanted(&msg) {
+                        let _ = tx.send(msg);
                         break;
                     }
                 }
@@ -455,7 +467,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     let seen = probe.recv_timeout(Duration::from_secs(300));
     nodes.signal(CONTROLLER, 1, "STOP");
     let silenced_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
     };
     assert!(
@@ -517,7 +529,7 @@ fn a_controller_stopped_and_continued_flies_on() {
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(CONTROLLER, 0, "CONT");
     let paused_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
     };
     assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
@@ -661,4 +673,54 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
         assert!(stderr.contains(expected), "{binary} {args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{binary} {args:?} panicked: {stderr}");
     }
+}
+
+/// The controller's `status.lost_track` gives the verdict the plant's figures
+/// give, over DDS: a lock-step PID flight of `fast_circle` (PID falls behind into
+/// an orbit; in-process it loses track without diverging).
+#[test]
+fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
+    let scenario_path = repo_root().join("config/scenarios/fast_circle.yaml");
+    let scenario = load_scenario(&scenario_path).expect("fast_circle.yaml");
+    let in_process = simulate(&scenario, ControllerKind::Pid, RecordOptions { record_every: 0 }).expect("valid");
+    assert!(
+        in_process.metrics.lost_track && !in_process.metrics.diverged,
+        "{:?}",
+        in_process.metrics
+    );
+
+    let mut nodes = Nodes::new();
+    let probe = probe_status_where(nodes.domain_id, "status", |s| s.lost_track);
+    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &scenario_arg,
+            "-p",
+            "controller_type:=pid",
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(300));
+    let figures = tracking_figures(&stdout);
+    assert_eq!(figures["lost_track"].as_bool(), Some(true), "{stdout}{stderr}");
+    assert_eq!(figures["diverged"].as_bool(), Some(false), "{stdout}{stderr}");
+    let status = probe
+        .recv_timeout(Duration::from_secs(10))
+        .expect("a status with lost_track set");
+    let lost_at_s = status.header.stamp.as_seconds();
+    // Not before the transient plus the time bound.
+    let m = &scenario.metrics;
+    assert!(
+        lost_at_s >= m.transient_s + m.lost_track_time_s - 0.01,
+        "lost at {lost_at_s} s"
+    );
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    assert!(controller_log.contains("lost track at t = "), "{controller_log}");
 }

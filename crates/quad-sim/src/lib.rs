@@ -13,6 +13,6 @@ pub mod sim;
 pub use flight::{initial_state, Actuation, Flight};
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
 pub use sim::{
-    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, Metrics, MetricsRecorder, RecordOptions, Sample,
-    SimError, SimResult, StreamError,
+    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, LostTrackMonitor, Metrics, MetricsRecorder,
+    RecordOptions, Sample, SimError, SimResult, StreamError,
 };

@@ -182,7 +182,7 @@ impl MetricsRecorder {
 
     /// Whether the vehicle has lost the reference so far (see [`Metrics::lost_track`]).
     pub fn lost_track(&self) -> bool {
-        self.acc.lost_track
+        self.acc.track.lost_track()
     }
 
     /// True when this state ends the run as diverged (non-finite, tilted past 90
@@ -196,6 +196,53 @@ impl MetricsRecorder {
     /// The metrics of the `steps` recorded steps.
     pub fn finish(&self, steps: usize, diverged: bool) -> Metrics {
         finish_metrics(&self.acc, steps, diverged, self.onset, self.dt_s, self.duration_s)
+    }
+}
+
+/// The lost-track verdict of [`Metrics::lost_track`] as a running check: after the
+/// transient, the position error stayed above `lost_track_error_m` for
+/// `lost_track_time_s` without a break. Once lost, a flight stays lost (the verdict
+/// is about the flight, not the moment). The recorder feeds it every step; the
+/// controller node feeds it every answered odometry, so its `status` says what the
+/// plant's metrics.json will say.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct LostTrackMonitor {
+    /// Time with the error above the bound, without a break, s.
+    time_outside_s: f64,
+    lost: bool,
+}
+
+impl LostTrackMonitor {
+    /// Adds an observation at `t_s` standing for the `dt_s` since the previous one
+    /// (the recorder's fixed step, or the stamp gap of a controller's answers).
+    /// Before the transient it counts nothing, and neither does an error that is
+    /// not a number (no reference known for the step). The time bound has half a
+    /// step of slack, so that a sum of steps that rounds a little short of
+    /// `lost_track_time_s` still gives the verdict.
+    pub fn observe(&mut self, t_s: f64, error_m: f64, dt_s: f64, m: &crate::scenario::MetricsParams) {
+        if t_s < m.transient_s || error_m.is_nan() {
+            return;
+        }
+        if error_m > m.lost_track_error_m {
+            let dt_s = dt_s.max(0.0);
+            self.time_outside_s += dt_s;
+            if self.time_outside_s >= m.lost_track_time_s - 0.5 * dt_s {
+                self.lost = true;
+            }
+        } else {
+            self.time_outside_s = 0.0;
+        }
+    }
+
+    /// Whether the flight has lost the reference so far.
+    pub fn lost_track(&self) -> bool {
+        self.lost
+    }
+
+    /// How long the error has been above the bound without a break, s (the
+    /// controller's running sum; 0 inside the bound).
+    pub fn time_outside_s(&self) -> f64 {
+        self.time_outside_s
     }
 }
 
@@ -217,9 +264,7 @@ struct MetricsAccumulator {
     rotor_ceiling_steps: usize,
     tilt_limit_steps: usize,
     thrust_boost_cap_steps: usize,
-    /// Consecutive steps (after the transient) with the error above the lost-track bound.
-    steps_outside_track: usize,
-    lost_track: bool,
+    track: LostTrackMonitor,
 }
 
 /// One recorded step, as the accumulator needs it.
@@ -400,16 +445,7 @@ fn accumulate(
             acc.sum_sq_before += e2;
             acc.n_before += 1;
         }
-        // Counted in steps, not by subtracting times, so that the verdict does
-        // not depend on how the times of the steps round.
-        if error_m > m.lost_track_error_m {
-            acc.steps_outside_track += 1;
-            if acc.steps_outside_track as f64 * dt_s >= m.lost_track_time_s - 0.5 * dt_s {
-                acc.lost_track = true;
-            }
-        } else {
-            acc.steps_outside_track = 0;
-        }
+        acc.track.observe(t, error_m, dt_s, m);
     }
 }
 
@@ -450,7 +486,7 @@ fn finish_metrics(
         tilt_limit_fraction: fraction(acc.tilt_limit_steps),
         thrust_boost_cap_fraction: fraction(acc.thrust_boost_cap_steps),
         diverged,
-        lost_track: acc.lost_track,
+        lost_track: acc.track.lost_track(),
         steps,
     }
 }

@@ -16,3 +16,5 @@ bool rotor_floor                     # last command: a rotor was asked for less 
 bool rotor_ceiling                   # last command: a rotor was asked for more than its maximum thrust
 bool tilt_limit                      # last command: the tilt limit cut the position loop's acceleration
 bool thrust_boost_cap                # last command: the thrust law's tilt compensation was capped
+bool lost_track                      # the flight so far: after the scenario's transient_s, the position error stayed above
+                                     # lost_track_error_m for lost_track_time_s without a break (as metrics.json's lost_track)

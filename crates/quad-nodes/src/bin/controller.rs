@@ -81,6 +81,7 @@ async fn run() -> anyhow::Result<()> {
         setpoint_timeout_s: parameters.f64("setpoint_timeout_s")?,
         status_period_s: parameters.f64("status_period_s")?,
         reconnect_after_s: parameters.f64("reconnect_after_s")?,
+        metrics: scenario.metrics.clone(),
     };
     let kind: ControllerKind = parameters.string("controller_type")?.parse()?;
     let mut core = ControllerCore::new(config, kind, parameters.group("gains")?, parameters.group("vehicle")?)

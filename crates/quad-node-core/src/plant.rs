@@ -10,11 +10,18 @@
 //!   latest odometry (same `header.stamp`) arrives; simulated time stands still
 //!   while it waits. Deterministic.
 //! - real time: the node calls [`PlantCore::on_period`] at `1/dt` on the wall
-//!   clock and the step flies the latest valid command. When that command is
-//!   older than `command_timeout_s` of simulated time, the plant flies the
-//!   vehicle itself with the built-in PID, holding the position where the
-//!   commands stopped (an autopilot's position-hold failsafe), and hands back as
-//!   soon as commands arrive again.
+//!   clock and the step flies the latest valid command, if it is fresh: it came
+//!   within `command_timeout_s` of simulated time, *and* the odometry it answers
+//!   (its stamp) is at most `max_command_age_s` old. A command that answers a
+//!   state tens of milliseconds old (a delayed link, a starved controller) is
+//!   not obeyed as if it were current: a few tens of milliseconds of delay in
+//!   the loop are enough to make the paper's controllers diverge. Without a
+//!   fresh command the plant flies the vehicle itself with the built-in PID,
+//!   holding the position where the commands stopped (an autopilot's
+//!   position-hold failsafe). At the start, and after each failsafe, it hands
+//!   the vehicle to the commands only once they have been fresh on every period
+//!   for `command_steady_s`: a link that is still being repaired (discovery
+//!   under packet loss, a controller catching up) does not get the vehicle.
 //!
 //! Tracking figures: each flown step waits in a queue for the reference of its
 //! stamp (the `reference` topic), then is recorded in order; a step whose
@@ -50,8 +57,15 @@ pub struct PlantConfig {
     pub scenario: Scenario,
     /// Lock-step or real time.
     pub timing: Timing,
-    /// Real time: command age (simulated s) that starts the failsafe.
+    /// Real time: simulated time without a new command that starts the failsafe, s.
     pub command_timeout_s: f64,
+    /// Real time: the oldest odometry (by the command's stamp, simulated s) a
+    /// command may answer and still be flown.
+    pub max_command_age_s: f64,
+    /// Real time: how long commands must have been fresh on every period before
+    /// the plant hands them the vehicle (at the start and after a failsafe),
+    /// simulated s.
+    pub command_steady_s: f64,
     /// Whether references are paired with the flown steps for the figures.
     pub record_reference: bool,
 }
@@ -178,6 +192,9 @@ pub struct FlightSummary {
     pub steps_without_reference: usize,
     /// Real time: periods that started more than one period late.
     pub missed_periods: usize,
+    /// Real time: failsafe steps flown because the latest command answered
+    /// odometry older than `max_command_age_s` (part of `failsafe_steps`).
+    pub stale_command_steps: usize,
     /// Odometry-to-command latency.
     pub latency: Option<LatencyFigures>,
     /// The state at the end.
@@ -192,8 +209,10 @@ pub struct PlantCore {
     failsafe: Failsafe,
     max_thrust_n: f64,
     reference_limits: ReferenceLimits,
-    /// Real time: the latest valid command (as flown) and the simulated time it came at.
-    latest_command: Option<(Actuation, f64)>,
+    /// Real time: the latest valid command.
+    latest_command: Option<HeldCommand>,
+    /// Real time: simulated time since which commands have been fresh on every period.
+    fresh_since_s: Option<f64>,
     /// Flown steps waiting for their reference.
     pending: VecDeque<Sample>,
     references: BTreeMap<(i32, u32), [f64; 3]>,
@@ -205,6 +224,17 @@ pub struct PlantCore {
     failsafe_steps: usize,
     steps_without_reference: usize,
     missed_periods: usize,
+    stale_command_steps: usize,
+}
+
+/// Real time: a valid command as the plant keeps it between periods.
+#[derive(Debug, Clone, Copy)]
+struct HeldCommand {
+    actuation: Actuation,
+    /// Simulated time it came at, s.
+    received_s: f64,
+    /// Simulated time of the odometry it answers (its stamp), s.
+    answers_s: f64,
 }
 
 impl std::fmt::Debug for PlantCore {
@@ -227,7 +257,8 @@ impl PlantCore {
         let failsafe = Failsafe {
             controller: build_controller(ControllerKind::Pid, &scenario.gains, &scenario.vehicle)?,
             hold: None,
-            active: false,
+            // Real time starts in the plant's own hold, until commands are steady.
+            active: config.timing == Timing::RealTime,
         };
         Ok(Self {
             max_thrust_n: scenario.vehicle.rotor_max_thrust_n,
@@ -236,6 +267,7 @@ impl PlantCore {
             failsafe,
             reference_limits: ReferenceLimits::default(),
             latest_command: None,
+            fresh_since_s: None,
             pending: VecDeque::new(),
             references: BTreeMap::new(),
             finished: Vec::new(),
@@ -245,6 +277,7 @@ impl PlantCore {
             failsafe_steps: 0,
             steps_without_reference: 0,
             missed_periods: 0,
+            stale_command_steps: 0,
             config,
         })
     }
@@ -325,7 +358,11 @@ impl PlantCore {
             }
             Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
             Timing::RealTime => {
-                self.latest_command = Some((actuation_of_command(command, thrusts), self.t_s()));
+                self.latest_command = Some(HeldCommand {
+                    actuation: actuation_of_command(command, thrusts),
+                    received_s: self.t_s(),
+                    answers_s: command.header.stamp.as_seconds(),
+                });
                 (CommandOutcome::Kept, Vec::new())
             }
         }
@@ -343,26 +380,66 @@ impl PlantCore {
         }
         let t = self.t_s();
         let mut notices = Vec::new();
-        let fresh = self
-            .latest_command
-            .filter(|(_, received_t)| t - received_t <= self.config.command_timeout_s);
+        if self.flight.step_index() == 0 {
+            notices.push(Notice::info(format!(
+                "the plant holds the vehicle until commands have been fresh for {} s",
+                self.config.command_steady_s
+            )));
+        }
+        let (fresh, stale) = match self.latest_command {
+            Some(c) if t - c.received_s <= self.config.command_timeout_s => {
+                // Half a step of slack: the stamps and `t` are sums of steps.
+                let age_s = t - c.answers_s;
+                if age_s <= self.config.max_command_age_s + 0.5 * dt_s {
+                    (Some(c.actuation), None)
+                } else {
+                    (None, Some(age_s))
+                }
+            }
+            _ => (None, None),
+        };
+        if fresh.is_some() {
+            self.fresh_since_s.get_or_insert(t);
+        } else {
+            self.fresh_since_s = None;
+        }
+        // Fresh for `command_steady_s` (counted in periods, so that the hand-over
+        // does not depend on how the times round).
+        let steady = self
+            .fresh_since_s
+            .is_some_and(|since| t - since >= self.config.command_steady_s - 0.5 * dt_s);
         let actuation = match fresh {
-            Some((actuation, _)) => {
+            Some(actuation) if !self.failsafe.active || steady => {
                 if self.failsafe.active {
                     self.failsafe.release();
                     notices.push(Notice::info(format!(
-                        "commands are back at t = {t:.3} s: failsafe released"
+                        "commands are back at t = {t:.3} s (fresh for {} s): failsafe released",
+                        self.config.command_steady_s
                     )));
                 }
                 actuation
             }
-            None => {
+            _ => {
                 if !self.failsafe.active {
                     self.failsafe.active = true;
+                    let why = match (stale, self.latest_command) {
+                        (Some(age_s), _) => format!(
+                            "the latest command answers odometry {:.1} ms old (max_command_age_s {} s)",
+                            age_s * 1e3,
+                            self.config.max_command_age_s
+                        ),
+                        (None, None) => "no command yet".to_owned(),
+                        (None, Some(_)) => format!("no new command for {} s", self.config.command_timeout_s),
+                    };
+                    // Wording kept: "no valid command for .. at t = .." is what
+                    // log readers (docker/check_flight.py) look for.
                     notices.push(Notice::warn(format!(
-                        "no valid command for {} s at t = {t:.3} s: failsafe position hold",
+                        "no valid command for {} s at t = {t:.3} s ({why}): failsafe position hold",
                         self.config.command_timeout_s
                     )));
+                }
+                if stale.is_some() {
+                    self.stale_command_steps += 1;
                 }
                 self.failsafe_steps += 1;
                 let state = *self.flight.state();
@@ -427,6 +504,7 @@ impl PlantCore {
             failsafe_steps: self.failsafe_steps,
             steps_without_reference: self.steps_without_reference,
             missed_periods: self.missed_periods,
+            stale_command_steps: self.stale_command_steps,
             latency,
             final_state: *self.flight.state(),
         }
@@ -513,6 +591,8 @@ mod tests {
             scenario,
             timing,
             command_timeout_s: 0.05,
+            max_command_age_s: 0.02,
+            command_steady_s: 0.1,
             record_reference: true,
         }
     }
@@ -631,26 +711,74 @@ mod tests {
         let start = plant.odometry().pose.pose.position;
         let notices = plant.on_period(Duration::ZERO);
         assert!(plant.failsafe_active());
-        assert!(notices.iter().any(|n| n.text.contains("failsafe position hold")));
+        assert!(notices
+            .iter()
+            .any(|n| n.text.contains("holds the vehicle until commands")));
         for _ in 0..999 {
             plant.on_period(Duration::ZERO);
         }
         let held = plant.odometry().pose.pose.position;
         let drift = ((held.x - start.x).powi(2) + (held.y - start.y).powi(2) + (held.z - start.z).powi(2)).sqrt();
         assert!(drift < 0.05, "held within 5 cm, drifted {drift} m");
-        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
-        let command = RotorCommand {
-            header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
-            rotor_thrusts_n: [hover; 4],
-            ..RotorCommand::default()
-        };
-        assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
-        let notices = plant.on_period(Duration::from_millis(3));
+        // Fresh commands, one per period: handed back once they have been fresh
+        // for command_steady_s (0.1 s: 100 periods), not at the first one.
+        let mut released_after = None;
+        for k in 0..200 {
+            let command = hover_command(&plant, plant.stamp());
+            assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
+            let late = if k == 0 {
+                Duration::from_millis(3)
+            } else {
+                Duration::ZERO
+            };
+            let notices = plant.on_period(late);
+            if notices.iter().any(|n| n.text.contains("released")) {
+                released_after = Some(k);
+            }
+        }
+        assert_eq!(released_after, Some(100), "released after 0.1 s of fresh commands");
         assert!(!plant.failsafe_active());
-        assert!(notices.iter().any(|n| n.text.contains("released")));
         let summary = plant.finish();
-        assert_eq!(summary.failsafe_steps, 1000);
+        assert_eq!(summary.failsafe_steps, 1100);
         assert_eq!(summary.missed_periods, 1);
+        assert_eq!(summary.stale_command_steps, 0);
+    }
+
+    fn hover_command(plant: &PlantCore, stamp: Time) -> RotorCommand {
+        RotorCommand {
+            header: quad_msgs::Header::new(stamp, quad_msgs::BASE_LINK_FRAME),
+            rotor_thrusts_n: [plant.scenario().vehicle.hover_rotor_thrust_n(); 4],
+            ..RotorCommand::default()
+        }
+    }
+
+    #[test]
+    fn realtime_commands_that_answer_old_odometry_are_not_flown() {
+        let mut plant = PlantCore::new(config(Timing::RealTime, 2.0)).expect("valid");
+        // A controller 10 steps behind (10 ms: inside max_command_age_s, 20 ms)
+        // gets the vehicle after 0.1 s of steady commands.
+        for _ in 0..150 {
+            let stamp = step_stamp(plant.steps().saturating_sub(10), 0.001);
+            plant.on_command(&hover_command(&plant, stamp), Instant::now());
+            plant.on_period(Duration::ZERO);
+        }
+        assert!(!plant.failsafe_active());
+        // The link slows to 30 steps behind: every such command arrives in time
+        // (no gap), but answers a state 30 ms old, and is not obeyed.
+        let mut notices = Vec::new();
+        for _ in 0..100 {
+            let stamp = step_stamp(plant.steps() - 30, 0.001);
+            plant.on_command(&hover_command(&plant, stamp), Instant::now());
+            notices.extend(plant.on_period(Duration::ZERO));
+        }
+        assert!(plant.failsafe_active());
+        let said: Vec<_> = notices.iter().map(|n| n.text.as_str()).collect();
+        assert_eq!(said.len(), 1, "{said:?}");
+        assert!(said[0].contains("answers odometry 30.0 ms old"), "{said:?}");
+        let summary = plant.finish();
+        assert_eq!(summary.stale_command_steps, 100);
+        // The start's hold (100 periods before the hand-over) and the stale ones.
+        assert_eq!(summary.failsafe_steps, 200);
     }
 
     #[test]

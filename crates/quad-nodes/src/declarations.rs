@@ -60,7 +60,27 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Double(0.05),
         Mutability::StartUp,
         Constraint::positive_up_to(10.0),
-        "realtime: command age (simulated s) that starts the position-hold failsafe",
+        "realtime: simulated s without a new command that starts the position-hold failsafe",
+    )
+    .declare(
+        "max_command_age_s",
+        Double(0.02),
+        Mutability::StartUp,
+        Constraint::positive_up_to(10.0),
+        "realtime: a command answering odometry older than this (by its stamp, simulated s) is not flown; \
+         the plant holds position",
+    )
+    .declare(
+        "command_steady_s",
+        Double(0.1),
+        Mutability::StartUp,
+        Constraint::Range {
+            min: 0.0,
+            max: 10.0,
+            min_exclusive: false,
+        },
+        "realtime: commands must be fresh on every period for this long (simulated s) before the plant hands \
+         them the vehicle, at the start and after a failsafe",
     )
     .declare(
         "republish_period_s",

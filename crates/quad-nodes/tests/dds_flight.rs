@@ -265,7 +265,7 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
         ],
     );
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
-    assert!(stderr.contains("failsafe position hold"), "{stderr}");
+    assert!(stderr.contains("holds the vehicle until commands"), "{stderr}");
     let failsafe_steps: usize = stdout
         .lines()
         .find_map(|l| l.split("failsafe steps ").nth(1))

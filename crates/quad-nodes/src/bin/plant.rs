@@ -39,21 +39,42 @@ struct NodeConfig {
     linger_s: f64,
 }
 
+const EXIT_STATUS: &str = "Exit status: 0 the flight was flown (or interrupted by SIGINT/SIGTERM) and reported; \
+                           1 an error (bad parameters, output_dir, DDS);\n        2 the vehicle was lost \
+                           (diverged: the report and outputs are still written).";
+
+/// Exit status of a flight whose vehicle was lost.
+const EXIT_VEHICLE_LOST: i32 = 2;
+
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("plant: error: {e:#}");
-        std::process::exit(1);
+    match run().await {
+        Ok(Flight::Flown) => {}
+        Ok(Flight::VehicleLost { t_s }) => {
+            eprintln!("plant: the vehicle was lost at t = {t_s:.3} s (exit status {EXIT_VEHICLE_LOST})");
+            std::process::exit(EXIT_VEHICLE_LOST);
+        }
+        Err(e) => {
+            eprintln!("plant: error: {e:#}");
+            std::process::exit(1);
+        }
     }
 }
 
-async fn run() -> anyhow::Result<()> {
+/// How a flight that was reported ended.
+enum Flight {
+    Flown,
+    VehicleLost { t_s: f64 },
+}
+
+async fn run() -> anyhow::Result<Flight> {
     let setup = NodeSetup::from_command_line("plant", || {
-        usage(
+        let help = usage(
             ABOUT,
             &declarations::plant(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
-        )
+        );
+        format!("{help}\n{EXIT_STATUS}")
     })?;
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);
@@ -68,6 +89,8 @@ async fn run() -> anyhow::Result<()> {
         scenario,
         timing,
         command_timeout_s: parameters.f64("command_timeout_s")?,
+        max_command_age_s: parameters.f64("max_command_age_s")?,
+        command_steady_s: parameters.f64("command_steady_s")?,
         record_reference: parameters.bool("record_reference")?,
     };
     let node_config = NodeConfig {
@@ -142,10 +165,15 @@ async fn run() -> anyhow::Result<()> {
     }
     drop((outlets, commands, references));
     session.close().await;
-    match flown.dds_stopped {
-        Some(e) => reported.and(Err(e.into())),
-        None => reported,
+    if let Some(e) = flown.dds_stopped {
+        return reported.and(Err(e.into()));
     }
+    reported?;
+    Ok(if summary.diverged {
+        Flight::VehicleLost { t_s: core.t_s() }
+    } else {
+        Flight::Flown
+    })
 }
 
 /// How the plant's writers treat a full window (a matched reader that has
@@ -346,8 +374,8 @@ fn report(
         );
     }
     println!(
-        "plant: rejected commands {}, failsafe steps {}, steps without a received reference {}",
-        summary.rejected_commands, summary.failsafe_steps, summary.steps_without_reference
+        "plant: rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
+        summary.rejected_commands, summary.failsafe_steps, summary.stale_command_steps, summary.steps_without_reference
     );
     if let Some(l) = summary.latency {
         println!(
@@ -370,6 +398,7 @@ fn report(
             "interrupted": run.interrupted,
             "rejected_commands": summary.rejected_commands,
             "failsafe_steps": summary.failsafe_steps,
+            "stale_command_steps": summary.stale_command_steps,
             "steps_without_reference": summary.steps_without_reference,
             "missed_periods": summary.missed_periods,
             "wall_time_s": run.wall_time_s,

@@ -427,16 +427,7 @@ impl ControllerCore {
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
                 ))));
             } else {
-                self.law.reset();
-                self.last_stamp_s = None;
-                self.track = quad_sim::LostTrackMonitor::default();
-                // The odometry may come from a restarted plant, whose time starts
-                // again at 0: forget the last answer, or every stamp before it
-                // would be taken for a stale repeat and never answered.
-                self.last_answer = None;
-                self.pending = None;
-                self.last_exact_s = None;
-                self.newest_reference_s = None;
+                self.start_new_flight();
                 out.push(Output::Notice(Notice::info(format!(
                     "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
                 ))));
@@ -450,7 +441,22 @@ impl ControllerCore {
                 return out;
             }
             if stamp_key(&stamp) < stamp_key(&answer.header.stamp) {
-                return out;
+                let answered_s = answer.header.stamp.as_seconds();
+                let t_s = stamp.as_seconds();
+                if answered_s - t_s <= CONTINUATION_STEPS * self.config.dt_s + 1e-9 {
+                    // A little behind our last answer: a late repeat of this flight.
+                    return out;
+                }
+                // Time went back by more than a repeat can: a new flight (a plant
+                // restarted within odom_timeout_s, before our failsafe could see
+                // the gap). Left as it was, every odometry stamped before our last
+                // answer would be dropped as a repeat: the new lock-step flight
+                // would wait at step 0 for ever.
+                self.start_new_flight();
+                out.push(Output::Notice(Notice::warn(format!(
+                    "odometry went back from t = {answered_s:.3} s to t = {t_s:.3} s: a new flight (a restarted \
+                     plant?); control law restarted"
+                ))));
             }
         }
         // The wait for a reference runs from the first odometry left unanswered:
@@ -460,6 +466,27 @@ impl ControllerCore {
         self.pending = Some(Pending { stamp, state, since });
         self.try_answer(now, false, &mut out);
         out
+    }
+
+    /// Forgets the flight flown so far: the law restarts from the next state, and
+    /// nothing answered before counts (a restarted plant's time starts again at 0).
+    fn start_new_flight(&mut self) {
+        // A per-step reference stream belongs to the old flight's time: neither
+        // its stamped references nor its newest one may fly the new flight's
+        // first steps (the reference node re-sends the window of the new time).
+        // A set-point (no per-step stream) stays: it is not tied to a time.
+        if self.last_exact_s.is_some() {
+            self.latest = None;
+        }
+        self.references.clear();
+        self.law.reset();
+        self.last_stamp_s = None;
+        self.track = quad_sim::LostTrackMonitor::default();
+        self.last_answer = None;
+        self.pending = None;
+        self.last_exact_s = None;
+        self.newest_reference_s = None;
+        self.last_status_s = f64::NEG_INFINITY;
     }
 
     /// A reference message arrived at `now`.
@@ -1036,6 +1063,34 @@ mod tests {
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
+    }
+
+    #[test]
+    fn a_plant_restarted_before_the_failsafe_noticed_is_a_new_flight() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        for k in 0..=600 {
+            core.on_reference(&reference(&scenario, k), t0);
+            core.on_odometry(&odometry(&scenario, k), t0);
+        }
+        // A late repeat a few steps back is not a new flight.
+        let out = core.on_odometry(&odometry(&scenario, 595), t0);
+        assert!(out.is_empty(), "{out:?}");
+        // The new plant's odometry arrives within odom_timeout_s: no failsafe.
+        for k in 0..2 {
+            core.on_reference(&reference(&scenario, k), t0);
+        }
+        let out = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(100));
+        assert!(!core.failsafe_active());
+        let answer = commands(&out);
+        assert_eq!(answer.len(), 1, "step 0 of the new flight is answered: {out:?}");
+        assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("a new flight"))));
+        // And the new flight goes on.
+        let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(101));
+        assert_eq!(commands(&out).len(), 1);
     }
 
     #[test]

@@ -724,3 +724,96 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
     let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     assert!(controller_log.contains("lost track at t = "), "{controller_log}");
 }
+
+/// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
+/// its lease ends, 50 s) fills the controller's reliable command window after
+/// 8,192 commands. The controller must drop, replace its writer and fly on: at
+/// da12f31 it waited on the ghost, and the plant flew on its failsafe from then on
+/// (11,232 failsafe steps, 1.44 m RMSE). The ghost is a second real-time plant
+/// with its odometry, clock and reference remapped away: it reads `command` only.
+#[test]
+fn a_dead_reader_of_command_does_not_stall_the_controller() {
+    let mut nodes = Nodes::new();
+    let probe = probe_status(nodes.domain_id, "status", 1.0);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
+    );
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+    );
+    // The ghost (the second plant started).
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=60.0",
+            "-r",
+            "odom:=ghost/odom",
+            "-r",
+            "/clock:=/ghost/clock",
+            "-r",
+            "reference:=ghost/reference",
+        ],
+    );
+    let seen = probe.recv_timeout(Duration::from_secs(15));
+    assert!(seen.is_ok(), "the controller never flew: {seen:?}");
+    // The ghost has long matched the command writer: it goes silent now.
+    nodes.signal(PLANT, 1, "STOP");
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (controller_out, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");
+    assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
+    let replacements = count_after(&controller_out, "command writer replacements ");
+    assert!(replacements >= 1, "the ghost filled the command window:\n{logs}");
+    // Without the replacement every step from the full window (about 10 s) to the
+    // end would be a failsafe step; with it, the start's hold and a short gap.
+    let failsafe_steps = count_after(&stdout, "failsafe steps ");
+    assert!(failsafe_steps < 1500, "failsafe steps {failsafe_steps}:\n{logs}");
+    assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
+}
+
+/// A plant killed and restarted within the controller's `odom_timeout_s` is a new
+/// flight: its time starts again at 0, and the controller must answer it. At
+/// da12f31 it dropped every odometry stamped before its last answer, and the new
+/// lock-step flight waited at step 0 for ever.
+#[test]
+fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
+    let mut nodes = Nodes::new();
+    let probe = probe_status(nodes.domain_id, "status", 2.0);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "reference_wait_s:=10.0"]);
+    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
+    let seen = probe.recv_timeout(Duration::from_secs(120));
+    assert!(seen.is_ok(), "the first flight never reached 2 s: {seen:?}");
+    nodes.signal(PLANT, 0, "KILL");
+    let _ = nodes.wait_for_exit(PLANT, Duration::from_secs(10));
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
+    assert!(controller_log.contains("a new flight"), "{logs}");
+    // Lock-step is deterministic, a restart included: the new flight is the
+    // in-process one.
+    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    let short = quad_sim::Scenario {
+        duration_s: 3.0,
+        ..scenario
+    };
+    let in_process = simulate(&short, ControllerKind::Backstepping, RecordOptions { record_every: 0 }).expect("valid");
+    let figures = tracking_figures(&stdout);
+    let dds = figures["max_tilt_rad"].as_f64().expect("max_tilt_rad");
+    assert!(
+        (dds - in_process.metrics.max_tilt_rad).abs() <= 1e-9,
+        "DDS {dds} vs in-process {}\n{logs}",
+        in_process.metrics.max_tilt_rad
+    );
+}

@@ -19,8 +19,9 @@ use quad_node_core::controller::{ControllerConfig, ControllerCore, LawChange, Ou
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{self, DdsThreadsStopped};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::{ParameterValue, Publisher, Subscription};
+use ros2_edge::ros2_client::{ParameterValue, Subscription};
 use ros2_edge::session::{ParameterChange, Session, SharedParameters};
+use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup, ParameterSet};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
@@ -39,23 +40,54 @@ async fn main() {
 
 /// The session's endpoints.
 struct Endpoints {
-    command: Publisher<RotorCommand>,
-    status: Publisher<ControllerStatus>,
+    command: ResilientPublisher<RotorCommand>,
+    status: ResilientPublisher<ControllerStatus>,
     odometry: Subscription<Odometry>,
     reference: Subscription<TrajectoryReference>,
     setpoint: Subscription<PoseStamped>,
 }
 
+/// How the controller's writers treat a full window (a matched reader of
+/// `command` or `status` that stopped acknowledging: an `ros2 topic echo` killed
+/// with SIGKILL, a host cut off). Waiting would stall every command behind the
+/// dead reader until its lease ends (the plant then flies its failsafe for
+/// seconds), so a refused sample is dropped at once and the writer replaced after
+/// 0.1 s of refusals, in both timing modes: a lock-step plant that misses a
+/// command re-sends its odometry, and the repeat is answered again.
+const WHEN_REFUSED: WhenRefused = WhenRefused::Drop {
+    replace_after: Duration::from_millis(100),
+};
+
 impl Endpoints {
     fn open(setup: &NodeSetup, session: &mut Session) -> anyhow::Result<Self> {
         let node = &mut session.node;
+        let command_topic = setup.topic::<RotorCommand>(node, "command", &qos::reliable())?;
+        let status_topic = setup.topic::<ControllerStatus>(node, "status", &qos::reliable())?;
         Ok(Self {
-            command: setup.publisher(node, "command", qos::reliable())?,
-            status: setup.publisher(node, "status", qos::reliable())?,
+            command: ResilientPublisher::new(node, "command", command_topic, qos::reliable(), WHEN_REFUSED)?,
+            status: ResilientPublisher::new(node, "status", status_topic, qos::reliable(), WHEN_REFUSED)?,
             odometry: setup.subscription(node, "odom", qos::reliable())?,
             reference: setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?,
             setpoint: setup.subscription(node, "setpoint", qos::reliable().reliability_best_effort())?,
         })
+    }
+}
+
+/// What the writers of every session so far dropped and replaced.
+#[derive(Debug, Default)]
+struct Delivery {
+    dropped_commands: u64,
+    command_writer_replacements: u64,
+    dropped_status: u64,
+    status_writer_replacements: u64,
+}
+
+impl Delivery {
+    fn add(&mut self, endpoints: &Endpoints) {
+        self.dropped_commands += endpoints.command.dropped;
+        self.command_writer_replacements += endpoints.command.replacements;
+        self.dropped_status += endpoints.status.dropped;
+        self.status_writer_replacements += endpoints.status.replacements;
     }
 }
 
@@ -95,11 +127,12 @@ async fn run() -> anyhow::Result<()> {
 
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
+    let mut delivery = Delivery::default();
     loop {
         let outcome = fly(
             &mut core,
-            &session,
-            &endpoints,
+            &mut session,
+            &mut endpoints,
             &parameters,
             &mut changes,
             &mut shutdown,
@@ -123,7 +156,7 @@ async fn run() -> anyhow::Result<()> {
         });
         match opened {
             Ok((fresh, fresh_endpoints)) => {
-                drop(std::mem::replace(&mut endpoints, fresh_endpoints));
+                delivery.add(&std::mem::replace(&mut endpoints, fresh_endpoints));
                 std::mem::replace(&mut session, fresh).close().await;
                 let message = match why {
                     Some(stopped) => format!("{stopped}: re-created the DDS participant (#{})", reconnection.total()),
@@ -145,8 +178,17 @@ async fn run() -> anyhow::Result<()> {
             ),
         }
     }
+    delivery.add(&endpoints);
     drop(endpoints);
     session.close().await;
+    println!(
+        "controller: dropped commands {}, command writer replacements {}, dropped status {}, status writer \
+         replacements {}",
+        delivery.dropped_commands,
+        delivery.command_writer_replacements,
+        delivery.dropped_status,
+        delivery.status_writer_replacements
+    );
     Ok(())
 }
 
@@ -163,8 +205,8 @@ enum Outcome {
 /// The controller's loop on one session.
 async fn fly(
     core: &mut ControllerCore,
-    session: &Session,
-    endpoints: &Endpoints,
+    session: &mut Session,
+    endpoints: &mut Endpoints,
     parameters: &SharedParameters,
     changes: &mut UnboundedReceiver<ParameterChange>,
     shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
@@ -217,15 +259,19 @@ async fn fly(
             }
         };
         for output in outputs {
-            // A refused sample is a dead reader's doing; the next one goes out.
-            match output {
-                Output::Command(c) => {
-                    let _ = endpoints.command.publish(c);
+            let published = match output {
+                Output::Command(c) => endpoints.command.publish(&mut session.node, c),
+                Output::Status(s) => endpoints.status.publish(&mut session.node, s),
+                Output::Notice(n) => {
+                    log_notice(&session.node, &n);
+                    Ok(())
                 }
-                Output::Status(s) => {
-                    let _ = endpoints.status.publish(s);
-                }
-                Output::Notice(n) => log_notice(&session.node, &n),
+            };
+            // Not a full window (that is dropped and counted): DDS itself failed,
+            // or no replacement writer could be made; the participant is repaired.
+            if let Err(e) = published {
+                log(&session.node, LogLevel::Error, &format!("{e:#}"));
+                return Outcome::Reconnect;
             }
         }
     }

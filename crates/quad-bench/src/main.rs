@@ -54,6 +54,11 @@ enum Bench {
     Realtime {
         #[command(flatten)]
         flight: FlightArgs,
+        /// SCHED_FIFO priority for the plant and the controller (their
+        /// `realtime_priority`; 0 = normal scheduling). Needs CAP_SYS_NICE or an
+        /// rtprio limit; when refused, the nodes say so and run normally.
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
+        priority: u8,
     },
     /// The echo side of the ping-pong (started by `compare`).
     #[command(hide = true)]
@@ -282,20 +287,25 @@ fn proc_usage(pid: u32) -> Option<(f64, u64)> {
     Some((ticks / 100.0, rss))
 }
 
-fn realtime(duration_s: f64, domain: u16) -> anyhow::Result<()> {
+fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
     let mut procs = Procs(Vec::new());
     let d = format!("duration_s:={duration_s}");
+    let p = format!("realtime_priority:={priority}");
     let pids = [
         ("reference", procs.spawn("reference", &[], domain)?),
         (
             "controller",
-            procs.spawn("controller", &["--ros-args", "-p", "odom_timeout_s:=1.0"], domain)?,
+            procs.spawn(
+                "controller",
+                &["--ros-args", "-p", "odom_timeout_s:=1.0", "-p", &p],
+                domain,
+            )?,
         ),
         (
             "plant",
             procs.spawn(
                 "plant",
-                &["--ros-args", "-p", "timing_mode:=realtime", "-p", &d],
+                &["--ros-args", "-p", "timing_mode:=realtime", "-p", &d, "-p", &p],
                 domain,
             )?,
         ),
@@ -414,7 +424,7 @@ async fn main() {
             )
             .await
         }
-        Bench::Realtime { flight } => realtime(flight.duration_s, flight.domain_base),
+        Bench::Realtime { flight, priority } => realtime(flight.duration_s, flight.domain_base, priority),
     };
     if let Err(e) = outcome {
         eprintln!("dds_bench: error: {e:#}");

@@ -50,6 +50,35 @@ pub enum Timing {
     RealTime,
 }
 
+/// What a real-time plant does with the periods it missed (its loop was kept
+/// from running for longer than a period: a loaded machine, a slow write).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrunPolicy {
+    /// One step per period taken: simulated time falls behind wall time by the
+    /// missed periods (the flight is stretched; every step is flown on a command
+    /// checked for freshness, with its odometry published).
+    Stretch,
+    /// Simulated time stays on wall time: the missed periods' steps are flown at
+    /// once, each on the command held then (as the real vehicle would have kept
+    /// flying), and one odometry is published after them.
+    Skip,
+}
+
+impl std::str::FromStr for OverrunPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "stretch" => Ok(Self::Stretch),
+            "skip" => Ok(Self::Skip),
+            other => Err(format!("unknown overrun policy `{other}` (expected stretch | skip)")),
+        }
+    }
+}
+
+/// A period start later than this counts as late (the figure of
+/// `periods_late_over_100us`).
+pub const LATE_PERIOD: Duration = Duration::from_micros(100);
+
 /// The plant's settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantConfig {
@@ -68,12 +97,22 @@ pub struct PlantConfig {
     pub command_steady_s: f64,
     /// Whether references are paired with the flown steps for the figures.
     pub record_reference: bool,
+    /// Real time: what missed periods do to simulated time.
+    pub overrun_policy: OverrunPolicy,
 }
 
 /// Flown steps waiting for their reference, at the most: past this the oldest is
 /// recorded without one (a reference stream that lags more than this is broken,
 /// and the queue must not grow with the flight).
 const PENDING_LIMIT: usize = 20_000;
+
+/// Steps the oldest waiting step may lag the current one, once a reference for a
+/// later step has come, before it is recorded without its own: references come
+/// in order, so its reference was lost (sent before this plant's reader matched
+/// the reference node, typically). Without this, one lost reference at the start
+/// held every later step back until the end of the flight. A lock-step plant that
+/// waits makes the reference node re-send its window, far less than this.
+const REFERENCE_GRACE_STEPS: usize = 1_000;
 
 /// Odometry stamps remembered for the latency figure, at the most (real time
 /// publishes odometries that are never answered).
@@ -190,8 +229,13 @@ pub struct FlightSummary {
     pub failsafe_steps: usize,
     /// Flown steps without a received reference (left out of the figures).
     pub steps_without_reference: usize,
-    /// Real time: periods that started more than one period late.
+    /// Real time: deadlines the loop could not take before the next one passed.
     pub missed_periods: usize,
+    /// Real time: deadlines that passed.
+    pub periods: u64,
+    /// Real time: periods that started more than [`LATE_PERIOD`] late (missed
+    /// ones included).
+    pub late_periods: u64,
     /// Real time: failsafe steps flown because the latest command answered
     /// odometry older than `max_command_age_s` (part of `failsafe_steps`).
     pub stale_command_steps: usize,
@@ -225,6 +269,8 @@ pub struct PlantCore {
     steps_without_reference: usize,
     missed_periods: usize,
     stale_command_steps: usize,
+    periods: u64,
+    late_periods: u64,
 }
 
 /// Real time: a valid command as the plant keeps it between periods.
@@ -278,6 +324,8 @@ impl PlantCore {
             steps_without_reference: 0,
             missed_periods: 0,
             stale_command_steps: 0,
+            periods: 0,
+            late_periods: 0,
             config,
         })
     }
@@ -368,16 +416,33 @@ impl PlantCore {
         }
     }
 
-    /// Real time: a period starts, `late_by` after its deadline. Flies one step
-    /// on the latest fresh command, or on the failsafe.
-    pub fn on_period(&mut self, late_by: Duration) -> Vec<Notice> {
+    /// Real time: `periods` deadlines have passed since the last call (1 when the
+    /// loop kept up), the latest `late_by` ago. Flies one step (or, with
+    /// [`OverrunPolicy::Skip`], one per period passed), each on the latest fresh
+    /// command or on the failsafe.
+    pub fn on_periods(&mut self, periods: u64, late_by: Duration) -> Vec<Notice> {
+        let periods = periods.max(1);
+        self.periods += periods;
+        let missed = periods - 1;
+        self.missed_periods += usize::try_from(missed).unwrap_or(usize::MAX);
+        // A missed period started a whole period late at least.
+        self.late_periods += missed + u64::from(late_by > LATE_PERIOD);
+        let steps = match self.config.overrun_policy {
+            OverrunPolicy::Stretch => 1,
+            OverrunPolicy::Skip => periods,
+        };
+        let mut notices = Vec::new();
+        for _ in 0..steps {
+            notices.extend(self.fly_period());
+        }
+        notices
+    }
+
+    fn fly_period(&mut self) -> Vec<Notice> {
         if self.is_over() {
             return Vec::new();
         }
         let dt_s = self.flight.dt_s();
-        if late_by.as_secs_f64() > dt_s {
-            self.missed_periods += 1;
-        }
         let t = self.t_s();
         let mut notices = Vec::new();
         if self.flight.step_index() == 0 {
@@ -505,6 +570,8 @@ impl PlantCore {
             steps_without_reference: self.steps_without_reference,
             missed_periods: self.missed_periods,
             stale_command_steps: self.stale_command_steps,
+            periods: self.periods,
+            late_periods: self.late_periods,
             latency,
             final_state: *self.flight.state(),
         }
@@ -540,7 +607,17 @@ impl PlantCore {
         while let Some(front) = self.pending.front() {
             let key = stamp_key(&step_stamp_of(front, dt_s));
             let Some(reference) = self.references.get(&key).copied() else {
-                break;
+                let front_step = (front.t_s / dt_s).round() as usize;
+                let lost = self.flight.step_index().saturating_sub(front_step) > REFERENCE_GRACE_STEPS
+                    && self.references.range(key..).next().is_some();
+                if !lost {
+                    break;
+                }
+                if let Some(sample) = self.pending.pop_front() {
+                    self.steps_without_reference += 1;
+                    self.finished.push(sample);
+                }
+                continue;
             };
             let Some(sample) = self.pending.pop_front() else { break };
             let sample = sample.with_reference(reference);
@@ -594,6 +671,7 @@ mod tests {
             max_command_age_s: 0.02,
             command_steady_s: 0.1,
             record_reference: true,
+            overrun_policy: OverrunPolicy::Stretch,
         }
     }
 
@@ -709,13 +787,13 @@ mod tests {
     fn realtime_without_commands_flies_the_failsafe_and_hands_back() {
         let mut plant = PlantCore::new(config(Timing::RealTime, 2.0)).expect("valid");
         let start = plant.odometry().pose.pose.position;
-        let notices = plant.on_period(Duration::ZERO);
+        let notices = plant.on_periods(1, Duration::ZERO);
         assert!(plant.failsafe_active());
         assert!(notices
             .iter()
             .any(|n| n.text.contains("holds the vehicle until commands")));
         for _ in 0..999 {
-            plant.on_period(Duration::ZERO);
+            plant.on_periods(1, Duration::ZERO);
         }
         let held = plant.odometry().pose.pose.position;
         let drift = ((held.x - start.x).powi(2) + (held.y - start.y).powi(2) + (held.z - start.z).powi(2)).sqrt();
@@ -726,12 +804,9 @@ mod tests {
         for k in 0..200 {
             let command = hover_command(&plant, plant.stamp());
             assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
-            let late = if k == 0 {
-                Duration::from_millis(3)
-            } else {
-                Duration::ZERO
-            };
-            let notices = plant.on_period(late);
+            // The first one taken three periods late: two missed, flown as one step.
+            let periods = if k == 0 { 3 } else { 1 };
+            let notices = plant.on_periods(periods, Duration::from_micros(150));
             if notices.iter().any(|n| n.text.contains("released")) {
                 released_after = Some(k);
             }
@@ -740,8 +815,24 @@ mod tests {
         assert!(!plant.failsafe_active());
         let summary = plant.finish();
         assert_eq!(summary.failsafe_steps, 1100);
-        assert_eq!(summary.missed_periods, 1);
+        assert_eq!(summary.missed_periods, 2);
+        assert_eq!(summary.periods, 1202);
+        // The two missed and the 200 taken 150 us late.
+        assert_eq!(summary.late_periods, 202);
         assert_eq!(summary.stale_command_steps, 0);
+    }
+
+    #[test]
+    fn missed_periods_stretch_simulated_time_or_are_flown_at_once_never_as_a_burst_of_odometry() {
+        for (policy, steps) in [(OverrunPolicy::Stretch, 1), (OverrunPolicy::Skip, 5)] {
+            let mut config = config(Timing::RealTime, 1.0);
+            config.overrun_policy = policy;
+            let mut plant = PlantCore::new(config).expect("valid");
+            plant.on_periods(5, Duration::ZERO);
+            assert_eq!(plant.steps(), steps, "{policy:?}");
+            let summary = plant.finish();
+            assert_eq!((summary.periods, summary.missed_periods), (5, 4), "{policy:?}");
+        }
     }
 
     fn hover_command(plant: &PlantCore, stamp: Time) -> RotorCommand {
@@ -760,7 +851,7 @@ mod tests {
         for _ in 0..150 {
             let stamp = step_stamp(plant.steps().saturating_sub(10), 0.001);
             plant.on_command(&hover_command(&plant, stamp), Instant::now());
-            plant.on_period(Duration::ZERO);
+            plant.on_periods(1, Duration::ZERO);
         }
         assert!(!plant.failsafe_active());
         // The link slows to 30 steps behind: every such command arrives in time
@@ -769,7 +860,7 @@ mod tests {
         for _ in 0..100 {
             let stamp = step_stamp(plant.steps() - 30, 0.001);
             plant.on_command(&hover_command(&plant, stamp), Instant::now());
-            notices.extend(plant.on_period(Duration::ZERO));
+            notices.extend(plant.on_periods(1, Duration::ZERO));
         }
         assert!(plant.failsafe_active());
         let said: Vec<_> = notices.iter().map(|n| n.text.as_str()).collect();
@@ -806,6 +897,26 @@ mod tests {
         let summary = plant.finish();
         assert_eq!(summary.steps_without_reference, 1, "step 2 never got its reference");
         assert_eq!(plant.take_recorded().len(), 1);
+    }
+
+    #[test]
+    fn references_lost_before_the_reader_matched_do_not_hold_the_later_steps_back() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 3.0)).expect("valid");
+        let now = Instant::now();
+        let trajectory = plant.scenario().trajectory.clone();
+        let mut recorded = 0;
+        for k in 0..3000 {
+            // The references of the first 10 steps never reach this plant.
+            if k >= 10 {
+                let t = k as f64 * 0.001;
+                plant.on_reference(&reference_to_msg(step_stamp(k, 0.001), &trajectory.reference(t)));
+            }
+            plant.on_command(&hover_command(&plant, plant.stamp()), now);
+            recorded += plant.take_recorded().iter().filter(|s| s.error_m.is_finite()).count();
+        }
+        let summary = plant.finish();
+        assert_eq!(summary.steps_without_reference, 10);
+        assert_eq!(recorded, 2990, "every step after the lost references has its reference");
     }
 
     #[test]

@@ -32,6 +32,25 @@ fn vehicle(set: &mut ParameterSet, scenario: &Scenario, what: &str) {
     );
 }
 
+/// Opt-in real-time scheduling (plant and controller): ros2_edge::realtime.
+fn realtime_scheduling(set: &mut ParameterSet) {
+    set.declare(
+        "realtime_priority",
+        Integer(0),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 0, max: 99 },
+        "SCHED_FIFO priority of the node and its DDS threads, with mlockall (0: normal scheduling); \
+         needs CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling",
+    )
+    .declare(
+        "cpu_affinity",
+        Integer(-1),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: -1, max: 1023 },
+        "pin the node and its DDS threads to this CPU (-1: any)",
+    );
+}
+
 /// The plant's parameters (all start-up only).
 pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
     let mut set = ParameterSet::new();
@@ -69,6 +88,14 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Constraint::positive_up_to(10.0),
         "realtime: a command answering odometry older than this (by its stamp, simulated s) is not flown; \
          the plant holds position",
+    )
+    .declare(
+        "overrun_policy",
+        Text("stretch".into()),
+        Mutability::StartUp,
+        Constraint::one_of("overrun policy", ["stretch", "skip"]),
+        "realtime: periods the loop missed: stretch (one step per period taken: simulated time falls behind) \
+         or skip (the missed steps flown at once on the held command: simulated time stays on wall time)",
     )
     .declare(
         "command_steady_s",
@@ -124,6 +151,7 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Constraint::range(0.0, 3600.0),
         "after the report, keep the writers this long (wall s) so slow reliable readers get the tail; Ctrl-C ends it",
     );
+    realtime_scheduling(&mut set);
     set
 }
 
@@ -193,6 +221,7 @@ pub fn controller(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Constraint::range(0.0, 3600.0),
         "once flown: odometry age (wall s) after which the DDS participant is re-created, doubling up to 60 s (0: never)",
     );
+    realtime_scheduling(&mut set);
     set
 }
 

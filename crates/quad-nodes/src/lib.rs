@@ -34,6 +34,27 @@ pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenari
     Ok((path, scenario))
 }
 
+/// Applies the node's `realtime_priority` and `cpu_affinity` to the calling
+/// thread; call it before the DDS session opens, so that the participant's
+/// threads inherit them. Returns the lines to log once the node exists.
+pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Result<Vec<(LogLevel, String)>> {
+    let priority = u8::try_from(parameters.i64("realtime_priority")?).context("realtime_priority")?;
+    let cpu = usize::try_from(parameters.i64("cpu_affinity")?).ok();
+    let outcome = ros2_edge::realtime::apply_realtime_scheduling(priority, cpu);
+    Ok(outcome
+        .notes
+        .into_iter()
+        .map(|note| {
+            let level = if note.contains("refused") {
+                LogLevel::Warn
+            } else {
+                LogLevel::Info
+            };
+            (level, note)
+        })
+        .collect())
+}
+
 /// Logs a core's notice to `/rosout` and stderr.
 pub fn log_notice(node: &Node, notice: &Notice) {
     let level = match notice.level {

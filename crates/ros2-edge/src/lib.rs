@@ -24,6 +24,7 @@ pub mod args;
 pub mod health;
 pub mod params;
 pub mod qos;
+pub mod realtime;
 pub mod session;
 pub mod writer;
 

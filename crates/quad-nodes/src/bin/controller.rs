@@ -119,9 +119,14 @@ async fn run() -> anyhow::Result<()> {
     let mut core = ControllerCore::new(config, kind, parameters.group("gains")?, parameters.group("vehicle")?)
         .context("invalid start-up parameters")?;
 
+    // Before the participant exists, so that its threads inherit the policy.
+    let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let (changes_tx, mut changes) = tokio::sync::mpsc::unbounded_channel();
     let mut session = Session::open(&setup, &parameters, Some(changes_tx.clone()))?;
+    for (level, note) in scheduling {
+        log(&session.node, level, &note);
+    }
     let mut endpoints = Endpoints::open(&setup, &mut session)?;
     log(&session.node, LogLevel::Info, &format!("flying {kind}"));
 

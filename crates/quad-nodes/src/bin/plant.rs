@@ -15,11 +15,12 @@ use futures::{FutureExt as _, StreamExt};
 
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
-use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing};
+use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
 use quad_node_core::Notice;
 use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
+use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
@@ -92,6 +93,10 @@ async fn run() -> anyhow::Result<Flight> {
         max_command_age_s: parameters.f64("max_command_age_s")?,
         command_steady_s: parameters.f64("command_steady_s")?,
         record_reference: parameters.bool("record_reference")?,
+        overrun_policy: parameters
+            .string("overrun_policy")?
+            .parse()
+            .map_err(anyhow::Error::msg)?,
     };
     let node_config = NodeConfig {
         republish_period: Duration::from_secs_f64(parameters.f64("republish_period_s")?),
@@ -108,9 +113,20 @@ async fn run() -> anyhow::Result<Flight> {
         None => None,
     };
 
+    // Before the participant exists, so that its threads inherit the policy.
+    let scheduling = if timing == Timing::RealTime {
+        quad_nodes::realtime_scheduling(&parameters)?
+    } else {
+        Vec::new()
+    };
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;
+    for (level, note) in scheduling {
+        log(node, level, &note);
+        // Also in the report on stdout (dds_bench prints the plant's report).
+        println!("plant: {note}");
+    }
     let when_refused = when_refused(timing);
     let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
     let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
@@ -271,8 +287,12 @@ async fn fly(
     let mut first_step_wall: Option<Instant> = None;
     outlets.publish(node, core, false)?;
     let mut last_publish = Instant::now();
-    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    // Real time: absolute deadlines on a thread of its own (ros2_edge::realtime).
+    let clock = if realtime {
+        Some(PeriodClock::start(Duration::from_secs_f64(dt)).context("cannot start the period clock")?)
+    } else {
+        None
+    };
     let mut health = Watch::new();
     while !core.is_over() {
         let steps_before = core.steps();
@@ -313,8 +333,8 @@ async fn fly(
                 outlets.publish(node, core, true)?;
                 last_publish = Instant::now();
             }
-            deadline = ticker.tick(), if realtime => {
-                say(node, core.on_period(deadline.elapsed()));
+            periods = next_periods(clock.as_ref()), if realtime => {
+                say(node, core.on_periods(periods.count, periods.late_by));
             }
         }
         // Taken every time, written when there is an output: the core keeps
@@ -352,6 +372,14 @@ async fn fly(
     Ok(run)
 }
 
+/// The next periods of the real-time clock (never, without one).
+async fn next_periods(clock: Option<&PeriodClock>) -> Periods {
+    match clock {
+        Some(c) => c.next().await,
+        None => std::future::pending().await,
+    }
+}
+
 fn report(
     core: &PlantCore,
     run: &Flown,
@@ -383,6 +411,14 @@ fn report(
             l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
         );
     }
+    if core.timing() == Timing::RealTime {
+        println!(
+            "plant: periods late by more than {} us: {} of {}",
+            LATE_PERIOD.as_micros(),
+            summary.late_periods,
+            summary.periods
+        );
+    }
     println!(
         "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
          /clock writer replacements {}",
@@ -401,6 +437,8 @@ fn report(
             "stale_command_steps": summary.stale_command_steps,
             "steps_without_reference": summary.steps_without_reference,
             "missed_periods": summary.missed_periods,
+            "periods": summary.periods,
+            "periods_late_over_100us": summary.late_periods,
             "wall_time_s": run.wall_time_s,
             "delivery": {
                 "dropped_odometry": outlets.odom.dropped,

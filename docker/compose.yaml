@@ -10,6 +10,9 @@
 #   CONTROLLER      pid | backstepping | integral_backstepping [integral_backstepping]
 #   TIMING_MODE     lockstep | realtime [lockstep]
 #   ROS_DOMAIN_ID   the DDS domain of all four [0]
+#   REALTIME_PRIORITY  SCHED_FIFO priority of plant and controller, 0 = normal
+#                   scheduling [0]; the services may use it (SYS_NICE, rtprio and
+#                   memlock limits below), the host's kernel decides the rest
 #   QUAD_SUBNET, QUAD_IP_PREFIX   the bridge network's subnet and its first three
 #                   octets [172.28.117.0/24, 172.28.117]: fixed addresses, so a host
 #                   cut off and reconnected gets its address back
@@ -28,6 +31,16 @@ x-node: &node
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
   init: true
   stop_grace_period: 5s
+  # What `realtime_priority` needs: SCHED_FIFO (SYS_NICE, an rtprio limit) and
+  # mlockall (IPC_LOCK, no memlock limit). Unused while it is 0.
+  cap_add:
+    - SYS_NICE
+    - IPC_LOCK
+  ulimits:
+    rtprio: 99
+    memlock:
+      soft: -1
+      hard: -1
 
 services:
   plant:
@@ -44,6 +57,8 @@ services:
       - run_label:=${CONTROLLER:-integral_backstepping}
       - -p
       - output_dir:=/out
+      - -p
+      - realtime_priority:=${REALTIME_PRIORITY:-0}
     volumes:
       - out:/out
     networks:
@@ -60,6 +75,8 @@ services:
       - scenario_file:=config/scenarios/${SCENARIO:-paper}.yaml
       - -p
       - controller_type:=${CONTROLLER:-integral_backstepping}
+      - -p
+      - realtime_priority:=${REALTIME_PRIORITY:-0}
     networks:
       dds:
         ipv4_address: ${QUAD_IP_PREFIX:-172.28.117}.11

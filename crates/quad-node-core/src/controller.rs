@@ -611,12 +611,19 @@ impl ControllerCore {
     }
 
     /// Applies a validated live change, handing the integrators over.
+    /// A change that changes nothing (the law and gains flying now, set again:
+    /// a tool that writes back every parameter) leaves the law untouched, so the
+    /// flight is exactly what it would have been; a real change applies from the
+    /// next odometry answered.
     pub fn change_law(&mut self, change: LawChange) -> Vec<Output> {
-        let handover = self.law.handover();
         let (kind, gains) = match change {
             LawChange::Kind(kind) => (kind, self.gains.clone()),
             LawChange::Gains(gains) => (self.kind, *gains),
         };
+        if kind == self.kind && gains == self.gains {
+            return Vec::new();
+        }
+        let handover = self.law.handover();
         match build_controller(kind, &gains, &self.vehicle) {
             Ok(mut law) => {
                 law.take_over(&handover);
@@ -1091,6 +1098,33 @@ mod tests {
         // And the new flight goes on.
         let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(101));
         assert_eq!(commands(&out).len(), 1);
+    }
+
+    #[test]
+    fn a_change_that_changes_nothing_leaves_the_flight_exactly_as_it_was() {
+        let fly = |touch: bool| {
+            let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
+            let t0 = Instant::now();
+            let mut thrusts = Vec::new();
+            for k in 0..400 {
+                if touch && k % 50 == 25 {
+                    assert!(core.change_law(LawChange::Kind(ControllerKind::IntegralBackstepping)).is_empty());
+                    assert!(core.change_law(LawChange::Gains(Box::new(scenario.gains.clone()))).is_empty());
+                }
+                core.on_reference(&reference(&scenario, k), t0);
+                let mut state = quad_sim::initial_state(&scenario);
+                // A state that moves, so that the integrators hold something.
+                state.position_m.x += 1e-3 * k as f64;
+                let odom = odometry_from_state(crate::step_stamp(k, scenario.dt_s), &FlightState::from(&state));
+                for c in commands(&core.on_odometry(&odom, t0)) {
+                    thrusts.push(c.rotor_thrusts_n);
+                }
+            }
+            thrusts
+        };
+        let untouched = fly(false);
+        assert_eq!(untouched.len(), 400);
+        assert_eq!(fly(true), untouched, "bit for bit");
     }
 
     #[test]

@@ -114,11 +114,7 @@ async fn run() -> anyhow::Result<Flight> {
     };
 
     // Before the participant exists, so that its threads inherit the policy.
-    let scheduling = if timing == Timing::RealTime {
-        quad_nodes::realtime_scheduling(&parameters)?
-    } else {
-        Vec::new()
-    };
+    let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;

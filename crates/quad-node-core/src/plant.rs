@@ -129,7 +129,15 @@ pub enum CommandOutcome {
     Stale,
     /// Refused (non-finite or out-of-range rotor thrusts); counted.
     Rejected(Notice),
+    /// Lock-step: refused because more than one publisher sends commands.
+    Duplicate,
 }
+
+/// How long a publisher of `command` counts as active after its last command.
+pub const SOURCE_WINDOW: Duration = Duration::from_secs(1);
+
+/// Publishers of `command` remembered at the most.
+const MAX_SOURCES: usize = 8;
 
 /// The plant's own safety net: position hold with the built-in PID.
 struct Failsafe {
@@ -236,6 +244,9 @@ pub struct FlightSummary {
     /// Real time: periods that started more than [`LATE_PERIOD`] late (missed
     /// ones included).
     pub late_periods: u64,
+    /// Commands that arrived while more than one publisher sent them (refused in
+    /// lock-step).
+    pub duplicate_commands: u64,
     /// Real time: failsafe steps flown because the latest command answered
     /// odometry older than `max_command_age_s` (part of `failsafe_steps`).
     pub stale_command_steps: usize,
@@ -271,6 +282,10 @@ pub struct PlantCore {
     stale_command_steps: usize,
     periods: u64,
     late_periods: u64,
+    /// Publishers of `command` and when each was last heard.
+    sources: Vec<(u64, Instant)>,
+    duplicate_commands: u64,
+    duplicates_said: bool,
 }
 
 /// Real time: a valid command as the plant keeps it between periods.
@@ -326,6 +341,9 @@ impl PlantCore {
             stale_command_steps: 0,
             periods: 0,
             late_periods: 0,
+            sources: Vec::new(),
+            duplicate_commands: 0,
+            duplicates_said: false,
             config,
         })
     }
@@ -387,7 +405,66 @@ impl PlantCore {
         self.latency.sent(stamp, now);
     }
 
-    /// A command arrived at `now`. In lock-step a command for the current stamp
+    /// A command from the publisher `source` (any stable id of the DDS writer)
+    /// arrived at `now`. Commands from more than one publisher within
+    /// [`SOURCE_WINDOW`] (two controllers, a stray `ros2 topic pub`) are said
+    /// (once per episode) and counted; in lock-step they are refused until one
+    /// publisher is left, because a flight stepped by whichever answer comes first
+    /// is no longer deterministic. A killed publisher stops counting once it has
+    /// been silent for the window.
+    pub fn on_command_from(
+        &mut self,
+        command: &RotorCommand,
+        source: u64,
+        now: Instant,
+    ) -> (CommandOutcome, Vec<Notice>) {
+        let mut notices = Vec::new();
+        self.sources
+            .retain(|(_, seen)| now.saturating_duration_since(*seen) <= SOURCE_WINDOW);
+        match self.sources.iter_mut().find(|(id, _)| *id == source) {
+            Some(entry) => entry.1 = now,
+            None => {
+                if self.sources.len() >= MAX_SOURCES {
+                    self.sources.remove(0);
+                }
+                self.sources.push((source, now));
+            }
+        }
+        let publishers = self.sources.len();
+        if publishers > 1 {
+            self.duplicate_commands += 1;
+            if !self.duplicates_said {
+                self.duplicates_said = true;
+                let what = match self.config.timing {
+                    Timing::LockStep => {
+                        "lock-step: not stepping until one is left (a flight stepped by whichever \
+                                         answer comes first would not be deterministic)"
+                    }
+                    Timing::RealTime => "real time: flying the latest command of any of them",
+                };
+                notices.push(Notice::error(format!(
+                    "commands from {publishers} publishers on `command` within {} s at t = {:.3} s: more than one \
+                     controller (or a stray publisher); {what}",
+                    SOURCE_WINDOW.as_secs_f64(),
+                    self.t_s()
+                )));
+            }
+            if self.config.timing == Timing::LockStep {
+                return (CommandOutcome::Duplicate, notices);
+            }
+        } else if std::mem::take(&mut self.duplicates_said) {
+            notices.push(Notice::info(format!(
+                "one publisher on `command` again at t = {:.3} s",
+                self.t_s()
+            )));
+        }
+        let (outcome, more) = self.on_command(command, now);
+        notices.extend(more);
+        (outcome, notices)
+    }
+
+    /// A command arrived at `now` (from the one publisher there is: see
+    /// [`Self::on_command_from`]). In lock-step a command for the current stamp
     /// flies the step at once.
     pub fn on_command(&mut self, command: &RotorCommand, now: Instant) -> (CommandOutcome, Vec<Notice>) {
         self.latency.answered(command.header.stamp, now);
@@ -572,6 +649,7 @@ impl PlantCore {
             stale_command_steps: self.stale_command_steps,
             periods: self.periods,
             late_periods: self.late_periods,
+            duplicate_commands: self.duplicate_commands,
             latency,
             final_state: *self.flight.state(),
         }
@@ -917,6 +995,28 @@ mod tests {
         let summary = plant.finish();
         assert_eq!(summary.steps_without_reference, 10);
         assert_eq!(recorded, 2990, "every step after the lost references has its reference");
+    }
+
+    #[test]
+    fn two_command_publishers_in_lockstep_stop_the_flight_until_one_is_left() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
+        let t0 = Instant::now();
+        let (outcome, said) = plant.on_command_from(&hover_command(&plant, plant.stamp()), 1, t0);
+        assert_eq!((outcome, said.len()), (CommandOutcome::Stepped, 0));
+        // A second controller answers the same odometry: refused, said once.
+        let later = t0 + Duration::from_millis(1);
+        let (outcome, said) = plant.on_command_from(&hover_command(&plant, plant.stamp()), 2, later);
+        assert_eq!(outcome, CommandOutcome::Duplicate);
+        assert!(said.len() == 1 && said[0].text.contains("2 publishers"), "{said:?}");
+        let (outcome, said) = plant.on_command_from(&hover_command(&plant, plant.stamp()), 1, later);
+        assert_eq!((outcome, said.len()), (CommandOutcome::Duplicate, 0));
+        assert_eq!(plant.steps(), 1, "no step while both send");
+        // The second goes silent: after the window, the first flies again.
+        let after = later + SOURCE_WINDOW + Duration::from_millis(10);
+        let (outcome, said) = plant.on_command_from(&hover_command(&plant, plant.stamp()), 1, after);
+        assert_eq!(outcome, CommandOutcome::Stepped);
+        assert!(said.iter().any(|n| n.text.contains("one publisher")), "{said:?}");
+        assert_eq!(plant.finish().duplicate_commands, 2);
     }
 
     #[test]

@@ -817,3 +817,43 @@ fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
         in_process.metrics.max_tilt_rad
     );
 }
+
+/// Two controllers answering one lock-step plant: at da12f31 the plant stepped on
+/// whichever answer came first (two runs differed by 3.1 m). Now it says so and
+/// refuses to step while both send; once one is gone, the flight goes on.
+#[test]
+fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
+    let mut nodes = Nodes::new();
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=second_controller",
+            "-r",
+            "status:=second/status",
+        ],
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
+    // A 3 s lock-step flight takes about a second of wall time; with two
+    // controllers answering it must still be waiting after 8 s.
+    std::thread::sleep(Duration::from_secs(8));
+    let still_flying = nodes
+        .children
+        .iter_mut()
+        .find(|(b, _)| b == PLANT)
+        .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
+    assert!(still_flying, "the plant finished with two controllers answering");
+    nodes.signal(CONTROLLER, 1, "KILL");
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    let logs = format!("plant:\n{stdout}{stderr}");
+    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
+    assert!(stderr.contains("2 publishers on `command`"), "{logs}");
+    assert!(stderr.contains("one publisher on `command` again"), "{logs}");
+    assert!(
+        count_after(&stdout, "commands while more than one publisher sent them ") >= 1,
+        "{logs}"
+    );
+}

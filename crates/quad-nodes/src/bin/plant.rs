@@ -310,8 +310,9 @@ async fn fly(
                 }
             }
             Some(received) = commands.next() => {
-                if let Ok((command, _)) = received {
-                    let (outcome, notices) = core.on_command(&command, Instant::now());
+                if let Ok((command, info)) = received {
+                    let source = publisher_id(info.publisher_gid().as_bytes());
+                    let (outcome, notices) = core.on_command_from(&command, source, Instant::now());
                     if let CommandOutcome::Rejected(n) = outcome {
                         log_notice(node, &n);
                     }
@@ -368,6 +369,14 @@ async fn fly(
     Ok(run)
 }
 
+/// A stable id of the DDS writer a sample came from.
+fn publisher_id(gid: &[u8]) -> u64 {
+    use std::hash::{Hash as _, Hasher as _};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    gid.hash(&mut h);
+    h.finish()
+}
+
 /// The next periods of the real-time clock (never, without one).
 async fn next_periods(clock: Option<&PeriodClock>) -> Periods {
     match clock {
@@ -401,6 +410,10 @@ fn report(
         "plant: rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
         summary.rejected_commands, summary.failsafe_steps, summary.stale_command_steps, summary.steps_without_reference
     );
+    println!(
+        "plant: commands while more than one publisher sent them {}",
+        summary.duplicate_commands
+    );
     if let Some(l) = summary.latency {
         println!(
             "plant: odometry-to-command latency over {} answers: p50 {} us, p99 {} us, max {} us; missed periods {}",
@@ -431,6 +444,7 @@ fn report(
             "rejected_commands": summary.rejected_commands,
             "failsafe_steps": summary.failsafe_steps,
             "stale_command_steps": summary.stale_command_steps,
+            "duplicate_commands": summary.duplicate_commands,
             "steps_without_reference": summary.steps_without_reference,
             "missed_periods": summary.missed_periods,
             "periods": summary.periods,

@@ -21,7 +21,7 @@ pub use common::{
     FlightState, Handover, UnknownController,
 };
 pub use pid::{PidController, PidGains};
-pub use trajectory::{Reference, Trajectory, TrajectoryParams};
+pub use trajectory::{heading, Reference, Trajectory, TrajectoryParams, YawStep};
 
 use quad_model::{ParamError, VehicleParams};
 use serde::{Deserialize, Serialize};

@@ -69,6 +69,12 @@ pub enum TrajectoryParams {
         /// Heading, rad.
         #[serde(default)]
         yaw_rad: f64,
+        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
+        #[serde(default)]
+        yaw_rate_radps: f64,
+        /// Steps of the heading (default none): see [`heading`].
+        #[serde(default)]
+        yaw_steps: Vec<YawStep>,
     },
     /// Jump from one point to another at `step_time_s` (a setpoint step: its
     /// derivatives are zero except at the jump, where they are not defined).
@@ -82,6 +88,12 @@ pub enum TrajectoryParams {
         /// Heading, rad.
         #[serde(default)]
         yaw_rad: f64,
+        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
+        #[serde(default)]
+        yaw_rate_radps: f64,
+        /// Steps of the heading (default none): see [`heading`].
+        #[serde(default)]
+        yaw_steps: Vec<YawStep>,
     },
     /// The paper's spiral (a helix about the vertical), whose parameters the paper
     /// does not give: `x = cx + r cos(w t)`, `y = cy + r sin(w t)`,
@@ -96,10 +108,69 @@ pub enum TrajectoryParams {
         angular_rate_radps: f64,
         /// Vertical speed, m/s.
         climb_rate_mps: f64,
-        /// Heading, rad (held constant).
+        /// Heading at t = 0, rad.
         #[serde(default)]
         yaw_rad: f64,
+        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
+        #[serde(default)]
+        yaw_rate_radps: f64,
+        /// Steps of the heading (default none): see [`heading`].
+        #[serde(default)]
+        yaw_steps: Vec<YawStep>,
     },
+}
+
+/// A step of the reference heading: from `time_s` on, the heading is
+/// `change_rad` further round (positive: counter-clockwise from above, ENU).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct YawStep {
+    /// When the heading steps, s.
+    pub time_s: f64,
+    /// How far it steps, rad.
+    pub change_rad: f64,
+}
+
+/// Largest heading rate a trajectory may ask for, rad/s: one turn in 2 s, about
+/// what the yaw loop of this vehicle can follow (its yaw authority is small).
+pub const MAX_YAW_RATE_RADPS: f64 = std::f64::consts::PI;
+
+/// Most heading steps one trajectory may have.
+pub const MAX_YAW_STEPS: usize = 1000;
+
+/// The reference heading at `t_s` and its rate:
+/// `yaw_rad + yaw_rate_radps t + sum of change_rad of the steps with time_s <= t`.
+///
+/// The heading is not wrapped: it turns on continuously (every controller wraps
+/// its yaw error to [-pi, pi], so the vehicle turns the short way). At a step the
+/// heading's derivatives are not defined (as at a set-point step): the reference
+/// carries the constant rate and no yaw acceleration, so a step is met by the
+/// yaw loop's feedback alone.
+pub fn heading(yaw_rad: f64, yaw_rate_radps: f64, yaw_steps: &[YawStep], t_s: f64) -> (f64, f64) {
+    let stepped: f64 = yaw_steps.iter().filter(|s| s.time_s <= t_s).map(|s| s.change_rad).sum();
+    (yaw_rad + yaw_rate_radps * t_s + stepped, yaw_rate_radps)
+}
+
+fn validate_heading(yaw_rad: f64, yaw_rate_radps: f64, yaw_steps: &[YawStep]) -> Result<(), ParamError> {
+    in_range("yaw_rad", yaw_rad, -10.0, 10.0)?;
+    in_range(
+        "yaw_rate_radps",
+        yaw_rate_radps,
+        -MAX_YAW_RATE_RADPS,
+        MAX_YAW_RATE_RADPS,
+    )?;
+    if yaw_steps.len() > MAX_YAW_STEPS {
+        return Err(ParamError::new(
+            "yaw_steps",
+            format!("{} steps", yaw_steps.len()),
+            format!("at most {MAX_YAW_STEPS} steps"),
+        ));
+    }
+    for (i, step) in yaw_steps.iter().enumerate() {
+        in_range(&format!("yaw_steps[{i}].time_s"), step.time_s, 0.0, 1.0e6)?;
+        in_range(&format!("yaw_steps[{i}].change_rad"), step.change_rad, -10.0, 10.0)?;
+    }
+    Ok(())
 }
 
 impl TrajectoryParams {
@@ -112,6 +183,8 @@ impl TrajectoryParams {
             angular_rate_radps: std::f64::consts::TAU / 20.0,
             climb_rate_mps: 0.1,
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         }
     }
 
@@ -119,20 +192,27 @@ impl TrajectoryParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         const FAR: f64 = 1.0e4;
         match self {
-            Self::Hover { position_m, yaw_rad } => {
+            Self::Hover {
+                position_m,
+                yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
+            } => {
                 all_in_range("position_m", position_m, -FAR, FAR)?;
-                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
             }
             Self::Step {
                 initial_position_m,
                 final_position_m,
                 step_time_s,
                 yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
             } => {
                 all_in_range("initial_position_m", initial_position_m, -FAR, FAR)?;
                 all_in_range("final_position_m", final_position_m, -FAR, FAR)?;
                 in_range("step_time_s", *step_time_s, 0.0, 1.0e6)?;
-                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
             }
             Self::Spiral {
                 center_m,
@@ -140,12 +220,14 @@ impl TrajectoryParams {
                 angular_rate_radps,
                 climb_rate_mps,
                 yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
             } => {
                 all_in_range("center_m", center_m, -FAR, FAR)?;
                 in_range_open_min("radius_m", *radius_m, 0.0, 1.0e3)?;
                 in_range("angular_rate_radps", *angular_rate_radps, -10.0, 10.0)?;
                 in_range("climb_rate_mps", *climb_rate_mps, -20.0, 20.0)?;
-                in_range("yaw_rad", *yaw_rad, -10.0, 10.0)
+                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
             }
         }
     }
@@ -159,19 +241,36 @@ impl TrajectoryParams {
 impl Trajectory for TrajectoryParams {
     fn reference(&self, t_s: f64) -> Reference {
         match self {
-            Self::Hover { position_m, yaw_rad } => Reference::hold(Vector3::from(*position_m), *yaw_rad),
+            Self::Hover {
+                position_m,
+                yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
+            } => {
+                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
+                Reference {
+                    yaw_rate_radps,
+                    ..Reference::hold(Vector3::from(*position_m), yaw_rad)
+                }
+            }
             Self::Step {
                 initial_position_m,
                 final_position_m,
                 step_time_s,
                 yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
             } => {
                 let p = if t_s < *step_time_s {
                     initial_position_m
                 } else {
                     final_position_m
                 };
-                Reference::hold(Vector3::from(*p), *yaw_rad)
+                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
+                Reference {
+                    yaw_rate_radps,
+                    ..Reference::hold(Vector3::from(*p), yaw_rad)
+                }
             }
             Self::Spiral {
                 center_m,
@@ -179,7 +278,10 @@ impl Trajectory for TrajectoryParams {
                 angular_rate_radps,
                 climb_rate_mps,
                 yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
             } => {
+                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
                 let (r, w) = (*radius_m, *angular_rate_radps);
                 let (s, c) = (w * t_s).sin_cos();
                 let center = Vector3::from(*center_m);
@@ -188,8 +290,8 @@ impl Trajectory for TrajectoryParams {
                     velocity_mps: Vector3::new(-r * w * s, r * w * c, *climb_rate_mps),
                     acceleration_mps2: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
                     jerk_mps3: Vector3::new(r * w.powi(3) * s, -r * w.powi(3) * c, 0.0),
-                    yaw_rad: *yaw_rad,
-                    yaw_rate_radps: 0.0,
+                    yaw_rad,
+                    yaw_rate_radps,
                     yaw_acceleration_radps2: 0.0,
                 }
             }
@@ -236,6 +338,8 @@ mod tests {
             final_position_m: [1.0, 0.0, 1.0],
             step_time_s: 2.0,
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         };
         assert_eq!(step.reference(1.999).position_m.x, 0.0);
         assert_eq!(step.reference(2.0).position_m.x, 1.0);
@@ -248,5 +352,71 @@ mod tests {
             *radius_m = 0.0;
         }
         assert_eq!(spiral.validate().expect_err("zero radius").field, "radius_m");
+    }
+
+    #[test]
+    fn the_heading_turns_at_its_rate_and_steps_at_its_times() {
+        let hover = TrajectoryParams::Hover {
+            position_m: [0.0, 0.0, 1.0],
+            yaw_rad: 0.5,
+            yaw_rate_radps: 0.2,
+            yaw_steps: vec![
+                YawStep {
+                    time_s: 3.0,
+                    change_rad: 1.0,
+                },
+                YawStep {
+                    time_s: 5.0,
+                    change_rad: -2.0,
+                },
+            ],
+        };
+        let at = |t: f64| hover.reference(t);
+        assert_eq!(at(0.0).yaw_rad, 0.5);
+        assert_eq!(at(2.0).yaw_rad, 0.5 + 0.2 * 2.0);
+        assert_eq!(at(3.0).yaw_rad, 0.5 + 0.2 * 3.0 + 1.0);
+        assert_eq!(at(6.0).yaw_rad, 0.5 + 0.2 * 6.0 + 1.0 - 2.0);
+        assert_eq!(at(6.0).yaw_rate_radps, 0.2);
+        // The yaw derivative is the rate between the steps.
+        let h = 1e-6;
+        assert!(((at(4.0 + h).yaw_rad - at(4.0 - h).yaw_rad) / (2.0 * h) - 0.2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_spiral_carries_its_heading_rate() {
+        let mut spiral = TrajectoryParams::paper_spiral();
+        if let TrajectoryParams::Spiral { yaw_rate_radps, .. } = &mut spiral {
+            *yaw_rate_radps = -0.3;
+        }
+        let r = spiral.reference(10.0);
+        assert_eq!(r.yaw_rad, -3.0);
+        assert_eq!(r.yaw_rate_radps, -0.3);
+    }
+
+    #[test]
+    fn odd_heading_values_are_refused_naming_the_field() {
+        let hover = |rate: f64, steps: Vec<YawStep>| TrajectoryParams::Hover {
+            position_m: [0.0, 0.0, 1.0],
+            yaw_rad: 0.0,
+            yaw_rate_radps: rate,
+            yaw_steps: steps,
+        };
+        assert_eq!(
+            hover(4.0, vec![]).validate().expect_err("too fast").field,
+            "yaw_rate_radps"
+        );
+        assert_eq!(
+            hover(f64::NAN, vec![]).validate().expect_err("NaN").field,
+            "yaw_rate_radps"
+        );
+        let late = YawStep {
+            time_s: -1.0,
+            change_rad: 0.1,
+        };
+        assert_eq!(
+            hover(0.0, vec![late]).validate().expect_err("negative time").field,
+            "yaw_steps[0].time_s"
+        );
+        assert!(hover(0.3, vec![]).validate().is_ok());
     }
 }

@@ -573,6 +573,8 @@ mod tests {
             angular_rate_radps: std::f64::consts::TAU / 3.5,
             climb_rate_mps: 0.0,
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         };
         config.scenario.wind = quad_model::WindParams::Step {
             onset_s: 3.5,

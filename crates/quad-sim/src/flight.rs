@@ -17,13 +17,14 @@ use crate::scenario::Scenario;
 use crate::sim::Sample;
 
 /// The state a scenario starts from: hovering at the trajectory's start plus the
-/// scenario's offset, facing the trajectory's initial yaw.
+/// scenario's offset, facing the scenario's `initial_yaw_rad`, or the
+/// trajectory's initial yaw without one.
 pub fn initial_state(scenario: &Scenario) -> VehicleState {
     let start = scenario.trajectory.reference(0.0);
     VehicleState::hover(
         &scenario.vehicle,
         start.position_m + Vector3::from(scenario.initial_offset_m),
-        start.yaw_rad,
+        scenario.initial_yaw_rad.unwrap_or(start.yaw_rad),
     )
 }
 

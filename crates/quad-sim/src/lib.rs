@@ -11,7 +11,7 @@ pub mod scenario;
 pub mod sim;
 
 pub use flight::{initial_state, Actuation, Flight};
-pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, Scenario};
+pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, Scenario};
 pub use sim::{
     run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, Metrics, MetricsRecorder, RecordOptions, Sample,
     SimError, SimResult, StreamError,

@@ -60,6 +60,98 @@ impl MetricsParams {
     }
 }
 
+/// How the controllers' model of the vehicle differs from the simulated one:
+/// relative errors, `controller value = base value * (1 + error)`, where the base
+/// is the scenario's `controller_model.vehicle_file` if given, else the plant's
+/// vehicle. Every error defaults to 0.
+///
+/// Drag is always unknown to the controllers: none of the laws has a drag
+/// model (docs/controllers.md), so there is no drag field to get wrong.
+/// Likewise the motor time constant, which no law uses.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelErrors {
+    /// Relative error of the mass the controllers assume.
+    pub mass_error_fraction: f64,
+    /// Relative error of each principal moment of inertia.
+    pub inertia_error_fraction: [f64; 3],
+    /// Relative error of the arm length (the mixer's moment arms).
+    pub arm_length_error_fraction: f64,
+    /// Relative error of the rotor yaw moment per newton of thrust (the mixer's yaw row).
+    pub yaw_moment_per_thrust_error_fraction: f64,
+    /// Relative error of the rotor thrust limit (where the mixer believes the ceiling is).
+    pub rotor_max_thrust_error_fraction: f64,
+}
+
+impl ModelErrors {
+    /// Largest relative error in either direction: -0.9 keeps every value positive.
+    pub const MAX_FRACTION: f64 = 0.9;
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let m = Self::MAX_FRACTION;
+        in_range("mass_error_fraction", self.mass_error_fraction, -m, m)?;
+        all_in_range("inertia_error_fraction", &self.inertia_error_fraction, -m, m)?;
+        in_range("arm_length_error_fraction", self.arm_length_error_fraction, -m, m)?;
+        in_range(
+            "yaw_moment_per_thrust_error_fraction",
+            self.yaw_moment_per_thrust_error_fraction,
+            -m,
+            m,
+        )?;
+        in_range(
+            "rotor_max_thrust_error_fraction",
+            self.rotor_max_thrust_error_fraction,
+            -m,
+            m,
+        )
+    }
+
+    /// True when every error is zero.
+    pub fn is_zero(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// `base` with these errors applied.
+    pub fn apply(&self, base: &VehicleParams) -> VehicleParams {
+        let scale = |v: f64, e: f64| v * (1.0 + e);
+        let mut v = base.clone();
+        v.mass_kg = scale(base.mass_kg, self.mass_error_fraction);
+        for (i, e) in self.inertia_error_fraction.iter().enumerate() {
+            v.inertia_kg_m2[i] = scale(base.inertia_kg_m2[i], *e);
+        }
+        v.arm_length_m = scale(base.arm_length_m, self.arm_length_error_fraction);
+        v.yaw_moment_per_thrust_m = scale(base.yaw_moment_per_thrust_m, self.yaw_moment_per_thrust_error_fraction);
+        v.rotor_max_thrust_n = scale(base.rotor_max_thrust_n, self.rotor_max_thrust_error_fraction);
+        v
+    }
+}
+
+/// The `controller_model` section of a scenario file: an optional vehicle file
+/// for the controllers' nominal model and the [`ModelErrors`] on it.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct ControllerModelFile {
+    vehicle_file: Option<PathBuf>,
+    mass_error_fraction: f64,
+    inertia_error_fraction: [f64; 3],
+    arm_length_error_fraction: f64,
+    yaw_moment_per_thrust_error_fraction: f64,
+    rotor_max_thrust_error_fraction: f64,
+}
+
+impl ControllerModelFile {
+    fn errors(&self) -> ModelErrors {
+        ModelErrors {
+            mass_error_fraction: self.mass_error_fraction,
+            inertia_error_fraction: self.inertia_error_fraction,
+            arm_length_error_fraction: self.arm_length_error_fraction,
+            yaw_moment_per_thrust_error_fraction: self.yaw_moment_per_thrust_error_fraction,
+            rotor_max_thrust_error_fraction: self.rotor_max_thrust_error_fraction,
+        }
+    }
+}
+
 /// Everything a closed-loop run needs, fully resolved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -69,10 +161,18 @@ pub struct Scenario {
     pub description: String,
     /// Length of the run, s.
     pub duration_s: f64,
-    /// Fixed step of plant and controller, s.
+    /// Fixed step of the physics (and of the controller unless `control_rate_hz`), s.
     pub dt_s: f64,
-    /// The simulated vehicle (the controllers use the same values as their nominal model).
+    /// Rate of the controller, Hz, when it is slower than the physics: the
+    /// controller runs every `1 / (control_rate_hz dt_s)` steps (a whole number)
+    /// and its command is held in between (zero-order hold), as a flight stack's
+    /// control loop drives real motors. `None`: every step.
+    pub control_rate_hz: Option<f64>,
+    /// The simulated vehicle.
     pub vehicle: VehicleParams,
+    /// The vehicle the controllers believe they fly (their nominal model);
+    /// `None`: exactly the simulated one. See [`Scenario::controller_vehicle`].
+    pub controller_model: Option<VehicleParams>,
     /// Controller gains.
     pub gains: ControllerGains,
     /// The reference.
@@ -81,6 +181,9 @@ pub struct Scenario {
     pub wind: WindParams,
     /// Start position relative to the trajectory's start, m (world ENU).
     pub initial_offset_m: [f64; 3],
+    /// Heading the vehicle starts at, rad (ENU, from east counter-clockwise);
+    /// `None`: the trajectory's heading at t = 0.
+    pub initial_yaw_rad: Option<f64>,
     /// Metric settings.
     pub metrics: MetricsParams,
 }
@@ -94,7 +197,9 @@ impl Scenario {
             description: "Spiral, wind step 0 -> 6 m/s along +x at 25 s, 60 s at 1 kHz".into(),
             duration_s: 60.0,
             dt_s: 0.001,
+            control_rate_hz: None,
             vehicle: VehicleParams::default(),
+            controller_model: None,
             gains: ControllerGains::default(),
             trajectory: TrajectoryParams::paper_spiral(),
             wind: WindParams::Step {
@@ -104,8 +209,22 @@ impl Scenario {
                 direction: [1.0, 0.0, 0.0],
             },
             initial_offset_m: [0.0; 3],
+            initial_yaw_rad: None,
             metrics: MetricsParams::default(),
         }
+    }
+
+    /// The vehicle the controllers are built for: `controller_model`, or the
+    /// simulated vehicle when the controllers know it exactly.
+    pub fn controller_vehicle(&self) -> &VehicleParams {
+        self.controller_model.as_ref().unwrap_or(&self.vehicle)
+    }
+
+    /// Physics steps per control update (1 without `control_rate_hz`;
+    /// `validate` refuses a rate that is not a whole number of steps).
+    pub fn control_hold_steps(&self) -> usize {
+        self.control_rate_hz
+            .map_or(1, |hz| (1.0 / (hz * self.dt_s)).round().max(1.0) as usize)
     }
 
     /// Checks every part, naming the field with its section.
@@ -145,11 +264,35 @@ impl Scenario {
                 ),
             ));
         }
+        if let Some(hz) = self.control_rate_hz {
+            let max_hz = 1.0 / self.dt_s;
+            in_range_open_min("control_rate_hz", hz, 0.0, max_hz * (1.0 + 1e-9))?;
+            let hold = 1.0 / (hz * self.dt_s);
+            if (hold - hold.round()).abs() > 1e-6 * hold.round() {
+                return Err(ParamError::new(
+                    "control_rate_hz",
+                    hz,
+                    format!(
+                        "a whole number of physics steps of dt_s = {} s per update (it is {} steps; {} or {} Hz would do)",
+                        self.dt_s,
+                        (hold * 1e6).round() / 1e6,
+                        max_hz / hold.floor().max(1.0),
+                        max_hz / hold.ceil()
+                    ),
+                ));
+            }
+        }
         self.vehicle.validate().map_err(|e| e.within("vehicle"))?;
+        if let Some(model) = &self.controller_model {
+            model.validate().map_err(|e| e.within("controller_model"))?;
+        }
         self.gains.validate().map_err(|e| e.within("gains"))?;
         self.trajectory.validate().map_err(|e| e.within("trajectory"))?;
         self.wind.validate().map_err(|e| e.within("wind"))?;
         all_in_range("initial_offset_m", &self.initial_offset_m, -1.0e3, 1.0e3)?;
+        if let Some(yaw) = self.initial_yaw_rad {
+            in_range("initial_yaw_rad", yaw, -10.0, 10.0)?;
+        }
         self.metrics.validate().map_err(|e| e.within("metrics"))
     }
 
@@ -171,11 +314,17 @@ struct ScenarioFile {
     gains_file: PathBuf,
     duration_s: f64,
     dt_s: f64,
+    #[serde(default)]
+    control_rate_hz: Option<f64>,
+    #[serde(default)]
+    controller_model: Option<ControllerModelFile>,
     trajectory: TrajectoryParams,
     #[serde(default)]
     wind: WindParams,
     #[serde(default)]
     initial_offset_m: [f64; 3],
+    #[serde(default)]
+    initial_yaw_rad: Option<f64>,
     #[serde(default)]
     metrics: MetricsParams,
 }
@@ -226,7 +375,7 @@ pub enum ConfigError {
 /// Reads a configuration file: only a regular file (a FIFO or a device would
 /// block or never end), of at most `ros2_common::MAX_FILE_BYTES`, as the
 /// parameter files are read.
-fn read(path: &Path) -> Result<String, ConfigError> {
+pub(crate) fn read(path: &Path) -> Result<String, ConfigError> {
     ros2_common::read_text_file(path).map_err(|reason| ConfigError::Io {
         path: path.to_owned(),
         reason,
@@ -236,9 +385,9 @@ fn read(path: &Path) -> Result<String, ConfigError> {
 /// The sections of a scenario file that are tagged enums (`type:`, `model:`).
 /// serde reads them through a buffer, so the parser's errors inside them carry
 /// no place in the file (it reports 1:1); [`locate_nested_key`] finds it.
-const TAGGED_SECTIONS: [&str; 2] = ["trajectory", "wind"];
+const TAGGED_SECTIONS: [&str; 3] = ["trajectory", "wind", "controller_model"];
 
-fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+pub(crate) fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
     serde_yaml_ng::from_str(text).map_err(|e| {
         let mut location = e.location().map(|l| (l.line(), l.column()));
         let mut message = e.to_string();
@@ -425,16 +574,35 @@ pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
     let text = read(path)?;
     let file: ScenarioFile = parse(path, &text)?;
     let base = path.parent().unwrap_or_else(|| Path::new("."));
+    let vehicle = load_vehicle(&base.join(&file.vehicle_file))?;
+    let controller_model = match file.controller_model {
+        None => None,
+        Some(model) => {
+            let errors = model.errors();
+            errors.validate().map_err(|error| ConfigError::Invalid {
+                path: path.to_owned(),
+                error: error.within("controller_model"),
+            })?;
+            let nominal = match &model.vehicle_file {
+                Some(file) => load_vehicle(&base.join(file))?,
+                None => vehicle.clone(),
+            };
+            Some(errors.apply(&nominal))
+        }
+    };
     let scenario = Scenario {
         name: file.name,
         description: file.description,
         duration_s: file.duration_s,
         dt_s: file.dt_s,
-        vehicle: load_vehicle(&base.join(&file.vehicle_file))?,
+        control_rate_hz: file.control_rate_hz,
+        vehicle,
+        controller_model,
         gains: load_gains(&base.join(&file.gains_file))?,
         trajectory: file.trajectory,
         wind: file.wind,
         initial_offset_m: file.initial_offset_m,
+        initial_yaw_rad: file.initial_yaw_rad,
         metrics: file.metrics,
     };
     scenario.validate().map_err(|error| ConfigError::Invalid {

@@ -291,7 +291,8 @@ pub fn simulate_into<E>(
 ) -> Result<FlightOutcome, StreamError<E>> {
     scenario.validate().map_err(SimError::from)?;
     let model = Quadrotor::new(scenario.vehicle.clone()).map_err(SimError::from)?;
-    let mut controller = build_controller(kind, &scenario.gains, &scenario.vehicle).map_err(SimError::from)?;
+    let mut controller =
+        build_controller(kind, &scenario.gains, scenario.controller_vehicle()).map_err(SimError::from)?;
     let mut wind = Wind::new(scenario.wind.clone());
     run_loop_into(scenario, &model, controller.as_mut(), &mut wind, options, &mut sink).map_err(StreamError::Sink)
 }
@@ -325,30 +326,41 @@ pub fn run_loop_into<E>(
     options: RecordOptions,
     sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
 ) -> Result<FlightOutcome, E> {
-    let dt = scenario.dt_s;
+    // The controller runs every `hold` physics steps, with the time since its
+    // last run as its step, and its command is held in between (zero-order hold).
+    let hold = scenario.control_hold_steps();
+    let control_dt = hold as f64 * scenario.dt_s;
     let trajectory = &scenario.trajectory;
     let mut flight = Flight::new(scenario, model.clone(), wind);
     let mut recorder = MetricsRecorder::new(scenario, flight.onset_s());
     let mut diverged = false;
+    let mut actuation = None;
     while !flight.is_over() {
         let k = flight.step_index();
         let t = flight.t_s();
         let reference = trajectory.reference(t);
-        let output = match controller.update(&FlightState::from(flight.state()), &reference, dt) {
-            Ok(o) => o,
-            Err(ControlError::NonFiniteState | ControlError::NonFiniteReference | ControlError::InvalidTimeStep(_)) => {
-                diverged = true;
-                break;
+        if k.is_multiple_of(hold) {
+            match controller.update(&FlightState::from(flight.state()), &reference, control_dt) {
+                Ok(output) => actuation = Some(Actuation::of(&output)),
+                Err(
+                    ControlError::NonFiniteState | ControlError::NonFiniteReference | ControlError::InvalidTimeStep(_),
+                ) => {
+                    diverged = true;
+                    break;
+                }
             }
+        }
+        let Some(held) = actuation else {
+            // Step 0 is a multiple of every hold, so a command exists by now.
+            diverged = true;
+            break;
         };
         let error_m = (reference.position_m - flight.state().position_m).norm();
         if recorder.diverges(flight.state(), error_m) {
             diverged = true;
             break;
         }
-        let sample = flight
-            .step(&Actuation::of(&output))
-            .with_reference(reference.position_m.into());
+        let sample = flight.step(&held).with_reference(reference.position_m.into());
         recorder.record_sample(&sample);
         if options.record_every > 0 && k.is_multiple_of(options.record_every) {
             sink(&Sample {

@@ -15,6 +15,8 @@ fn hover_scenario(offset_m: [f64; 3], wind: WindParams, duration_s: f64) -> Scen
         trajectory: TrajectoryParams::Hover {
             position_m: [0.0, 0.0, 2.0],
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         },
         wind,
         initial_offset_m: offset_m,

@@ -16,6 +16,8 @@ fn circle(period_s: f64) -> Scenario {
             angular_rate_radps: std::f64::consts::TAU / period_s,
             climb_rate_mps: 0.0,
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         },
         wind: WindParams::None,
         ..Scenario::paper()
@@ -32,6 +34,8 @@ fn a_hover_in_a_20_mps_updraft_pins_the_rotors_at_their_floor_and_says_so() {
         trajectory: TrajectoryParams::Hover {
             position_m: [0.0, 0.0, 1.0],
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         },
         wind: WindParams::Constant {
             velocity_mps: [0.0, 0.0, 20.0],
@@ -125,6 +129,8 @@ fn lost_track_needs_the_error_above_its_bound_for_the_whole_time() {
             final_position_m: [1.5, 0.0, 1.0],
             step_time_s: 10.0,
             yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_steps: Vec::new(),
         },
         wind: WindParams::None,
         ..Scenario::paper()

@@ -10,6 +10,7 @@
 //! This crate carries the plotting stack (plotters, png, a vendored font); the
 //! ROS 2 nodes do not link it. `quadsim report` draws a DDS flight's figures.
 
+pub mod boxplot;
 pub mod plot;
 mod tables;
 
@@ -20,6 +21,7 @@ use quad_model::{Wind, WindModel, WindParams};
 use quad_sim::record::{ControllerMetrics, MetricsFile};
 use quad_sim::{Metrics, Sample};
 
+pub use boxplot::{write_box_plot, BoxGroup, BoxPanel};
 pub use plot::{write_figures, FIGURES};
 pub use tables::{markdown_table, summary_table};
 

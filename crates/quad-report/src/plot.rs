@@ -32,18 +32,18 @@ pub const FIGURES: [&str; 5] = [
     "inputs.png",
 ];
 
-static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
-const FONT: &str = "sans-serif";
+pub(crate) static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+pub(crate) const FONT: &str = "sans-serif";
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error + Send + Sync>>;
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error + Send + Sync>>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 /// A path of world positions, m.
 type Path3 = Vec<[f64; 3]>;
 
 const REFERENCE_COLOR: RGBColor = RGBColor(0, 0, 0);
 const DISTURBANCE_COLOR: RGBColor = RGBColor(120, 120, 120);
-const GRID_LIGHT: RGBColor = RGBColor(242, 242, 242);
-const GRID_BOLD: RGBColor = RGBColor(218, 218, 218);
+pub(crate) const GRID_LIGHT: RGBColor = RGBColor(242, 242, 242);
+pub(crate) const GRID_BOLD: RGBColor = RGBColor(218, 218, 218);
 
 /// The colour a controller has on every figure.
 pub fn controller_color(kind: ControllerKind) -> RGBColor {
@@ -119,7 +119,11 @@ pub fn write_figures(
 }
 
 /// Draws into an RGB buffer and encodes it as PNG at `path`.
-fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult<()>) -> Result<(), ReportError> {
+pub(crate) fn render(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Area) -> DrawResult<()>,
+) -> Result<(), ReportError> {
     let plot_err = |message: String| ReportError::Draw {
         path: path.to_owned(),
         message,
@@ -741,7 +745,7 @@ fn thin_path(points: impl Iterator<Item = [f64; 3]>, min_step: f64) -> Vec<[f64;
 }
 
 /// Range of the finite `values`, padded by 5 % and at least `min_span` wide.
-fn span(values: impl Iterator<Item = f64>, min_span: f64) -> (f64, f64) {
+pub(crate) fn span(values: impl Iterator<Item = f64>, min_span: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -762,7 +766,7 @@ fn span(values: impl Iterator<Item = f64>, min_span: f64) -> (f64, f64) {
 
 /// Tick label with the decimals that a 1-2-5 step for about `labels` ticks over
 /// `span` needs.
-fn tick(v: f64, span: f64, labels: usize) -> String {
+pub(crate) fn tick(v: f64, span: f64, labels: usize) -> String {
     let raw = (span / labels.max(1) as f64).abs().max(1e-12);
     let magnitude = 10f64.powf(raw.log10().floor());
     let step = [1.0, 2.0, 5.0, 10.0]

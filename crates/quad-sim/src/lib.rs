@@ -9,6 +9,7 @@ pub mod flight;
 pub mod record;
 pub mod scenario;
 pub mod sim;
+pub mod sweep;
 
 pub use flight::{initial_state, Actuation, Flight};
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, Scenario};
@@ -16,3 +17,4 @@ pub use sim::{
     run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, Metrics, MetricsRecorder, RecordOptions, Sample,
     SimError, SimResult, StreamError,
 };
+pub use sweep::{load_sweep, Sweep};

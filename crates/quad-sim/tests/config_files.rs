@@ -63,3 +63,18 @@ fn missing_file_is_an_io_error_naming_the_path() {
     assert!(matches!(err, ConfigError::Io { .. }));
     assert!(err.to_string().contains("/nonexistent/vehicle.yaml"));
 }
+
+#[test]
+fn the_monte_carlo_sweep_file_loads_with_at_least_1000_flights() {
+    let sweep = quad_sim::load_sweep(&config("sweeps/paper_monte_carlo.yaml")).expect("the sweep loads");
+    assert!(sweep.flights() >= 1000, "{} flights", sweep.flights());
+    assert_eq!(
+        sweep.cases[0].scenario,
+        Scenario::paper(),
+        "the cases start from the paper's scenario"
+    );
+    // Every flight of the sweep is a valid scenario (checked on a spread of them).
+    for flight in (0..sweep.flights()).step_by(97) {
+        sweep.flight(flight).expect("a valid flight");
+    }
+}

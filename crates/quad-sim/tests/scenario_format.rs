@@ -230,9 +230,13 @@ fn the_paper_flight_tracks_at_100_hz_and_diverges_at_20_hz() {
     let mut scenario = Scenario::paper();
     scenario.duration_s = 30.0;
     let fly = |scenario: &Scenario| {
-        simulate(scenario, ControllerKind::IntegralBackstepping, RecordOptions { record_every: 0 })
-            .expect("valid")
-            .metrics
+        simulate(
+            scenario,
+            ControllerKind::IntegralBackstepping,
+            RecordOptions { record_every: 0 },
+        )
+        .expect("valid")
+        .metrics
     };
     let at_1khz = fly(&scenario);
     scenario.control_rate_hz = Some(100.0);
@@ -299,9 +303,13 @@ fn the_mass_mismatch_file_flies_a_heavier_vehicle_than_its_controllers_believe()
     let scenario = load_scenario(&config("scenarios/mass_mismatch.yaml")).expect("loads");
     assert_eq!(scenario.vehicle.mass_kg, 2.3);
     assert_eq!(scenario.controller_vehicle().mass_kg, 2.0);
-    let plain = simulate(&scenario, ControllerKind::Backstepping, RecordOptions { record_every: 0 })
-        .expect("valid")
-        .metrics;
+    let plain = simulate(
+        &scenario,
+        ControllerKind::Backstepping,
+        RecordOptions { record_every: 0 },
+    )
+    .expect("valid")
+    .metrics;
     let predicted_m = 9.81 * (2.3 / 2.0 - 1.0) / (1.0 + 3.0 * 3.0);
     assert!((plain.steady_state_error_m - predicted_m).abs() < 0.03 * predicted_m);
 }

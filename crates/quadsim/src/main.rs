@@ -14,6 +14,8 @@
 //! 4 output that cannot be written; 5 recorded flights that cannot be read
 //! (`report`: missing directory or file, a CSV or metrics.json not in the format).
 
+mod batch;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -138,6 +140,23 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+    /// Fly a sweep (cases x draws x controllers) in parallel; write runs.csv, the
+    /// statistics (summary.json, report.md, box plots), or one slice of it (--shard).
+    #[command(
+        long_about = "Fly a sweep file's flights (cases x draws x controllers, each draw drawn from \
+the sweep's seed and its number only) on all cores, and write into --out: sweep.json, runs.csv (one \
+row per flight), summary.json (per case and controller: mean, std, p5/p50/p95 of every figure, the \
+shares diverged and lost; paired differences between controllers on the same draws with bootstrap \
+95 % intervals), report.md and box plots (box_*.png). The files do not depend on --threads.\n\n\
+--shard I/N flies slice I of N only and writes sweep.json, runs.csv and shard.json; \
+`quadsim batch merge --out DIR SHARD_DIR...` joins the slices into exactly the files one run writes.\n\n\
+Exit codes: 3 an unusable sweep or scenario; 4 output that cannot be written; 5 shards that cannot be \
+merged.",
+        after_help = "Examples:\n  quadsim batch --sweep config/sweeps/paper_monte_carlo.yaml --out out/mc\n  \
+quadsim batch --sweep config/sweeps/paper_monte_carlo.yaml --out out/s0 --shard 0/2\n  \
+quadsim batch merge --out out/mc out/s0 out/s1"
+    )]
+    Batch(batch::BatchArgs),
     /// Report on flights recorded one controller per directory (the DDS plant's
     /// output_dir, or `quadsim run`): metrics.json, metrics.md, table and plots.
     #[command(
@@ -237,9 +256,11 @@ fn exit_code(error: &anyhow::Error) -> u8 {
     let chain = || error.chain();
     if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
         EXIT_INVALID_SCENARIO
-    } else if chain().any(|e| e.is::<OutputError>() || e.is::<WriteError>() || e.is::<ReportError>()) {
+    } else if chain().any(|e| {
+        e.is::<OutputError>() || e.is::<WriteError>() || e.is::<ReportError>() || e.is::<batch::BatchOutputError>()
+    }) {
         EXIT_OUTPUT
-    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>()) {
+    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>() || e.is::<batch::MergeError>()) {
         EXIT_FLIGHTS
     } else {
         1
@@ -258,6 +279,7 @@ fn execute(command: Command) -> Result<()> {
             controllers,
             output,
         } => fly(&scenario, &unique(controllers), &output),
+        Command::Batch(args) => batch::execute(args),
         Command::Report {
             scenario,
             out,

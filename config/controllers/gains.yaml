@@ -33,3 +33,9 @@
         max_tilt_rad: 0.6
         integral_limit_position_m_s: 2.0
         integral_limit_attitude_rad_s: 0.5
+      se3:                                # Lee, Leok & McClamroch 2010 (docs/controllers.md)
+        position_kp: [7.25, 7.25, 10.0]   # k_x per unit mass, 1/s^2: 1 + c_i c_{i+1} of backstepping
+        position_kd: [5.0, 5.0, 6.0]      # k_v per unit mass, 1/s: c_i + c_{i+1}
+        attitude_kp: [257.0, 257.0, 65.0] # k_R per unit inertia, 1/s^2
+        attitude_kd: [32.0, 32.0, 16.0]   # k_W per unit inertia, 1/s
+        max_tilt_rad: 0.6

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Plant cross-check: quad-model vs RotorPy (see docs/plant-crosscheck.md).
+# Cross-checks against RotorPy (see docs/plant-crosscheck.md): the plant
+# (quad-model vs Multirotor) and the SE(3) law (quad-control vs SE3Control).
 #
 #   tests/crosscheck/run.sh [extra pytest arguments]
 #
@@ -8,8 +9,9 @@
 #    tests/crosscheck/requirements.txt (wheels only, no dependency resolution: the
 #    file lists everything that is needed, and rotorpy's declared dependencies are
 #    not).
-# 2. Builds the replay_wrench example once, in release mode.
-# 3. Runs pytest on tests/crosscheck with QUAD_REPLAY_BIN pointing at that binary.
+# 2. Builds the replay_wrench and se3_command examples once, in release mode.
+# 3. Runs pytest on tests/crosscheck with QUAD_REPLAY_BIN and QUAD_SE3_BIN
+#    pointing at those binaries.
 #
 # Needs only python3 (with its venv module) and cargo. Exits non-zero on any failure.
 # PYTHON=/path/to/python3 selects another interpreter.
@@ -36,15 +38,19 @@ pinned_venv "$VENV" "$REQUIREMENTS" "$PYTHON"
 
 cd "$REPO"
 cargo build --release -p quad-model --example replay_wrench
+cargo build --release -p quad-control --example se3_command
 TARGET_DIR="$(
     cargo metadata --format-version 1 --no-deps |
         "$VENV/bin/python" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])'
 )"
 export QUAD_REPLAY_BIN="$TARGET_DIR/release/examples/replay_wrench"
-if [[ ! -x "$QUAD_REPLAY_BIN" ]]; then
-    echo "run.sh: built binary not found at $QUAD_REPLAY_BIN" >&2
-    exit 1
-fi
+export QUAD_SE3_BIN="$TARGET_DIR/release/examples/se3_command"
+for bin in "$QUAD_REPLAY_BIN" "$QUAD_SE3_BIN"; do
+    if [[ ! -x "$bin" ]]; then
+        echo "run.sh: built binary not found at $bin" >&2
+        exit 1
+    fi
+done
 
 # No bytecode or pytest cache left in the work tree.
 export PYTHONDONTWRITEBYTECODE=1

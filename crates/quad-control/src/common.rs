@@ -56,11 +56,17 @@ pub enum ControllerKind {
     Backstepping,
     /// Backstepping with integral action (Bouabdallah & Siegwart 2007).
     IntegralBackstepping,
+    /// The geometric tracking controller on SE(3) (Lee, Leok & McClamroch 2010).
+    Se3,
 }
 
 impl ControllerKind {
     /// Every controller, in a fixed order.
-    pub const ALL: [Self; 3] = [Self::Pid, Self::Backstepping, Self::IntegralBackstepping];
+    pub const ALL: [Self; 4] = [Self::Pid, Self::Backstepping, Self::IntegralBackstepping, Self::Se3];
+
+    /// The paper's three (its two laws and the PID it compares them with): what
+    /// `quadsim compare` flies by default and the paper's figures show.
+    pub const PAPER: [Self; 3] = [Self::Pid, Self::Backstepping, Self::IntegralBackstepping];
 
     /// The snake_case name.
     pub fn as_str(self) -> &'static str {
@@ -68,6 +74,7 @@ impl ControllerKind {
             Self::Pid => "pid",
             Self::Backstepping => "backstepping",
             Self::IntegralBackstepping => "integral_backstepping",
+            Self::Se3 => "se3",
         }
     }
 }
@@ -80,7 +87,7 @@ impl std::fmt::Display for ControllerKind {
 
 /// A name that is not a controller.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown controller `{0}`: expected one of pid, backstepping, integral_backstepping")]
+#[error("unknown controller `{0}`: expected one of pid, backstepping, integral_backstepping, se3")]
 pub struct UnknownController(pub String);
 
 impl std::str::FromStr for ControllerKind {

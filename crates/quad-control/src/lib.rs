@@ -7,12 +7,15 @@
 //! - [`BacksteppingController`]: the paper's laws (20), corrected, with a position
 //!   outer loop the paper omits; also its integral variant.
 //! - [`PidController`]: a cascaded PID baseline, tuned to the same linearised poles.
+//! - [`Se3Controller`]: the geometric controller of Lee, Leok & McClamroch (2010),
+//!   the baseline RotorPy and RotorS fly, tuned to plain backstepping's poles.
 //!
 //! Nothing here reads a clock, a file or the network.
 
 pub mod backstepping;
 pub mod common;
 pub mod pid;
+pub mod se3;
 pub mod trajectory;
 
 pub use backstepping::{BacksteppingController, BacksteppingGains, IntegralBacksteppingGains};
@@ -21,6 +24,7 @@ pub use common::{
     FlightState, Handover, UnknownController,
 };
 pub use pid::{PidController, PidGains};
+pub use se3::{Se3Controller, Se3Gains};
 pub use trajectory::{heading, Reference, Trajectory, TrajectoryParams, YawStep};
 
 use quad_model::{ParamError, VehicleParams};
@@ -36,6 +40,8 @@ pub struct ControllerGains {
     pub backstepping: BacksteppingGains,
     /// Integral backstepping gains.
     pub integral_backstepping: IntegralBacksteppingGains,
+    /// SE(3) gains.
+    pub se3: Se3Gains,
 }
 
 impl ControllerGains {
@@ -45,7 +51,8 @@ impl ControllerGains {
         self.backstepping.validate().map_err(|e| e.within("backstepping"))?;
         self.integral_backstepping
             .validate()
-            .map_err(|e| e.within("integral_backstepping"))
+            .map_err(|e| e.within("integral_backstepping"))?;
+        self.se3.validate().map_err(|e| e.within("se3"))
     }
 }
 
@@ -64,5 +71,6 @@ pub fn build_controller(
             BacksteppingController::new_integral(gains.integral_backstepping.clone(), vehicle)
                 .map_err(|e| e.within("integral_backstepping"))?,
         ),
+        ControllerKind::Se3 => Box::new(Se3Controller::new(gains.se3.clone(), vehicle).map_err(|e| e.within("se3"))?),
     })
 }

@@ -51,6 +51,7 @@ pub fn controller_color(kind: ControllerKind) -> RGBColor {
         ControllerKind::Pid => RGBColor(214, 39, 40),
         ControllerKind::Backstepping => RGBColor(31, 119, 180),
         ControllerKind::IntegralBackstepping => RGBColor(44, 160, 44),
+        ControllerKind::Se3 => RGBColor(148, 103, 189),
     }
 }
 

@@ -14,7 +14,7 @@ fn main() {
     let scenario = Scenario::paper();
     println!("| controller | RMSE (m) | RMSE 5-25 s (m) | RMSE 25-60 s (m) | max error after (m) | recovery to 0.1 m (s) | steady-state (m) | max tilt (rad) | saturated | diverged |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for kind in ControllerKind::ALL {
+    for kind in ControllerKind::PAPER {
         match simulate(&scenario, kind, RecordOptions { record_every: 0 }) {
             Ok(r) => {
                 let m = r.metrics;

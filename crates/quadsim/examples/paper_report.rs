@@ -95,7 +95,7 @@ impl Figures<'_> {
 
 fn claims_table(metrics: &MetricsFile, scenario: &quad_sim::Scenario) -> Result<String> {
     let f = Figures(metrics);
-    for kind in ControllerKind::ALL {
+    for kind in ControllerKind::PAPER {
         if metrics.get(kind).is_none() {
             bail!("metrics.json has no `{kind}`: run `quadsim compare` with all three controllers");
         }

@@ -974,6 +974,7 @@ fn short_name(kind: ControllerKind) -> &'static str {
         ControllerKind::Pid => "PID",
         ControllerKind::Backstepping => "BS",
         ControllerKind::IntegralBackstepping => "IBS",
+        ControllerKind::Se3 => "SE3",
     }
 }
 

@@ -89,7 +89,7 @@ enum FlightsError {
     long_about = "Closed-loop quadrotor simulation in-process (no ROS): a scenario file in; a summary \
 table on stdout and metrics.json, metrics.md, one CSV time series per controller and PNG plots out. \
 `report` makes the same report from flights recorded elsewhere (the ROS 2 plant node's output_dir).\n\n\
-Controllers: pid, backstepping, integral_backstepping.\n\n\
+Controllers: pid, backstepping, integral_backstepping, se3.\n\n\
 Exit codes: 0 ok; 1 unexpected failure; 2 bad command line; 3 unusable scenario \
 (missing file, YAML syntax, unknown key, value out of range); 4 output cannot be written; \
 5 recorded flights cannot be read (report).",
@@ -108,7 +108,7 @@ enum Command {
     Run {
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Controller to fly: pid, backstepping or integral_backstepping.
+        /// Controller to fly: pid, backstepping, integral_backstepping or se3.
         #[arg(long, value_name = "NAME")]
         controller: ControllerKind,
         #[command(flatten)]
@@ -123,12 +123,12 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Comma-separated controllers, in the order to run and list them
-        /// (pid, backstepping, integral_backstepping).
+        /// (pid, backstepping, integral_backstepping, se3) [default: the paper's three].
         #[arg(
             long,
             value_name = "NAMES",
             value_delimiter = ',',
-            default_values_t = ControllerKind::ALL
+            default_values_t = ControllerKind::PAPER
         )]
         controllers: Vec<ControllerKind>,
         #[command(flatten)]

@@ -15,6 +15,7 @@
 //! (`report`: missing directory or file, a CSV or metrics.json not in the format).
 
 mod batch;
+mod tune;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -157,6 +158,12 @@ quadsim batch --sweep config/sweeps/paper_monte_carlo.yaml --out out/s0 --shard 
 quadsim batch merge --out out/mc out/s0 out/s1"
     )]
     Batch(batch::BatchArgs),
+    /// Choose a controller's gains by minimising a stated cost over a training
+    /// sweep (Nelder-Mead within bounds that keep the law stable); report the
+    /// cost before and after on a validation sweep; write gains.yaml and tune.json.
+    #[command(after_help = "Example:\n  quadsim tune --sweep config/sweeps/tune_train.yaml \
+--validate config/sweeps/tune_validate.yaml --controller integral_backstepping --out out/tune-ib")]
+    Tune(tune::TuneArgs),
     /// Report on flights recorded one controller per directory (the DDS plant's
     /// output_dir, or `quadsim run`): metrics.json, metrics.md, table and plots.
     #[command(
@@ -257,7 +264,11 @@ fn exit_code(error: &anyhow::Error) -> u8 {
     if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
         EXIT_INVALID_SCENARIO
     } else if chain().any(|e| {
-        e.is::<OutputError>() || e.is::<WriteError>() || e.is::<ReportError>() || e.is::<batch::BatchOutputError>()
+        e.is::<OutputError>()
+            || e.is::<WriteError>()
+            || e.is::<ReportError>()
+            || e.is::<batch::BatchOutputError>()
+            || e.is::<tune::TuneOutputError>()
     }) {
         EXIT_OUTPUT
     } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>() || e.is::<batch::MergeError>()) {
@@ -280,6 +291,7 @@ fn execute(command: Command) -> Result<()> {
             output,
         } => fly(&scenario, &unique(controllers), &output),
         Command::Batch(args) => batch::execute(args),
+        Command::Tune(args) => tune::execute(args),
         Command::Report {
             scenario,
             out,

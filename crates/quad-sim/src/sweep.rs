@@ -20,7 +20,7 @@ use quad_model::rng::Rng;
 use quad_model::validate::{in_range, ParamError};
 use quad_model::WindParams;
 
-use crate::scenario::{load_scenario, parse, read, ConfigError, ModelErrors, Scenario};
+use crate::scenario::{load_gains, load_scenario, parse, read, ConfigError, ModelErrors, Scenario};
 
 /// Most flights one sweep may have (a sweep that large is meant to be sharded).
 pub const MAX_FLIGHTS: usize = 100_000_000;
@@ -147,6 +147,9 @@ struct SweepFile {
     description: String,
     seed: u64,
     controllers: Vec<ControllerKind>,
+    /// A gains file for every case instead of each scenario's own.
+    #[serde(default)]
+    gains_file: Option<PathBuf>,
     cases: Vec<CaseFile>,
 }
 
@@ -445,9 +448,16 @@ pub fn load_sweep(path: &Path) -> Result<Sweep, ConfigError> {
         path: path.to_owned(),
         error,
     };
+    let gains = match &file.gains_file {
+        Some(gains_file) => Some(load_gains(&base.join(gains_file))?),
+        None => None,
+    };
     let mut cases = Vec::with_capacity(file.cases.len());
     for (i, case) in file.cases.into_iter().enumerate() {
         let mut scenario = load_scenario(&base.join(&case.scenario))?;
+        if let Some(gains) = &gains {
+            scenario.gains = gains.clone();
+        }
         if let Some(duration_s) = case.duration_s {
             scenario.duration_s = duration_s;
             scenario

@@ -78,3 +78,18 @@ fn the_monte_carlo_sweep_file_loads_with_at_least_1000_flights() {
         sweep.flight(flight).expect("a valid flight");
     }
 }
+
+#[test]
+fn the_tuned_sweep_flies_the_tuned_gains_on_the_same_draws() {
+    let tuned = quad_sim::load_sweep(&config("sweeps/paper_monte_carlo_tuned.yaml")).expect("loads");
+    let plain = quad_sim::load_sweep(&config("sweeps/paper_monte_carlo.yaml")).expect("loads");
+    let gains = load_gains(&config("controllers/gains_tuned.yaml")).expect("the tuned gains load");
+    assert!(tuned.cases.iter().all(|c| c.scenario.gains == gains));
+    assert_ne!(gains, plain.cases[0].scenario.gains);
+    for flight in [0, 1, 499, 998] {
+        assert_eq!(
+            tuned.flight(flight).expect("valid").1,
+            plain.flight(flight).expect("valid").1
+        );
+    }
+}

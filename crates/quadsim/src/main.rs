@@ -307,9 +307,21 @@ fn execute(command: Command) -> Result<()> {
         ),
         Command::Check { scenario } => {
             let (scenario, _) = prepare(&scenario)?;
+            let model = scenario.controller_model.as_ref().map_or_else(String::new, |m| {
+                format!(
+                    "\ncontrollers believe: {} kg, inertia {:?} kg m^2, arm {} m, rotors 0..{} N",
+                    m.mass_kg, m.inertia_kg_m2, m.arm_length_m, m.rotor_max_thrust_n
+                )
+            });
+            let rate = scenario.control_rate_hz.map_or_else(String::new, |hz| {
+                format!(
+                    "\ncontrol at {hz} Hz: every {} steps, held in between",
+                    scenario.control_hold_steps()
+                )
+            });
             emit(&format!(
                 "{}\nvehicle: {} kg, arm {} m, rotors 0..{} N; trajectory: {}; metrics after {} s, \
-                 recovery band {} m\nok\n",
+                 recovery band {} m{model}{rate}\nok\n",
                 describe(&scenario),
                 scenario.vehicle.mass_kg,
                 scenario.vehicle.arm_length_m,

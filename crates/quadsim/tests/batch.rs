@@ -210,3 +210,18 @@ fn a_scenario_with_an_odd_control_rate_is_exit_3_naming_it() {
         &["`control_rate_hz` = 300", "whole number of physics steps"],
     );
 }
+
+#[test]
+fn check_says_what_the_controllers_believe_and_their_rate() {
+    let out = quadsim(&["check", "--scenario", "config/scenarios/mass_mismatch.yaml"]);
+    assert_succeeds(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("vehicle: 2.3 kg") && text.contains("controllers believe: 2 kg"),
+        "{text}"
+    );
+    let out = quadsim(&["check", "--scenario", "config/scenarios/yaw_turn.yaml"]);
+    assert_succeeds(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("control at 250 Hz: every 4 steps"), "{text}");
+}

@@ -87,6 +87,9 @@ pub struct ControllerConfig {
     /// Once it has flown: odometry age (wall s) after which the DDS participant
     /// is re-created; 0 = never.
     pub reconnect_after_s: f64,
+    /// The scenario's figures of merit: `status.lost_track` uses its transient and
+    /// lost-track bounds, so the controller's verdict is the plant's metrics.json's.
+    pub metrics: quad_sim::MetricsParams,
 }
 
 /// Which reference an odometry is answered with (see the module docs).
@@ -311,6 +314,7 @@ pub struct ControllerCore {
     stale_setpoint: bool,
     clamped_steps: u64,
     throttles: Throttles,
+    track: quad_sim::LostTrackMonitor,
 }
 
 /// One throttle per kind of repeated notice.
@@ -365,6 +369,7 @@ impl ControllerCore {
             stale_setpoint: false,
             clamped_steps: 0,
             throttles: Throttles::default(),
+            track: quad_sim::LostTrackMonitor::default(),
         })
     }
 
@@ -387,6 +392,7 @@ impl ControllerCore {
     pub fn counters(&self) -> StatusCounters {
         StatusCounters {
             failsafe_active: self.failsafe,
+            lost_track: self.track.lost_track(),
             ..self.counters
         }
     }
@@ -421,15 +427,7 @@ impl ControllerCore {
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
                 ))));
             } else {
-                self.law.reset();
-                self.last_stamp_s = None;
-                // The odometry may come from a restarted plant, whose time starts
-                // again at 0: forget the last answer, or every stamp before it
-                // would be taken for a stale repeat and never answered.
-                self.last_answer = None;
-                self.pending = None;
-                self.last_exact_s = None;
-                self.newest_reference_s = None;
+                self.start_new_flight();
                 out.push(Output::Notice(Notice::info(format!(
                     "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
                 ))));
@@ -443,7 +441,22 @@ impl ControllerCore {
                 return out;
             }
             if stamp_key(&stamp) < stamp_key(&answer.header.stamp) {
-                return out;
+                let answered_s = answer.header.stamp.as_seconds();
+                let t_s = stamp.as_seconds();
+                if answered_s - t_s <= CONTINUATION_STEPS * self.config.dt_s + 1e-9 {
+                    // A little behind our last answer: a late repeat of this flight.
+                    return out;
+                }
+                // Time went back by more than a repeat can: a new flight (a plant
+                // restarted within odom_timeout_s, before our failsafe could see
+                // the gap). Left as it was, every odometry stamped before our last
+                // answer would be dropped as a repeat: the new lock-step flight
+                // would wait at step 0 for ever.
+                self.start_new_flight();
+                out.push(Output::Notice(Notice::warn(format!(
+                    "odometry went back from t = {answered_s:.3} s to t = {t_s:.3} s: a new flight (a restarted \
+                     plant?); control law restarted"
+                ))));
             }
         }
         // The wait for a reference runs from the first odometry left unanswered:
@@ -453,6 +466,27 @@ impl ControllerCore {
         self.pending = Some(Pending { stamp, state, since });
         self.try_answer(now, false, &mut out);
         out
+    }
+
+    /// Forgets the flight flown so far: the law restarts from the next state, and
+    /// nothing answered before counts (a restarted plant's time starts again at 0).
+    fn start_new_flight(&mut self) {
+        // A per-step reference stream belongs to the old flight's time: neither
+        // its stamped references nor its newest one may fly the new flight's
+        // first steps (the reference node re-sends the window of the new time).
+        // A set-point (no per-step stream) stays: it is not tied to a time.
+        if self.last_exact_s.is_some() {
+            self.latest = None;
+        }
+        self.references.clear();
+        self.law.reset();
+        self.last_stamp_s = None;
+        self.track = quad_sim::LostTrackMonitor::default();
+        self.last_answer = None;
+        self.pending = None;
+        self.last_exact_s = None;
+        self.newest_reference_s = None;
+        self.last_status_s = f64::NEG_INFINITY;
     }
 
     /// A reference message arrived at `now`.
@@ -577,12 +611,19 @@ impl ControllerCore {
     }
 
     /// Applies a validated live change, handing the integrators over.
+    /// A change that changes nothing (the law and gains flying now, set again:
+    /// a tool that writes back every parameter) leaves the law untouched, so the
+    /// flight is exactly what it would have been; a real change applies from the
+    /// next odometry answered.
     pub fn change_law(&mut self, change: LawChange) -> Vec<Output> {
-        let handover = self.law.handover();
         let (kind, gains) = match change {
             LawChange::Kind(kind) => (kind, self.gains.clone()),
             LawChange::Gains(gains) => (self.kind, *gains),
         };
+        if kind == self.kind && gains == self.gains {
+            return Vec::new();
+        }
+        let handover = self.law.handover();
         match build_controller(kind, &gains, &self.vehicle) {
             Ok(mut law) => {
                 law.take_over(&handover);
@@ -678,6 +719,9 @@ impl ControllerCore {
         };
         self.pending = None;
         let t = stamp.as_seconds();
+        // The time this answer stands for in the lost-track verdict: the whole gap,
+        // even when the law's step is cut below.
+        let gap_s = self.last_stamp_s.map_or(self.config.dt_s, |prev| t - prev);
         // The step the plant took; snapped to the scenario's dt when it is that
         // one, so a lock-step run computes exactly what the in-process loop does.
         let dt = match self.last_stamp_s {
@@ -699,6 +743,16 @@ impl ControllerCore {
         self.last_stamp_s = Some(t);
         match self.law.update(&state, &reference, dt) {
             Ok(law_output) => {
+                let was_lost = self.track.lost_track();
+                let error_m = self.law.status().position_error_m.norm();
+                self.track.observe(t, error_m, gap_s, &self.config.metrics);
+                if self.track.lost_track() && !was_lost {
+                    out.push(Output::Notice(Notice::warn(format!(
+                        "lost track at t = {t:.3} s: the position error has stayed above {} m for {} s \
+                         (status.lost_track is set for the rest of the flight)",
+                        self.config.metrics.lost_track_error_m, self.config.metrics.lost_track_time_s
+                    ))));
+                }
                 let command = rotor_command_from_output(stamp, &law_output);
                 out.push(Output::Command(command.clone()));
                 self.last_answer = Some(command);
@@ -742,6 +796,7 @@ mod tests {
             setpoint_timeout_s: 1.0,
             status_period_s: 0.02,
             reconnect_after_s: 4.0,
+            metrics: scenario.metrics.clone(),
         };
         let core = ControllerCore::new(config, kind, scenario.gains.clone(), scenario.vehicle.clone()).expect("valid");
         (core, scenario)
@@ -839,6 +894,38 @@ mod tests {
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("stream has stopped"))));
         assert_eq!(commands(&core.on_odometry(&odometry(&scenario, 22), later)).len(), 1);
+    }
+
+    #[test]
+    fn a_vehicle_held_far_from_its_set_point_is_lost_once_the_bound_has_held_after_the_transient() {
+        let (mut core, scenario) = core_with(ControllerKind::Pid, 1e3);
+        let m = &scenario.metrics;
+        let t0 = Instant::now();
+        // The vehicle never moves (the odometry is the start state), the set-point is 3 m away.
+        let mut setpoint = reference(&scenario, 0);
+        setpoint.position.z += 3.0;
+        core.on_reference(&setpoint, t0);
+        let steps_to = |t_s: f64| (t_s / scenario.dt_s).round() as usize;
+        let lost_at = steps_to(m.transient_s + m.lost_track_time_s);
+        let mut notices = 0;
+        for k in 0..lost_at + 10 {
+            let out = core.on_odometry(&odometry(&scenario, k), t0);
+            assert_eq!(commands(&out).len(), 1, "step {k}");
+            notices += out
+                .iter()
+                .filter(|o| matches!(o, Output::Notice(n) if n.text.contains("lost track")))
+                .count();
+            let lost = core.counters().lost_track;
+            // Lost only after the transient plus the whole time bound (half a step of
+            // slack, and the step at the transient counts), then for good.
+            if k + 2 < lost_at {
+                assert!(!lost, "step {k}: lost too early");
+            } else if k >= lost_at {
+                assert!(lost, "step {k}: not lost yet");
+            }
+        }
+        assert_eq!(notices, 1, "said once");
+        assert!(core.status(crate::step_stamp(lost_at, scenario.dt_s)).lost_track);
     }
 
     #[test]
@@ -983,6 +1070,61 @@ mod tests {
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
+    }
+
+    #[test]
+    fn a_plant_restarted_before_the_failsafe_noticed_is_a_new_flight() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        for k in 0..=600 {
+            core.on_reference(&reference(&scenario, k), t0);
+            core.on_odometry(&odometry(&scenario, k), t0);
+        }
+        // A late repeat a few steps back is not a new flight.
+        let out = core.on_odometry(&odometry(&scenario, 595), t0);
+        assert!(out.is_empty(), "{out:?}");
+        // The new plant's odometry arrives within odom_timeout_s: no failsafe.
+        for k in 0..2 {
+            core.on_reference(&reference(&scenario, k), t0);
+        }
+        let out = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(100));
+        assert!(!core.failsafe_active());
+        let answer = commands(&out);
+        assert_eq!(answer.len(), 1, "step 0 of the new flight is answered: {out:?}");
+        assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("a new flight"))));
+        // And the new flight goes on.
+        let out = core.on_odometry(&odometry(&scenario, 1), t0 + Duration::from_millis(101));
+        assert_eq!(commands(&out).len(), 1);
+    }
+
+    #[test]
+    fn a_change_that_changes_nothing_leaves_the_flight_exactly_as_it_was() {
+        let fly = |touch: bool| {
+            let (mut core, scenario) = core(ControllerKind::IntegralBackstepping);
+            let t0 = Instant::now();
+            let mut thrusts = Vec::new();
+            for k in 0..400 {
+                if touch && k % 50 == 25 {
+                    assert!(core.change_law(LawChange::Kind(ControllerKind::IntegralBackstepping)).is_empty());
+                    assert!(core.change_law(LawChange::Gains(Box::new(scenario.gains.clone()))).is_empty());
+                }
+                core.on_reference(&reference(&scenario, k), t0);
+                let mut state = quad_sim::initial_state(&scenario);
+                // A state that moves, so that the integrators hold something.
+                state.position_m.x += 1e-3 * k as f64;
+                let odom = odometry_from_state(crate::step_stamp(k, scenario.dt_s), &FlightState::from(&state));
+                for c in commands(&core.on_odometry(&odom, t0)) {
+                    thrusts.push(c.rotor_thrusts_n);
+                }
+            }
+            thrusts
+        };
+        let untouched = fly(false);
+        assert_eq!(untouched.len(), 400);
+        assert_eq!(fly(true), untouched, "bit for bit");
     }
 
     #[test]

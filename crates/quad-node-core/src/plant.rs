@@ -10,11 +10,18 @@
 //!   latest odometry (same `header.stamp`) arrives; simulated time stands still
 //!   while it waits. Deterministic.
 //! - real time: the node calls [`PlantCore::on_period`] at `1/dt` on the wall
-//!   clock and the step flies the latest valid command. When that command is
-//!   older than `command_timeout_s` of simulated time, the plant flies the
-//!   vehicle itself with the built-in PID, holding the position where the
-//!   commands stopped (an autopilot's position-hold failsafe), and hands back as
-//!   soon as commands arrive again.
+//!   clock and the step flies the latest valid command, if it is fresh: it came
+//!   within `command_timeout_s` of simulated time, *and* the odometry it answers
+//!   (its stamp) is at most `max_command_age_s` old. A command that answers a
+//!   state tens of milliseconds old (a delayed link, a starved controller) is
+//!   not obeyed as if it were current: a few tens of milliseconds of delay in
+//!   the loop are enough to make the paper's controllers diverge. Without a
+//!   fresh command the plant flies the vehicle itself with the built-in PID,
+//!   holding the position where the commands stopped (an autopilot's
+//!   position-hold failsafe). At the start, and after each failsafe, it hands
+//!   the vehicle to the commands only once they have been fresh on every period
+//!   for `command_steady_s`: a link that is still being repaired (discovery
+//!   under packet loss, a controller catching up) does not get the vehicle.
 //!
 //! Tracking figures: each flown step waits in a queue for the reference of its
 //! stamp (the `reference` topic), then is recorded in order; a step whose
@@ -43,6 +50,35 @@ pub enum Timing {
     RealTime,
 }
 
+/// What a real-time plant does with the periods it missed (its loop was kept
+/// from running for longer than a period: a loaded machine, a slow write).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrunPolicy {
+    /// One step per period taken: simulated time falls behind wall time by the
+    /// missed periods (the flight is stretched; every step is flown on a command
+    /// checked for freshness, with its odometry published).
+    Stretch,
+    /// Simulated time stays on wall time: the missed periods' steps are flown at
+    /// once, each on the command held then (as the real vehicle would have kept
+    /// flying), and one odometry is published after them.
+    Skip,
+}
+
+impl std::str::FromStr for OverrunPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "stretch" => Ok(Self::Stretch),
+            "skip" => Ok(Self::Skip),
+            other => Err(format!("unknown overrun policy `{other}` (expected stretch | skip)")),
+        }
+    }
+}
+
+/// A period start later than this counts as late (the figure of
+/// `periods_late_over_100us`).
+pub const LATE_PERIOD: Duration = Duration::from_micros(100);
+
 /// The plant's settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantConfig {
@@ -50,16 +86,33 @@ pub struct PlantConfig {
     pub scenario: Scenario,
     /// Lock-step or real time.
     pub timing: Timing,
-    /// Real time: command age (simulated s) that starts the failsafe.
+    /// Real time: simulated time without a new command that starts the failsafe, s.
     pub command_timeout_s: f64,
+    /// Real time: the oldest odometry (by the command's stamp, simulated s) a
+    /// command may answer and still be flown.
+    pub max_command_age_s: f64,
+    /// Real time: how long commands must have been fresh on every period before
+    /// the plant hands them the vehicle (at the start and after a failsafe),
+    /// simulated s.
+    pub command_steady_s: f64,
     /// Whether references are paired with the flown steps for the figures.
     pub record_reference: bool,
+    /// Real time: what missed periods do to simulated time.
+    pub overrun_policy: OverrunPolicy,
 }
 
 /// Flown steps waiting for their reference, at the most: past this the oldest is
 /// recorded without one (a reference stream that lags more than this is broken,
 /// and the queue must not grow with the flight).
 const PENDING_LIMIT: usize = 20_000;
+
+/// Steps the oldest waiting step may lag the current one, once a reference for a
+/// later step has come, before it is recorded without its own: references come
+/// in order, so its reference was lost (sent before this plant's reader matched
+/// the reference node, typically). Without this, one lost reference at the start
+/// held every later step back until the end of the flight. A lock-step plant that
+/// waits makes the reference node re-send its window, far less than this.
+const REFERENCE_GRACE_STEPS: usize = 1_000;
 
 /// Odometry stamps remembered for the latency figure, at the most (real time
 /// publishes odometries that are never answered).
@@ -176,8 +229,16 @@ pub struct FlightSummary {
     pub failsafe_steps: usize,
     /// Flown steps without a received reference (left out of the figures).
     pub steps_without_reference: usize,
-    /// Real time: periods that started more than one period late.
+    /// Real time: deadlines the loop could not take before the next one passed.
     pub missed_periods: usize,
+    /// Real time: deadlines that passed.
+    pub periods: u64,
+    /// Real time: periods that started more than [`LATE_PERIOD`] late (missed
+    /// ones included).
+    pub late_periods: u64,
+    /// Real time: failsafe steps flown because the latest command answered
+    /// odometry older than `max_command_age_s` (part of `failsafe_steps`).
+    pub stale_command_steps: usize,
     /// Odometry-to-command latency.
     pub latency: Option<LatencyFigures>,
     /// The state at the end.
@@ -192,8 +253,10 @@ pub struct PlantCore {
     failsafe: Failsafe,
     max_thrust_n: f64,
     reference_limits: ReferenceLimits,
-    /// Real time: the latest valid command (as flown) and the simulated time it came at.
-    latest_command: Option<(Actuation, f64)>,
+    /// Real time: the latest valid command.
+    latest_command: Option<HeldCommand>,
+    /// Real time: simulated time since which commands have been fresh on every period.
+    fresh_since_s: Option<f64>,
     /// Flown steps waiting for their reference.
     pending: VecDeque<Sample>,
     references: BTreeMap<(i32, u32), [f64; 3]>,
@@ -205,6 +268,19 @@ pub struct PlantCore {
     failsafe_steps: usize,
     steps_without_reference: usize,
     missed_periods: usize,
+    stale_command_steps: usize,
+    periods: u64,
+    late_periods: u64,
+}
+
+/// Real time: a valid command as the plant keeps it between periods.
+#[derive(Debug, Clone, Copy)]
+struct HeldCommand {
+    actuation: Actuation,
+    /// Simulated time it came at, s.
+    received_s: f64,
+    /// Simulated time of the odometry it answers (its stamp), s.
+    answers_s: f64,
 }
 
 impl std::fmt::Debug for PlantCore {
@@ -227,7 +303,8 @@ impl PlantCore {
         let failsafe = Failsafe {
             controller: build_controller(ControllerKind::Pid, &scenario.gains, &scenario.vehicle)?,
             hold: None,
-            active: false,
+            // Real time starts in the plant's own hold, until commands are steady.
+            active: config.timing == Timing::RealTime,
         };
         Ok(Self {
             max_thrust_n: scenario.vehicle.rotor_max_thrust_n,
@@ -236,6 +313,7 @@ impl PlantCore {
             failsafe,
             reference_limits: ReferenceLimits::default(),
             latest_command: None,
+            fresh_since_s: None,
             pending: VecDeque::new(),
             references: BTreeMap::new(),
             finished: Vec::new(),
@@ -245,6 +323,9 @@ impl PlantCore {
             failsafe_steps: 0,
             steps_without_reference: 0,
             missed_periods: 0,
+            stale_command_steps: 0,
+            periods: 0,
+            late_periods: 0,
             config,
         })
     }
@@ -325,44 +406,105 @@ impl PlantCore {
             }
             Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
             Timing::RealTime => {
-                self.latest_command = Some((actuation_of_command(command, thrusts), self.t_s()));
+                self.latest_command = Some(HeldCommand {
+                    actuation: actuation_of_command(command, thrusts),
+                    received_s: self.t_s(),
+                    answers_s: command.header.stamp.as_seconds(),
+                });
                 (CommandOutcome::Kept, Vec::new())
             }
         }
     }
 
-    /// Real time: a period starts, `late_by` after its deadline. Flies one step
-    /// on the latest fresh command, or on the failsafe.
-    pub fn on_period(&mut self, late_by: Duration) -> Vec<Notice> {
+    /// Real time: `periods` deadlines have passed since the last call (1 when the
+    /// loop kept up), the latest `late_by` ago. Flies one step (or, with
+    /// [`OverrunPolicy::Skip`], one per period passed), each on the latest fresh
+    /// command or on the failsafe.
+    pub fn on_periods(&mut self, periods: u64, late_by: Duration) -> Vec<Notice> {
+        let periods = periods.max(1);
+        self.periods += periods;
+        let missed = periods - 1;
+        self.missed_periods += usize::try_from(missed).unwrap_or(usize::MAX);
+        // A missed period started a whole period late at least.
+        self.late_periods += missed + u64::from(late_by > LATE_PERIOD);
+        let steps = match self.config.overrun_policy {
+            OverrunPolicy::Stretch => 1,
+            OverrunPolicy::Skip => periods,
+        };
+        let mut notices = Vec::new();
+        for _ in 0..steps {
+            notices.extend(self.fly_period());
+        }
+        notices
+    }
+
+    fn fly_period(&mut self) -> Vec<Notice> {
         if self.is_over() {
             return Vec::new();
         }
         let dt_s = self.flight.dt_s();
-        if late_by.as_secs_f64() > dt_s {
-            self.missed_periods += 1;
-        }
         let t = self.t_s();
         let mut notices = Vec::new();
-        let fresh = self
-            .latest_command
-            .filter(|(_, received_t)| t - received_t <= self.config.command_timeout_s);
+        if self.flight.step_index() == 0 {
+            notices.push(Notice::info(format!(
+                "the plant holds the vehicle until commands have been fresh for {} s",
+                self.config.command_steady_s
+            )));
+        }
+        let (fresh, stale) = match self.latest_command {
+            Some(c) if t - c.received_s <= self.config.command_timeout_s => {
+                // Half a step of slack: the stamps and `t` are sums of steps.
+                let age_s = t - c.answers_s;
+                if age_s <= self.config.max_command_age_s + 0.5 * dt_s {
+                    (Some(c.actuation), None)
+                } else {
+                    (None, Some(age_s))
+                }
+            }
+            _ => (None, None),
+        };
+        if fresh.is_some() {
+            self.fresh_since_s.get_or_insert(t);
+        } else {
+            self.fresh_since_s = None;
+        }
+        // Fresh for `command_steady_s` (counted in periods, so that the hand-over
+        // does not depend on how the times round).
+        let steady = self
+            .fresh_since_s
+            .is_some_and(|since| t - since >= self.config.command_steady_s - 0.5 * dt_s);
         let actuation = match fresh {
-            Some((actuation, _)) => {
+            Some(actuation) if !self.failsafe.active || steady => {
                 if self.failsafe.active {
                     self.failsafe.release();
                     notices.push(Notice::info(format!(
-                        "commands are back at t = {t:.3} s: failsafe released"
+                        "commands are back at t = {t:.3} s (fresh for {} s): failsafe released",
+                        self.config.command_steady_s
                     )));
                 }
                 actuation
             }
-            None => {
+            _ => {
                 if !self.failsafe.active {
                     self.failsafe.active = true;
+                    let why = match (stale, self.latest_command) {
+                        (Some(age_s), _) => format!(
+                            "the latest command answers odometry {:.1} ms old (max_command_age_s {} s)",
+                            age_s * 1e3,
+                            self.config.max_command_age_s
+                        ),
+                        (None, None) => "no command yet".to_owned(),
+                        (None, Some(_)) => format!("no new command for {} s", self.config.command_timeout_s),
+                    };
+                    // Wording kept: "no valid command for .. at t = .." is what
+                    // log readers (docker/check_flight.py) look for.
                     notices.push(Notice::warn(format!(
-                        "no valid command for {} s at t = {t:.3} s: failsafe position hold",
+                        "no valid command for {} s at t = {t:.3} s ({why}): failsafe position hold",
                         self.config.command_timeout_s
                     )));
+                }
+                if stale.is_some() {
+                    self.stale_command_steps += 1;
                 }
                 self.failsafe_steps += 1;
                 let state = *self.flight.state();
@@ -427,6 +569,9 @@ impl PlantCore {
             failsafe_steps: self.failsafe_steps,
             steps_without_reference: self.steps_without_reference,
             missed_periods: self.missed_periods,
+            stale_command_steps: self.stale_command_steps,
+            periods: self.periods,
+            late_periods: self.late_periods,
             latency,
             final_state: *self.flight.state(),
         }
@@ -462,7 +607,17 @@ impl PlantCore {
         while let Some(front) = self.pending.front() {
             let key = stamp_key(&step_stamp_of(front, dt_s));
             let Some(reference) = self.references.get(&key).copied() else {
-                break;
+                let front_step = (front.t_s / dt_s).round() as usize;
+                let lost = self.flight.step_index().saturating_sub(front_step) > REFERENCE_GRACE_STEPS
+                    && self.references.range(key..).next().is_some();
+                if !lost {
+                    break;
+                }
+                if let Some(sample) = self.pending.pop_front() {
+                    self.steps_without_reference += 1;
+                    self.finished.push(sample);
+                }
+                continue;
             };
             let Some(sample) = self.pending.pop_front() else { break };
             let sample = sample.with_reference(reference);
@@ -513,7 +668,10 @@ mod tests {
             scenario,
             timing,
             command_timeout_s: 0.05,
+            max_command_age_s: 0.02,
+            command_steady_s: 0.1,
             record_reference: true,
+            overrun_policy: OverrunPolicy::Stretch,
         }
     }
 
@@ -631,28 +789,89 @@ mod tests {
     fn realtime_without_commands_flies_the_failsafe_and_hands_back() {
         let mut plant = PlantCore::new(config(Timing::RealTime, 2.0)).expect("valid");
         let start = plant.odometry().pose.pose.position;
-        let notices = plant.on_period(Duration::ZERO);
+        let notices = plant.on_periods(1, Duration::ZERO);
         assert!(plant.failsafe_active());
-        assert!(notices.iter().any(|n| n.text.contains("failsafe position hold")));
+        assert!(notices
+            .iter()
+            .any(|n| n.text.contains("holds the vehicle until commands")));
         for _ in 0..999 {
-            plant.on_period(Duration::ZERO);
+            plant.on_periods(1, Duration::ZERO);
         }
         let held = plant.odometry().pose.pose.position;
         let drift = ((held.x - start.x).powi(2) + (held.y - start.y).powi(2) + (held.z - start.z).powi(2)).sqrt();
         assert!(drift < 0.05, "held within 5 cm, drifted {drift} m");
-        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
-        let command = RotorCommand {
-            header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
-            rotor_thrusts_n: [hover; 4],
-            ..RotorCommand::default()
-        };
-        assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
-        let notices = plant.on_period(Duration::from_millis(3));
+        // Fresh commands, one per period: handed back once they have been fresh
+        // for command_steady_s (0.1 s: 100 periods), not at the first one.
+        let mut released_after = None;
+        for k in 0..200 {
+            let command = hover_command(&plant, plant.stamp());
+            assert_eq!(plant.on_command(&command, Instant::now()).0, CommandOutcome::Kept);
+            // The first one taken three periods late: two missed, flown as one step.
+            let periods = if k == 0 { 3 } else { 1 };
+            let notices = plant.on_periods(periods, Duration::from_micros(150));
+            if notices.iter().any(|n| n.text.contains("released")) {
+                released_after = Some(k);
+            }
+        }
+        assert_eq!(released_after, Some(100), "released after 0.1 s of fresh commands");
         assert!(!plant.failsafe_active());
-        assert!(notices.iter().any(|n| n.text.contains("released")));
         let summary = plant.finish();
-        assert_eq!(summary.failsafe_steps, 1000);
-        assert_eq!(summary.missed_periods, 1);
+        assert_eq!(summary.failsafe_steps, 1100);
+        assert_eq!(summary.missed_periods, 2);
+        assert_eq!(summary.periods, 1202);
+        // The two missed and the 200 taken 150 us late.
+        assert_eq!(summary.late_periods, 202);
+        assert_eq!(summary.stale_command_steps, 0);
+    }
+
+    #[test]
+    fn missed_periods_stretch_simulated_time_or_are_flown_at_once_never_as_a_burst_of_odometry() {
+        for (policy, steps) in [(OverrunPolicy::Stretch, 1), (OverrunPolicy::Skip, 5)] {
+            let mut config = config(Timing::RealTime, 1.0);
+            config.overrun_policy = policy;
+            let mut plant = PlantCore::new(config).expect("valid");
+            plant.on_periods(5, Duration::ZERO);
+            assert_eq!(plant.steps(), steps, "{policy:?}");
+            let summary = plant.finish();
+            assert_eq!((summary.periods, summary.missed_periods), (5, 4), "{policy:?}");
+        }
+    }
+
+    fn hover_command(plant: &PlantCore, stamp: Time) -> RotorCommand {
+        RotorCommand {
+            header: quad_msgs::Header::new(stamp, quad_msgs::BASE_LINK_FRAME),
+            rotor_thrusts_n: [plant.scenario().vehicle.hover_rotor_thrust_n(); 4],
+            ..RotorCommand::default()
+        }
+    }
+
+    #[test]
+    fn realtime_commands_that_answer_old_odometry_are_not_flown() {
+        let mut plant = PlantCore::new(config(Timing::RealTime, 2.0)).expect("valid");
+        // A controller 10 steps behind (10 ms: inside max_command_age_s, 20 ms)
+        // gets the vehicle after 0.1 s of steady commands.
+        for _ in 0..150 {
+            let stamp = step_stamp(plant.steps().saturating_sub(10), 0.001);
+            plant.on_command(&hover_command(&plant, stamp), Instant::now());
+            plant.on_periods(1, Duration::ZERO);
+        }
+        assert!(!plant.failsafe_active());
+        // The link slows to 30 steps behind: every such command arrives in time
+        // (no gap), but answers a state 30 ms old, and is not obeyed.
+        let mut notices = Vec::new();
+        for _ in 0..100 {
+            let stamp = step_stamp(plant.steps() - 30, 0.001);
+            plant.on_command(&hover_command(&plant, stamp), Instant::now());
+            notices.extend(plant.on_periods(1, Duration::ZERO));
+        }
+        assert!(plant.failsafe_active());
+        let said: Vec<_> = notices.iter().map(|n| n.text.as_str()).collect();
+        assert_eq!(said.len(), 1, "{said:?}");
+        assert!(said[0].contains("answers odometry 30.0 ms old"), "{said:?}");
+        let summary = plant.finish();
+        assert_eq!(summary.stale_command_steps, 100);
+        // The start's hold (100 periods before the hand-over) and the stale ones.
+        assert_eq!(summary.failsafe_steps, 200);
     }
 
     #[test]
@@ -680,6 +899,26 @@ mod tests {
         let summary = plant.finish();
         assert_eq!(summary.steps_without_reference, 1, "step 2 never got its reference");
         assert_eq!(plant.take_recorded().len(), 1);
+    }
+
+    #[test]
+    fn references_lost_before_the_reader_matched_do_not_hold_the_later_steps_back() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 3.0)).expect("valid");
+        let now = Instant::now();
+        let trajectory = plant.scenario().trajectory.clone();
+        let mut recorded = 0;
+        for k in 0..3000 {
+            // The references of the first 10 steps never reach this plant.
+            if k >= 10 {
+                let t = k as f64 * 0.001;
+                plant.on_reference(&reference_to_msg(step_stamp(k, 0.001), &trajectory.reference(t)));
+            }
+            plant.on_command(&hover_command(&plant, plant.stamp()), now);
+            recorded += plant.take_recorded().iter().filter(|s| s.error_m.is_finite()).count();
+        }
+        let summary = plant.finish();
+        assert_eq!(summary.steps_without_reference, 10);
+        assert_eq!(recorded, 2990, "every step after the lost references has its reference");
     }
 
     #[test]

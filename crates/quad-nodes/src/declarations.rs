@@ -32,6 +32,25 @@ fn vehicle(set: &mut ParameterSet, scenario: &Scenario, what: &str) {
     );
 }
 
+/// Opt-in real-time scheduling (plant and controller): ros2_edge::realtime.
+fn realtime_scheduling(set: &mut ParameterSet) {
+    set.declare(
+        "realtime_priority",
+        Integer(0),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 0, max: 99 },
+        "SCHED_FIFO priority of the node and its DDS threads, with mlockall (0: normal scheduling); \
+         needs CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling",
+    )
+    .declare(
+        "cpu_affinity",
+        Integer(-1),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: -1, max: 1023 },
+        "pin the node and its DDS threads to this CPU (-1: any)",
+    );
+}
+
 /// The plant's parameters (all start-up only).
 pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
     let mut set = ParameterSet::new();
@@ -60,7 +79,35 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Double(0.05),
         Mutability::StartUp,
         Constraint::positive_up_to(10.0),
-        "realtime: command age (simulated s) that starts the position-hold failsafe",
+        "realtime: simulated s without a new command that starts the position-hold failsafe",
+    )
+    .declare(
+        "max_command_age_s",
+        Double(0.02),
+        Mutability::StartUp,
+        Constraint::positive_up_to(10.0),
+        "realtime: a command answering odometry older than this (by its stamp, simulated s) is not flown; \
+         the plant holds position",
+    )
+    .declare(
+        "overrun_policy",
+        Text("stretch".into()),
+        Mutability::StartUp,
+        Constraint::one_of("overrun policy", ["stretch", "skip"]),
+        "realtime: periods the loop missed: stretch (one step per period taken: simulated time falls behind) \
+         or skip (the missed steps flown at once on the held command: simulated time stays on wall time)",
+    )
+    .declare(
+        "command_steady_s",
+        Double(0.1),
+        Mutability::StartUp,
+        Constraint::Range {
+            min: 0.0,
+            max: 10.0,
+            min_exclusive: false,
+        },
+        "realtime: commands must be fresh on every period for this long (simulated s) before the plant hands \
+         them the vehicle, at the start and after a failsafe",
     )
     .declare(
         "republish_period_s",
@@ -104,6 +151,7 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Constraint::range(0.0, 3600.0),
         "after the report, keep the writers this long (wall s) so slow reliable readers get the tail; Ctrl-C ends it",
     );
+    realtime_scheduling(&mut set);
     set
 }
 
@@ -173,6 +221,7 @@ pub fn controller(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Constraint::range(0.0, 3600.0),
         "once flown: odometry age (wall s) after which the DDS participant is re-created, doubling up to 60 s (0: never)",
     );
+    realtime_scheduling(&mut set);
     set
 }
 

@@ -265,7 +265,7 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
         ],
     );
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
-    assert!(stderr.contains("failsafe position hold"), "{stderr}");
+    assert!(stderr.contains("holds the vehicle until commands"), "{stderr}");
     let failsafe_steps: usize = stdout
         .lines()
         .find_map(|l| l.split("failsafe steps ").nth(1))
@@ -314,7 +314,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     let seen = probe.recv_timeout(Duration::from_secs(15));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the first controller never flew: {other:?}"),
     };
     // Its window fills 8.2 s after the stop: it must come early enough for the
@@ -344,9 +344,22 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
 
 /// A best-effort reader (it never holds a reliable writer back) of the
 /// controller status topic `topic` on `domain_id`, on its own thread; returns
-/// once it is subscribed, with a receiver of the stamp (s) of the first status
-/// at or after `t_s`.
-fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mpsc::Receiver<f64> {
+/// once it is subscribed, with a receiver of the first status stamped at or
+/// after `t_s`.
+fn probe_status(
+    domain_id: u16,
+    topic: &'static str,
+    t_s: f64,
+) -> std::sync::mpsc::Receiver<quad_msgs::ControllerStatus> {
+    probe_status_where(domain_id, topic, move |s| s.header.stamp.as_seconds() >= t_s)
+}
+
+/// As [`probe_status`], for the first status that `wanted` accepts.
+fn probe_status_where(
+    domain_id: u16,
+    topic: &'static str,
+    wanted: impl Fn(&quad_msgs::ControllerStatus) -> bool + Send + 'static,
+) -> std::sync::mpsc::Receiver<quad_msgs::ControllerStatus> {
     use quad_msgs::ControllerStatus;
     let (tx, rx) = std::sync::mpsc::channel();
     let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
@@ -374,9 +387,8 @@ fn probe_status(domain_id: u16, topic: &'static str, t_s: f64) -> std::sync::mps
             futures::pin_mut!(stream);
             while let Some(received) = stream.next().await {
                 if let Ok((msg, _)) = received {
-                    let stamp_s = msg.header.stamp.as_seconds();
-                    if stamp_s >= t_s {
-                        let _ = tx.send(stamp_s);
+                    if wanted(&msg) {
+                        let _ = tx.send(msg);
                         break;
                     }
                 }
@@ -455,7 +467,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     let seen = probe.recv_timeout(Duration::from_secs(300));
     nodes.signal(CONTROLLER, 1, "STOP");
     let silenced_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
     };
     assert!(
@@ -517,7 +529,7 @@ fn a_controller_stopped_and_continued_flies_on() {
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(CONTROLLER, 0, "CONT");
     let paused_at_s = match seen {
-        Ok(t) => t,
+        Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
     };
     assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
@@ -661,4 +673,147 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
         assert!(stderr.contains(expected), "{binary} {args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{binary} {args:?} panicked: {stderr}");
     }
+}
+
+/// The controller's `status.lost_track` gives the verdict the plant's figures
+/// give, over DDS: a lock-step PID flight of `fast_circle` (PID falls behind into
+/// an orbit; in-process it loses track without diverging).
+#[test]
+fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
+    let scenario_path = repo_root().join("config/scenarios/fast_circle.yaml");
+    let scenario = load_scenario(&scenario_path).expect("fast_circle.yaml");
+    let in_process = simulate(&scenario, ControllerKind::Pid, RecordOptions { record_every: 0 }).expect("valid");
+    assert!(
+        in_process.metrics.lost_track && !in_process.metrics.diverged,
+        "{:?}",
+        in_process.metrics
+    );
+
+    let mut nodes = Nodes::new();
+    let probe = probe_status_where(nodes.domain_id, "status", |s| s.lost_track);
+    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &scenario_arg,
+            "-p",
+            "controller_type:=pid",
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(300));
+    let figures = tracking_figures(&stdout);
+    assert_eq!(figures["lost_track"].as_bool(), Some(true), "{stdout}{stderr}");
+    assert_eq!(figures["diverged"].as_bool(), Some(false), "{stdout}{stderr}");
+    let status = probe
+        .recv_timeout(Duration::from_secs(10))
+        .expect("a status with lost_track set");
+    let lost_at_s = status.header.stamp.as_seconds();
+    // Not before the transient plus the time bound.
+    let m = &scenario.metrics;
+    assert!(
+        lost_at_s >= m.transient_s + m.lost_track_time_s - 0.01,
+        "lost at {lost_at_s} s"
+    );
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    assert!(controller_log.contains("lost track at t = "), "{controller_log}");
+}
+
+/// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
+/// its lease ends, 50 s) fills the controller's reliable command window after
+/// 8,192 commands. The controller must drop, replace its writer and fly on: at
+/// da12f31 it waited on the ghost, and the plant flew on its failsafe from then on
+/// (11,232 failsafe steps, 1.44 m RMSE). The ghost is a second real-time plant
+/// with its odometry, clock and reference remapped away: it reads `command` only.
+#[test]
+fn a_dead_reader_of_command_does_not_stall_the_controller() {
+    let mut nodes = Nodes::new();
+    let probe = probe_status(nodes.domain_id, "status", 1.0);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
+    );
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+    );
+    // The ghost (the second plant started).
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=60.0",
+            "-r",
+            "odom:=ghost/odom",
+            "-r",
+            "/clock:=/ghost/clock",
+            "-r",
+            "reference:=ghost/reference",
+        ],
+    );
+    let seen = probe.recv_timeout(Duration::from_secs(15));
+    assert!(seen.is_ok(), "the controller never flew: {seen:?}");
+    // The ghost has long matched the command writer: it goes silent now.
+    nodes.signal(PLANT, 1, "STOP");
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (controller_out, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");
+    assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
+    let replacements = count_after(&controller_out, "command writer replacements ");
+    assert!(replacements >= 1, "the ghost filled the command window:\n{logs}");
+    // Without the replacement every step from the full window (about 10 s) to the
+    // end would be a failsafe step; with it, the start's hold and a short gap.
+    let failsafe_steps = count_after(&stdout, "failsafe steps ");
+    assert!(failsafe_steps < 1500, "failsafe steps {failsafe_steps}:\n{logs}");
+    assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
+}
+
+/// A plant killed and restarted within the controller's `odom_timeout_s` is a new
+/// flight: its time starts again at 0, and the controller must answer it. At
+/// da12f31 it dropped every odometry stamped before its last answer, and the new
+/// lock-step flight waited at step 0 for ever.
+#[test]
+fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
+    let mut nodes = Nodes::new();
+    let probe = probe_status(nodes.domain_id, "status", 2.0);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "reference_wait_s:=10.0"]);
+    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
+    let seen = probe.recv_timeout(Duration::from_secs(120));
+    assert!(seen.is_ok(), "the first flight never reached 2 s: {seen:?}");
+    nodes.signal(PLANT, 0, "KILL");
+    let _ = nodes.wait_for_exit(PLANT, Duration::from_secs(10));
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
+    assert!(controller_log.contains("a new flight"), "{logs}");
+    // Lock-step is deterministic, a restart included: the new flight is the
+    // in-process one.
+    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    let short = quad_sim::Scenario {
+        duration_s: 3.0,
+        ..scenario
+    };
+    let in_process = simulate(&short, ControllerKind::Backstepping, RecordOptions { record_every: 0 }).expect("valid");
+    let figures = tracking_figures(&stdout);
+    let dds = figures["max_tilt_rad"].as_f64().expect("max_tilt_rad");
+    assert!(
+        (dds - in_process.metrics.max_tilt_rad).abs() <= 1e-9,
+        "DDS {dds} vs in-process {}\n{logs}",
+        in_process.metrics.max_tilt_rad
+    );
 }

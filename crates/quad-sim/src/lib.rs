@@ -14,7 +14,7 @@ pub mod sweep;
 pub use flight::{initial_state, Actuation, Flight};
 pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, Scenario};
 pub use sim::{
-    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, Metrics, MetricsRecorder, RecordOptions, Sample,
-    SimError, SimResult, StreamError,
+    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, LostTrackMonitor, Metrics, MetricsRecorder,
+    RecordOptions, Sample, SimError, SimResult, StreamError,
 };
 pub use sweep::{load_sweep, Sweep};

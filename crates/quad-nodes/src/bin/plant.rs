@@ -15,11 +15,12 @@ use futures::{FutureExt as _, StreamExt};
 
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
-use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing};
+use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
 use quad_node_core::Notice;
 use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
+use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
@@ -39,21 +40,42 @@ struct NodeConfig {
     linger_s: f64,
 }
 
+const EXIT_STATUS: &str = "Exit status: 0 the flight was flown (or interrupted by SIGINT/SIGTERM) and reported; \
+                           1 an error (bad parameters, output_dir, DDS);\n        2 the vehicle was lost \
+                           (diverged: the report and outputs are still written).";
+
+/// Exit status of a flight whose vehicle was lost.
+const EXIT_VEHICLE_LOST: i32 = 2;
+
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("plant: error: {e:#}");
-        std::process::exit(1);
+    match run().await {
+        Ok(Flight::Flown) => {}
+        Ok(Flight::VehicleLost { t_s }) => {
+            eprintln!("plant: the vehicle was lost at t = {t_s:.3} s (exit status {EXIT_VEHICLE_LOST})");
+            std::process::exit(EXIT_VEHICLE_LOST);
+        }
+        Err(e) => {
+            eprintln!("plant: error: {e:#}");
+            std::process::exit(1);
+        }
     }
 }
 
-async fn run() -> anyhow::Result<()> {
+/// How a flight that was reported ended.
+enum Flight {
+    Flown,
+    VehicleLost { t_s: f64 },
+}
+
+async fn run() -> anyhow::Result<Flight> {
     let setup = NodeSetup::from_command_line("plant", || {
-        usage(
+        let help = usage(
             ABOUT,
             &declarations::plant(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
-        )
+        );
+        format!("{help}\n{EXIT_STATUS}")
     })?;
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);
@@ -68,7 +90,13 @@ async fn run() -> anyhow::Result<()> {
         scenario,
         timing,
         command_timeout_s: parameters.f64("command_timeout_s")?,
+        max_command_age_s: parameters.f64("max_command_age_s")?,
+        command_steady_s: parameters.f64("command_steady_s")?,
         record_reference: parameters.bool("record_reference")?,
+        overrun_policy: parameters
+            .string("overrun_policy")?
+            .parse()
+            .map_err(anyhow::Error::msg)?,
     };
     let node_config = NodeConfig {
         republish_period: Duration::from_secs_f64(parameters.f64("republish_period_s")?),
@@ -85,9 +113,16 @@ async fn run() -> anyhow::Result<()> {
         None => None,
     };
 
+    // Before the participant exists, so that its threads inherit the policy.
+    let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;
+    for (level, note) in scheduling {
+        log(node, level, &note);
+        // Also in the report on stdout (dds_bench prints the plant's report).
+        println!("plant: {note}");
+    }
     let when_refused = when_refused(timing);
     let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
     let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
@@ -142,10 +177,15 @@ async fn run() -> anyhow::Result<()> {
     }
     drop((outlets, commands, references));
     session.close().await;
-    match flown.dds_stopped {
-        Some(e) => reported.and(Err(e.into())),
-        None => reported,
+    if let Some(e) = flown.dds_stopped {
+        return reported.and(Err(e.into()));
     }
+    reported?;
+    Ok(if summary.diverged {
+        Flight::VehicleLost { t_s: core.t_s() }
+    } else {
+        Flight::Flown
+    })
 }
 
 /// How the plant's writers treat a full window (a matched reader that has
@@ -243,8 +283,12 @@ async fn fly(
     let mut first_step_wall: Option<Instant> = None;
     outlets.publish(node, core, false)?;
     let mut last_publish = Instant::now();
-    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    // Real time: absolute deadlines on a thread of its own (ros2_edge::realtime).
+    let clock = if realtime {
+        Some(PeriodClock::start(Duration::from_secs_f64(dt)).context("cannot start the period clock")?)
+    } else {
+        None
+    };
     let mut health = Watch::new();
     while !core.is_over() {
         let steps_before = core.steps();
@@ -285,8 +329,8 @@ async fn fly(
                 outlets.publish(node, core, true)?;
                 last_publish = Instant::now();
             }
-            deadline = ticker.tick(), if realtime => {
-                say(node, core.on_period(deadline.elapsed()));
+            periods = next_periods(clock.as_ref()), if realtime => {
+                say(node, core.on_periods(periods.count, periods.late_by));
             }
         }
         // Taken every time, written when there is an output: the core keeps
@@ -324,6 +368,14 @@ async fn fly(
     Ok(run)
 }
 
+/// The next periods of the real-time clock (never, without one).
+async fn next_periods(clock: Option<&PeriodClock>) -> Periods {
+    match clock {
+        Some(c) => c.next().await,
+        None => std::future::pending().await,
+    }
+}
+
 fn report(
     core: &PlantCore,
     run: &Flown,
@@ -346,13 +398,21 @@ fn report(
         );
     }
     println!(
-        "plant: rejected commands {}, failsafe steps {}, steps without a received reference {}",
-        summary.rejected_commands, summary.failsafe_steps, summary.steps_without_reference
+        "plant: rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
+        summary.rejected_commands, summary.failsafe_steps, summary.stale_command_steps, summary.steps_without_reference
     );
     if let Some(l) = summary.latency {
         println!(
             "plant: odometry-to-command latency over {} answers: p50 {} us, p99 {} us, max {} us; missed periods {}",
             l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
+        );
+    }
+    if core.timing() == Timing::RealTime {
+        println!(
+            "plant: periods late by more than {} us: {} of {}",
+            LATE_PERIOD.as_micros(),
+            summary.late_periods,
+            summary.periods
         );
     }
     println!(
@@ -370,8 +430,11 @@ fn report(
             "interrupted": run.interrupted,
             "rejected_commands": summary.rejected_commands,
             "failsafe_steps": summary.failsafe_steps,
+            "stale_command_steps": summary.stale_command_steps,
             "steps_without_reference": summary.steps_without_reference,
             "missed_periods": summary.missed_periods,
+            "periods": summary.periods,
+            "periods_late_over_100us": summary.late_periods,
             "wall_time_s": run.wall_time_s,
             "delivery": {
                 "dropped_odometry": outlets.odom.dropped,

@@ -225,3 +225,20 @@ fn check_says_what_the_controllers_believe_and_their_rate() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("control at 250 Hz: every 4 steps"), "{text}");
 }
+
+#[test]
+fn keep_series_writes_each_flights_time_series_and_changes_no_other_file() {
+    let dir = temp_dir("series");
+    let sweep = small_sweep(&dir, "");
+    let plain = dir.join("plain");
+    let series = dir.join("series");
+    assert_succeeds(&batch(&sweep, &plain, &[]));
+    assert_succeeds(&batch(&sweep, &series, &["--keep-series"]));
+    assert_same_files(&plain, &series);
+    assert!(!plain.join("series").exists(), "no time series unless asked");
+    for flight in 0..15 {
+        let csv = std::fs::read_to_string(series.join(format!("series/{flight}.csv"))).expect("a series per flight");
+        // 6 s at one sample every 0.01 s, and a header.
+        assert_eq!(csv.lines().count(), 601, "flight {flight}");
+    }
+}

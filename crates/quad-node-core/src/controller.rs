@@ -1108,12 +1108,8 @@ mod tests {
             let mut thrusts = Vec::new();
             for k in 0..400 {
                 if touch && k % 50 == 25 {
-                    assert!(core
-                        .change_law(LawChange::Kind(ControllerKind::IntegralBackstepping))
-                        .is_empty());
-                    assert!(core
-                        .change_law(LawChange::Gains(Box::new(scenario.gains.clone())))
-                        .is_empty());
+                    assert!(core.change_law(LawChange::Kind(ControllerKind::IntegralBackstepping)).is_empty());
+                    assert!(core.change_law(LawChange::Gains(Box::new(scenario.gains.clone()))).is_empty());
                 }
                 core.on_reference(&reference(&scenario, k), t0);
                 let mut state = quad_sim::initial_state(&scenario);

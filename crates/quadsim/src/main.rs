@@ -14,6 +14,9 @@
 //! 4 output that cannot be written; 5 recorded flights that cannot be read
 //! (`report`: missing directory or file, a CSV or metrics.json not in the format).
 
+mod batch;
+mod tune;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -87,7 +90,7 @@ enum FlightsError {
     long_about = "Closed-loop quadrotor simulation in-process (no ROS): a scenario file in; a summary \
 table on stdout and metrics.json, metrics.md, one CSV time series per controller and PNG plots out. \
 `report` makes the same report from flights recorded elsewhere (the ROS 2 plant node's output_dir).\n\n\
-Controllers: pid, backstepping, integral_backstepping.\n\n\
+Controllers: pid, backstepping, integral_backstepping, se3.\n\n\
 Exit codes: 0 ok; 1 unexpected failure; 2 bad command line; 3 unusable scenario \
 (missing file, YAML syntax, unknown key, value out of range); 4 output cannot be written; \
 5 recorded flights cannot be read (report).",
@@ -106,7 +109,7 @@ enum Command {
     Run {
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Controller to fly: pid, backstepping or integral_backstepping.
+        /// Controller to fly: pid, backstepping, integral_backstepping or se3.
         #[arg(long, value_name = "NAME")]
         controller: ControllerKind,
         #[command(flatten)]
@@ -121,12 +124,12 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Comma-separated controllers, in the order to run and list them
-        /// (pid, backstepping, integral_backstepping).
+        /// (pid, backstepping, integral_backstepping, se3) [default: the paper's three].
         #[arg(
             long,
             value_name = "NAMES",
             value_delimiter = ',',
-            default_values_t = ControllerKind::ALL
+            default_values_t = ControllerKind::PAPER
         )]
         controllers: Vec<ControllerKind>,
         #[command(flatten)]
@@ -138,6 +141,29 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+    /// Fly a sweep (cases x draws x controllers) in parallel; write runs.csv, the
+    /// statistics (summary.json, report.md, box plots), or one slice of it (--shard).
+    #[command(
+        long_about = "Fly a sweep file's flights (cases x draws x controllers, each draw drawn from \
+the sweep's seed and its number only) on all cores, and write into --out: sweep.json, runs.csv (one \
+row per flight), summary.json (per case and controller: mean, std, p5/p50/p95 of every figure, the \
+shares diverged and lost; paired differences between controllers on the same draws with bootstrap \
+95 % intervals), report.md and box plots (box_*.png). The files do not depend on --threads.\n\n\
+--shard I/N flies slice I of N only and writes sweep.json, runs.csv and shard.json; \
+`quadsim batch merge --out DIR SHARD_DIR...` joins the slices into exactly the files one run writes.\n\n\
+Exit codes: 3 an unusable sweep or scenario; 4 output that cannot be written; 5 shards that cannot be \
+merged.",
+        after_help = "Examples:\n  quadsim batch --sweep config/sweeps/paper_monte_carlo.yaml --out out/mc\n  \
+quadsim batch --sweep config/sweeps/paper_monte_carlo.yaml --out out/s0 --shard 0/2\n  \
+quadsim batch merge --out out/mc out/s0 out/s1"
+    )]
+    Batch(batch::BatchArgs),
+    /// Choose a controller's gains by minimising a stated cost over a training
+    /// sweep (Nelder-Mead within bounds that keep the law stable); report the
+    /// cost before and after on a validation sweep; write gains.yaml and tune.json.
+    #[command(after_help = "Example:\n  quadsim tune --sweep config/sweeps/tune_train.yaml \
+--validate config/sweeps/tune_validate.yaml --controller integral_backstepping --out out/tune-ib")]
+    Tune(tune::TuneArgs),
     /// Report on flights recorded one controller per directory (the DDS plant's
     /// output_dir, or `quadsim run`): metrics.json, metrics.md, table and plots.
     #[command(
@@ -237,9 +263,15 @@ fn exit_code(error: &anyhow::Error) -> u8 {
     let chain = || error.chain();
     if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
         EXIT_INVALID_SCENARIO
-    } else if chain().any(|e| e.is::<OutputError>() || e.is::<WriteError>() || e.is::<ReportError>()) {
+    } else if chain().any(|e| {
+        e.is::<OutputError>()
+            || e.is::<WriteError>()
+            || e.is::<ReportError>()
+            || e.is::<batch::BatchOutputError>()
+            || e.is::<tune::TuneOutputError>()
+    }) {
         EXIT_OUTPUT
-    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>()) {
+    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>() || e.is::<batch::MergeError>()) {
         EXIT_FLIGHTS
     } else {
         1
@@ -258,6 +290,8 @@ fn execute(command: Command) -> Result<()> {
             controllers,
             output,
         } => fly(&scenario, &unique(controllers), &output),
+        Command::Batch(args) => batch::execute(args),
+        Command::Tune(args) => tune::execute(args),
         Command::Report {
             scenario,
             out,
@@ -273,9 +307,21 @@ fn execute(command: Command) -> Result<()> {
         ),
         Command::Check { scenario } => {
             let (scenario, _) = prepare(&scenario)?;
+            let model = scenario.controller_model.as_ref().map_or_else(String::new, |m| {
+                format!(
+                    "\ncontrollers believe: {} kg, inertia {:?} kg m^2, arm {} m, rotors 0..{} N",
+                    m.mass_kg, m.inertia_kg_m2, m.arm_length_m, m.rotor_max_thrust_n
+                )
+            });
+            let rate = scenario.control_rate_hz.map_or_else(String::new, |hz| {
+                format!(
+                    "\ncontrol at {hz} Hz: every {} steps, held in between",
+                    scenario.control_hold_steps()
+                )
+            });
             emit(&format!(
                 "{}\nvehicle: {} kg, arm {} m, rotors 0..{} N; trajectory: {}; metrics after {} s, \
-                 recovery band {} m\nok\n",
+                 recovery band {} m{model}{rate}\nok\n",
                 describe(&scenario),
                 scenario.vehicle.mass_kg,
                 scenario.vehicle.arm_length_m,

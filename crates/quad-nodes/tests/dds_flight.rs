@@ -857,3 +857,31 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
         "{logs}"
     );
 }
+
+/// The reference node killed in a real-time flight: at da12f31 the controller
+/// said nothing (RMSE 0.56 m, 4.1 m off). Now it says that the per-step stream
+/// has stopped and that it holds the newest reference, and the vehicle stays
+/// near where the reference stopped instead of chasing stale stamps.
+#[test]
+fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() {
+    let mut nodes = Nodes::new();
+    let probe = probe_status(nodes.domain_id, "status", 3.0);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(CONTROLLER, &[]);
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=10.0"],
+    );
+    let seen = probe.recv_timeout(Duration::from_secs(20));
+    assert!(seen.is_ok(), "the flight never reached 3 s: {seen:?}");
+    nodes.signal(REFERENCE, 0, "KILL");
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+    assert!(controller_log.contains("stream has stopped"), "{logs}");
+    assert!(stdout.contains("plant: 10000 of 10000 steps"), "{logs}");
+    let figures = tracking_figures(&stdout);
+    assert_eq!(figures["diverged"].as_bool(), Some(false), "{logs}");
+    assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.5, "{logs}");
+}

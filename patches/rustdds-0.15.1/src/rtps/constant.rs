@@ -76,6 +76,31 @@ pub const MAX_UNSENT_CHANGES_PER_READER: usize = DEFAULT_WRITER_MAX_SAMPLES;
 // bounded.
 pub const MAX_TRACKED_CHANGES_PER_WRITER: usize = DEFAULT_WRITER_MAX_SAMPLES;
 
+// What one ACKNACK can request: a SequenceNumberSet spans less than 256
+// numbers (RTPS v2.5 Section 8.3.5.5). `RtpsWriterProxy::missing_seqnums`
+// returns no more than that, whatever range a HEARTBEAT claims.
+pub const MAX_MISSING_SEQNUMS_PER_ACKNACK: i64 = 256;
+
+// How far beyond the newest sample a Reader has seen from a Writer (by DATA,
+// or by the first HEARTBEAT before any DATA) a HEARTBEAT or GAP may claim
+// sequence numbers before the Reader ignores it as implausible
+// (`RtpsWriterProxy::claim_is_plausible`): a forged GAP or HEARTBEAT up to
+// 2^40 must not end the stream. 2^16 samples: 65 s of a 1 kHz topic that this
+// Reader missed entirely; a Writer further ahead is believed again with its
+// next DATA.
+pub const PLAUSIBLE_SN_WINDOW: i64 = 1 << 16;
+
+// Ranges of sequence numbers a Reader keeps of those it skipped without DATA
+// because a GAP or HEARTBEAT said so (`RtpsWriterProxy::skipped`): DATA for
+// them is still taken, as such a claim can be forged.
+pub const MAX_SKIPPED_RANGES: usize = 1024;
+
+// DATA samples in a row that are newer than anything received from a Writer
+// and yet below the Reader's ack_base, after which the Reader concludes that
+// ack_base was pushed past the Writer (by a claim within the window above)
+// and re-anchors it (`RtpsWriterProxy::accept_fresh_sample_below_base`).
+pub const REANCHOR_AFTER_FRESH_SAMPLES: usize = 16;
+
 // Most payload bytes a TopicCache retains for samples withheld from Reliable
 // DataReaders while an earlier sample from the same Writer is missing. Beyond
 // this, the oldest missing sample is given up as lost, and the samples after it

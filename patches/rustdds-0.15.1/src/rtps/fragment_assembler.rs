@@ -1,11 +1,11 @@
 use std::{
+  cmp::min,
   collections::{btree_map::Entry, BTreeMap},
   fmt, iter,
 };
 
-use bit_vec::BitVec;
 use enumflags2::BitFlags;
-use bytes::BytesMut;
+use bytes::{Bytes, BytesMut};
 #[allow(unused_imports)]
 use log::{debug, error, info, trace, warn};
 
@@ -22,11 +22,31 @@ use crate::{
   },
 };
 
+// Largest sample (data_size) that a DATAFRAG may announce; larger ones are
+// refused. Fragments are kept as they arrive (below), so memory follows the
+// bytes actually received, but the reassembled sample is one allocation of
+// data_size bytes.
+pub(crate) const MAX_FRAGMENTED_SAMPLE_BYTES: usize = 128 * 1024 * 1024;
+
+// Most payload bytes kept in incomplete reassemblies per writer; over it,
+// buffers are evicted as for MAX_ASSEMBLY_BUFFERS.
+pub(crate) const MAX_ASSEMBLY_BYTES_PER_WRITER: usize = MAX_FRAGMENTED_SAMPLE_BYTES;
+
 // This is for the assembly of a single object
+//
+// Upstream 0.15.1 allocated and zeroed `data_size` bytes, and a bitmap of
+// `data_size / fragment_size` bits, on the first DATAFRAG of a sample: both
+// numbers come from the datagram, so one forged DATAFRAG (data_size 4 GiB,
+// fragment_size 1) allocated gigabytes. Here the received fragments are kept
+// as they come (one copy per DATAFRAG), so memory follows the bytes received,
+// and the sample is put together once all have arrived.
 struct AssemblyBuffer {
-  buffer_bytes: BytesMut,
+  data_size: usize,
+  fragment_size: usize,
   fragment_count: usize,
-  received_bitmap: BitVec,
+  // Received fragments by 0-based number, each exactly its expected length.
+  fragments: BTreeMap<usize, Bytes>,
+  received_bytes: usize,
 
   #[allow(dead_code)] // TODO: Purpose is to use this later for e.g.
   // garbage collection, in case some buffer is not completed within reasonable time.
@@ -37,43 +57,56 @@ struct AssemblyBuffer {
 impl AssemblyBuffer {
   pub fn new(datafrag: &DataFrag) -> Option<Self> {
     let data_size: usize = datafrag.data_size.try_into().ok()?;
-    let fragment_size: u16 = datafrag.fragment_size;
+    let fragment_size = usize::from(datafrag.fragment_size);
     debug!("new AssemblyBuffer data_size={data_size} frag_size={fragment_size}");
 
-    if fragment_size == 0 || fragment_size as usize > data_size {
+    if fragment_size == 0 || fragment_size > data_size {
       error!("Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}");
       return None;
     }
-
-    let mut buffer_bytes = BytesMut::with_capacity(data_size);
-    buffer_bytes.resize(data_size, 0);
-
-    let fragment_count = usize::from(datafrag.total_number_of_fragments());
-    if fragment_count == 0 {
-      error!("Cannot create AssemblyBuffer: zero fragment count");
+    if data_size > MAX_FRAGMENTED_SAMPLE_BYTES {
+      error!(
+        "Cannot create AssemblyBuffer: data_size={data_size} is over the limit of \
+         {MAX_FRAGMENTED_SAMPLE_BYTES} bytes"
+      );
       return None;
     }
 
+    let fragment_count = data_size.div_ceil(fragment_size);
     let now = Timestamp::now();
-
     Some(Self {
-      buffer_bytes,
+      data_size,
+      fragment_size,
       fragment_count,
-      received_bitmap: BitVec::from_elem(fragment_count, false),
+      fragments: BTreeMap::new(),
+      received_bytes: 0,
       created_time: now,
       modified_time: now,
     })
   }
 
-  /// Returns `false` if the fragment run is invalid or out of bounds.
-  pub fn insert_frags(&mut self, datafrag: &DataFrag, frag_size: u16) -> bool {
-    // TODO: Sanity checks? E.g. datafrag.fragment_size == frag_size
-    // Or is this even guaranteed? Can Writer vary fragment size?
-    // Answer: Writer must guarantee constant fragment size per SequenceNumber.
-    // So yes, it is guaranteed. RTPS spec v2.5 Section 8.4.14.1.1 "How to select
-    // the fragment size" even says that the frag size is fixed per-writer.
+  // The length of the 0-based fragment `index` (the last one may be shorter).
+  fn fragment_len(&self, index: usize) -> usize {
+    min(
+      self.fragment_size,
+      self.data_size - index * self.fragment_size,
+    )
+  }
 
-    let frag_size = usize::from(frag_size);
+  /// Returns `false` if the fragment run is invalid or out of bounds.
+  pub fn insert_frags(&mut self, datafrag: &DataFrag) -> bool {
+    // The writer must keep fragment size and sample size constant for a
+    // sample (RTPS v2.5 Section 8.4.14.1.1); a DATAFRAG that does not is
+    // refused, as the fragment numbers would mean other bytes.
+    if usize::from(datafrag.fragment_size) != self.fragment_size
+      || usize::try_from(datafrag.data_size).ok() != Some(self.data_size)
+    {
+      error!(
+        "insert_frags: fragment_size={} data_size={} differ from the sample's {} and {}",
+        datafrag.fragment_size, datafrag.data_size, self.fragment_size, self.data_size
+      );
+      return false;
+    }
     let frags_in_submessage = usize::from(datafrag.fragments_in_submessage);
     if frags_in_submessage == 0 {
       error!("insert_frags: fragments_in_submessage is zero");
@@ -100,77 +133,88 @@ impl AssemblyBuffer {
     }
 
     debug!(
-      "insert_frags: datafrag.writer_sn = {:?}, frag_size = {:?}, datafrag.fragment_size = {:?}, \
+      "insert_frags: datafrag.writer_sn = {:?}, datafrag.fragment_size = {:?}, \
        datafrag.fragment_starting_num = {:?}, datafrag.fragments_in_submessage = {:?}, \
        datafrag.data_size = {:?}",
       datafrag.writer_sn,
-      frag_size,
       datafrag.fragment_size,
       datafrag.fragment_starting_num,
       datafrag.fragments_in_submessage,
       datafrag.data_size
     );
 
-    // unwrap: u32 should fit into usize
-    let from_byte = start_frag_from_0 * frag_size;
-
-    // Last fragment might be smaller than fragment size
-    // Copy reported number of fragments, or as much data as there is, whichever
-    // ends first.
-    // And clamp to assembly buffer length to avoid buffer overrun.
-    let to_before_byte = std::cmp::min(
-      from_byte
-        + std::cmp::min(
-          frags_in_submessage * frag_size,
-          datafrag.serialized_payload.len(),
-        ),
-      self.buffer_bytes.len(),
-    );
-    if from_byte > to_before_byte {
-      error!(
-        "insert_frags: invalid byte range from_byte={from_byte} to_before_byte={to_before_byte}"
-      );
-      return false;
+    // The fragments this submessage carries in full; a short payload (the
+    // last fragment of the sample may be shorter, no other) keeps the complete
+    // ones, and the rest stay missing (they will be asked for again).
+    let payload = &datafrag.serialized_payload;
+    let mut complete_end = 0;
+    let mut complete_frags = 0;
+    for index in start_frag_from_0..start_frag_from_0 + frags_in_submessage {
+      let end = complete_end + self.fragment_len(index);
+      if end > payload.len() {
+        error!(
+          "Received DATAFRAG too small. fragment_starting_num={} out of fragment_count={}, \
+           frags_in_submessage={}, frag_size={} but payload length = {}. Original data_size={}",
+          fragment_starting_num,
+          self.fragment_count,
+          frags_in_submessage,
+          self.fragment_size,
+          payload.len(),
+          datafrag.data_size,
+        );
+        break;
+      }
+      complete_end = end;
+      complete_frags += 1;
     }
-    let payload_size = to_before_byte - from_byte;
-
-    // sanity check data size
-    // Last fragment may be smaller than frags_in_submessage * frag_size
-    let last_frag_in_submessage = start_frag_from_0 + frags_in_submessage;
-    if last_frag_in_submessage < self.fragment_count
-      && datafrag.serialized_payload.len() < frags_in_submessage * frag_size
-    {
-      error!(
-        "Received DATAFRAG too small. fragment_starting_num={} out of fragment_count={}, \
-         frags_in_submessage={}, frag_size={} but payload length = {}. Original data_size={}",
-        fragment_starting_num,
-        self.fragment_count,
-        frags_in_submessage,
-        frag_size,
-        datafrag.serialized_payload.len(),
-        datafrag.data_size,
-      );
-    }
-
-    debug!("insert_frags: from_byte = {from_byte:?}, to_before_byte = {to_before_byte:?}");
-
-    debug!(
-      "insert_frags: dataFrag.serializedPayload.len = {:?}",
-      datafrag.serialized_payload.len()
-    );
-
-    self.buffer_bytes.as_mut()[from_byte..to_before_byte]
-      .copy_from_slice(&datafrag.serialized_payload[..payload_size]);
-
-    for f in 0..frags_in_submessage {
-      self.received_bitmap.set(start_frag_from_0 + f, true);
+    // One copy of this submessage's fragments (not a slice of the datagram,
+    // which would keep the whole receive buffer alive).
+    let run = Bytes::copy_from_slice(&payload[..complete_end]);
+    let mut offset = 0;
+    for index in start_frag_from_0..start_frag_from_0 + complete_frags {
+      let len = self.fragment_len(index);
+      if let std::collections::btree_map::Entry::Vacant(e) = self.fragments.entry(index) {
+        e.insert(run.slice(offset..offset + len));
+        self.received_bytes += len;
+      }
+      offset += len;
     }
     self.modified_time = Timestamp::now();
     true
   }
 
   pub fn is_complete(&self) -> bool {
-    self.received_bitmap.all() // return if all are received
+    self.fragments.len() == self.fragment_count
+  }
+
+  // The whole sample, once complete.
+  fn assembled(&self) -> Bytes {
+    let mut buffer = BytesMut::with_capacity(self.data_size);
+    for fragment in self.fragments.values() {
+      buffer.extend_from_slice(fragment);
+    }
+    buffer.freeze()
+  }
+
+  // The first missing fragments (0-based), at most what one NACK_FRAG can
+  // carry: a FragmentNumberSet spans less than 256 (RTPS v2.5 8.3.5.7). The
+  // work is bounded by the fragments received plus 256, not by fragment_count.
+  fn first_missing(&self) -> Vec<usize> {
+    let mut missing = Vec::new();
+    let mut received = self.fragments.keys().copied().peekable();
+    let mut index = 0;
+    while index < self.fragment_count {
+      if received.peek() == Some(&index) {
+        received.next();
+      } else {
+        if missing.first().is_some_and(|first| index >= first + 256) {
+          break;
+        }
+        missing.push(index);
+      }
+      index += 1;
+    }
+    missing
   }
 }
 
@@ -188,7 +232,6 @@ const MAX_ASSEMBLY_BUFFERS: usize = 128;
 // Assembles fragments from a single (remote) Writer
 // So there is only one sequence of SNs
 pub(crate) struct FragmentAssembler {
-  fragment_size: u16, // number of bytes per fragment. Each writer must select one constant value.
   assembly_buffers: BTreeMap<SequenceNumber, AssemblyBuffer>,
   // Whether the owning reader is Reliable. This decides which buffer to drop
   // when `MAX_ASSEMBLY_BUFFERS` is exceeded (see `new_datafrag`).
@@ -204,10 +247,11 @@ impl fmt::Debug for FragmentAssembler {
 }
 
 impl FragmentAssembler {
-  pub fn new(fragment_size: u16, reliable: bool) -> Self {
-    debug!("new FragmentAssembler. frag_size = {fragment_size} reliable = {reliable}");
+  // (Upstream took the writer's fragment size here; each AssemblyBuffer keeps
+  // its sample's own now.)
+  pub fn new(reliable: bool) -> Self {
+    debug!("new FragmentAssembler. reliable = {reliable}");
     Self {
-      fragment_size,
       assembly_buffers: BTreeMap::new(),
       reliable,
     }
@@ -220,7 +264,6 @@ impl FragmentAssembler {
     flags: BitFlags<DATAFRAG_Flags>,
   ) -> Option<DDSData> {
     let writer_sn = datafrag.writer_sn;
-    let frag_size = self.fragment_size;
 
     let sn = datafrag.writer_sn;
     match self.assembly_buffers.entry(sn) {
@@ -239,7 +282,7 @@ impl FragmentAssembler {
       return None;
     };
 
-    if !assembly_buffer.insert_frags(datafrag, frag_size) {
+    if !assembly_buffer.insert_frags(datafrag) {
       error!("new_datafrag: rejected invalid DATAFRAG for {sn:?}");
       return None;
     }
@@ -248,8 +291,8 @@ impl FragmentAssembler {
       debug!("new_datafrag: COMPLETED FRAGMENT");
       if let Some(assembly_buffer) = self.assembly_buffers.remove(&writer_sn) {
         // Return what we have assembled.
-        let serialized_data_or_key =
-          SerializedPayload::from_bytes(&assembly_buffer.buffer_bytes.freeze()).map_or_else(
+        let serialized_data_or_key = SerializedPayload::from_bytes(&assembly_buffer.assembled())
+          .map_or_else(
             |e| {
               error!("Deserializing SerializedPayload from DATAFRAG: {:?}", e);
               None
@@ -283,7 +326,9 @@ impl FragmentAssembler {
       //  * Best effort: there is no retransmission, so a low incomplete buffer is
       //    lost anyway. Evict the OLDEST (lowest SN) to free room for newer samples
       //    that may still complete.
-      while self.assembly_buffers.len() > MAX_ASSEMBLY_BUFFERS {
+      while self.assembly_buffers.len() > MAX_ASSEMBLY_BUFFERS
+        || self.buffered_bytes() > MAX_ASSEMBLY_BYTES_PER_WRITER
+      {
         let evicted = if self.reliable {
           self.assembly_buffers.pop_last()
         } else {
@@ -295,6 +340,21 @@ impl FragmentAssembler {
       }
       None
     }
+  }
+
+  // Payload bytes kept in incomplete reassemblies.
+  pub(crate) fn buffered_bytes(&self) -> usize {
+    self
+      .assembly_buffers
+      .values()
+      .map(|ab| ab.received_bytes)
+      .sum()
+  }
+
+  // No reassembly under way (the reader drops such assemblers: a DATAFRAG from
+  // any GUID creates one).
+  pub fn is_empty(&self) -> bool {
+    self.assembly_buffers.is_empty()
   }
 
   pub fn garbage_collect_before(&mut self, expire_before: Timestamp) {
@@ -326,12 +386,11 @@ impl FragmentAssembler {
   ) -> Box<dyn '_ + Iterator<Item = FragmentNumber>> {
     match self.assembly_buffers.get(&seq) {
       None => Box::new(iter::empty()),
-      Some(ab) => {
-        let iter = (0..ab.fragment_count)
-          .filter(move |f| !ab.received_bitmap.get(*f).unwrap_or(true))
-          .map(|f| FragmentNumber::new((f + 1).try_into().unwrap()));
-        Box::new(iter)
-      }
+      Some(ab) => Box::new(
+        ab.first_missing()
+          .into_iter()
+          .filter_map(|f| u32::try_from(f + 1).ok().map(FragmentNumber::new)),
+      ),
     }
   }
 }
@@ -371,15 +430,15 @@ mod tests {
     let first = datafrag(1, 2, frag_size, data_size, whole[0..2048].to_vec());
     let mut ab = AssemblyBuffer::new(&first).expect("valid first fragment");
     assert!(!ab.is_complete());
-    ab.insert_frags(&first, frag_size);
+    ab.insert_frags(&first);
     assert!(!ab.is_complete(), "still missing the tail fragment");
 
     // Trailing submessage carries the shorter final fragment 3 (552 bytes).
     let tail = datafrag(3, 1, frag_size, data_size, whole[2048..2600].to_vec());
-    ab.insert_frags(&tail, frag_size);
+    ab.insert_frags(&tail);
     assert!(ab.is_complete(), "all fragments received");
     assert_eq!(
-      &ab.buffer_bytes[..],
+      &ab.assembled()[..],
       &whole[..],
       "reassembled bytes must match the original sample"
     );
@@ -394,9 +453,9 @@ mod tests {
 
     let all = datafrag(1, 3, frag_size, data_size, whole.clone());
     let mut ab = AssemblyBuffer::new(&all).expect("valid fragment set");
-    ab.insert_frags(&all, frag_size);
+    ab.insert_frags(&all);
     assert!(ab.is_complete());
-    assert_eq!(&ab.buffer_bytes[..], &whole[..]);
+    assert_eq!(&ab.assembled()[..], &whole[..]);
   }
 
   // Malformed span (starting at last fragment but claiming multiple fragments)
@@ -407,7 +466,7 @@ mod tests {
     let data_size = 512u32; // 2 fragments total
     let bad = datafrag(2, 2, frag_size, data_size, vec![0u8; 256]);
     let mut ab = AssemblyBuffer::new(&bad).expect("buffer for valid data_size");
-    assert!(!ab.insert_frags(&bad, frag_size));
+    assert!(!ab.insert_frags(&bad));
     assert!(!ab.is_complete());
   }
 
@@ -421,7 +480,7 @@ mod tests {
     let frag_size = 256u16;
     let data_size = 512u32;
     let bad = datafrag(2, 2, frag_size, data_size, vec![0u8; 256]);
-    let mut fa = FragmentAssembler::new(frag_size, true);
+    let mut fa = FragmentAssembler::new(true);
     assert!(fa
       .new_datafrag(&bad, BitFlags::<DATAFRAG_Flags>::empty())
       .is_none());

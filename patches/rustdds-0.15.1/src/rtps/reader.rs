@@ -1,4 +1,5 @@
 use std::{
+  cmp::max,
   collections::BTreeMap,
   fmt, iter,
   rc::Rc,
@@ -633,10 +634,25 @@ impl Reader {
       write_options_b = write_options_b.related_sample_identity(related_sample_identity);
     }
 
+    // Only a matched writer's fragments are assembled (as process_received_data
+    // keeps only a matched writer's user data): upstream 0.15.1 created an
+    // assembler for every writer GUID a DATAFRAG named, and never dropped it.
+    if !self.like_stateless
+      && (writer_guid.entity_id.entity_kind.is_user_defined()
+        || self.my_guid.entity_id.entity_kind.is_user_defined())
+      && !self.matched_writers.contains_key(&writer_guid)
+    {
+      debug!(
+        "DATAFRAG from {:?}, but no writer proxy available. topic={:?}",
+        writer_guid, self.topic_name
+      );
+      return;
+    }
+
     // Feed to fragment assembler ...
     let writer_seq_num = datafrag.writer_sn; // for borrow checker
     let completed_dds_data = self
-      .fragment_assembler_mutable(writer_guid, datafrag.fragment_size)
+      .fragment_assembler_mutable(writer_guid)
       .new_datafrag(datafrag, datafrag_flags);
 
     // ... and continue processing, if data was completed.
@@ -655,16 +671,12 @@ impl Reader {
     }
   }
 
-  fn fragment_assembler_mutable(
-    &mut self,
-    writer_guid: GUID,
-    frag_size: u16,
-  ) -> &mut FragmentAssembler {
+  fn fragment_assembler_mutable(&mut self, writer_guid: GUID) -> &mut FragmentAssembler {
     let reliable = self.reliability != policy::Reliability::BestEffort;
     self
       .fragment_assemblers
       .entry(writer_guid)
-      .or_insert_with(|| FragmentAssembler::new(frag_size, reliable))
+      .or_insert_with(|| FragmentAssembler::new(reliable))
   }
 
   fn garbage_collect_fragments(&mut self) {
@@ -685,6 +697,9 @@ impl Reader {
           debug!("AssemblyBuffer GC writer {writer:?}");
           fa.garbage_collect_before(expire_before);
         });
+      // Assemblers with nothing under way go too, so that DATAFRAGs naming many
+      // writers leave nothing behind.
+      self.fragment_assemblers.retain(|_, fa| !fa.is_empty());
     } else {
       trace!("Not yet AssemblyBuffer GC time.");
     }
@@ -729,7 +744,9 @@ impl Reader {
     if !self.like_stateless {
       let my_entity_id = self.my_guid.entity_id; // to please borrow checker
       if let Some(writer_proxy) = self.matched_writer_mut(writer_guid) {
-        if writer_proxy.should_ignore_change(writer_sn) {
+        if writer_proxy.should_ignore_change(writer_sn)
+          && !writer_proxy.accept_fresh_sample_below_base(writer_sn)
+        {
           // change already present
           trace!("handle_data_msg already have this seq={writer_sn:?}");
           if my_entity_id == EntityId::SPDP_BUILTIN_PARTICIPANT_READER {
@@ -919,11 +936,22 @@ impl Reader {
       .with_mutable_writer_proxy(writer_guid, |this, writer_proxy| {
         // Note: This is worker closure. Use `this` instead of `self`.
 
-        if heartbeat.count <= writer_proxy.received_heartbeat_count {
+        // Claims far beyond what this writer has shown are ignored, before they
+        // touch any state (RtpsWriterProxy::claim_is_plausible). first_sn - 1 is
+        // claimed too: everything below first_sn is declared unavailable.
+        let highest_claimed = max(
+          heartbeat.last_sn,
+          SequenceNumber::new(i64::from(heartbeat.first_sn).saturating_sub(1)),
+        );
+        if !writer_proxy.claim_is_plausible(highest_claimed) {
+          return false;
+        }
+        if !writer_proxy.heartbeat_count_is_new(heartbeat.count) {
           // This heartbeat was already seen an processed.
           return false;
         }
         writer_proxy.received_heartbeat_count = heartbeat.count;
+        writer_proxy.note_heartbeat_accepted(heartbeat.last_sn);
 
         // remove changes until first_sn.
         writer_proxy.irrelevant_changes_up_to(heartbeat.first_sn);
@@ -1119,7 +1147,19 @@ impl Reader {
         );
         return;
       }
-      // TODO: check that maximum(gap_list) - minimum(gap_list) < 256 ?
+      // (maximum(gap_list) - minimum(gap_list) < 256 holds by parsing: a
+      // SequenceNumberSet of more than 256 bits is refused.)
+
+      // Claims far beyond what this writer has shown are ignored
+      // (RtpsWriterProxy::claim_is_plausible): a forged GAP up to 2^40 would
+      // otherwise move ack_base there and end the stream.
+      let highest_claimed = gap.gap_list.iter().next_back().map_or_else(
+        || gap.gap_list.base() - SequenceNumber::new(1),
+        |last_listed| max(last_listed, gap.gap_list.base() - SequenceNumber::new(1)),
+      );
+      if !writer_proxy.claim_is_plausible(highest_claimed) {
+        return;
+      }
 
       // Irrelevant sequence numbers communicated in the Gap message are
       // composed of two groups:
@@ -1482,6 +1522,10 @@ impl fmt::Debug for Reader {
       .finish()
   }
 }
+
+#[cfg(test)]
+#[path = "receive_hardening_tests.rs"]
+mod receive_hardening_tests;
 
 #[cfg(test)]
 mod tests {

@@ -551,13 +551,29 @@ impl RtpsReaderProxy {
 
   // Fragment handling
 
-  pub fn mark_frags_requested(&mut self, seq_num: SequenceNumber, frag_nums: &FragmentNumberSet) {
+  // `fragment_count`: how many fragments the sample has; other fragment
+  // numbers (0, or beyond the sample) are ignored.
+  pub fn mark_frags_requested(
+    &mut self,
+    seq_num: SequenceNumber,
+    frag_nums: &FragmentNumberSet,
+    fragment_count: usize,
+  ) {
+    if !frag_nums
+      .iter()
+      .any(|f| (1..=fragment_count).contains(&usize::from(f)))
+    {
+      return;
+    }
     let req_set = self
       .frags_requested
       .entry(seq_num)
       .or_insert_with(|| BitVec::with_capacity(64)); // default capacity out of hat
 
     for f in frag_nums.iter() {
+      if !(1..=fragment_count).contains(&usize::from(f)) {
+        continue;
+      }
       // -1 because FragmentNumbers start at 1
       let idx = usize::from(f) - 1;
       // The bit vector must be long enough to address `idx`. Grow it (filling

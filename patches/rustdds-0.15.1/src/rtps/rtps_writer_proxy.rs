@@ -6,7 +6,10 @@ use log::{debug, error, info, trace, warn};
 
 use crate::{
   discovery::sedp_messages::DiscoveredWriterData,
-  rtps::constant::MAX_TRACKED_CHANGES_PER_WRITER,
+  rtps::constant::{
+    MAX_MISSING_SEQNUMS_PER_ACKNACK, MAX_SKIPPED_RANGES, MAX_TRACKED_CHANGES_PER_WRITER,
+    PLAUSIBLE_SN_WINDOW, REANCHOR_AFTER_FRESH_SAMPLES,
+  },
   structure::{
     guid::{EntityId, GUID},
     locator::Locator,
@@ -75,6 +78,39 @@ pub(crate) struct RtpsWriterProxy {
   // These are used for quick tracking of
   last_received_sequence_number: SequenceNumber,
   last_received_timestamp: Timestamp,
+
+  // The count of the last HEARTBEAT processed, to drop exact duplicates (the
+  // same HEARTBEAT received over unicast and multicast). None before the first.
+  last_heartbeat_count: Option<i32>,
+
+  // Where the writer is believed to be: the newest DATA sequence number that
+  // continued from the previous position (within PLAUSIBLE_SN_WINDOW), or
+  // last_sn of the first HEARTBEAT before any DATA. HEARTBEAT and GAP claims
+  // are checked against it (`claim_is_plausible`). A DATA further ahead moves it
+  // only when a second DATA confirms the jump (`jump_candidate`): a writer that
+  // really is there goes on sending, a single forged or corrupted DATA does not.
+  position: Option<SequenceNumber>,
+  jump_candidate: Option<SequenceNumber>,
+
+  // Run of DATA that is newer than anything received from this writer and yet
+  // below `ack_base`: evidence that `ack_base` was pushed past the writer's
+  // real position (see `accept_fresh_sample_below_base`).
+  fresh_below_base_run: usize,
+  fresh_below_base_last: SequenceNumber,
+
+  // Numbers that ack_base passed without DATA, because a GAP or HEARTBEAT
+  // declared them irrelevant or unavailable, as ranges start -> end
+  // (exclusive). If the writer does send DATA for one of them, that claim was
+  // not the writer's (a real writer never sends DATA for a number it declared
+  // irrelevant, short of a stale duplicate, which is its data all the same), so
+  // the DATA is taken, once. At most MAX_SKIPPED_RANGES, the oldest dropped
+  // first. Upstream 0.15.1 dropped the DATA: a forged GAP silently dropped the
+  // samples it named, or, with a range, the rest of the stream.
+  skipped: BTreeMap<SequenceNumber, SequenceNumber>,
+
+  // HEARTBEAT and GAP submessages ignored as implausible, and re-anchorings.
+  implausible_claims: u64,
+  reanchors: u64,
 }
 
 impl RtpsWriterProxy {
@@ -97,6 +133,14 @@ impl RtpsWriterProxy {
       ack_base: SequenceNumber::new(1),
       last_received_sequence_number: SequenceNumber::new(0),
       last_received_timestamp: Timestamp::INVALID,
+      last_heartbeat_count: None,
+      position: None,
+      jump_candidate: None,
+      fresh_below_base_run: 0,
+      fresh_below_base_last: SequenceNumber::new(0),
+      skipped: BTreeMap::new(),
+      implausible_claims: 0,
+      reanchors: 0,
     }
   }
 
@@ -137,14 +181,25 @@ impl RtpsWriterProxy {
   // Note: Heartbeat gives bounds only. Some samples within that range may
   // have been received already, or not really available, i.e. there may be GAPs
   // in the range.
+  //
+  // Returns at most what one ACKNACK can request: the missing sequence numbers
+  // in [first_missing, first_missing + 256), in order (RTPS v2.5 8.3.5.5: a
+  // SequenceNumberSet spans less than 256). The range comes from the datagram,
+  // so the work is bounded by the changes tracked (at most
+  // MAX_TRACKED_CHANGES_PER_WRITER) plus 256, never by hb_last - hb_first:
+  // upstream 0.15.1 built a Vec of the whole range, and a HEARTBEAT claiming
+  // 2^40 samples aborted the process ("memory allocation of 2147483648 bytes
+  // failed").
   pub fn missing_seqnums(
     &self,
     hb_first_sn: SequenceNumber,
     hb_last_sn: SequenceNumber,
   ) -> Vec<SequenceNumber> {
-    // Need to verify first <= last, or BTreeMap::range will crash
-    if hb_first_sn > hb_last_sn {
-      if hb_first_sn > hb_last_sn + SequenceNumber::from(1) {
+    // ignore those that we already have
+    let start = max(hb_first_sn, self.ack_base);
+    // Need to verify start <= last, or BTreeMap::range will crash
+    if start > hb_last_sn {
+      if hb_first_sn > hb_last_sn.plus_1() {
         warn!("Negative range of missing_seqnums first={hb_first_sn:?} last={hb_last_sn:?}");
       } else {
         // first == last+1
@@ -155,55 +210,250 @@ impl RtpsWriterProxy {
       return vec![];
     }
 
-    let mut missing_seqnums = Vec::with_capacity(32); // out of hat value
-
-    let relevant_interval = SequenceNumber::range_inclusive(
-      max(hb_first_sn, self.ack_base), // ignore those that we already have
-      hb_last_sn,
-    );
-
+    let mut missing_seqnums = Vec::new();
     // iterator over known Received and Not_available changes.
-    let known =
-      // again check for negative intervals, or BTreeMap::range will crash
-      if relevant_interval.begin() <= relevant_interval.end() {
-        self.changes
-          .range( relevant_interval )
-          .map(|e| *e.0)
-          .collect()
-      } else { vec![] };
-    let mut known_iter = known.iter();
-    let mut known_head = known_iter.next();
-
-    // Iterate over all SequenceNumbers (indices) in the advertised range.
-    for s in relevant_interval {
-      match known_head {
-        None => missing_seqnums.push(s), // no known changes left => s is missing
-        Some(known_sn) => {
-          // there are known changes left
-          if *known_sn == s {
-            // and the index sequence matches it => not missing
-            // => advance to next known change and continue iteration
-            known_head = known_iter.next();
-          } else {
-            // but it is not yet this index s => s is missing
-            missing_seqnums.push(s);
-          }
-        }
+    let mut known = self
+      .changes
+      .range(start..=hb_last_sn)
+      .map(|e| *e.0)
+      .peekable();
+    let mut s = start;
+    loop {
+      // one window: [first_missing, first_missing + 256); start >= ack_base >= 0,
+      // so the difference does not overflow
+      if missing_seqnums
+        .first()
+        .is_some_and(|&first: &SequenceNumber| {
+          i64::from(s) - i64::from(first) >= MAX_MISSING_SEQNUMS_PER_ACKNACK
+        })
+      {
+        break;
       }
+      if known.peek() == Some(&s) {
+        known.next(); // received or not_available => not missing
+      } else {
+        missing_seqnums.push(s);
+      }
+      if s >= hb_last_sn {
+        break; // also keeps s + 1 from overflowing at i64::MAX
+      }
+      s = s.plus_1();
     }
-
     missing_seqnums
+  }
+
+  // Whether a HEARTBEAT or GAP that claims sequence numbers up to
+  // `highest_claimed` is believable, and if not, counts it.
+  //
+  // Nothing authenticates these submessages: anyone who has seen the writer's
+  // GUID (it is in every datagram) can send them. A GAP declaring everything up
+  // to 2^40 irrelevant, or a HEARTBEAT whose first_sn is 2^40, moved ack_base
+  // there, and every later DATA of the real writer was dropped as already
+  // handled: one datagram ended the stream for good. So claims far beyond the
+  // writer's position (`position`: its newest DATA, or the first HEARTBEAT
+  // before any DATA) are ignored. Spec compatible: a real writer's HEARTBEAT
+  // and GAP never exceed its last sequence number, and a reader may always ignore
+  // a HEARTBEAT or GAP (it is repeated); the only cost is a writer that sent more
+  // than PLAUSIBLE_SN_WINDOW samples that this reader never saw and then falls
+  // silent: its HEARTBEATs are ignored until its next two DATA arrive.
+  pub fn claim_is_plausible(&mut self, highest_claimed: SequenceNumber) -> bool {
+    // First contact: nothing to compare with (believed, like every first claim).
+    let Some(position) = self.position else {
+      return true;
+    };
+    let limit = Self::window_end(position);
+    if highest_claimed <= limit {
+      true
+    } else {
+      self.implausible_claims += 1;
+      if self.implausible_claims.is_power_of_two() {
+        warn!(
+          "Ignoring HEARTBEAT/GAP from {:?} claiming {:?}, beyond {:?} (writer at {:?} + {}); \
+           {} ignored so far",
+          self.remote_writer_guid,
+          highest_claimed,
+          limit,
+          position,
+          PLAUSIBLE_SN_WINDOW,
+          self.implausible_claims
+        );
+      }
+      false
+    }
+  }
+
+  fn window_end(position: SequenceNumber) -> SequenceNumber {
+    SequenceNumber::new(i64::from(position).saturating_add(PLAUSIBLE_SN_WINDOW))
+  }
+
+  // Called with an accepted HEARTBEAT's last_sn.
+  pub fn note_heartbeat_accepted(&mut self, hb_last_sn: SequenceNumber) {
+    if self.position.is_none() {
+      self.position = Some(hb_last_sn);
+    }
+  }
+
+  // Called with every accepted DATA (or completed DATA_FRAG).
+  fn note_data(&mut self, seq_num: SequenceNumber) {
+    match self.position {
+      None => self.position = Some(seq_num),
+      Some(position) if seq_num <= Self::window_end(position) => {
+        self.position = Some(max(position, seq_num));
+      }
+      Some(_) => match self.jump_candidate {
+        Some(candidate) if seq_num > candidate && seq_num <= Self::window_end(candidate) => {
+          debug!(
+            "Writer {:?} jumped ahead to {:?}, confirmed",
+            self.remote_writer_guid, seq_num
+          );
+          self.position = Some(seq_num);
+          self.jump_candidate = None;
+        }
+        _ => self.jump_candidate = Some(seq_num),
+      },
+    }
+  }
+
+  // Whether a HEARTBEAT with `count` is new; records it. Only an exact repeat of
+  // the last processed count is a duplicate. Upstream 0.15.1 processed only
+  // counts greater than the last one, so one forged HEARTBEAT with count
+  // i32::MAX made the reader ignore every later HEARTBEAT of the real writer
+  // (no more ACKNACKs, no repair). Processing a reordered older HEARTBEAT is
+  // harmless: it describes an older state of the same history.
+  pub fn heartbeat_count_is_new(&mut self, count: i32) -> bool {
+    if self.last_heartbeat_count == Some(count) {
+      false
+    } else {
+      self.last_heartbeat_count = Some(count);
+      true
+    }
+  }
+
+  // A DATA that should_ignore_change() refused: if it is newer than anything
+  // received from this writer and yet below ack_base, count it; after
+  // REANCHOR_AFTER_FRESH_SAMPLES of them in a row (increasing), ack_base must
+  // have been pushed past the writer's real position (by a forged GAP or
+  // HEARTBEAT within the plausibility window, or one accepted at first
+  // contact): re-anchor ack_base at this sample and return true, so that the
+  // caller accepts it. A real writer never sends DATA for numbers it declared
+  // irrelevant, so that run does not happen without a forged claim (at most a
+  // few reordered datagrams).
+  pub fn accept_fresh_sample_below_base(&mut self, seqnum: SequenceNumber) -> bool {
+    let position = self.position.unwrap_or(SequenceNumber::new(0));
+    if !(seqnum < self.ack_base && seqnum > position && seqnum > self.fresh_below_base_last) {
+      return false;
+    }
+    self.fresh_below_base_last = seqnum;
+    self.fresh_below_base_run += 1;
+    if self.fresh_below_base_run < REANCHOR_AFTER_FRESH_SAMPLES {
+      return false;
+    }
+    self.reanchors += 1;
+    warn!(
+      "Writer {:?} sends DATA {:?} below ack_base {:?} ({} in a row, newest received before {:?}):        ack_base was moved past the writer, re-anchoring it here ({} re-anchorings)",
+      self.remote_writer_guid,
+      seqnum,
+      self.ack_base,
+      self.fresh_below_base_run,
+      self.last_received_sequence_number,
+      self.reanchors,
+    );
+    // Everything tracked is at or above the old ack_base, so it came from the
+    // claim that moved it there, not from this writer's DATA.
+    self.changes.clear();
+    self.ack_base = seqnum;
+    self.fresh_below_base_run = 0;
+    true
+  }
+
+  #[cfg(test)]
+  pub fn implausible_claims(&self) -> u64 {
+    self.implausible_claims
+  }
+
+  #[cfg(test)]
+  pub fn reanchors(&self) -> u64 {
+    self.reanchors
+  }
+
+  #[cfg(test)]
+  pub fn forget_skipped(&mut self) {
+    self.skipped.clear();
+  }
+
+  #[cfg(test)]
+  pub fn position(&self) -> Option<SequenceNumber> {
+    self.position
   }
 
   // Check if we have already received this sequence number
   // or it has been marked as not_available
+  //
+  // A number only declared irrelevant or unavailable (by a GAP or HEARTBEAT),
+  // never received, is not ignored: see `skipped`.
   pub fn should_ignore_change(&self, seqnum: SequenceNumber) -> bool {
-    seqnum < self.ack_base || self.changes.contains_key(&seqnum)
+    if seqnum < self.ack_base {
+      !self.was_skipped(seqnum)
+    } else {
+      matches!(self.changes.get(&seqnum), Some(Some(_)))
+    }
+  }
+
+  fn was_skipped(&self, seqnum: SequenceNumber) -> bool {
+    self
+      .skipped
+      .range(..=seqnum)
+      .next_back()
+      .is_some_and(|(_, &end)| seqnum < end)
+  }
+
+  // Records that ack_base passes [start, end) without DATA.
+  fn note_skipped(&mut self, start: SequenceNumber, end: SequenceNumber) {
+    if start >= end {
+      return;
+    }
+    // merge with a range ending at start (consecutive markers, ranges)
+    let merged_start = match self.skipped.range(..=start).next_back() {
+      Some((&s, &e)) if e >= start => {
+        self.skipped.remove(&s);
+        s
+      }
+      _ => start,
+    };
+    let merged_end = match self.skipped.remove(&end) {
+      Some(e) => max(e, end),
+      None => end,
+    };
+    self.skipped.insert(merged_start, merged_end);
+    while self.skipped.len() > MAX_SKIPPED_RANGES {
+      self.skipped.pop_first();
+    }
+  }
+
+  // Takes seqnum out of the skipped ranges (its DATA arrived).
+  fn unskip(&mut self, seqnum: SequenceNumber) {
+    let Some((&start, &end)) = self.skipped.range(..=seqnum).next_back() else {
+      return;
+    };
+    if seqnum >= end {
+      return;
+    }
+    self.skipped.remove(&start);
+    if start < seqnum {
+      self.skipped.insert(start, seqnum);
+    }
+    if seqnum.plus_1() < end {
+      self.skipped.insert(seqnum.plus_1(), end);
+    }
   }
 
   // This is used to mark DATA as received.
   pub fn received_changes_add(&mut self, seq_num: SequenceNumber, receive_timestamp: Timestamp) {
     self.changes.insert(seq_num, Some(receive_timestamp));
+    self.unskip(seq_num);
+    // An accepted sample ends a run of refused ones (accept_fresh_sample_below_base).
+    self.fresh_below_base_run = 0;
+    self.note_data(seq_num);
 
     // Update deadline tracker
     if seq_num > self.last_received_sequence_number {
@@ -236,6 +486,9 @@ impl RtpsWriterProxy {
       // ack_base can be advanced
       self.advance_ack_base();
     }
+    // A GAP lists up to 256 numbers, and GAPs come from datagrams: bound the map
+    // here too (upstream grew it by up to 256 entries per GAP).
+    self.enforce_change_map_cap();
   }
 
   // Used to add range of irrelevant changes from GAP submessage or unavailable
@@ -269,7 +522,16 @@ impl RtpsWriterProxy {
       self.changes.append(&mut after);
 
       if remove_until_before > self.ack_base {
-        // Move the base to skip the irrelevant changes
+        // Move the base to skip the irrelevant changes, and remember which of
+        // them were never received (see `skipped`).
+        let mut never_received_from = self.ack_base;
+        for (&sn, what) in removed_and_after.range(self.ack_base..) {
+          if what.is_some() {
+            self.note_skipped(never_received_from, sn);
+            never_received_from = sn.plus_1();
+          }
+        }
+        self.note_skipped(never_received_from, remove_until_before);
         self.ack_base = remove_until_before;
         // The new base might be a sample that we already have, move the base forward
         // until we hit a missing one
@@ -281,9 +543,21 @@ impl RtpsWriterProxy {
         self.ack_base, remove_from, remove_until_before, self.remote_writer_guid
       );
     } else {
-      // TODO: This potentially generates a very large BTreeMap
+      // Mark the range not_available, but at most the top
+      // MAX_TRACKED_CHANGES_PER_WRITER numbers of it: the range comes from a
+      // datagram, and upstream 0.15.1 inserted every number of it (a GAP of
+      // 2^40 numbers looped and allocated until the process died), only to
+      // have enforce_change_map_cap() drop all but that many again. Numbers
+      // below the marked part stay missing: the reader asks for them, and the
+      // writer answers with another GAP, which then starts at ack_base.
+      let span = i64::from(remove_until_before) - i64::from(remove_from);
+      let marked_from = if span > MAX_TRACKED_CHANGES_PER_WRITER as i64 {
+        remove_until_before - SequenceNumber::from(MAX_TRACKED_CHANGES_PER_WRITER)
+      } else {
+        remove_from
+      };
       for na in
-        SequenceNumber::range_inclusive(remove_from, remove_until_before - SequenceNumber::new(1))
+        SequenceNumber::range_inclusive(marked_from, remove_until_before - SequenceNumber::new(1))
       {
         self.changes.insert(na, None);
       }
@@ -292,6 +566,7 @@ impl RtpsWriterProxy {
   }
 
   // Used to mark messages irrelevant because of a HEARTBEAT message.
+
   //
   // smallest_seqnum is the lowest key to be retained
   pub fn irrelevant_changes_up_to(&mut self, smallest_seqnum: SequenceNumber) {
@@ -331,6 +606,14 @@ impl RtpsWriterProxy {
       ack_base: SequenceNumber::default(),
       last_received_sequence_number: SequenceNumber::new(0),
       last_received_timestamp: Timestamp::INVALID,
+      last_heartbeat_count: None,
+      position: None,
+      jump_candidate: None,
+      fresh_below_base_run: 0,
+      fresh_below_base_last: SequenceNumber::new(0),
+      skipped: BTreeMap::new(),
+      implausible_claims: 0,
+      reanchors: 0,
     }
   } // fn
 
@@ -341,11 +624,18 @@ impl RtpsWriterProxy {
   fn advance_ack_base(&mut self) {
     // Start searching from current ack_base
     let mut test_sn = self.ack_base;
+    let mut skipped_markers = Vec::new();
 
-    for (&sn, _what) in self.changes.range((Included(&self.ack_base), Unbounded)) {
+    for (&sn, what) in self.changes.range((Included(&self.ack_base), Unbounded)) {
       if sn == test_sn {
+        if what.is_none() {
+          skipped_markers.push(sn);
+        }
         // test_sn found from changes, ack_base can be set to test_sn + 1
-        test_sn = test_sn + SequenceNumber::new(1);
+        if test_sn == SequenceNumber::new(i64::MAX) {
+          break; // i64::MAX + 1 does not exist (a number from a datagram)
+        }
+        test_sn = test_sn.plus_1();
       } else {
         // test_sn not found from changes, stop here
         break;
@@ -354,6 +644,10 @@ impl RtpsWriterProxy {
       // The changes cache contains a string of consecutive sequence numbers from
       // ack_base-1 up to test_sn (excluded), so ack_base can be set to test_sn
       self.ack_base = test_sn;
+    }
+
+    for sn in skipped_markers {
+      self.note_skipped(sn, sn.plus_1());
     }
 
     // Entries strictly below ack_base are already accounted for (received or
@@ -389,7 +683,7 @@ impl RtpsWriterProxy {
       };
       self.changes.remove(&oldest);
       if self.ack_base <= oldest {
-        self.ack_base = oldest + SequenceNumber::new(1);
+        self.ack_base = oldest.plus_1();
       }
     }
     // After forcing ack_base forward, drop anything now below it.

@@ -1311,7 +1311,30 @@ impl Writer {
           return;
         }
         reader_proxy.last_nackfrag_count = Some(nackfrag.count);
-        reader_proxy.mark_frags_requested(nackfrag.writer_sn, &nackfrag.fragment_number_state);
+        // Only fragments of a sample still in the history, and only its
+        // fragment numbers: upstream 0.15.1 grew a bit vector to whatever
+        // fragment number a NACK_FRAG named (2^32 - 1: 512 MiB), subtracted 1
+        // from fragment number 0 (an overflow), and kept an entry for every
+        // sequence number named.
+        let Some(fragment_count) = self
+          .send_buffer
+          .get_by_sn(nackfrag.writer_sn)
+          .map(|cc| cc.data_value.payload_size().div_ceil(FRAGMENT_SIZE))
+        else {
+          debug!(
+            "NACK_FRAG for {:?}, which is not in the history of {:?}",
+            nackfrag.writer_sn, self.my_topic_name
+          );
+          return;
+        };
+        let Some(reader_proxy) = self.lookup_reader_proxy_mut(reader_guid) else {
+          return;
+        };
+        reader_proxy.mark_frags_requested(
+          nackfrag.writer_sn,
+          &nackfrag.fragment_number_state,
+          fragment_count,
+        );
         self.schedule_repair_frags(reader_guid, self.nackfrag_response_delay);
       }
     }

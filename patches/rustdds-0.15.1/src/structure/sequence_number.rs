@@ -44,8 +44,10 @@ impl SequenceNumber {
     Self(0)
   }
 
+  // Saturating: the numbers come from datagrams, and i64::MAX + 1 panicked
+  // (overflow checks) or wrapped to i64::MIN.
   pub const fn plus_1(&self) -> Self {
-    SequenceNumber(self.0 + 1)
+    SequenceNumber(self.0.saturating_add(1))
   }
 
   pub fn next(&self) -> SequenceNumber {
@@ -454,6 +456,20 @@ where
       //
       // Without this chek the addition operation below could overflow.
       Err(speedy::Error::custom(format!("NumberSet size too large: {num_bits} > 256.")).into())
+    } else if num_bits > 0
+      && i64::from(bitmap_base.clone())
+        .checked_add(<i64 as From<u32>>::from(num_bits - 1))
+        .is_none_or(|last| i64::from(N::from(last)) != last)
+    {
+      // The set's last number must exist in N (an i64 SequenceNumber, a u32
+      // FragmentNumber): iterating a set based at i64::MAX or u32::MAX
+      // overflowed (a panic with overflow checks).
+      Err(
+        speedy::Error::custom(format!(
+          "NumberSet {bitmap_base:?} + {num_bits} bits is out of range."
+        ))
+        .into(),
+      )
     } else {
       let word_count = num_bits.div_ceil(32);
       let mut bitmap: Vec<u32> = Vec::with_capacity(word_count as usize);

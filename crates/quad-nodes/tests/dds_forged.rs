@@ -1,0 +1,251 @@
+//! Forged RTPS datagrams against the flying nodes (issue 15): nothing on the
+//! wire is authenticated, so anyone who has seen the controller's
+//! command-writer GUID can send HEARTBEAT and GAP submessages in its name. In
+//! rustdds 0.15.1 one HEARTBEAT claiming samples up to 2^40 aborted the plant
+//! (a `Vec` of every missing number), and one GAP declaring them irrelevant, or
+//! a HEARTBEAT whose first number is 2^40, ended its command stream for good.
+//! The patch in `patches/rustdds-0.15.1` (README.md there) ignores claims far
+//! beyond the writer's position and bounds the rest; this test flies the three
+//! nodes in real time and sends those datagrams to the plant.
+//!
+//! Run in release, like the other DDS tests (`cargo test --release -p quad-nodes forged`).
+
+use std::io::Read;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ros2_edge::ros2_client::dds::rustdds::{DomainParticipant, DomainParticipantStatusEvent, StatusEvented, GUID};
+
+const PLANT: &str = env!("CARGO_BIN_EXE_plant");
+const CONTROLLER: &str = env!("CARGO_BIN_EXE_controller");
+const REFERENCE: &str = env!("CARGO_BIN_EXE_reference");
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Child processes, killed when this guard drops (also when the test fails).
+struct Nodes {
+    children: Vec<(String, Child)>,
+    domain_id: u16,
+}
+
+impl Nodes {
+    fn spawn(&mut self, binary: &str, args: &[&str]) {
+        let child = Command::new(binary)
+            .args(args)
+            .current_dir(repo_root())
+            .env("ROS_DOMAIN_ID", self.domain_id.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {binary}: {e}"));
+        self.children.push((binary.to_owned(), child));
+    }
+
+    /// Waits for `binary` to exit; its status, stdout and stderr. Panics after `timeout`.
+    fn wait_for_exit(&mut self, binary: &str, timeout: Duration) -> (std::process::ExitStatus, String, String) {
+        let index = self.children.iter().position(|(b, _)| b == binary).expect("started");
+        let (_, mut child) = self.children.remove(index);
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = child.try_wait().expect("wait") {
+                let mut out = String::new();
+                let mut err = String::new();
+                if let Some(mut s) = child.stdout.take() {
+                    let _ = s.read_to_string(&mut out);
+                }
+                if let Some(mut s) = child.stderr.take() {
+                    let _ = s.read_to_string(&mut err);
+                }
+                return (status, out, err);
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{binary} did not finish within {timeout:?}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Nodes {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.children {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The number after `label` in the plant's report (`label 12,` or `label 12`).
+fn count_after(stdout: &str, label: &str) -> u64 {
+    stdout
+        .lines()
+        .find_map(|l| l.split(label).nth(1))
+        .and_then(|rest| rest.split(',').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no `{label}` in {stdout}"))
+}
+
+/// The GUIDs of the writer and the reader of DDS topic `topic` (one of each),
+/// as discovery reports them to `participant`'s status listener.
+fn discover_endpoints(participant: &DomainParticipant, topic: &str, timeout: Duration) -> (GUID, GUID) {
+    let status = participant.status_listener();
+    let deadline = Instant::now() + timeout;
+    let (mut writer, mut reader) = (None, None);
+    while Instant::now() < deadline {
+        while let Some(event) = status.try_recv_status() {
+            match event {
+                DomainParticipantStatusEvent::WriterDetected { writer: w } if w.topic_name == topic => {
+                    writer = Some(w.guid);
+                }
+                DomainParticipantStatusEvent::ReaderDetected { reader: r } if r.topic_name == topic => {
+                    reader = Some(r.guid);
+                }
+                _ => {}
+            }
+        }
+        if let (Some(w), Some(r)) = (writer, reader) {
+            return (w, r);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("discovery did not show a writer and a reader of {topic}: {writer:?} {reader:?}");
+}
+
+// RTPS on the wire (RTPS v2.5 Section 9.4), little-endian submessages.
+fn put_sn(out: &mut Vec<u8>, sn: i64) {
+    out.extend_from_slice(&((sn >> 32) as i32).to_le_bytes());
+    out.extend_from_slice(&(sn as u32).to_le_bytes());
+}
+
+fn submessage(out: &mut Vec<u8>, kind: u8, body: &[u8]) {
+    out.push(kind);
+    out.push(0x01); // E: little-endian
+    out.extend_from_slice(&u16::try_from(body.len()).expect("short").to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+/// A datagram from `writer`'s participant to `reader`'s (INFO_DST) carrying `body_of`'s submessage.
+fn datagram(writer: GUID, reader: GUID, kind: u8, rest: &[u8]) -> Vec<u8> {
+    let (w, r) = (writer.to_bytes(), reader.to_bytes());
+    let mut out = Vec::with_capacity(128);
+    out.extend_from_slice(b"RTPS");
+    out.extend_from_slice(&[2, 4, 0x01, 0x0f]); // version 2.4, vendor
+    out.extend_from_slice(&w[..12]); // the writer's GUID prefix: the sender
+    submessage(&mut out, 0x0e, &r[..12]); // INFO_DST
+    let mut body = Vec::with_capacity(64);
+    body.extend_from_slice(&r[12..]); // readerId
+    body.extend_from_slice(&w[12..]); // writerId
+    body.extend_from_slice(rest);
+    submessage(&mut out, kind, &body);
+    out
+}
+
+fn heartbeat(writer: GUID, reader: GUID, first_sn: i64, last_sn: i64, count: i32) -> Vec<u8> {
+    let mut rest = Vec::new();
+    put_sn(&mut rest, first_sn);
+    put_sn(&mut rest, last_sn);
+    rest.extend_from_slice(&count.to_le_bytes());
+    datagram(writer, reader, 0x07, &rest)
+}
+
+/// GAP: `gap_start <= sn < list_base` irrelevant, and an empty list.
+fn gap(writer: GUID, reader: GUID, gap_start: i64, list_base: i64) -> Vec<u8> {
+    let mut rest = Vec::new();
+    put_sn(&mut rest, gap_start);
+    put_sn(&mut rest, list_base);
+    rest.extend_from_slice(&0u32.to_le_bytes()); // numBits
+    datagram(writer, reader, 0x08, &rest)
+}
+
+/// The user-traffic unicast ports of the first `count` participants of a
+/// domain on this host (RTPS v2.5 Section 9.6.1.1: PB + DG * domain + d3 + PG * id).
+fn user_unicast_ports(domain_id: u16, count: u16) -> impl Iterator<Item = u16> {
+    (0..count).map(move |id| 7400 + 250 * domain_id + 11 + 2 * id)
+}
+
+/// In real time, the plant flies on the controller's commands while forged
+/// HEARTBEATs (samples up to 2^40; first sample 2^40; counts above the real
+/// ones) and GAPs (everything up to 2^40 irrelevant) with the command writer's
+/// GUID reach its command reader for six seconds: it neither dies nor falls
+/// back to its failsafe for the rest of the flight. On its own domain in
+/// 100..=109 (offset 1; dds_flight.rs uses 0, 3, 5, 7 and 9).
+#[test]
+fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
+    let domain_id = 100 + ((std::process::id() + 1) % 10) as u16;
+    // Before the nodes, so that it hears their discovery from the start.
+    let participant = DomainParticipant::new(domain_id).expect("DDS participant");
+    let mut nodes = Nodes {
+        children: Vec::new(),
+        domain_id,
+    };
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
+    );
+    let flight_s = 12.0;
+    let duration_arg = format!("duration_s:={flight_s}");
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", "timing_mode:=realtime", "-p", &duration_arg],
+    );
+    let plant_started = Instant::now();
+    let (writer, reader) = discover_endpoints(&participant, "rt/command", Duration::from_secs(20));
+    assert_ne!(writer.prefix, reader.prefix, "the controller writes, the plant reads");
+
+    // From 3 s, when the plant flies on commands, to 9 s: every 0.25 s each
+    // forged datagram to each participant's unicast port (the plant's among
+    // them; INFO_DST names the plant).
+    let attack_from = Duration::from_secs(3);
+    std::thread::sleep(attack_from.saturating_sub(plant_started.elapsed()));
+    let attack_started_s = plant_started.elapsed().as_secs_f64();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("UDP socket");
+    let two_pow_40: i64 = 1 << 40;
+    let mut sent = 0_u32;
+    for round in 0..24 {
+        let count = 0x4000_0000 + 2 * round;
+        let forged = [
+            heartbeat(writer, reader, 1, two_pow_40, count),
+            heartbeat(writer, reader, two_pow_40, two_pow_40, count + 1),
+            gap(writer, reader, 1, two_pow_40),
+        ];
+        for bytes in &forged {
+            for port in user_unicast_ports(domain_id, 8) {
+                socket.send_to(bytes, ("127.0.0.1", port)).expect("send");
+                sent += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let attack_ended_s = plant_started.elapsed().as_secs_f64();
+    assert!(
+        attack_ended_s < flight_s - 1.0,
+        "the attack ({attack_started_s:.1} to {attack_ended_s:.1} s) must end before the flight ({flight_s} s)"
+    );
+
+    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(60));
+    println!("sent {sent} forged datagrams from {attack_started_s:.1} s to {attack_ended_s:.1} s\n{stdout}{stderr}");
+    assert!(status.success(), "the plant died ({status}):\n{stdout}\n{stderr}");
+    let steps = (flight_s * 1000.0) as u64;
+    assert!(stdout.contains(&format!("plant: {steps} of {steps} steps")), "{stdout}");
+    // A stream ended by the first GAP leaves every step from then (3 s) to the
+    // end on the failsafe: 9,000 of 12,000. Discovery at start-up takes a
+    // second or two of them.
+    let failsafe_steps = count_after(&stdout, "failsafe steps ");
+    assert!(
+        failsafe_steps < 2500,
+        "failsafe steps {failsafe_steps}:\n{stdout}\n{stderr}"
+    );
+    let figures: serde_json::Value = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
+        .and_then(|json| serde_json::from_str(json).ok())
+        .unwrap_or_else(|| panic!("no tracking figures in:\n{stdout}"));
+    assert_eq!(figures["diverged"].as_bool(), Some(false), "{figures}");
+}

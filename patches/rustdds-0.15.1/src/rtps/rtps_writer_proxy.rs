@@ -329,8 +329,9 @@ impl RtpsWriterProxy {
     }
   }
 
-  // A DATA that should_ignore_change() refused: if it is newer than anything
-  // received from this writer and yet below ack_base, count it; after
+  // A DATA that should_ignore_change() refused: if it is newer than the
+  // writer's position (its newest DATA taken) and yet below ack_base, count it;
+  // after
   // REANCHOR_AFTER_FRESH_SAMPLES of them in a row (increasing), ack_base must
   // have been pushed past the writer's real position (by a forged GAP or
   // HEARTBEAT within the plausibility window, or one accepted at first
@@ -350,12 +351,13 @@ impl RtpsWriterProxy {
     }
     self.reanchors += 1;
     warn!(
-      "Writer {:?} sends DATA {:?} below ack_base {:?} ({} in a row, newest received before {:?}):        ack_base was moved past the writer, re-anchoring it here ({} re-anchorings)",
+      "Writer {:?} sends DATA {:?} below ack_base {:?} ({} in a row, beyond its position {:?}): \
+       ack_base was moved past the writer, re-anchoring it here ({} re-anchorings)",
       self.remote_writer_guid,
       seqnum,
       self.ack_base,
       self.fresh_below_base_run,
-      self.last_received_sequence_number,
+      position,
       self.reanchors,
     );
     // Everything tracked is at or above the old ack_base, so it came from the
@@ -420,10 +422,13 @@ impl RtpsWriterProxy {
       }
       _ => start,
     };
-    let merged_end = match self.skipped.remove(&end) {
-      Some(e) => max(e, end),
-      None => end,
-    };
+    // and with every range starting within it (ranges never overlap, so that
+    // the range with the greatest start at or below a number decides)
+    let mut merged_end = end;
+    while let Some((&s, &e)) = self.skipped.range(merged_start..=merged_end).next() {
+      self.skipped.remove(&s);
+      merged_end = max(merged_end, e);
+    }
     self.skipped.insert(merged_start, merged_end);
     while self.skipped.len() > MAX_SKIPPED_RANGES {
       self.skipped.pop_first();
@@ -727,6 +732,24 @@ mod bounded_map_tests {
       "changes map grew unbounded on contiguous delivery: {} entries",
       wp.tracked_changes_count()
     );
+  }
+
+  // Overlapping skipped ranges are merged: the range with the greatest start at
+  // or below a number must decide whether it was skipped.
+  #[test]
+  fn skipped_ranges_stay_disjoint() {
+    let sn = SequenceNumber::new;
+    let mut wp = test_proxy();
+    wp.note_skipped(sn(10), sn(12));
+    wp.note_skipped(sn(20), sn(22));
+    wp.note_skipped(sn(5), sn(30));
+    wp.note_skipped(sn(30), sn(31));
+    assert!((5..31).all(|n| wp.was_skipped(sn(n))));
+    assert!(!wp.was_skipped(sn(4)) && !wp.was_skipped(sn(31)));
+    assert_eq!(wp.skipped.len(), 1);
+    wp.unskip(sn(15));
+    assert!(!wp.was_skipped(sn(15)));
+    assert!(wp.was_skipped(sn(14)) && wp.was_skipped(sn(16)));
   }
 
   // Regression: with a permanently missing sample (best-effort loss) ack_base

@@ -163,6 +163,31 @@ fn gap(writer: GUID, reader: GUID, gap_start: i64, list_base: i64) -> Vec<u8> {
     datagram(writer, reader, 0x08, &rest)
 }
 
+/// Simulated seconds the plant spent on its failsafe from `from_s` to the end
+/// of the flight (`end_s`), from its log lines `no valid command for ... at t = A s`
+/// and `commands are back at t = B s`.
+fn failsafe_time_after_s(stderr: &str, from_s: f64, end_s: f64) -> f64 {
+    let time_in = |line: &str| -> Option<f64> {
+        let rest = line.split(" at t = ").nth(1)?;
+        rest.split(" s").next()?.trim().parse().ok()
+    };
+    let mut total_s = 0.0;
+    let mut since: Option<f64> = None;
+    for line in stderr.lines() {
+        if line.contains("no valid command for") {
+            since = time_in(line);
+        } else if line.contains("commands are back") {
+            if let (Some(a), Some(b)) = (since.take(), time_in(line)) {
+                total_s += (b.min(end_s) - a.max(from_s)).max(0.0);
+            }
+        }
+    }
+    if let Some(a) = since {
+        total_s += (end_s - a.max(from_s)).max(0.0);
+    }
+    total_s
+}
+
 /// The user-traffic unicast ports of the first `count` participants of a
 /// domain on this host (RTPS v2.5 Section 9.6.1.1: PB + DG * domain + d3 + PG * id).
 fn user_unicast_ports(domain_id: u16, count: u16) -> impl Iterator<Item = u16> {
@@ -170,10 +195,10 @@ fn user_unicast_ports(domain_id: u16, count: u16) -> impl Iterator<Item = u16> {
 }
 
 /// In real time, the plant flies on the controller's commands while forged
-/// HEARTBEATs (samples up to 2^40; first sample 2^40; counts above the real
-/// ones) and GAPs (everything up to 2^40 irrelevant) with the command writer's
-/// GUID reach its command reader for six seconds: it neither dies nor falls
-/// back to its failsafe for the rest of the flight. On its own domain in
+/// HEARTBEATs (samples up to 2^40; first sample 2^40, or 60,000; counts above
+/// the real ones) and GAPs (everything up to 2^40, or up to 60,000, irrelevant)
+/// with the command writer's GUID reach its command reader for six seconds: it
+/// neither dies nor falls back to its failsafe for the rest of the flight. On its own domain in
 /// 100..=109 (offset 1; dds_flight.rs uses 0, 3, 5, 7 and 9).
 #[test]
 fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
@@ -207,13 +232,19 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
     let attack_started_s = plant_started.elapsed().as_secs_f64();
     let socket = UdpSocket::bind("127.0.0.1:0").expect("UDP socket");
     let two_pow_40: i64 = 1 << 40;
+    let within_window: i64 = 60_000;
     let mut sent = 0_u32;
     for round in 0..24 {
-        let count = 0x4000_0000 + 2 * round;
+        let count = 0x4000_0000 + 3 * round;
         let forged = [
             heartbeat(writer, reader, 1, two_pow_40, count),
             heartbeat(writer, reader, two_pow_40, two_pow_40, count + 1),
             gap(writer, reader, 1, two_pow_40),
+            // Within 2^16 of the writer's position (it has sent about 3,000
+            // to 9,000 commands): believed, but the numbers they skip are still
+            // taken when the controller's DATA for them comes.
+            gap(writer, reader, 1, within_window),
+            heartbeat(writer, reader, within_window, within_window, count + 2),
         ];
         for bytes in &forged {
             for port in user_unicast_ports(domain_id, 8) {
@@ -236,11 +267,21 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
     assert!(stdout.contains(&format!("plant: {steps} of {steps} steps")), "{stdout}");
     // A stream ended by the first GAP leaves every step from then (3 s) to the
     // end on the failsafe: 9,000 of 12,000. Discovery at start-up takes a
-    // second or two of them.
+    // second or two of them at most.
     let failsafe_steps = count_after(&stdout, "failsafe steps ");
     assert!(
         failsafe_steps < 2500,
         "failsafe steps {failsafe_steps}:\n{stdout}\n{stderr}"
+    );
+    // And from the attack on, the plant stays on commands but for blips of a
+    // loaded machine: a reader that acknowledged a forged position made the
+    // controller's writer window (8,192 samples) fill 8.2 s after the first
+    // forged GAP, and its commands stopped from 11.2 s on (seen before the
+    // reader capped its ACKNACKs at the writer's last sample).
+    let on_failsafe_s = failsafe_time_after_s(&stderr, attack_started_s, flight_s);
+    assert!(
+        on_failsafe_s < 0.3,
+        "{on_failsafe_s:.3} s on the failsafe after {attack_started_s:.1} s:\n{stderr}"
     );
     let figures: serde_json::Value = stdout
         .lines()

@@ -1006,8 +1006,20 @@ impl Reader {
               )
             }
 
-            // Nothing missing. Report that we have all we have.
-            None => SequenceNumberSet::new_empty(writer_proxy.all_ackable_before()),
+            // Nothing missing. Report that we have all we have, but no more than
+            // the writer says it has (RTPS v2.5 8.3.8.1.3: a writer ignores an
+            // ACKNACK acknowledging what it never sent, and rustdds's writer
+            // does so since issue #405). A forged GAP or HEARTBEAT within the
+            // plausibility window moves ack_base past the writer; acknowledging
+            // that, every ACKNACK of this reader was ignored, the writer's
+            // window of 8,192 unacknowledged samples filled, and its publishing
+            // stopped (seen: a plant's commands 8.2 s after a forged GAP).
+            None => SequenceNumberSet::new_empty(
+              writer_proxy
+                .all_ackable_before()
+                .min(heartbeat.last_sn.plus_1())
+                .max(SequenceNumber::new(1)),
+            ),
           };
 
           let response_ack_nack = AckNack {

@@ -123,7 +123,21 @@ pub enum InputError {
         /// Its value.
         value: f64,
     },
+    /// A name (a configured frame prefix) that is not a valid tf2 name.
+    #[error("`{field}` = `{found}` is not valid: {why}")]
+    InvalidName {
+        /// The parameter or field.
+        field: &'static str,
+        /// What was given (its first 64 characters).
+        found: String,
+        /// What a valid one looks like.
+        why: &'static str,
+    },
 }
+
+/// The most characters of a received frame id kept in an [`InputError`]: a
+/// frame id can be megabytes long, the error that names it should not be.
+pub const MAX_QUOTED_CHARS: usize = 64;
 
 /// True when `frame_id` names the frame `expected`: equal to it, or ending in
 /// `/expected` (a tf prefix such as `uav1/odom` or `/odom`). An empty id is not.
@@ -134,13 +148,22 @@ pub fn frame_matches(frame_id: &str, expected: &str) -> bool {
             .is_some_and(|prefix| prefix.ends_with('/'))
 }
 
+/// `text` as an error may quote it: at most [`MAX_QUOTED_CHARS`] characters,
+/// and the length in bytes when it was cut.
+fn quoted(text: &str) -> String {
+    match text.char_indices().nth(MAX_QUOTED_CHARS) {
+        None => text.to_owned(),
+        Some((cut, _)) => format!("{}... ({} bytes)", &text[..cut], text.len()),
+    }
+}
+
 fn check_frame(field: &'static str, found: &str, expected: &'static str) -> Result<(), InputError> {
     if frame_matches(found, expected) {
         Ok(())
     } else {
         Err(InputError::WrongFrame {
             field,
-            found: found.to_owned(),
+            found: quoted(found),
             expected,
         })
     }
@@ -721,6 +744,16 @@ mod tests {
         let mut world_twist = good;
         world_twist.child_frame_id = "odom".into();
         assert!(flight_state_from_odometry(&world_twist, &limits).is_err());
+    }
+
+    #[test]
+    fn a_huge_frame_id_is_quoted_short_in_the_error() {
+        let mut odom = odometry_from_state(stamp(), &tilted_state());
+        odom.header.frame_id = "é".repeat(500_000);
+        let e = flight_state_from_odometry(&odom, &StateLimits::default()).expect_err("wrong frame");
+        let text = e.to_string();
+        assert!(text.len() < 300, "{} bytes", text.len());
+        assert!(text.contains("(1000000 bytes)"), "{text}");
     }
 
     #[test]

@@ -56,7 +56,7 @@ use quad_msgs::{
     TrajectoryReference,
 };
 
-use crate::{stamp_key, Notice};
+use crate::{notice, stamp_key, Notice, Throttle};
 
 /// What the controller sends.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,36 +123,6 @@ pub const PER_STEP_MEMORY_S: f64 = 1.0;
 /// that flew on its own, a lost link) would otherwise enter the integrators and
 /// the command filter as one huge step.
 pub const MAX_LAW_STEP_S: f64 = 0.02;
-
-/// Repeated notices of one kind are said once, then counted every this long.
-const NOTICE_PERIOD: Duration = Duration::from_secs(5);
-
-/// Says a notice of one kind at its first occurrence, then at most once per
-/// [`NOTICE_PERIOD`] with the count of those left unsaid (as
-/// `RCLCPP_WARN_THROTTLE` does), so a flood of bad input cannot flood the log.
-#[derive(Debug, Clone, Default)]
-struct Throttle {
-    last_said: Option<Instant>,
-    unsaid: u64,
-}
-
-impl Throttle {
-    fn say(&mut self, now: Instant, notice: Notice, out: &mut Vec<Output>) {
-        if self
-            .last_said
-            .is_some_and(|t| now.saturating_duration_since(t) < NOTICE_PERIOD)
-        {
-            self.unsaid += 1;
-            return;
-        }
-        let text = match std::mem::take(&mut self.unsaid) {
-            0 => notice.text,
-            n => format!("{} ({n} more like it since the last report)", notice.text),
-        };
-        self.last_said = Some(now);
-        out.push(Output::Notice(Notice { text, ..notice }));
-    }
-}
 
 /// The newest reference received, whatever its source.
 #[derive(Debug, Clone, Copy)]
@@ -398,28 +368,31 @@ impl ControllerCore {
             Ok(s) => s,
             Err(e) => {
                 self.counters.rejected_odometry += 1;
-                let notice = Notice::warn(format!(
+                let notice = notice!(
+                    Warn,
                     "rejected odometry #{}: {}",
                     self.counters.rejected_odometry,
                     crate::bounded(&e.to_string())
-                ));
-                self.throttles.rejected_odometry.say(now, notice, &mut out);
+                );
+                out.extend(self.throttles.rejected_odometry.say(now, notice).map(Output::Notice));
                 return out;
             }
         };
         self.last_odometry = Some(now);
         if let Some(attempts) = self.reconnection.odometry_back() {
-            out.push(Output::Notice(Notice::info(format!(
+            out.push(Output::Notice(notice!(
+                Info,
                 "odometry is back after {attempts} re-connection(s) of the DDS participant"
-            ))));
+            )));
         }
         if self.failsafe {
             self.failsafe = false;
             let t_s = odom.header.stamp.as_seconds();
             if plant_waited_for_commands(self.last_stamp_s, t_s, self.config.dt_s) {
-                out.push(Output::Notice(Notice::info(format!(
+                out.push(Output::Notice(notice!(
+                    Info,
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
-                ))));
+                )));
             } else {
                 self.law.reset();
                 self.last_stamp_s = None;
@@ -430,9 +403,10 @@ impl ControllerCore {
                 self.pending = None;
                 self.last_exact_s = None;
                 self.newest_reference_s = None;
-                out.push(Output::Notice(Notice::info(format!(
+                out.push(Output::Notice(notice!(
+                    Info,
                     "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
-                ))));
+                )));
             }
         }
         let stamp = odom.header.stamp;
@@ -492,19 +466,20 @@ impl ControllerCore {
             received: now,
         });
         if std::mem::take(&mut self.stale_setpoint) {
-            out.push(Output::Notice(Notice::info("a fresh set-point: following it again")));
+            out.push(Output::Notice(notice!(Info, "a fresh set-point: following it again")));
         }
         self.try_answer(now, false, out);
     }
 
     fn reject_reference(&mut self, e: &quad_msgs::InputError, now: Instant, out: &mut Vec<Output>) {
         self.counters.rejected_references += 1;
-        let notice = Notice::warn(format!(
+        let notice = notice!(
+            Warn,
             "rejected reference #{}: {}",
             self.counters.rejected_references,
             crate::bounded(&e.to_string())
-        ));
-        self.throttles.rejected_reference.say(now, notice, out);
+        );
+        out.extend(self.throttles.rejected_reference.say(now, notice).map(Output::Notice));
     }
 
     /// The periodic tick (every 10 ms): gives up waiting for a reference after
@@ -522,10 +497,11 @@ impl ControllerCore {
         }
         if !self.failsafe {
             self.failsafe = true;
-            out.push(Output::Notice(Notice::warn(format!(
+            out.push(Output::Notice(notice!(
+                Warn,
                 "no odometry for {} s: failsafe (level, hover thrust)",
                 self.config.odom_timeout_s
-            ))));
+            )));
         }
         let hover = Wrench {
             thrust_n: self.vehicle.mass_kg * self.vehicle.gravity_mps2,
@@ -594,12 +570,13 @@ impl ControllerCore {
                 // what the old law held at the last answer.
                 self.last_stamp_s = None;
                 let what = if changed_kind { "controller_type" } else { "gains" };
-                vec![Output::Notice(Notice::info(format!("new {what}: now flying {kind}")))]
+                vec![Output::Notice(notice!(Info, "new {what}: now flying {kind}"))]
             }
-            Err(e) => vec![Output::Notice(Notice::error(format!(
+            Err(e) => vec![Output::Notice(notice!(
+                Error,
                 "cannot build the {kind} law: {e}; still flying {}",
                 self.kind
-            )))],
+            ))],
         }
     }
 
@@ -638,18 +615,20 @@ impl ControllerCore {
             let r = *r;
             let notice = if self.config.reference_mode == ReferenceMode::Auto {
                 self.last_exact_s = None;
-                Notice::warn(format!(
+                notice!(
+                    Warn,
                     "no reference for t = {:.3} s in time: the per-step reference stream has stopped; flying \
                      the newest reference or set-point, held",
                     stamp.as_seconds()
-                ))
+                )
             } else {
-                Notice::warn(format!(
+                notice!(
+                    Warn,
                     "no reference for t = {:.3} s in time: using the newest earlier one",
                     stamp.as_seconds()
-                ))
+                )
             };
-            self.throttles.fallback.say(now, notice, out);
+            out.extend(self.throttles.fallback.say(now, notice).map(Output::Notice));
             return Some(r);
         }
         let latest = self.latest?;
@@ -659,10 +638,11 @@ impl ControllerCore {
         }
         if !self.stale_setpoint {
             self.stale_setpoint = true;
-            out.push(Output::Notice(Notice::warn(format!(
+            out.push(Output::Notice(notice!(
+                Warn,
                 "no set-point for {age_s:.2} s (setpoint_timeout_s = {} s): holding the last one's position and yaw",
                 self.config.setpoint_timeout_s
-            ))));
+            )));
         }
         Some(Reference::hold(latest.reference.position_m, latest.reference.yaw_rad))
     }
@@ -684,13 +664,14 @@ impl ControllerCore {
             Some(prev) if (t - prev - self.config.dt_s).abs() < 1e-9 => self.config.dt_s,
             Some(prev) if t - prev > MAX_LAW_STEP_S => {
                 self.clamped_steps += 1;
-                let notice = Notice::warn(format!(
+                let notice = notice!(
+                    Warn,
                     "{:.3} s since the last answered odometry: the law steps {MAX_LAW_STEP_S} s, not the gap \
                      ({} such steps so far)",
                     t - prev,
                     self.clamped_steps
-                ));
-                self.throttles.clamped.say(now, notice, out);
+                );
+                out.extend(self.throttles.clamped.say(now, notice).map(Output::Notice));
                 MAX_LAW_STEP_S
             }
             Some(prev) if t > prev => t - prev,
@@ -708,7 +689,7 @@ impl ControllerCore {
                 }
             }
             Err(e) => {
-                out.push(Output::Notice(Notice::warn(format!("no command at t = {t:.3} s: {e}"))));
+                out.push(Output::Notice(notice!(Warn, "no command at t = {t:.3} s: {e}")));
             }
         }
         // References older than the one just used are no longer needed.

@@ -13,7 +13,10 @@
 pub mod controller;
 pub mod plant;
 
+use std::time::{Duration, Instant};
+
 use quad_msgs::Time;
+use ros2_common::LogSite;
 
 /// How loud a notice is (the binaries log it to `/rosout` and stderr).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,26 +36,60 @@ pub struct Notice {
     pub level: Level,
     /// What, in a sentence.
     pub text: String,
+    /// Where in the core it was said (the `/rosout` record's file, function and
+    /// line, as rclcpp's would give them).
+    pub site: LogSite,
 }
 
-impl Notice {
-    fn info(text: impl Into<String>) -> Self {
-        Self {
-            level: Level::Info,
-            text: text.into(),
+/// A [`Notice`] at `level` (`Info`, `Warn`, `Error`) with the `format!` text,
+/// said from the place it stands: `notice!(Warn, "rejected odometry: {e}")`.
+#[macro_export]
+macro_rules! notice {
+    ($level:ident, $($text:tt)+) => {
+        $crate::Notice {
+            level: $crate::Level::$level,
+            text: ::std::format!($($text)+),
+            site: ::ros2_common::log_site!(),
         }
+    };
+}
+
+/// Repeated notices of one kind are said once, then counted every this long.
+pub const NOTICE_PERIOD: Duration = Duration::from_secs(5);
+
+/// Says a notice of one kind at its first occurrence, then at most once per
+/// [`NOTICE_PERIOD`] with the count of those left unsaid since (as
+/// `RCLCPP_WARN_THROTTLE` does, plus the count), so a flood of bad input cannot
+/// flood the log: one throttle per cause.
+#[derive(Debug, Clone, Default)]
+pub struct Throttle {
+    last_said: Option<Instant>,
+    unsaid: u64,
+}
+
+impl Throttle {
+    /// The notice to say now, if any: `notice` itself the first time, then, once
+    /// [`NOTICE_PERIOD`] has passed since the last one said, `notice` with the
+    /// count of those swallowed meanwhile; `None` in between.
+    pub fn say(&mut self, now: Instant, notice: Notice) -> Option<Notice> {
+        if self
+            .last_said
+            .is_some_and(|t| now.saturating_duration_since(t) < NOTICE_PERIOD)
+        {
+            self.unsaid += 1;
+            return None;
+        }
+        let text = match std::mem::take(&mut self.unsaid) {
+            0 => notice.text,
+            n => format!("{} ({n} more like it since the last report)", notice.text),
+        };
+        self.last_said = Some(now);
+        Some(Notice { text, ..notice })
     }
-    fn warn(text: impl Into<String>) -> Self {
-        Self {
-            level: Level::Warn,
-            text: text.into(),
-        }
-    }
-    fn error(text: impl Into<String>) -> Self {
-        Self {
-            level: Level::Error,
-            text: text.into(),
-        }
+
+    /// Notices swallowed since the last one said.
+    pub fn unsaid(&self) -> u64 {
+        self.unsaid
     }
 }
 

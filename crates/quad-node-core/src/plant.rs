@@ -32,7 +32,7 @@ use quad_msgs::{
 };
 use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
 
-use crate::{stamp_key, step_stamp, Notice};
+use crate::{bounded, notice, stamp_key, step_stamp, Notice, Throttle};
 
 /// How the plant paces itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,8 +74,10 @@ pub enum CommandOutcome {
     Kept,
     /// An answer to an odometry already flown (lock-step), ignored.
     Stale,
-    /// Refused (non-finite or out-of-range rotor thrusts); counted.
-    Rejected(Notice),
+    /// Refused (non-finite or out-of-range rotor thrusts); counted, and said
+    /// in the notices, throttled (the first, then a count every
+    /// [`crate::NOTICE_PERIOD`]).
+    Rejected,
 }
 
 /// The plant's own safety net: position hold with the built-in PID.
@@ -202,6 +204,7 @@ pub struct PlantCore {
     latency: Latency,
     diverged: bool,
     rejected_commands: u64,
+    rejected_command_notices: Throttle,
     failsafe_steps: usize,
     steps_without_reference: usize,
     missed_periods: usize,
@@ -242,6 +245,7 @@ impl PlantCore {
             latency: Latency::new(),
             diverged: false,
             rejected_commands: 0,
+            rejected_command_notices: Throttle::default(),
             failsafe_steps: 0,
             steps_without_reference: 0,
             missed_periods: 0,
@@ -314,8 +318,14 @@ impl PlantCore {
             Ok(t) => t,
             Err(e) => {
                 self.rejected_commands += 1;
-                let notice = Notice::warn(format!("rejected command #{}: {e}", self.rejected_commands));
-                return (CommandOutcome::Rejected(notice), Vec::new());
+                let notice = notice!(
+                    Warn,
+                    "rejected command #{}: {}",
+                    self.rejected_commands,
+                    bounded(&e.to_string())
+                );
+                let said = self.rejected_command_notices.say(now, notice);
+                return (CommandOutcome::Rejected, said.into_iter().collect());
             }
         };
         match self.config.timing {
@@ -350,19 +360,18 @@ impl PlantCore {
             Some((actuation, _)) => {
                 if self.failsafe.active {
                     self.failsafe.release();
-                    notices.push(Notice::info(format!(
-                        "commands are back at t = {t:.3} s: failsafe released"
-                    )));
+                    notices.push(notice!(Info, "commands are back at t = {t:.3} s: failsafe released"));
                 }
                 actuation
             }
             None => {
                 if !self.failsafe.active {
                     self.failsafe.active = true;
-                    notices.push(Notice::warn(format!(
+                    notices.push(notice!(
+                        Warn,
                         "no valid command for {} s at t = {t:.3} s: failsafe position hold",
                         self.config.command_timeout_s
-                    )));
+                    ));
                 }
                 self.failsafe_steps += 1;
                 let state = *self.flight.state();
@@ -438,7 +447,7 @@ impl PlantCore {
         let mut notices = Vec::new();
         if !state.is_finite() || tilt_rad(&state.attitude) > std::f64::consts::FRAC_PI_2 {
             self.diverged = true;
-            notices.push(Notice::error(format!("the vehicle is lost at t = {:.3} s", self.t_s())));
+            notices.push(notice!(Error, "the vehicle is lost at t = {:.3} s", self.t_s()));
         }
         if self.config.record_reference {
             self.pending.push_back(sample);
@@ -468,10 +477,12 @@ impl PlantCore {
             let sample = sample.with_reference(reference);
             if sample.error_m > self.config.scenario.metrics.divergence_error_m && !self.diverged {
                 self.diverged = true;
-                notices.push(Notice::error(format!(
+                notices.push(notice!(
+                    Error,
                     "the vehicle is lost at t = {:.3} s: {:.2} m from the reference",
-                    sample.t_s, sample.error_m
-                )));
+                    sample.t_s,
+                    sample.error_m
+                ));
             }
             self.recorder.record_sample(&sample);
             self.finished.push(sample);
@@ -618,11 +629,41 @@ mod tests {
         assert_eq!(plant.steps(), 0);
         command.header.stamp = plant.stamp();
         command.rotor_thrusts_n[2] = f64::NAN;
-        assert!(matches!(plant.on_command(&command, now).0, CommandOutcome::Rejected(_)));
+        let (outcome, notices) = plant.on_command(&command, now);
+        assert_eq!(outcome, CommandOutcome::Rejected);
+        assert_eq!(notices.len(), 1, "the first refusal is said: {notices:?}");
         command.rotor_thrusts_n[2] = hover;
         assert_eq!(plant.on_command(&command, now).0, CommandOutcome::Stepped);
         assert_eq!(plant.steps(), 1);
         assert_eq!(plant.finish().rejected_commands, 1);
+    }
+
+    #[test]
+    fn a_flood_of_bad_commands_is_said_once_then_counted_every_period() {
+        let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
+        let t0 = Instant::now();
+        let command = RotorCommand {
+            header: quad_msgs::Header::new(plant.stamp(), &"x".repeat(1_000_000)),
+            rotor_thrusts_n: [f64::NAN; 4],
+            ..RotorCommand::default()
+        };
+        let mut said = Vec::new();
+        // 10,000 refusals a second for 12 s.
+        for k in 0..120_000u64 {
+            let (outcome, notices) = plant.on_command(&command, t0 + Duration::from_micros(100 * k));
+            assert_eq!(outcome, CommandOutcome::Rejected);
+            said.extend(notices);
+        }
+        // At 0 s, 5 s and 10 s: the first, then two reports with the count.
+        assert_eq!(said.len(), 3, "{said:?}");
+        assert!(said[0].text.starts_with("rejected command #1:"), "{}", said[0].text);
+        assert!(said[1].text.contains("(49999 more like it"), "{}", said[1].text);
+        assert!(said[2].text.contains("(49999 more like it"), "{}", said[2].text);
+        assert!(said.iter().all(|n| n.text.len() < 1_000), "bounded lines");
+        // Said from where the core decided it (the /rosout record's site).
+        assert_eq!(said[0].site.function, "quad_node_core::plant::PlantCore::on_command");
+        assert!(said[0].site.file.ends_with("plant.rs"), "{:?}", said[0].site);
+        assert_eq!(plant.finish().rejected_commands, 120_000);
     }
 
     #[test]

@@ -34,14 +34,14 @@ pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenari
     Ok((path, scenario))
 }
 
-/// Logs a core's notice to `/rosout` and stderr.
+/// Logs a core's notice to `/rosout` and stderr, from where the core said it.
 pub fn log_notice(node: &Node, notice: &Notice) {
     let level = match notice.level {
         Level::Info => LogLevel::Info,
         Level::Warn => LogLevel::Warn,
         Level::Error => LogLevel::Error,
     };
-    ros2_edge::log(node, level, &notice.text);
+    ros2_edge::log_at(node, level, &notice.text, &notice.site);
 }
 
 /// A node's `--help`: what it does, then its parameters from the declarations

@@ -106,7 +106,7 @@ impl Watch {
             Err(e @ DdsThreadsStopped::Discovery) => {
                 if !self.discovery_loss_logged {
                     self.discovery_loss_logged = true;
-                    crate::log(node, ros2_client::log::LogLevel::Error, &format!("{e}; {carrying_on}"));
+                    crate::log!(node, ros2_client::log::LogLevel::Error, &format!("{e}; {carrying_on}"));
                 }
                 Ok(())
             }

@@ -32,7 +32,8 @@ use std::collections::BTreeMap;
 use anyhow::{anyhow, bail, Context as _};
 use ros2_client::dds::rustdds::Topic;
 use ros2_client::log::LogLevel;
-use ros2_client::{rosout, MessageTypeName, Name, Node, NodeName, ParameterValue, Publisher, QosProfile, Subscription};
+use ros2_client::rosout::RosoutRaw as _;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, ParameterValue, Publisher, QosProfile, Subscription};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
@@ -40,6 +41,7 @@ pub use args::RosArgs;
 pub use params::{Constraint, Mutability, ParameterSet, Refusal};
 pub use ros2_client;
 pub use ros2_common::RosMessageType as RosMessage;
+pub use ros2_common::{log_site, node_logger_name, LogSite};
 
 /// `ROS_DOMAIN_ID` from the environment (ros2-client 0.12 does not read it): 0
 /// when unset, an error when it is not a number in 0..=232.
@@ -60,11 +62,46 @@ pub fn domain_id_from_env() -> anyhow::Result<u16> {
     }
 }
 
-/// Logs to `/rosout` and to stderr (ros2-client's own copy goes to `tracing`,
-/// which these binaries do not install).
+/// Logs to `/rosout` and to stderr, with the site of the call (file, function,
+/// line): `log!(node, LogLevel::Warn, &text)`. See [`log_at`].
+#[macro_export]
+macro_rules! log {
+    ($node:expr, $level:expr, $message:expr $(,)?) => {
+        $crate::log_at($node, $level, $message, &$crate::log_site!())
+    };
+}
+
+/// Logs to `/rosout` and to stderr, said to come from the caller's file and
+/// line (the function is not known here: [`log!`](crate::log!) knows it).
+#[track_caller]
 pub fn log(node: &Node, level: LogLevel, message: &str) {
-    eprintln!("[{:?}] [{}] {message}", level, node.fully_qualified_name());
-    rosout!(*node, level, "{}", message);
+    let caller = std::panic::Location::caller();
+    let site = LogSite {
+        file: caller.file(),
+        function: "",
+        line: caller.line(),
+    };
+    log_at(node, level, message, &site);
+}
+
+/// Logs `message` to `/rosout` and to stderr (ros2-client's own copy goes to
+/// `tracing`, which these binaries do not install) as an rclcpp node would:
+/// the logger name rcl gives the node (`uav9.reference` for `/uav9/reference`,
+/// so two vehicles' records stay apart; ros2-client 0.12's `rosout!` gives the
+/// bare node name) and the `site` of the call (its `rosout!` gives the file and
+/// line of the wrapper that calls it, and `<unknown_func>`).
+pub fn log_at(node: &Node, level: LogLevel, message: &str, site: &LogSite) {
+    eprintln!("[{level:?}] [{}] {message}", node.fully_qualified_name());
+    let logger = node_logger_name(node.namespace(), node.base_name());
+    node.rosout_raw(
+        ros2_client::builtin_interfaces::Time::now(),
+        level,
+        &logger,
+        message,
+        site.file,
+        site.function,
+        site.line,
+    );
 }
 
 /// Who this node is and what it was told at start-up.

@@ -28,8 +28,6 @@ use ros2_client::qos::WhenFull;
 use ros2_client::{Node, Publisher, QosProfile, WriteError};
 use serde::Serialize;
 
-use crate::log;
-
 /// What to do with a sample the writer's window has no room for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WhenRefused {
@@ -146,7 +144,7 @@ impl<M: Serialize> ResilientPublisher<M> {
         } else {
             format!("{what}: the writer's window is full (a reader has not acknowledged for a long time): waiting")
         };
-        log(node, LogLevel::Warn, &message);
+        crate::log!(node, LogLevel::Warn, &message);
     }
 
     /// Drops the DDS writer and makes a new one on the same topic with the same
@@ -162,7 +160,7 @@ impl<M: Serialize> ResilientPublisher<M> {
         self.replacements += 1;
         self.refused_since = None;
         self.last_warning = None;
-        log(
+        crate::log!(
             node,
             LogLevel::Warn,
             &format!(

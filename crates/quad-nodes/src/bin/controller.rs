@@ -90,7 +90,7 @@ async fn run() -> anyhow::Result<()> {
     let (changes_tx, mut changes) = tokio::sync::mpsc::unbounded_channel();
     let mut session = Session::open(&setup, &parameters, Some(changes_tx.clone()))?;
     let mut endpoints = Endpoints::open(&setup, &mut session)?;
-    log(&session.node, LogLevel::Info, &format!("flying {kind}"));
+    log!(&session.node, LogLevel::Info, &format!("flying {kind}"));
 
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
@@ -132,9 +132,9 @@ async fn run() -> anyhow::Result<()> {
                         reconnection.delay_s()
                     ),
                 };
-                log(&session.node, LogLevel::Warn, &message);
+                log!(&session.node, LogLevel::Warn, &message);
             }
-            Err(e) => log(
+            Err(e) => log!(
                 &session.node,
                 LogLevel::Error,
                 &format!(
@@ -185,7 +185,7 @@ async fn fly(
             Some(change) = changes.recv() => match law_change(change, parameters) {
                 Ok(change) => core.change_law(change),
                 Err(e) => {
-                    log(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
+                    log!(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
                     Vec::new()
                 }
             },

@@ -15,7 +15,7 @@ use futures::{FutureExt as _, StreamExt};
 
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
-use quad_node_core::plant::{CommandOutcome, FlightSummary, PlantConfig, PlantCore, Timing};
+use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing};
 use quad_node_core::Notice;
 use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
@@ -221,7 +221,7 @@ async fn fly(
     let dt = scenario.dt_s;
     let realtime = core.timing() == Timing::RealTime;
     let record_reference = core.records_reference();
-    log(
+    log!(
         node,
         LogLevel::Info,
         &format!(
@@ -259,7 +259,7 @@ async fn fly(
                 // flight waiting for ever, and a real-time one on its failsafe,
                 // unseen: stop with the report of what was flown, and an error.
                 if let Err(e) = health.check(node, "flying on with the peers matched so far") {
-                    log(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {:.3} s", core.t_s()));
+                    log!(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {:.3} s", core.t_s()));
                     run.dds_stopped = Some(e);
                     run.interrupted = true;
                     break;
@@ -267,10 +267,8 @@ async fn fly(
             }
             Some(received) = commands.next() => {
                 if let Ok((command, _)) = received {
-                    let (outcome, notices) = core.on_command(&command, Instant::now());
-                    if let CommandOutcome::Rejected(n) = outcome {
-                        log_notice(node, &n);
-                    }
+                    // A refusal is in the notices, throttled by the core.
+                    let (_, notices) = core.on_command(&command, Instant::now());
                     say(node, notices);
                 }
             }

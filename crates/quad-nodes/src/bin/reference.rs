@@ -64,7 +64,7 @@ async fn run() -> anyhow::Result<()> {
     )?;
     let clock_sub = setup.subscription::<Clock>(node, "/clock", qos::reliable())?;
     let node = &mut session.node;
-    log(
+    log!(
         node,
         LogLevel::Info,
         &format!("publishing `{}` ahead of /clock by {lookahead} steps", scenario.name),
@@ -88,7 +88,7 @@ async fn run() -> anyhow::Result<()> {
                     // Without its event loop the participant is deaf: stop, loudly,
                     // so whoever runs the node restarts it.
                     if let Err(e) = health.check(node, "publishing on to the peers matched so far") {
-                        log(node, LogLevel::Error, &format!("{e}: stopping"));
+                        log!(node, LogLevel::Error, &format!("{e}: stopping"));
                         stopped = Some(e);
                         break;
                     }
@@ -116,7 +116,7 @@ async fn run() -> anyhow::Result<()> {
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
                         let msg = reference_to_msg(stamp, &scenario.trajectory.reference(tj));
                         if let Err(e) = reference_pub.publish(node, msg) {
-                            log(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
+                            log!(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
                         }
                     }
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));

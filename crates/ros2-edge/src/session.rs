@@ -23,6 +23,15 @@ pub type ParameterChange = (String, ParameterValue);
 /// every session the node opens, so a live change survives a re-connection.
 pub type SharedParameters = Arc<Mutex<ParameterSet>>;
 
+/// The largest sample, in bytes, that the nodes' readers keep (our patch of
+/// rustdds 0.15.1, `set_max_received_sample_bytes`): a larger one is
+/// acknowledged and dropped unread. Every message the nodes read is under 2 kB
+/// (an odometry is about 700 bytes, a parameter request of a whole `gains`
+/// group about 1 kB); without a bound a reader keeps up to its history depth of
+/// any size (the controller's `reference` reader 2,000 of them: 2 GB of 1 MB
+/// messages), and the controller's RSS grew by 35 MB with 35 such messages.
+pub const MAX_RECEIVED_SAMPLE_BYTES: usize = 64 * 1024;
+
 /// One participant, one node, its spinner.
 pub struct Session {
     /// The node: make publishers and subscriptions on it.
@@ -45,6 +54,7 @@ impl Session {
         parameters: &SharedParameters,
         changes: Option<UnboundedSender<ParameterChange>>,
     ) -> anyhow::Result<Self> {
+        ros2_client::dds::rustdds::set_max_received_sample_bytes(MAX_RECEIVED_SAMPLE_BYTES);
         let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
             .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", setup.domain_id))?;
         // ros2-client 0.12 runs the validator and the set action on each declared

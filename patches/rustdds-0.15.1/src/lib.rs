@@ -224,6 +224,9 @@ pub use dds::{
   typedesc::TypeDesc,
   with_key::{datareader::SelectByKey, WriteOptions, WriteOptionsBuilder},
 };
+/// Bounds the samples that Readers of user-defined topics keep (patched in
+/// this tree; see the README).
+pub use rtps::reader::set_max_received_sample_bytes;
 /// Needed to specify serialized data representation in case it is other than
 /// CDR.
 pub use serialization::RepresentationIdentifier;

@@ -58,6 +58,27 @@ use crate::{
 };
 #[cfg(feature = "security")]
 use super::Submessage;
+
+/// The largest sample (serialized payload, bytes) a Reader of a user-defined
+/// topic keeps; see [`set_max_received_sample_bytes`].
+static MAX_RECEIVED_SAMPLE_BYTES: std::sync::atomic::AtomicUsize =
+  std::sync::atomic::AtomicUsize::new(usize::MAX);
+
+/// Bounds the samples that Readers of user-defined topics keep, process-wide:
+/// a DATA or DATA_FRAG whose sample is larger than `bytes` is counted as
+/// received (a Reliable Writer is acknowledged and stops resending it) but is
+/// neither reassembled nor stored. Without a bound, a peer can make a Reader
+/// hold up to its history depth of arbitrarily large samples (a KEEP_LAST 2000
+/// Reader, 2000 samples of 1 MB each) for as long as no newer samples push them
+/// out. The default is no bound. Discovery (built-in) Readers are not affected.
+pub fn set_max_received_sample_bytes(bytes: usize) {
+  MAX_RECEIVED_SAMPLE_BYTES.store(bytes, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn max_received_sample_bytes() -> usize {
+  MAX_RECEIVED_SAMPLE_BYTES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 #[cfg(feature = "security")]
 use crate::security::{security_plugins::SecurityPluginsHandle, SecurityResult};
 #[cfg(not(feature = "security"))]
@@ -633,6 +654,15 @@ impl Reader {
       write_options_b = write_options_b.related_sample_identity(related_sample_identity);
     }
 
+    // An oversized sample is not reassembled: that alone would allocate its
+    // whole declared size.
+    if writer_guid.entity_id.entity_kind.is_user_defined()
+      && datafrag.data_size as usize > max_received_sample_bytes()
+    {
+      self.drop_oversized(writer_guid, seq_num, receive_timestamp, datafrag.data_size as usize);
+      return;
+    }
+
     // Feed to fragment assembler ...
     let writer_seq_num = datafrag.writer_sn; // for borrow checker
     let completed_dds_data = self
@@ -726,6 +756,12 @@ impl Reader {
       self.reliability,
       self.like_stateless,
     );
+    if writer_guid.entity_id.entity_kind.is_user_defined()
+      && dds_data.payload_size() > max_received_sample_bytes()
+    {
+      self.drop_oversized(writer_guid, writer_sn, receive_timestamp, dds_data.payload_size());
+      return;
+    }
     if !self.like_stateless {
       let my_entity_id = self.my_guid.entity_id; // to please borrow checker
       if let Some(writer_proxy) = self.matched_writer_mut(writer_guid) {
@@ -773,6 +809,42 @@ impl Reader {
     self.seqnum_instant_map.insert(writer_sn, receive_timestamp);
 
     self.notify_cache_change();
+  }
+
+  // A sample over max_received_sample_bytes(): marked received, so that a
+  // Reliable Writer is acknowledged and the samples after it are handed over,
+  // but not stored.
+  fn drop_oversized(
+    &mut self,
+    writer_guid: GUID,
+    writer_sn: SequenceNumber,
+    receive_timestamp: Timestamp,
+    size: usize,
+  ) {
+    debug!(
+      "Dropping a sample of {size} bytes from {writer_guid:?} seq={writer_sn:?} topic={:?}: over {} bytes",
+      self.topic_name,
+      max_received_sample_bytes()
+    );
+    if self.like_stateless {
+      return;
+    }
+    let reliable = self.reliability != policy::Reliability::BestEffort;
+    let Some(writer_proxy) = self.matched_writer_mut(writer_guid) else {
+      return;
+    };
+    if writer_proxy.should_ignore_change(writer_sn) {
+      return;
+    }
+    writer_proxy.received_changes_add(writer_sn, receive_timestamp);
+    let ackable_before = writer_proxy.all_ackable_before();
+    if reliable {
+      self
+        .acquire_the_topic_cache_guard()
+        .mark_reliably_received_before(writer_guid, ackable_before);
+      // Samples that waited behind this one may be taken now.
+      self.notify_cache_change();
+    }
   }
 
   fn data_to_dds_data(

@@ -9,10 +9,12 @@
 #    changed) a virtual environment at $REPO/.venv-harness with the exact pins of
 #    tests/harness/requirements.txt (no dependency resolution: the file lists the
 #    whole closure).
-# 2. Builds msgs/quadrotor_msgs with plain cmake against the wheels and installs it
-#    into the venv prefix (see /work/shared/docs/ros2-python-setup.md); rebuilt when
-#    anything under msgs/ changed (or the venv was re-created). Afterwards
-#    `from quadrotor_msgs.msg import RotorCommand` works in the venv's Python with no
+# 2. Builds msgs/quadrotor_msgs and tests/harness/interfaces/tf2_msgs (TFMessage:
+#    tf2_msgs has no PyPI wheel) with plain cmake against the wheels and installs
+#    them into the venv prefix (see /work/shared/docs/ros2-python-setup.md); each
+#    rebuilt when anything under it changed (or the venv was re-created).
+#    Afterwards `from quadrotor_msgs.msg import RotorCommand` and
+#    `from tf2_msgs.msg import TFMessage` work in the venv's Python with no
 #    further environment set-up.
 # 3. Prints the venv path on stdout (and nothing else there; progress goes to stderr).
 #
@@ -27,8 +29,6 @@ VENV="$REPO/.venv-harness"
 REQUIREMENTS="$HERE/requirements.txt"
 MSGS="$REPO/msgs/quadrotor_msgs"
 PYTHON="${PYTHON:-python3}"
-MSGS_STAMP="$VENV/.quadrotor-msgs-sha256"
-BUILD="$VENV/.build/quadrotor_msgs"
 # shellcheck source=scripts/lib/venv.sh
 source "$REPO/scripts/lib/venv.sh"
 
@@ -61,59 +61,69 @@ fi
 # empy is published as an sdist only (pure Python); everything else must be a wheel.
 pinned_venv "$VENV" "$REQUIREMENTS" "$PYTHON" --no-binary=empy
 
-# --- 2. msgs/quadrotor_msgs, keyed on every file under it -----------------------
-# (and on this script, whose cmake flags shape the build).
-want_msgs_hash="$(
-    {
-        cd "$MSGS"
-        find . -type f -print0 | LC_ALL=C sort -z | xargs -0 sha256sum
-        sha256sum <"$HERE/setup_env.sh"
-    } | sha256sum | cut -d' ' -f1
-)"
-have_msgs_hash=""
-if [[ -f "$MSGS_STAMP" ]]; then
-    have_msgs_hash="$(cat "$MSGS_STAMP")"
-fi
-if [[ "$have_msgs_hash" != "$want_msgs_hash" ]]; then
-    log "building $MSGS into $VENV"
-    rm -f "$MSGS_STAMP"
+# --- 2. the interface packages, each keyed on every file under it --------------
+# (and on this script, whose cmake flags shape the build): msgs/quadrotor_msgs,
+# and tf2_msgs (TFMessage only), which has no PyPI wheel.
+#   build_interfaces NAME SOURCE_DIR 'python import check'
+build_interfaces() {
+    local name="$1" src="$2" check="$3"
+    local stamp="$VENV/.$name-sha256" build="$VENV/.build/$name" want have=""
+    want="$(
+        {
+            cd "$src"
+            find . -type f -print0 | LC_ALL=C sort -z | xargs -0 sha256sum
+            sha256sum <"$HERE/setup_env.sh"
+        } | sha256sum | cut -d' ' -f1
+    )"
+    if [[ -f "$stamp" ]]; then
+        have="$(cat "$stamp")"
+    fi
+    if [[ "$have" == "$want" ]]; then
+        return 0
+    fi
+    log "building $src into $VENV"
+    rm -f "$stamp"
     # Remove what the previous build installed, so a deleted message does not linger.
-    if [[ -f "$BUILD/install_manifest.txt" ]]; then
+    if [[ -f "$build/install_manifest.txt" ]]; then
         while IFS= read -r file; do
             rm -f -- "$file"
-        done <"$BUILD/install_manifest.txt"
+        done <"$build/install_manifest.txt"
     fi
-    rm -rf "$BUILD"
-    mkdir -p "$(dirname "$BUILD")"
+    rm -rf "$build"
+    mkdir -p "$(dirname "$build")"
     (
         export PATH="$VENV/bin:$PATH"
         export AMENT_PREFIX_PATH="$VENV"
         export CMAKE_PREFIX_PATH="$VENV"
-        cmake -S "$MSGS" -B "$BUILD" \
+        cmake -S "$src" -B "$build" \
             -DPython3_EXECUTABLE="$VENV/bin/python" \
             -DBUILD_TESTING=OFF \
             -DCMAKE_BUILD_TYPE=Release \
-            -DCMAKE_INSTALL_PREFIX="$VENV" >"$BUILD.configure.log" 2>&1 ||
+            -DCMAKE_INSTALL_PREFIX="$VENV" >"$build.configure.log" 2>&1 ||
             {
-                cat "$BUILD.configure.log" >&2
+                cat "$build.configure.log" >&2
                 exit 1
             }
-        cmake --build "$BUILD" --parallel "$(nproc 2>/dev/null || echo 2)" >"$BUILD.build.log" 2>&1 ||
+        cmake --build "$build" --parallel "$(nproc 2>/dev/null || echo 2)" >"$build.build.log" 2>&1 ||
             {
-                tail -n 60 "$BUILD.build.log" >&2
+                tail -n 60 "$build.build.log" >&2
                 exit 1
             }
-        cmake --install "$BUILD" >"$BUILD.install.log" 2>&1 ||
+        cmake --install "$build" >"$build.install.log" 2>&1 ||
             {
-                cat "$BUILD.install.log" >&2
+                cat "$build.install.log" >&2
                 exit 1
             }
-    ) || die "building msgs/quadrotor_msgs failed (logs: $BUILD.*.log)"
+    ) || die "building $name failed (logs: $build.*.log)"
     # The import must work with no environment set-up at all.
     env -u AMENT_PREFIX_PATH -u CMAKE_PREFIX_PATH -u LD_LIBRARY_PATH -u PYTHONPATH \
-        "$VENV/bin/python" -c 'from quadrotor_msgs.msg import RotorCommand, TrajectoryReference, ControllerStatus' ||
-        die "quadrotor_msgs was built but does not import from $VENV/bin/python"
-    echo "$want_msgs_hash" >"$MSGS_STAMP"
-fi
+        "$VENV/bin/python" -c "$check" ||
+        die "$name was built but does not import from $VENV/bin/python"
+    echo "$want" >"$stamp"
+}
+
+build_interfaces quadrotor_msgs "$MSGS" \
+    'from quadrotor_msgs.msg import RotorCommand, TrajectoryReference, ControllerStatus'
+build_interfaces tf2_msgs "$HERE/interfaces/tf2_msgs" 'from tf2_msgs.msg import TFMessage'
 
 echo "$VENV"

@@ -80,17 +80,23 @@ pub struct Mixer {
     max_thrust_n: f64,
 }
 
+/// The rotor centres (x, y) in the body frame (FLU), m, rotors 1..4 in the
+/// numbering above; every rotor is in the body's x-y plane.
+pub fn rotor_positions_m(params: &VehicleParams) -> [(f64, f64); 4] {
+    let l = params.arm_length_m;
+    match params.frame {
+        FrameConfig::X => {
+            let d = l / std::f64::consts::SQRT_2;
+            [(d, -d), (-d, d), (d, d), (-d, -d)]
+        }
+        FrameConfig::Plus => [(l, 0.0), (-l, 0.0), (0.0, l), (0.0, -l)],
+    }
+}
+
 impl Mixer {
     /// Builds the mixer for the vehicle's frame configuration.
     pub fn new(params: &VehicleParams) -> Self {
-        let l = params.arm_length_m;
-        let positions: [(f64, f64); 4] = match params.frame {
-            FrameConfig::X => {
-                let d = l / std::f64::consts::SQRT_2;
-                [(d, -d), (-d, d), (d, d), (-d, -d)]
-            }
-            FrameConfig::Plus => [(l, 0.0), (-l, 0.0), (0.0, l), (0.0, -l)],
-        };
+        let positions = rotor_positions_m(params);
         // +1: counter-clockwise from above (reaction moment -k T); -1: clockwise.
         let spin = [1.0, 1.0, -1.0, -1.0];
         let k = params.yaw_moment_per_thrust_m;

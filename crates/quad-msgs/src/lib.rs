@@ -5,9 +5,11 @@
 //!
 //! - [`std_types`]: serde mirrors of the standard ROS 2 messages the nodes use
 //!   (`builtin_interfaces/Time`, `std_msgs/Header`, the `geometry_msgs` they need,
-//!   `nav_msgs/Odometry`, `rosgraph_msgs/Clock`);
+//!   `nav_msgs/Odometry`, `rosgraph_msgs/Clock`, `tf2_msgs/TFMessage`);
 //! - [`quadrotor`]: mirrors of this project's `msgs/quadrotor_msgs` package
 //!   ([`RotorCommand`], [`TrajectoryReference`], [`ControllerStatus`]);
+//! - [`tf`]: the vehicle's tf2 frames (`odom -> base_link`, the rotors) and
+//!   their `frame_prefix`;
 //! - [`convert`]: the conversions at the node boundary, which reject non-finite
 //!   values, absurd magnitudes and wrong frames ([`InputError`] names the field).
 //!
@@ -24,6 +26,7 @@
 pub mod convert;
 pub mod quadrotor;
 pub mod std_types;
+pub mod tf;
 
 pub use convert::{
     flight_state_from_odometry, frame_matches, limits_from_command, odometry_from_state, reference_from_msg,
@@ -33,8 +36,8 @@ pub use convert::{
 };
 pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
 pub use std_types::{
-    Clock, Header, Odometry, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
-    TwistWithCovariance, Vector3,
+    Clock, Header, Odometry, Path, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, TFMessage, Time,
+    Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,
 };
 
 pub use ros2_common::RosMessageType;

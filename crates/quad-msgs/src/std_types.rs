@@ -224,6 +224,42 @@ pub struct Clock {
     pub clock: Time,
 }
 
+/// `geometry_msgs/msg/Transform`: where a child frame is in its parent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Transform {
+    /// The child frame's origin in the parent frame, m.
+    pub translation: Vector3,
+    /// Rotation from the child frame to the parent frame.
+    pub rotation: Quaternion,
+}
+
+/// `geometry_msgs/msg/TransformStamped`: one edge of the tf2 tree.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TransformStamped {
+    /// `stamp`: when the transform holds; `frame_id`: the parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// The child frame in the parent frame.
+    pub transform: Transform,
+}
+
+/// `tf2_msgs/msg/TFMessage`: what `/tf` and `/tf_static` carry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TFMessage {
+    /// The transforms, each stamped.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// `nav_msgs/msg/Path`: poses in `header.frame_id`, oldest first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Path {
+    /// `stamp`: the newest pose's; `frame_id`: the frame of every pose.
+    pub header: Header,
+    /// The poses.
+    pub poses: Vec<PoseStamped>,
+}
+
 crate::ros_message_types! {
     Time => "builtin_interfaces",
     Header => "std_msgs",
@@ -237,6 +273,10 @@ crate::ros_message_types! {
     TwistWithCovariance => "geometry_msgs",
     Odometry => "nav_msgs",
     Clock => "rosgraph_msgs",
+    Transform => "geometry_msgs",
+    TransformStamped => "geometry_msgs",
+    TFMessage => "tf2_msgs",
+    Path => "nav_msgs",
 }
 
 impl From<nalgebra::Vector3<f64>> for Vector3 {

@@ -260,7 +260,13 @@ struct Mirror {
 }
 
 fn mirror<T: RosMessageType + Serialize + Default>() -> Mirror {
-    let shape = T::default().serialize(Reflect).expect("a ROS-shaped type");
+    mirror_of(&T::default())
+}
+
+/// The mirror of `value`: for a type with a sequence, a value with an element in
+/// it (the element type of an empty sequence cannot be seen).
+fn mirror_of<T: RosMessageType + Serialize>(value: &T) -> Mirror {
+    let shape = value.serialize(Reflect).expect("a ROS-shaped type");
     let Shape::Struct(rust_name, _) = shape else {
         panic!("{} does not serialise as a struct", T::NAME);
     };
@@ -285,6 +291,15 @@ fn all_mirrors() -> Vec<Mirror> {
         mirror::<TwistWithCovariance>(),
         mirror::<Odometry>(),
         mirror::<Clock>(),
+        mirror::<Transform>(),
+        mirror::<TransformStamped>(),
+        mirror_of(&TFMessage {
+            transforms: vec![TransformStamped::default()],
+        }),
+        mirror_of(&Path {
+            poses: vec![PoseStamped::default()],
+            ..Path::default()
+        }),
         mirror::<RotorCommand>(),
         mirror::<TrajectoryReference>(),
         mirror::<ControllerStatus>(),
@@ -376,7 +391,7 @@ fn parse_msg(package: &str, text: &str) -> Vec<(String, String)> {
 /// The ROS 2 Jazzy definitions of the standard types (fields only; the comments
 /// of the originals are left out). Checked against the installed wheels' `share/`
 /// `.msg` files when this test was written.
-const STANDARD_DEFINITIONS: [(&str, &str); 12] = [
+const STANDARD_DEFINITIONS: [(&str, &str); 16] = [
     ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
     ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
@@ -392,6 +407,13 @@ const STANDARD_DEFINITIONS: [(&str, &str); 12] = [
         "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
     ),
     ("rosgraph_msgs/Clock", "builtin_interfaces/Time clock\n"),
+    ("geometry_msgs/Transform", "Vector3 translation\nQuaternion rotation\n"),
+    (
+        "geometry_msgs/TransformStamped",
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    ),
+    ("tf2_msgs/TFMessage", "geometry_msgs/TransformStamped[] transforms\n"),
+    ("nav_msgs/Path", "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n"),
 ];
 
 fn quadrotor_msg_dir() -> PathBuf {

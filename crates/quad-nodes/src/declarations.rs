@@ -98,6 +98,41 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         "subscribe `reference` to compute the tracking figures",
     )
     .declare(
+        "publish_clock",
+        Boolean(true),
+        Mutability::StartUp,
+        Constraint::Any,
+        "publish /clock (one clock authority: with several vehicles on one domain, false on all plants but one)",
+    )
+    .declare(
+        "publish_tf",
+        Boolean(true),
+        Mutability::StartUp,
+        Constraint::Any,
+        "publish /tf (odom -> base_link at the odometry rate) and /tf_static (base_link -> rotor_1..4)",
+    )
+    .declare(
+        "frame_prefix",
+        Text(String::new()),
+        Mutability::StartUp,
+        Constraint::Any,
+        "tf2 prefix of the vehicle's frames (uav1: uav1/odom, uav1/base_link) on odom, /tf and /tf_static",
+    )
+    .declare(
+        "path_every_steps",
+        Integer(100),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 1, max: 100_000 },
+        "flown_path and reference_path (nav_msgs/Path) keep a pose every this many steps (100: 10 Hz at dt 1 ms)",
+    )
+    .declare(
+        "path_max_poses",
+        Integer(500),
+        Mutability::StartUp,
+        Constraint::IntegerRange { min: 0, max: 10_000 },
+        "the longest flown_path and reference_path, poses (the oldest go first; 0: no paths)",
+    )
+    .declare(
         "linger_s",
         Double(2.0),
         Mutability::StartUp,

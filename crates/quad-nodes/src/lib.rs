@@ -8,6 +8,7 @@
 //! written; `--help` comes from them) and the scenario the nodes fly.
 
 pub mod declarations;
+pub mod frames;
 pub mod output;
 
 use anyhow::Context as _;

@@ -21,3 +21,16 @@ pub fn reliable_with_depth(depth: usize) -> QosProfile {
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth })
 }
+
+/// What tf2_ros's `DynamicBroadcasterQoS` is (`rclcpp::QoS(100)`): reliable,
+/// keep-last 100, volatile; for `/tf`.
+pub fn tf() -> QosProfile {
+    reliable_with_depth(100)
+}
+
+/// What tf2_ros's `StaticBroadcasterQoS` is: reliable, keep-last 1,
+/// transient-local, so a listener that starts later still gets the fixed
+/// frames; for `/tf_static`.
+pub fn tf_static() -> QosProfile {
+    reliable_with_depth(1).durability(Durability::TransientLocal)
+}

@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::anyhow;
+use ros2_client::dds::rustdds::{DomainParticipant, RTPSEntity as _};
 use ros2_client::node_options::ParameterDescriber;
 use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, ParameterValue};
 use tokio::sync::mpsc::UnboundedSender;
@@ -40,6 +41,20 @@ pub struct Session {
     announcer: Option<tokio::task::AbortHandle>,
     // Last, so the participant goes after everything made from it.
     _context: Context,
+}
+
+/// Writers of the ROS topic `topic` (absolute, `/clock`) that other
+/// participants have announced. ros2-client 0.12's `Node::publisher_count`
+/// counts what rustdds discovered, which can include this participant's own
+/// writers (its announcements come back over multicast).
+pub fn other_writers(participant: &DomainParticipant, topic: &str) -> usize {
+    let dds_name = format!("rt{topic}");
+    let own = participant.guid().prefix;
+    participant
+        .discovered_writers()
+        .iter()
+        .filter(|w| w.publication_topic_data.topic_name == dds_name && w.writer_proxy.remote_writer_guid.prefix != own)
+        .count()
 }
 
 /// A parameter validator or set action, as ros2-client 0.12 takes them.
@@ -129,6 +144,11 @@ impl Session {
             announcer,
             _context: context,
         })
+    }
+
+    /// The session's DDS participant (a handle: it lives as long as the session).
+    pub fn participant(&self) -> DomainParticipant {
+        self._context.domain_participant()
     }
 
     /// Stops the spinner and the announcer; dropping the session then removes

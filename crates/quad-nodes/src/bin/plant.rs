@@ -17,6 +17,7 @@ use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing};
 use quad_node_core::Notice;
+use quad_nodes::frames::{self, PathOutlet, TfOutlet};
 use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
@@ -27,7 +28,8 @@ use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
-const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock);\n        \
+const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
+                      (tf2_msgs/TFMessage), flown_path and reference_path (nav_msgs/Path);\n        \
                       subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).";
 
 /// The node's own settings, beside the core's.
@@ -37,6 +39,11 @@ struct NodeConfig {
     output_dir: Option<std::path::PathBuf>,
     run_label: ControllerKind,
     linger_s: f64,
+    publish_clock: bool,
+    publish_tf: bool,
+    frame_prefix: String,
+    path_every_steps: usize,
+    path_max_poses: usize,
 }
 
 #[tokio::main(flavor = "current_thread")]
@@ -78,6 +85,11 @@ async fn run() -> anyhow::Result<()> {
             .map(Into::into),
         run_label: parameters.string("run_label")?.parse()?,
         linger_s: parameters.f64("linger_s")?,
+        publish_clock: parameters.bool("publish_clock")?,
+        publish_tf: parameters.bool("publish_tf")?,
+        frame_prefix: quad_msgs::tf::frame_prefix(&parameters.string("frame_prefix")?)?,
+        path_every_steps: usize::try_from(parameters.i64("path_every_steps")?)?,
+        path_max_poses: usize::try_from(parameters.i64("path_max_poses")?)?,
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
     let mut output = match &node_config.output_dir {
@@ -87,14 +99,54 @@ async fn run() -> anyhow::Result<()> {
 
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
+    let participant = session.participant();
     let node = &mut session.node;
     let when_refused = when_refused(timing);
     let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
-    let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
+    let clock = match node_config.publish_clock {
+        true => {
+            let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
+            Some(ResilientPublisher::new(
+                node,
+                "/clock",
+                clock_topic,
+                qos::reliable(),
+                when_refused,
+            )?)
+        }
+        false => None,
+    };
+    let tf = match node_config.publish_tf {
+        true => Some(TfOutlet::open(
+            &setup,
+            node,
+            &core.scenario().vehicle,
+            &node_config.frame_prefix,
+        )?),
+        false => None,
+    };
+    let paths = match node_config.path_max_poses {
+        0 => None,
+        max_poses => Some(PathOutlet::open(
+            &setup,
+            node,
+            &quad_msgs::tf::prefixed(&node_config.frame_prefix, quad_msgs::ODOM_FRAME),
+            frames::steps_ns(node_config.path_every_steps, core.scenario().dt_s),
+            max_poses,
+        )?),
+    };
     let mut outlets = Outlets {
         odom: ResilientPublisher::new(node, "odometry", odom_topic, qos::reliable(), when_refused)?,
-        clock: ResilientPublisher::new(node, "/clock", clock_topic, qos::reliable(), when_refused)?,
+        clock,
         clock_every_steps: node_config.clock_every_steps,
+        tf,
+        paths,
+        frame_prefix: node_config.frame_prefix.clone(),
+        clock_check: Some(ClockCheck {
+            at: Instant::now() + Duration::from_secs_f64(frames::CLOCK_CHECK_AFTER_S),
+            topic: setup.topic_name("/clock")?.to_string(),
+            participant,
+        }),
     };
     let commands: Subscription<RotorCommand> = setup.subscription(node, "command", qos::reliable())?;
     let references: Subscription<TrajectoryReference> =
@@ -171,24 +223,71 @@ fn when_refused(timing: Timing) -> WhenRefused {
     }
 }
 
-/// The plant's two writers.
+/// The plant's writers.
 struct Outlets {
     odom: ResilientPublisher<Odometry>,
-    clock: ResilientPublisher<Clock>,
+    /// `None` with `publish_clock:=false` (another plant is the clock authority).
+    clock: Option<ResilientPublisher<Clock>>,
     clock_every_steps: usize,
+    /// `None` with `publish_tf:=false`.
+    tf: Option<TfOutlet>,
+    /// `None` with `path_max_poses:=0`.
+    paths: Option<PathOutlet>,
+    frame_prefix: String,
+    /// When to look for other `/clock` writers (once).
+    clock_check: Option<ClockCheck>,
+}
+
+/// The one look for other `/clock` writers, once discovery has had time.
+struct ClockCheck {
+    at: Instant,
+    /// `/clock` as remapped.
+    topic: String,
+    participant: ros2_edge::ros2_client::dds::rustdds::DomainParticipant,
 }
 
 impl Outlets {
-    /// Publishes the current step's odometry (and `/clock` every
+    /// Publishes the current step's odometry and its `/tf` (and `/clock` every
     /// `clock_every_steps`, or always when `repeat`: a waiting plant re-sends both
     /// so a restarted reference node catches up).
     fn publish(&mut self, node: &mut Node, core: &mut PlantCore, repeat: bool) -> anyhow::Result<()> {
         let stamp = core.stamp();
-        if repeat || core.steps().is_multiple_of(self.clock_every_steps) {
-            self.clock.publish(node, Clock { clock: stamp })?;
+        if let Some(clock) = &mut self.clock {
+            if repeat || core.steps().is_multiple_of(self.clock_every_steps) {
+                clock.publish(node, Clock { clock: stamp })?;
+            }
         }
-        core.odometry_sent(Instant::now());
-        self.odom.publish(node, core.odometry())
+        let now = Instant::now();
+        self.check_clock_authority(node, now);
+        core.odometry_sent(now);
+        let mut odom = core.odometry();
+        if !self.frame_prefix.is_empty() {
+            odom.header.frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.header.frame_id);
+            odom.child_frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.child_frame_id);
+        }
+        if let Some(tf) = &mut self.tf {
+            tf.publish(node, &odom)?;
+        }
+        // Re-sends of a waiting lock-step plant are not new steps of the trail.
+        if let (Some(paths), false) = (&mut self.paths, repeat) {
+            paths.flown(node, &odom)?;
+        }
+        self.odom.publish(node, odom)
+    }
+
+    /// Once, when discovery has had time: says so when other participants
+    /// publish the `/clock` this plant publishes too (two namespaced vehicles
+    /// both on the global `/clock`: time would jump between their clocks).
+    fn check_clock_authority(&mut self, node: &Node, now: Instant) {
+        let Some(check) = &self.clock_check else { return };
+        if now < check.at {
+            return;
+        }
+        let others = ros2_edge::session::other_writers(&check.participant, &check.topic);
+        if let Some(text) = frames::clock_authority_notice(self.clock.is_some(), others, &check.topic) {
+            log!(node, LogLevel::Warn, &text);
+        }
+        self.clock_check = None;
     }
 }
 
@@ -277,6 +376,9 @@ async fn fly(
             Some(received) = references.next(), if record_reference => {
                 if let Ok((reference, _)) = received {
                     say(node, core.on_reference(&reference));
+                    if let Some(paths) = &mut outlets.paths {
+                        paths.reference(node, &reference)?;
+                    }
                 }
             }
             _ = tokio::time::sleep_until((last_publish + config.republish_period).into()), if !realtime => {
@@ -353,10 +455,15 @@ fn report(
             l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
         );
     }
+    let (clock_dropped, clock_replacements) = outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
     println!(
         "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
-         /clock writer replacements {}",
-        outlets.odom.dropped, outlets.odom.replacements, outlets.clock.dropped, outlets.clock.replacements
+         /clock writer replacements {}, dropped /tf samples {}",
+        outlets.odom.dropped,
+        outlets.odom.replacements,
+        clock_dropped,
+        clock_replacements,
+        outlets.tf.as_ref().map_or(0, TfOutlet::dropped)
     );
     println!("plant: tracking figures: {}", serde_json::to_string(&summary.metrics)?);
     if let Some(output) = output {
@@ -374,8 +481,8 @@ fn report(
             "delivery": {
                 "dropped_odometry": outlets.odom.dropped,
                 "odometry_writer_replacements": outlets.odom.replacements,
-                "dropped_clock": outlets.clock.dropped,
-                "clock_writer_replacements": outlets.clock.replacements,
+                "dropped_clock": clock_dropped,
+                "clock_writer_replacements": clock_replacements,
             },
         });
         let dir = output.finish(&core.scenario().name, &summary.metrics, run.wall_time_s, &counters)?;

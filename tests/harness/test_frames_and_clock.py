@@ -1,0 +1,188 @@
+"""The plant as a tf2 broadcaster and as the one clock authority (issue 13,
+item 7 and tf2):
+
+- `/tf` carries `odom -> base_link` for every odometry, stamped with it, equal
+  to its pose, under the `frame_prefix` (`uav1/odom`); `/tf_static` carries the
+  rotor frames transient-local, so a listener that comes later still gets them;
+  QoS as tf2_ros's broadcasters;
+- with two namespaced vehicles, only the plant left with `publish_clock` true
+  publishes `/clock`, and an rclpy `use_sim_time` node sees its time never go
+  backwards; two plants that both publish it say so at start-up, and time then
+  does jump back (which is why the parameter exists).
+"""
+
+import threading
+import time
+
+import numpy as np
+import rclpy.node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
+
+import quadharness as qh
+
+ROTORS = ["rotor_1", "rotor_2", "rotor_3", "rotor_4"]
+#: config/vehicles/f450.yaml's arm length, m.
+ARM_LENGTH_M = 0.225
+CLOCK_WARNING = "other writer(s) on /clock besides this plant"
+
+
+def tf_static_listener(ros):
+    """What tf2_ros's static listener subscribes: reliable, transient-local."""
+    got = []
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ros.node.create_subscription(TFMessage, "/tf_static", got.append, qos)
+    return got
+
+
+def test_tf_is_the_odometry_pose_and_tf_static_has_the_rotors(ros, launcher):
+    tf = ros.record(TFMessage, "/tf")
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", "duration_s:=2.0", "-p", "frame_prefix:=uav1"])
+    # Joined after the plant sent its one /tf_static sample (when it opened its
+    # writers): transient-local hands it over all the same.
+    static = tf_static_listener(ros)
+    qh.wait_until(lambda: static, 30.0, "the rotor frames on /tf_static")
+    # QoS as tf2_ros: /tf reliable volatile, /tf_static reliable transient-local.
+    for topic, durability in (("/tf", DurabilityPolicy.VOLATILE), ("/tf_static", DurabilityPolicy.TRANSIENT_LOCAL)):
+        infos = [i for i in ros.node.get_publishers_info_by_topic(topic) if i.node_name == "plant"]
+        assert infos, f"no plant publisher on {topic}"
+        assert infos[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE, topic
+        assert infos[0].qos_profile.durability == durability, topic
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    qh.wait_while_progressing(lambda: tf.count() >= report.steps + 1, tf.count, 10.0, "every /tf message")
+
+    rotors = {t.child_frame_id: t for t in static[-1].transforms}
+    assert sorted(rotors) == [f"uav1/{r}" for r in ROTORS]
+    for t in rotors.values():
+        assert t.header.frame_id == "uav1/base_link"
+        v = t.transform.translation
+        assert abs(np.hypot(v.x, v.y) - ARM_LENGTH_M) < 1e-9 and v.z == 0.0, t
+        assert t.transform.rotation.w == 1.0
+
+    # One transform per odometry, same stamp, same pose, the prefixed frames.
+    odometry = {qh.stamp_ns(m.header): m for m, _ in flight.odom.messages()}
+    transforms = [t for m, _ in tf.messages() for t in m.transforms]
+    assert len(transforms) >= report.steps
+    for t in transforms:
+        assert (t.header.frame_id, t.child_frame_id) == ("uav1/odom", "uav1/base_link")
+        odom = odometry[qh.stamp_ns(t.header)]
+        assert (odom.header.frame_id, odom.child_frame_id) == ("uav1/odom", "uav1/base_link")
+        p, q = odom.pose.pose.position, odom.pose.pose.orientation
+        v, r = t.transform.translation, t.transform.rotation
+        assert (v.x, v.y, v.z) == (p.x, p.y, p.z)
+        assert (r.x, r.y, r.z, r.w) == (q.x, q.y, q.z, q.w)
+    assert {qh.stamp_ns(t.header) for t in transforms} == set(odometry)
+
+
+class SimTimeWatcher:
+    """An rclpy node with use_sim_time, whose clock is sampled every millisecond,
+    and the /clock messages it gets: both must never go backwards."""
+
+    def __init__(self, ros):
+        self.ros = ros
+        self.node = rclpy.node.Node("sim_time_watcher", context=ros.context,
+                                    parameter_overrides=[Parameter("use_sim_time", value=True)])
+        ros.executor.add_node(self.node)
+        self.clock_msgs = []
+        self.node.create_subscription(Clock, "/clock", lambda m: self.clock_msgs.append(qh.stamp_ns(m.clock)),
+                                      qh.qos(1000))
+        self.samples = []
+        self._stop = False
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+
+    def _sample(self):
+        while not self._stop:
+            self.samples.append(self.node.get_clock().now().nanoseconds)
+            time.sleep(0.001)
+
+    def stop(self):
+        self._stop = True
+        self._thread.join(5)
+        self.ros.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+    @staticmethod
+    def backward_jumps(series) -> int:
+        a = np.asarray(series, dtype=np.int64)
+        return int((np.diff(a) < 0).sum()) if a.size > 1 else 0
+
+
+def start_realtime_vehicle(launcher, ns: str, *plant_args: str):
+    launcher.start("plant", "-r", f"__ns:={ns}", "-p", "timing_mode:=realtime", "-p", "duration_s:=6.0",
+                   "-p", "linger_s:=0.0", *plant_args, label=f"plant{ns.replace('/', '-')}")
+
+
+def test_one_plant_publishes_clock_for_two_vehicles_and_sim_time_never_goes_back(ros, launcher):
+    watcher = SimTimeWatcher(ros)
+    start_realtime_vehicle(launcher, "/uav1")
+    # The second starts seconds later, so its simulated time is seconds behind.
+    time.sleep(3.0)
+    start_realtime_vehicle(launcher, "/uav2", "-p", "publish_clock:=false")
+    ros.wait_for_nodes(["plant"], namespace="/uav2")
+    qh.wait_until(lambda: len(watcher.clock_msgs) > 300, 30.0, "/clock in the use_sim_time node")
+    time.sleep(3.0)
+    writers = {(i.node_namespace, i.node_name) for i in ros.node.get_publishers_info_by_topic("/clock")}
+    watcher.stop()
+    assert writers == {("/uav1", "plant")}, writers
+    assert SimTimeWatcher.backward_jumps(watcher.clock_msgs) == 0
+    assert SimTimeWatcher.backward_jumps(watcher.samples) == 0
+    assert max(watcher.samples) > 0, "the use_sim_time clock never moved"
+    for p in launcher.processes:
+        assert CLOCK_WARNING not in p.stderr(), p.tail()
+
+
+def test_two_plants_on_clock_say_so_and_time_jumps_back(ros, launcher):
+    watcher = SimTimeWatcher(ros)
+    start_realtime_vehicle(launcher, "/uav1")
+    time.sleep(3.0)
+    start_realtime_vehicle(launcher, "/uav2")
+    ros.wait_for_nodes(["plant"], namespace="/uav2")
+    second = launcher.processes[-1]
+    qh.wait_until(lambda: CLOCK_WARNING in second.stderr(), 30.0, "the second plant's warning",
+                  context=second.tail)
+    time.sleep(1.0)
+    watcher.stop()
+    assert SimTimeWatcher.backward_jumps(watcher.clock_msgs) > 0, "two clocks 3 s apart never jumped back"
+
+
+def test_paths_grow_decimated_and_stay_bounded(ros, launcher):
+    from nav_msgs.msg import Path
+
+    every, max_poses = 100, 10
+    flown = ros.record(Path, "flown_path")
+    reference = ros.record(Path, "reference_path")
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=[
+        "-p", "duration_s:=3.0", "-p", f"path_every_steps:={every}", "-p", f"path_max_poses:={max_poses}"])
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    odometry = {qh.stamp_ns(m.header): m for m, _ in flight.odom.messages()}
+    # A pose at steps 0, 100, ..., 3000: the last path ends at the last step.
+    last_ns = report.steps // every * every * qh.STEP_NS
+    qh.wait_until(lambda: flown.latest() is not None and qh.stamp_ns(flown.latest().header) == last_ns, 10.0,
+                  "the last flown path")
+    for recorder in (flown, reference):
+        paths = [m for m, _ in recorder.messages()]
+        assert paths, f"no {recorder.topic}"
+        lengths = [len(p.poses) for p in paths]
+        assert max(lengths) == max_poses and lengths[-1] == max_poses, lengths
+        assert lengths == sorted(lengths), f"{recorder.topic} shrank: {lengths}"
+        for p in paths:
+            assert p.header.frame_id == "odom" and all(q.header.frame_id == "odom" for q in p.poses)
+            stamps = [qh.stamp_ns(q.header) for q in p.poses]
+            # Decimated: one pose every `every` steps, oldest first.
+            assert all(b - a == every * qh.STEP_NS for a, b in zip(stamps, stamps[1:])), stamps
+            assert qh.stamp_ns(p.header) == stamps[-1]
+    # The flown path is the odometry at those stamps.
+    for q in paths_of(flown)[-1].poses:
+        o = odometry[qh.stamp_ns(q.header)].pose.pose
+        assert (q.pose.position.x, q.pose.position.y, q.pose.position.z) == (o.position.x, o.position.y,
+                                                                              o.position.z)
+
+
+def paths_of(recorder):
+    return [m for m, _ in recorder.messages()]

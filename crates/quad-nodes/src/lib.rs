@@ -8,6 +8,7 @@
 //! written; `--help` comes from them) and the scenario the nodes fly.
 
 pub mod declarations;
+pub mod frames;
 pub mod output;
 
 use anyhow::Context as _;
@@ -55,14 +56,14 @@ pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Resu
         .collect())
 }
 
-/// Logs a core's notice to `/rosout` and stderr.
+/// Logs a core's notice to `/rosout` and stderr, from where the core said it.
 pub fn log_notice(node: &Node, notice: &Notice) {
     let level = match notice.level {
         Level::Info => LogLevel::Info,
         Level::Warn => LogLevel::Warn,
         Level::Error => LogLevel::Error,
     };
-    ros2_edge::log(node, level, &notice.text);
+    ros2_edge::log_at(node, level, &notice.text, &notice.site);
 }
 
 /// A node's `--help`: what it does, then its parameters from the declarations

@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::anyhow;
+use ros2_client::dds::rustdds::{DomainParticipant, RTPSEntity as _};
 use ros2_client::node_options::ParameterDescriber;
 use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, ParameterValue};
 use tokio::sync::mpsc::UnboundedSender;
@@ -23,6 +24,15 @@ pub type ParameterChange = (String, ParameterValue);
 /// every session the node opens, so a live change survives a re-connection.
 pub type SharedParameters = Arc<Mutex<ParameterSet>>;
 
+/// The largest sample, in bytes, that the nodes' readers keep (our patch of
+/// rustdds 0.15.1, `set_max_received_sample_bytes`): a larger one is
+/// acknowledged and dropped unread. Every message the nodes read is under 2 kB
+/// (an odometry is about 700 bytes, a parameter request of a whole `gains`
+/// group about 1 kB); without a bound a reader keeps up to its history depth of
+/// any size (the controller's `reference` reader 2,000 of them: 2 GB of 1 MB
+/// messages), and the controller's RSS grew by 35 MB with 35 such messages.
+pub const MAX_RECEIVED_SAMPLE_BYTES: usize = 64 * 1024;
+
 /// One participant, one node, its spinner.
 pub struct Session {
     /// The node: make publishers and subscriptions on it.
@@ -31,6 +41,20 @@ pub struct Session {
     announcer: Option<tokio::task::AbortHandle>,
     // Last, so the participant goes after everything made from it.
     _context: Context,
+}
+
+/// Writers of the ROS topic `topic` (absolute, `/clock`) that other
+/// participants have announced. ros2-client 0.12's `Node::publisher_count`
+/// counts what rustdds discovered, which can include this participant's own
+/// writers (its announcements come back over multicast).
+pub fn other_writers(participant: &DomainParticipant, topic: &str) -> usize {
+    let dds_name = format!("rt{topic}");
+    let own = participant.guid().prefix;
+    participant
+        .discovered_writers()
+        .iter()
+        .filter(|w| w.publication_topic_data.topic_name == dds_name && w.writer_proxy.remote_writer_guid.prefix != own)
+        .count()
 }
 
 /// A parameter validator or set action, as ros2-client 0.12 takes them.
@@ -45,6 +69,7 @@ impl Session {
         parameters: &SharedParameters,
         changes: Option<UnboundedSender<ParameterChange>>,
     ) -> anyhow::Result<Self> {
+        ros2_client::dds::rustdds::set_max_received_sample_bytes(MAX_RECEIVED_SAMPLE_BYTES);
         let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
             .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", setup.domain_id))?;
         // ros2-client 0.12 runs the validator and the set action on each declared
@@ -119,6 +144,11 @@ impl Session {
             announcer,
             _context: context,
         })
+    }
+
+    /// The session's DDS participant (a handle: it lives as long as the session).
+    pub fn participant(&self) -> DomainParticipant {
+        self._context.domain_participant()
     }
 
     /// Stops the spinner and the announcer; dropping the session then removes

@@ -128,7 +128,7 @@ async fn run() -> anyhow::Result<()> {
         log(&session.node, level, &note);
     }
     let mut endpoints = Endpoints::open(&setup, &mut session)?;
-    log(&session.node, LogLevel::Info, &format!("flying {kind}"));
+    log!(&session.node, LogLevel::Info, &format!("flying {kind}"));
 
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
@@ -171,9 +171,9 @@ async fn run() -> anyhow::Result<()> {
                         reconnection.delay_s()
                     ),
                 };
-                log(&session.node, LogLevel::Warn, &message);
+                log!(&session.node, LogLevel::Warn, &message);
             }
-            Err(e) => log(
+            Err(e) => log!(
                 &session.node,
                 LogLevel::Error,
                 &format!(
@@ -233,7 +233,7 @@ async fn fly(
             Some(change) = changes.recv() => match law_change(change, parameters) {
                 Ok(change) => core.change_law(change),
                 Err(e) => {
-                    log(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
+                    log!(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
                     Vec::new()
                 }
             },

@@ -135,6 +135,9 @@ pub enum CommandOutcome {
     Duplicate,
 }
 
+/// Lock-step: how long the first step waits for its reference (wall time).
+pub const FIRST_REFERENCE_WAIT: Duration = Duration::from_secs(2);
+
 /// How long a publisher of `command` counts as active after its last command.
 pub const SOURCE_WINDOW: Duration = Duration::from_secs(1);
 
@@ -289,6 +292,9 @@ pub struct PlantCore {
     sources: Vec<(u64, Instant)>,
     duplicate_commands: u64,
     duplicates_said: bool,
+    /// Lock-step: when the first command for step 0 came (the wait for its reference).
+    first_command_at: Option<Instant>,
+    first_reference_given_up: bool,
 }
 
 /// Real time: a valid command as the plant keeps it between periods.
@@ -348,6 +354,8 @@ impl PlantCore {
             sources: Vec::new(),
             duplicate_commands: 0,
             duplicates_said: false,
+            first_command_at: None,
+            first_reference_given_up: false,
             config,
         })
     }
@@ -490,6 +498,9 @@ impl PlantCore {
         };
         match self.config.timing {
             Timing::LockStep if command.header.stamp == self.stamp() && !self.is_over() => {
+                if let Some(waiting) = self.wait_for_first_reference(now) {
+                    return waiting;
+                }
                 let notices = self.fly(&actuation_of_command(command, thrusts));
                 (CommandOutcome::Stepped, notices)
             }
@@ -503,6 +514,38 @@ impl PlantCore {
                 (CommandOutcome::Kept, Vec::new())
             }
         }
+    }
+
+    /// Lock-step, step 0: the references the reference node sent before this
+    /// plant's reader matched it are lost to the figures (volatile durability),
+    /// and with them the first window of steps. So the first step waits (the
+    /// command is dropped; the node re-sends its odometry and `/clock`, the
+    /// reference node re-sends its window, the controller answers the repeat)
+    /// until the reference of step 0 is here, for [`FIRST_REFERENCE_WAIT`] at
+    /// the most: a plant flown without a reference node still flies.
+    fn wait_for_first_reference(&mut self, now: Instant) -> Option<(CommandOutcome, Vec<Notice>)> {
+        if !self.config.record_reference || self.flight.step_index() > 0 {
+            return None;
+        }
+        if self.references.contains_key(&stamp_key(&self.stamp())) {
+            return None;
+        }
+        let since = *self.first_command_at.get_or_insert(now);
+        if now.saturating_duration_since(since) < FIRST_REFERENCE_WAIT {
+            return Some((CommandOutcome::Stale, Vec::new()));
+        }
+        if std::mem::replace(&mut self.first_reference_given_up, true) {
+            return None;
+        }
+        Some((
+            CommandOutcome::Stale,
+            vec![notice!(
+                Warn,
+                "no reference for step 0 after {} s: flying on; steps without their reference are left out of \
+                 the figures",
+                FIRST_REFERENCE_WAIT.as_secs_f64()
+            )],
+        ))
     }
 
     /// Real time: `periods` deadlines have passed since the last call (1 when the
@@ -863,6 +906,8 @@ mod tests {
     fn lockstep_ignores_answers_to_other_stamps_and_refuses_bad_thrusts() {
         let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
         let now = Instant::now();
+        let first = reference_to_msg(step_stamp(0, 0.001), &plant.scenario().trajectory.reference(0.0));
+        plant.on_reference(&first);
         let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
         let mut command = RotorCommand {
             header: quad_msgs::Header::new(step_stamp(5, 0.001), quad_msgs::BASE_LINK_FRAME),
@@ -1003,33 +1048,47 @@ mod tests {
     fn steps_wait_for_their_reference_and_are_recorded_in_order() {
         let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
         let now = Instant::now();
-        let hover = plant.scenario().vehicle.hover_rotor_thrust_n();
-        for _ in 0..3 {
-            let command = RotorCommand {
-                header: quad_msgs::Header::new(plant.stamp(), quad_msgs::BASE_LINK_FRAME),
-                rotor_thrusts_n: [hover; 4],
-                ..RotorCommand::default()
-            };
-            plant.on_command(&command, now);
-        }
-        assert!(plant.take_recorded().is_empty(), "no reference yet");
         let trajectory = plant.scenario().trajectory.clone();
-        // The reference of step 1 first: step 0 still waits, so nothing is recorded.
-        plant.on_reference(&reference_to_msg(step_stamp(1, 0.001), &trajectory.reference(0.001)));
-        assert!(plant.take_recorded().is_empty());
+        // Step 0 flies once its reference is here (see wait_for_first_reference).
+        assert_eq!(
+            plant.on_command(&hover_command(&plant, plant.stamp()), now).0,
+            CommandOutcome::Stale
+        );
         plant.on_reference(&reference_to_msg(step_stamp(0, 0.001), &trajectory.reference(0.0)));
+        for _ in 0..4 {
+            plant.on_command(&hover_command(&plant, plant.stamp()), now);
+        }
+        assert_eq!(plant.steps(), 4);
+        assert_eq!(
+            plant.take_recorded().iter().map(|s| s.t_s).collect::<Vec<_>>(),
+            vec![0.0]
+        );
+        // The reference of step 2 first: step 1 still waits, so nothing is recorded.
+        plant.on_reference(&reference_to_msg(step_stamp(2, 0.001), &trajectory.reference(0.002)));
+        assert!(plant.take_recorded().is_empty());
+        plant.on_reference(&reference_to_msg(step_stamp(1, 0.001), &trajectory.reference(0.001)));
         let recorded = plant.take_recorded();
-        assert_eq!(recorded.iter().map(|s| s.t_s).collect::<Vec<_>>(), vec![0.0, 0.001]);
+        assert_eq!(recorded.iter().map(|s| s.t_s).collect::<Vec<_>>(), vec![0.001, 0.002]);
         assert!(recorded.iter().all(|s| s.error_m.is_finite()));
         let summary = plant.finish();
-        assert_eq!(summary.steps_without_reference, 1, "step 2 never got its reference");
+        assert_eq!(summary.steps_without_reference, 1, "step 3 never got its reference");
         assert_eq!(plant.take_recorded().len(), 1);
     }
 
     #[test]
     fn references_lost_before_the_reader_matched_do_not_hold_the_later_steps_back() {
         let mut plant = PlantCore::new(config(Timing::LockStep, 3.0)).expect("valid");
-        let now = Instant::now();
+        let t0 = Instant::now();
+        // Step 0 waits for its reference, then gives up and says so.
+        let hover = hover_command(&plant, plant.stamp());
+        assert_eq!(plant.on_command(&hover, t0).0, CommandOutcome::Stale);
+        let now = t0 + FIRST_REFERENCE_WAIT;
+        let (outcome, said) = plant.on_command(&hover, now);
+        assert_eq!(outcome, CommandOutcome::Stale);
+        assert!(
+            said.iter().any(|n| n.text.contains("no reference for step 0")),
+            "{said:?}"
+        );
         let trajectory = plant.scenario().trajectory.clone();
         let mut recorded = 0;
         for k in 0..3000 {
@@ -1050,6 +1109,10 @@ mod tests {
     fn two_command_publishers_in_lockstep_stop_the_flight_until_one_is_left() {
         let mut plant = PlantCore::new(config(Timing::LockStep, 1.0)).expect("valid");
         let t0 = Instant::now();
+        plant.on_reference(&reference_to_msg(
+            step_stamp(0, 0.001),
+            &plant.scenario().trajectory.reference(0.0),
+        ));
         let (outcome, said) = plant.on_command_from(&hover_command(&plant, plant.stamp()), 1, t0);
         assert_eq!((outcome, said.len()), (CommandOutcome::Stepped, 0));
         // A second controller answers the same odometry: refused, said once.
@@ -1077,10 +1140,10 @@ mod tests {
             rotor_thrusts_n: [hover; 4],
             ..RotorCommand::default()
         };
-        plant.on_command(&command, Instant::now());
         let mut far = reference_to_msg(step_stamp(0, 0.001), &plant.scenario().trajectory.reference(0.0));
         far.position.x += 50.0;
-        let notices = plant.on_reference(&far);
+        plant.on_reference(&far);
+        let (_, notices) = plant.on_command(&command, Instant::now());
         assert!(plant.diverged() && plant.is_over());
         assert!(notices.iter().any(|n| n.text.contains("lost")));
     }

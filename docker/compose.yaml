@@ -11,8 +11,8 @@
 #   TIMING_MODE     lockstep | realtime [lockstep]
 #   ROS_DOMAIN_ID   the DDS domain of all four [0]
 #   REALTIME_PRIORITY  SCHED_FIFO priority of plant and controller, 0 = normal
-#                   scheduling [0]; the services may use it (SYS_NICE, rtprio and
-#                   memlock limits below), the host's kernel decides the rest
+#                   scheduling [0]; the services may use it (SYS_NICE and IPC_LOCK
+#                   below), the host's kernel and engine decide the rest
 #   QUAD_SUBNET, QUAD_IP_PREFIX   the bridge network's subnet and its first three
 #                   octets [172.28.117.0/24, 172.28.117]: fixed addresses, so a host
 #                   cut off and reconnected gets its address back
@@ -31,16 +31,15 @@ x-node: &node
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
   init: true
   stop_grace_period: 5s
-  # What `realtime_priority` needs: SCHED_FIFO (SYS_NICE, an rtprio limit) and
-  # mlockall (IPC_LOCK, no memlock limit). Unused while it is 0.
+  # What `realtime_priority` needs: SCHED_FIFO (SYS_NICE) and mlockall
+  # (IPC_LOCK). Unused while it is 0. Raised rtprio/memlock ulimits are left out:
+  # an engine whose own limits are lower refuses to start the container at all
+  # ("error setting rlimit type 14", seen on the project's CI machine); where the
+  # host allows it, add `ulimits: {rtprio: 99, memlock: {soft: -1, hard: -1}}` in
+  # an override file.
   cap_add:
     - SYS_NICE
     - IPC_LOCK
-  ulimits:
-    rtprio: 99
-    memlock:
-      soft: -1
-      hard: -1
 
 services:
   plant:

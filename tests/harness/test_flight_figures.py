@@ -194,7 +194,8 @@ def test_the_scenario_files_give_the_settings_quad_sim_reads():
     assert paper == ff.Scenario("paper", 0.001, 60.0, 25.0, ff.MetricsParams(5.0, 0.1, 5.0, 10.0))
     onsets = {p.stem: ff.load_scenario(p).onset_s for p in (REPO / "config/scenarios").glob("*.yaml")}
     assert onsets == {"paper": 25.0, "hover_gust": 10.0, "turbulence": 10.0,
-                      "hover_constant_wind": 0.0, "setpoint_step": None}
+                      "hover_constant_wind": 0.0, "setpoint_step": None, "fast_circle": None,
+                      "mass_mismatch": None, "fast_spiral": None, "yaw_turn": 0.0}
     assert ff.load_scenario(REPO / "config/scenarios/hover_gust.yaml").metrics.recovery_band_m == 0.05
     with pytest.raises(ValueError, match="unknown metrics"):
         ff.scenario_from_dict({"name": "x", "dt_s": 0.1, "duration_s": 1.0, "metrics": {"transient": 1.0}})

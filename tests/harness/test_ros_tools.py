@@ -135,7 +135,8 @@ def test_descriptors_are_the_declarations(ros, launcher, bin_dir):
     c = d["controller_type"]
     assert c.read_only is False
     assert c.type == ParameterType.PARAMETER_STRING
-    assert c.additional_constraints == "one of: pid, backstepping, integral_backstepping", c.additional_constraints
+    assert c.additional_constraints == "one of: pid, backstepping, integral_backstepping, se3", \
+        c.additional_constraints
     assert not c.floating_point_range and not c.integer_range
     # A live gain (x, y, z), checked with its group.
     g = d["gains.pid.position_kp"]

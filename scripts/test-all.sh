@@ -3,6 +3,7 @@
 #   1. cargo fmt --check
 #   2. cargo clippy --workspace --all-targets -D warnings
 #   3. cargo test (unit, property, closed-loop and CLI tests; debug build)
+#   3b. the unit tests of our rustdds patch (patches/rustdds-0.15.1; about 2 min cold)
 #   4. the DDS integration tests of the nodes (release build: they fly whole scenarios)
 #   4b. containers: `bash docker/run.sh --quick` (hadolint, base images made locally,
 #       both images, the lock-step paper flight across containers checked from the
@@ -37,6 +38,11 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 step "cargo test --workspace (debug; the DDS tests of quad-nodes run in release below)"
 cargo test --workspace --locked --exclude quad-nodes
+
+step "rustdds patch unit tests (patches/rustdds-0.15.1: receive-path hardening, seeded fuzz)"
+# Its own package outside the workspace: built in its own target directory.
+CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$repo/target}/rustdds-patch" \
+  cargo test --manifest-path patches/rustdds-0.15.1/Cargo.toml --lib --quiet
 
 step "cargo test --release -p quad-nodes (nodes over DDS, each test on its own ROS_DOMAIN_ID)"
 cargo test --release --locked -p quad-nodes

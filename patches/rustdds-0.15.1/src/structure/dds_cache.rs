@@ -111,6 +111,10 @@ impl DDSCache {
   }
 }
 
+/// Samples up to this size are copied out of the receive buffer when stored
+/// (see `TopicCache::add_change_internal`): a datagram's payload is smaller.
+const MAX_SAMPLE_COPIED_OUT_OF_RECEIVE_BUFFER: usize = 64 * 1024;
+
 #[derive(Debug)]
 pub(crate) struct TopicCache {
   topic_name: String,
@@ -314,8 +318,19 @@ impl TopicCache {
   fn add_change_internal(
     &mut self,
     instant: &Timestamp,
-    cache_change: CacheChange,
+    mut cache_change: CacheChange,
   ) -> Option<CacheChange> {
+    // A sample that came in one datagram is a slice of the UDP listener's 256 kB
+    // receive chunk, and kept it alive for as long as it stayed here (until the
+    // 5 s re-allocation below, or its eviction): a history of small samples,
+    // e.g. 2,000 references at 1 kHz, pinned a chunk for every few hundred of
+    // them, and a flood of bad samples left a controller 24 to 28 MB larger than
+    // it was, to a level that moved with the timing of the flood. Copied out at
+    // once, every chunk is freed as soon as its datagrams are parsed. Assembled
+    // (fragmented) samples own their buffer already and are not copied.
+    if cache_change.data_value.payload_size() <= MAX_SAMPLE_COPIED_OUT_OF_RECEIVE_BUFFER {
+      cache_change.reallocate();
+    }
     // First, do garbage collection.
     // But not at every insert, just to save time and effort.
     // Some heuristic to decide if we should collect now.
@@ -739,6 +754,36 @@ mod tests {
       ),
     );
     topic_cache.mark_reliably_received_before(writer, SequenceNumber::new(1));
+  }
+
+  // A stored sample must not keep the receive buffer it was sliced from.
+  #[test]
+  fn a_stored_small_sample_is_copied_out_of_its_receive_buffer() {
+    let mut topic_cache = keep_all_topic_cache();
+    let receive_buffer = bytes::Bytes::from(vec![7u8; 256 * 1024]);
+    let slice = receive_buffer.slice(1000..1100);
+    let slice_start = slice.as_ptr();
+    let instant = Timestamp::now();
+    topic_cache.add_change(
+      &instant,
+      CacheChange::new(
+        user_writer(),
+        SequenceNumber::new(1),
+        WriteOptions::default(),
+        DDSData::new(SerializedPayload::new_from_bytes(
+          RepresentationIdentifier::CDR_LE,
+          slice,
+        )),
+      ),
+    );
+    let (_, stored) = topic_cache.changes.iter().next().expect("the sample is stored");
+    let stored_bytes = stored.data_value.bytes_slice(4, 104);
+    assert_eq!(&stored_bytes[..], &receive_buffer[1000..1100]);
+    let buffer_range = receive_buffer.as_ptr_range();
+    assert!(
+      !buffer_range.contains(&stored_bytes.as_ptr()),
+      "the stored sample still points into the receive buffer (slice was at {slice_start:?})"
+    );
   }
 
   #[test]

@@ -60,6 +60,7 @@ def test_the_custom_messages_have_the_fields_of_the_msg_files():
         "tilt_limit": "boolean",
         "thrust_boost_cap": "boolean",
         "lost_track": "boolean",
+        "other_command_writers": "uint32",
     }
 
 

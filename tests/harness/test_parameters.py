@@ -2,7 +2,11 @@
 (what `ros2 param set` uses): a mid-flight swap of `controller_type`, and values
 the controller must refuse with a reason, changing nothing."""
 
+import time
+
 import numpy as np
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import qos_profile_parameters
 
 import flight_figures as ff
 import quadharness as qh
@@ -152,3 +156,57 @@ def test_invalid_values_are_refused_with_a_reason_and_change_nothing(ros, launch
     deviation = ff.max_deviation(track, ff.read_quadsim_csv(in_process["dir"] / "backstepping.csv", qh.DT_S))
     print(f"max distance from the in-process backstepping flight: {deviation:.3g} m")
     assert deviation <= 1e-5
+
+
+#: The issue's parameter flood: requests sent at once on one client, none awaited
+#: before the last is sent.
+PIPELINED_REQUESTS = 1000
+#: ros2_edge::session::PENDING_PARAMETER_CHANGES is the bound a refusal names.
+BUSY_REASON = "busy:"
+
+
+def test_a_thousand_pipelined_requests_are_all_answered_and_no_op_sets_leave_the_flight_alone(
+        ros, launcher, in_process):
+    """1,000 `set_parameters` sent at once, mid-flight, on one client with the
+    parameter services' own QoS (rclpy's AsyncParameterClient uses it: keep last
+    1000): each is answered, accepted or refused as busy, and as each sets a gain
+    to the value it has, the lock-step flight stays the in-process flight, bit for bit."""
+    duration_s = 12.0
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"])
+    params = qh.ParameterClient(ros, "/controller")
+    params.wait()
+    name = "gains.backstepping.position"
+    current = params.get(name)[name]
+    client = ros.node.create_client(SetParameters, "/controller/set_parameters", qos_profile=qos_profile_parameters)
+    assert client.wait_for_service(timeout_sec=30.0)
+    # One request first, so that the client's reader is matched before the flood.
+    first = params._call(client, SetParameters.Request(parameters=[qh.parameter(name, current)]))
+    assert first.results[0].successful, first.results[0].reason
+
+    flight.wait_sim_time(2.0)
+    request = SetParameters.Request(parameters=[qh.parameter(name, current)])
+    sent = time.monotonic()
+    futures = [client.call_async(request) for _ in range(PIPELINED_REQUESTS)]
+    qh.wait_until(lambda: all(f.done() for f in futures), 120.0,
+                  f"answers to {PIPELINED_REQUESTS} pipelined requests",
+                  context=lambda: f"{sum(f.done() for f in futures)} answered")
+    answered_s = time.monotonic() - sent
+    results = [f.result().results for f in futures]
+    assert all(len(r) == 1 for r in results)
+    accepted = sum(r[0].successful for r in results)
+    refusals = [r[0].reason for r in results if not r[0].successful]
+    print(f"\n{PIPELINED_REQUESTS} pipelined set_parameters answered in {answered_s:.2f} s: "
+          f"{accepted} accepted, {len(refusals)} refused")
+    assert all(reason.startswith(BUSY_REASON) for reason in refusals), sorted(set(refusals))[:3]
+    assert accepted >= 1
+    assert params.get(name) == {name: current}
+
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
+    t_ip, p_ip = in_process_positions(in_process, "backstepping")
+    keep = t_ip <= track.t_s[-1]
+    steps_ip = np.rint(t_ip[keep] / qh.DT_S).astype(int)
+    deviation = np.linalg.norm(track.position_m[steps_ip] - p_ip[keep], axis=1)
+    assert deviation.max() <= 1e-9, \
+        f"no-op parameter sets moved the flight by {deviation.max():.3g} m from the in-process one"

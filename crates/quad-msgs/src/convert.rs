@@ -538,6 +538,9 @@ pub struct StatusCounters {
     pub failsafe_active: bool,
     /// The flight has lost the reference so far (see `ControllerStatus::lost_track`).
     pub lost_track: bool,
+    /// Other participants' writers of the command topic (see
+    /// `ControllerStatus::other_command_writers`).
+    pub other_command_writers: u32,
 }
 
 /// The status message of a controller's telemetry, in frame `odom`. A controller
@@ -565,6 +568,7 @@ pub fn status_to_msg(
         tilt_limit: status.limits.tilt,
         thrust_boost_cap: status.limits.thrust_boost,
         lost_track: counters.lost_track,
+        other_command_writers: counters.other_command_writers,
     }
 }
 
@@ -981,6 +985,7 @@ mod tests {
             rejected_references: 1,
             failsafe_active: true,
             lost_track: true,
+            other_command_writers: 2,
         };
         let pid = quad_control::ControllerStatus {
             position_error_m: NaVector3::new(0.1, -0.2, 0.3),
@@ -1006,6 +1011,7 @@ mod tests {
         assert_eq!((msg.rejected_odometry, msg.rejected_references), (3, 1));
         assert!(msg.failsafe_active);
         assert!(msg.rotor_floor && msg.thrust_boost_cap && !msg.rotor_ceiling && !msg.tilt_limit);
+        assert_eq!(msg.other_command_writers, 2);
 
         let backstepping = quad_control::ControllerStatus {
             lyapunov: Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),

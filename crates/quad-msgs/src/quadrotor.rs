@@ -91,6 +91,9 @@ pub struct ControllerStatus {
     /// above `lost_track_error_m` for `lost_track_time_s` without a break (the
     /// verdict `lost_track` of metrics.json, as the controller sees it).
     pub lost_track: bool,
+    /// Writers of this controller's command topic in other participants (DDS
+    /// discovery): another controller, or a tool, commands the same plant.
+    pub other_command_writers: u32,
 }
 
 crate::ros_message_types! {

@@ -367,6 +367,30 @@ impl ControllerCore {
         }
     }
 
+    /// Other participants' writers of the command topic, as DDS discovery shows
+    /// them now (the node counts them once a second): in
+    /// `status.other_command_writers`, and said when they appear and when the
+    /// last is gone. Two controllers on one plant fight for it: a real-time
+    /// plant flies whichever command came last, a lock-step plant refuses to
+    /// step while both answer (it detects them itself).
+    pub fn on_other_command_writers(&mut self, count: u32) -> Vec<Output> {
+        let before = std::mem::replace(&mut self.counters.other_command_writers, count);
+        if before == 0 && count > 0 {
+            vec![Output::Notice(notice!(
+                Warn,
+                "{count} other writer(s) of command: another controller, or a tool, commands this controller's \
+                 plant (counted in status.other_command_writers)"
+            ))]
+        } else if before > 0 && count == 0 {
+            vec![Output::Notice(notice!(
+                Info,
+                "no other writer of command any more: this controller commands the plant alone"
+            ))]
+        } else {
+            Vec::new()
+        }
+    }
+
     /// An odometry message arrived at `now`.
     pub fn on_odometry(&mut self, odom: &Odometry, now: Instant) -> Vec<Output> {
         let mut out = Vec::new();
@@ -766,6 +790,8 @@ mod tests {
     use quad_msgs::{odometry_from_state, reference_to_msg};
     use quad_sim::Scenario;
 
+    use crate::Level;
+
     fn core(kind: ControllerKind) -> (ControllerCore, Scenario) {
         core_with(kind, 0.5)
     }
@@ -803,6 +829,43 @@ mod tests {
                 _ => None,
             })
             .collect()
+    }
+
+    fn statuses(out: &[Output]) -> Vec<&ControllerStatus> {
+        out.iter()
+            .filter_map(|o| match o {
+                Output::Status(s) => Some(s),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_second_command_writer_is_said_when_it_appears_and_when_it_is_gone_and_counted_in_status() {
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        assert!(core.on_other_command_writers(0).is_empty(), "alone: nothing to say");
+        let appeared = core.on_other_command_writers(1);
+        assert!(
+            matches!(appeared.as_slice(), [Output::Notice(n)] if n.level == Level::Warn && n.text.contains("another controller")),
+            "{appeared:?}"
+        );
+        assert!(core.on_other_command_writers(1).is_empty(), "said once");
+        assert!(
+            core.on_other_command_writers(2).is_empty(),
+            "still not alone: said already"
+        );
+        core.on_reference(&reference(&scenario, 0), t0);
+        let out = core.on_odometry(&odometry(&scenario, 0), t0);
+        let status = statuses(&out);
+        assert_eq!(status.len(), 1, "{out:?}");
+        assert_eq!(status[0].other_command_writers, 2);
+        let gone = core.on_other_command_writers(0);
+        assert!(
+            matches!(gone.as_slice(), [Output::Notice(n)] if n.level == Level::Info && n.text.contains("alone")),
+            "{gone:?}"
+        );
+        assert_eq!(core.counters().other_command_writers, 0);
     }
 
     #[test]

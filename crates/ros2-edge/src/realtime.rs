@@ -153,6 +153,24 @@ pub struct RealtimeOutcome {
     pub fifo: bool,
 }
 
+/// Normal scheduling (`SCHED_OTHER`, nice 0) for the calling thread, for a
+/// thread that must not compete with the loop when the node runs under
+/// `SCHED_FIFO` (threads inherit their creator's policy). Best effort: a thread
+/// under normal scheduling already is left as it is.
+pub fn normal_scheduling_for_this_thread() {
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, thread_native_id, thread_schedule_policy, NormalThreadSchedulePolicy,
+        ThreadSchedulePolicy,
+    };
+    if matches!(thread_schedule_policy(), Ok(ThreadSchedulePolicy::Realtime(_))) {
+        let _ = set_thread_priority_and_policy(
+            thread_native_id(),
+            thread_priority::ThreadPriority::Crossplatform(0u8.try_into().unwrap_or_default()),
+            ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+        );
+    }
+}
+
 /// Opt-in real-time scheduling for the calling thread, before the node starts
 /// its DDS participant (whose threads inherit the policy): `SCHED_FIFO` at
 /// `priority` (1..=99; 0 = leave the scheduling alone), `mlockall` (no page

@@ -11,7 +11,7 @@ use anyhow::anyhow;
 use ros2_client::dds::rustdds::{DomainParticipant, RTPSEntity as _};
 use ros2_client::node_options::ParameterDescriber;
 use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, ParameterValue};
-use tokio::sync::mpsc::UnboundedSender;
+use tokio::sync::mpsc::{error::TrySendError, Sender};
 
 use crate::params::ParameterSet;
 use crate::NodeSetup;
@@ -33,11 +33,34 @@ pub type SharedParameters = Arc<Mutex<ParameterSet>>;
 /// messages), and the controller's RSS grew by 35 MB with 35 such messages.
 pub const MAX_RECEIVED_SAMPLE_BYTES: usize = 64 * 1024;
 
-/// One participant, one node, its spinner.
+/// How many accepted parameter changes may wait for the node loop to apply
+/// them. A `set_parameters` request beyond that is answered with a refusal
+/// ("... try again") and changes nothing: every request is answered, and none
+/// is applied unanswered or left to pile up in memory.
+pub const PENDING_PARAMETER_CHANGES: usize = 64;
+
+/// The sending end of a node's parameter changes: bounded at
+/// [`PENDING_PARAMETER_CHANGES`] (make it with [`parameter_changes`]).
+pub type ParameterChanges = Sender<ParameterChange>;
+
+/// The channel the parameter services send accepted changes on, and the node
+/// loop receives them from.
+pub fn parameter_changes() -> (ParameterChanges, tokio::sync::mpsc::Receiver<ParameterChange>) {
+    tokio::sync::mpsc::channel(PENDING_PARAMETER_CHANGES)
+}
+
+/// One participant, one node, and its spinner on a thread of its own.
+///
+/// The spinner answers the parameter services (and keeps ros2-client's graph
+/// and clock bookkeeping). On the node loop's runtime, a burst of requests ran
+/// between the loop's own wake-ups: 1,000 pipelined `set_parameters` took the
+/// controller's odometry-to-command p99 to 93 ms and the plant's failsafe flew
+/// 1,645 steps (issue 14). On its own thread, with normal scheduling even when
+/// the node asked for SCHED_FIFO, it only shares the CPU.
 pub struct Session {
     /// The node: make publishers and subscriptions on it.
     pub node: Node,
-    spin_task: tokio::task::JoinHandle<()>,
+    spinner_done: Option<tokio::sync::oneshot::Receiver<()>>,
     announcer: Option<tokio::task::AbortHandle>,
     // Last, so the participant goes after everything made from it.
     _context: Context,
@@ -67,7 +90,7 @@ impl Session {
     pub fn open(
         setup: &NodeSetup,
         parameters: &SharedParameters,
-        changes: Option<UnboundedSender<ParameterChange>>,
+        changes: Option<ParameterChanges>,
     ) -> anyhow::Result<Self> {
         ros2_client::dds::rustdds::set_max_received_sample_bytes(MAX_RECEIVED_SAMPLE_BYTES);
         let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
@@ -94,11 +117,25 @@ impl Session {
                 if !started.load(Ordering::SeqCst) {
                     return Ok(());
                 }
+                // Room for the change first: a refused request changes nothing.
+                let permit = match &changes {
+                    Some(tx) => match tx.try_reserve() {
+                        Ok(permit) => Some(permit),
+                        Err(TrySendError::Full(())) => {
+                            return Err(format!(
+                                "busy: {PENDING_PARAMETER_CHANGES} parameter changes are waiting to be applied; \
+                                 nothing was changed, try again"
+                            ))
+                        }
+                        // The node loop has ended (shutting down): nothing to tell.
+                        Err(TrySendError::Closed(())) => None,
+                    },
+                    None => None,
+                };
                 let mut set = parameters.lock().map_err(|_| "parameter store poisoned".to_owned())?;
                 let applied = set.set(name, value.clone()).map_err(|e| e.to_string())?;
-                if let Some(tx) = &changes {
-                    // The node loop may have ended (shutting down): nothing to tell.
-                    let _ = tx.send((name.to_owned(), applied));
+                if let Some(permit) = permit {
+                    permit.send((name.to_owned(), applied));
                 }
                 Ok(())
             })
@@ -134,13 +171,23 @@ impl Session {
             .map_err(|e| anyhow!("cannot create node {}: {e:?}", setup.fully_qualified_name()))?;
         started.store(true, Ordering::SeqCst);
         let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-        let spin_task = tokio::spawn(async move {
-            let _ = spinner.spin().await;
-        });
+        let (done_tx, spinner_done) = tokio::sync::oneshot::channel();
+        let spinner_runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| anyhow!("cannot create the spinner's runtime: {e}"))?;
+        std::thread::Builder::new()
+            .name("ros2-services".to_owned())
+            .spawn(move || {
+                crate::realtime::normal_scheduling_for_this_thread();
+                let _ = spinner_runtime.block_on(spinner.spin());
+                let _ = done_tx.send(());
+            })
+            .map_err(|e| anyhow!("cannot start the spinner's thread: {e}"))?;
         let announcer = announce_nodes_periodically(&context, NODE_ANNOUNCE_DELAY, NODE_ANNOUNCE_PERIOD);
         Ok(Self {
             node,
-            spin_task,
+            spinner_done: Some(spinner_done),
             announcer,
             _context: context,
         })
@@ -158,7 +205,9 @@ impl Session {
             a.abort();
         }
         self.node.stop_spinner();
-        let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.spin_task).await;
+        if let Some(done) = self.spinner_done.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(2), done).await;
+        }
     }
 }
 

@@ -18,3 +18,5 @@ bool tilt_limit                      # last command: the tilt limit cut the posi
 bool thrust_boost_cap                # last command: the thrust law's tilt compensation was capped
 bool lost_track                      # the flight so far: after the scenario's transient_s, the position error stayed above
                                      # lost_track_error_m for lost_track_time_s without a break (as metrics.json's lost_track)
+uint32 other_command_writers         # writers of this controller's command topic in other participants (DDS discovery):
+                                     # another controller, or a tool, commands the same plant; 0 when this one is alone

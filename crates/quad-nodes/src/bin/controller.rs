@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use futures::StreamExt;
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::sync::mpsc::Receiver;
 
 use quad_control::{ControllerGains, ControllerKind};
 use quad_msgs::{ControllerStatus, Odometry, PoseStamped, RotorCommand, TrajectoryReference};
@@ -20,7 +20,7 @@ use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE
 use ros2_edge::health::{self, DdsThreadsStopped};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{ParameterValue, Subscription};
-use ros2_edge::session::{ParameterChange, Session, SharedParameters};
+use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup, ParameterSet};
 
@@ -122,7 +122,7 @@ async fn run() -> anyhow::Result<()> {
     // Before the participant exists, so that its threads inherit the policy.
     let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
-    let (changes_tx, mut changes) = tokio::sync::mpsc::unbounded_channel();
+    let (changes_tx, mut changes) = ros2_edge::session::parameter_changes();
     let mut session = Session::open(&setup, &parameters, Some(changes_tx.clone()))?;
     for (level, note) in scheduling {
         log(&session.node, level, &note);
@@ -133,8 +133,10 @@ async fn run() -> anyhow::Result<()> {
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let mut delivery = Delivery::default();
+    let command_topic = setup.topic_name("command")?.to_string();
     loop {
         let outcome = fly(
+            &command_topic,
             &mut core,
             &mut session,
             &mut endpoints,
@@ -207,13 +209,15 @@ enum Outcome {
     Repair(DdsThreadsStopped),
 }
 
-/// The controller's loop on one session.
+/// The controller's loop on one session (`command_topic`: its command topic as
+/// remapped, for the count of other writers).
 async fn fly(
+    command_topic: &str,
     core: &mut ControllerCore,
     session: &mut Session,
     endpoints: &mut Endpoints,
     parameters: &SharedParameters,
-    changes: &mut UnboundedReceiver<ParameterChange>,
+    changes: &mut Receiver<ParameterChange>,
     shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
 ) -> Outcome {
     let odometry = endpoints.odometry.async_stream();
@@ -260,7 +264,8 @@ async fn fly(
                 if let Err(stopped) = health::check() {
                     return Outcome::Repair(stopped);
                 }
-                Vec::new()
+                let others = other_writers(&session.participant(), command_topic);
+                core.on_other_command_writers(u32::try_from(others).unwrap_or(u32::MAX))
             }
         };
         for output in outputs {

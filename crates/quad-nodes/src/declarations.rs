@@ -22,14 +22,10 @@ fn scenario_file(set: &mut ParameterSet, path: &str) {
     );
 }
 
-fn vehicle(set: &mut ParameterSet, scenario: &Scenario, what: &str) {
-    set.declare_struct(
-        "vehicle",
-        &scenario.vehicle,
-        Mutability::StartUp,
-        what,
-        |v: &VehicleParams| v.validate().map_err(|e| e.within("vehicle").to_string()),
-    );
+fn vehicle(set: &mut ParameterSet, vehicle: &VehicleParams, what: &str) {
+    set.declare_struct("vehicle", vehicle, Mutability::StartUp, what, |v: &VehicleParams| {
+        v.validate().map_err(|e| e.within("vehicle").to_string())
+    });
 }
 
 /// Opt-in real-time scheduling (plant and controller): ros2_edge::realtime.
@@ -57,7 +53,7 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
     scenario_file(&mut set, scenario_path);
     vehicle(
         &mut set,
-        scenario,
+        &scenario.vehicle,
         "the simulated vehicle (default: the scenario's vehicle file)",
     );
     set.declare(
@@ -194,10 +190,12 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
 pub fn controller(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
     let mut set = ParameterSet::new();
     scenario_file(&mut set, scenario_path);
+    // The scenario's `controller_model` when it has one (a model mismatch), as
+    // quadsim builds the laws: the lock-step flight stays the in-process one.
     vehicle(
         &mut set,
-        scenario,
-        "the nominal vehicle model of the laws (default: the scenario's vehicle file)",
+        scenario.controller_vehicle(),
+        "the nominal vehicle model of the laws (default: the scenario's controller_model, else its vehicle file)",
     );
     set.declare_struct(
         "gains",

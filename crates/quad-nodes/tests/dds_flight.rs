@@ -725,6 +725,45 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
     assert!(controller_log.contains("lost track at t = "), "{controller_log}");
 }
 
+/// A scenario whose controllers believe another vehicle (`controller_model`,
+/// config/scenarios/mass_mismatch.yaml: 20 % heavier than the laws think) flies
+/// over DDS as quadsim flies it: the controller node's `vehicle` defaults to the
+/// scenario's controller model. (Until 2026-12-20 it took the plant's vehicle,
+/// so the mismatch was silently not flown over DDS.)
+#[test]
+fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
+    let scenario_path = repo_root().join("config/scenarios/mass_mismatch.yaml");
+    let mut scenario = load_scenario(&scenario_path).expect("mass_mismatch.yaml");
+    scenario.duration_s = 8.0;
+    assert!(scenario.controller_model.is_some(), "the scenario has a controller model");
+    let kind = ControllerKind::Backstepping;
+    let in_process = simulate(&scenario, kind, RecordOptions { record_every: 0 }).expect("valid");
+    let mut known = scenario.clone();
+    known.controller_model = None;
+    let without_mismatch = simulate(&known, kind, RecordOptions { record_every: 0 }).expect("valid");
+
+    let mut nodes = Nodes::new();
+    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", &scenario_arg, "-p", "controller_type:=backstepping"],
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", "duration_s:=8.0"]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let figures = tracking_figures(&stdout);
+    let rmse_m = figures["rmse_m"].as_f64().expect("rmse_m");
+    let (expected, other) = (in_process.metrics.rmse_m, without_mismatch.metrics.rmse_m);
+    assert!(
+        (expected - other).abs() > 1e-3,
+        "the mismatch changes the flight: {expected} vs {other}"
+    );
+    assert!(
+        (rmse_m - expected).abs() <= 1e-9,
+        "over DDS {rmse_m} m, in-process {expected} m (without the mismatch {other} m)\n{stdout}{stderr}"
+    );
+}
+
 /// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
 /// its lease ends, 50 s) fills the controller's reliable command window after
 /// 8,192 commands. The controller must drop, replace its writer and fly on: at
@@ -855,6 +894,13 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
     assert!(
         count_after(&stdout, "commands while more than one publisher sent them ") >= 1,
         "{logs}"
+    );
+    // The controller that stayed saw the other one's command writer, and said so.
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    assert!(
+        controller_log.contains("1 other writer(s) of command: another controller"),
+        "{logs}\ncontroller:\n{controller_log}"
     );
 }
 

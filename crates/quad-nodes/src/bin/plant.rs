@@ -89,6 +89,7 @@ async fn run() -> anyhow::Result<Flight> {
     setup.apply_overrides(&mut parameters)?;
     scenario.vehicle = parameters.group("vehicle")?;
     scenario.duration_s = parameters.f64("duration_s")?;
+    let control_rate = scenario.control_rate_hz.map(|hz| (hz, 1.0 / scenario.dt_s));
     let timing = match parameters.string("timing_mode")?.as_str() {
         "realtime" => Timing::RealTime,
         _ => Timing::LockStep,
@@ -135,6 +136,14 @@ async fn run() -> anyhow::Result<Flight> {
         log(node, level, &note);
         // Also in the report on stdout (dds_bench prints the plant's report).
         println!("plant: {note}");
+    }
+    if let Some((control_hz, step_hz)) = control_rate {
+        // Not silently: the flight over DDS is not the one quadsim flies then.
+        let text = format!(
+            "the scenario's control_rate_hz ({control_hz} Hz) is flown by quadsim only: over DDS the controller \
+             answers every step ({step_hz} Hz), so this flight differs from quadsim's"
+        );
+        log!(node, LogLevel::Warn, &text);
     }
     let when_refused = when_refused(timing);
     let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;

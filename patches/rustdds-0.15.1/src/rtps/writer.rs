@@ -23,7 +23,7 @@ use crate::{
       CountWithChange, DataWriterStatus, DomainParticipantStatusEvent, StatusChannelSender,
     },
   },
-  messages::submessages::submessages::AckSubmessage,
+  messages::submessages::submessages::{AckNack, AckSubmessage},
   network::{udp_sender::UDPSender, util::IfAddr},
   polling::SharedTimer,
   rtps::{
@@ -1273,8 +1273,7 @@ impl Writer {
           // everything means the reader does not know what we have, typically a
           // preemptive ACKNACK from a reader that matched us after our HEARTBEAT.
           // Answer now instead of at the next heartbeat period.
-          if an.reader_sn_state.iter().next().is_none() && reader_proxy.all_acked_before <= last_seq
-          {
+          if acknack_asks_for_heartbeat(an, reader_proxy.all_acked_before, last_seq) {
             let hb_message = MessageBuilder::new()
               .ts_msg(self.endianness, Some(Timestamp::now()))
               .heartbeat_msg(
@@ -2615,6 +2614,27 @@ impl<'a> Iterator for FragmentationIter<'a> {
 // -------------------------------------------------------------------------------------
 // -------------------------------------------------------------------------------------
 
+/// Whether an ACKNACK is answered at once with a HEARTBEAT: it requests
+/// nothing and acknowledges nothing (`base` 1, a preemptive ACKNACK: the
+/// reader does not know what we have), while we have something it has not
+/// acknowledged.
+///
+/// Upstream answered every ACKNACK that requested nothing while anything was
+/// unacknowledged. On a link whose round trip is longer than the interval
+/// between samples, that is every ACKNACK of an up-to-date reader (it
+/// acknowledges what it had when it sent it, and we have written more since):
+/// the HEARTBEAT asks for another ACKNACK, which gets another HEARTBEAT, and
+/// every periodic HEARTBEAT starts one more such exchange that never ends. Seen
+/// (2026-12-20, plant and controller across a relayed link with 5 ms each way,
+/// tests/harness/link_relay.py): 235,000 frames in 6 s of flight, 97 % of them
+/// HEARTBEAT/ACKNACK pairs, against 29,000 without the delay. The periodic
+/// HEARTBEATs serve the lagging reader.
+fn acknack_asks_for_heartbeat(an: &AckNack, all_acked_before: SequenceNumber, last_seq: SequenceNumber) -> bool {
+  an.reader_sn_state.iter().next().is_none()
+    && an.reader_sn_state.base() <= SequenceNumber::new(1)
+    && all_acked_before <= last_seq
+}
+
 #[cfg(test)]
 mod tests {
   use std::thread;
@@ -2729,6 +2749,36 @@ mod tests {
 
     thread::sleep(std::time::Duration::from_millis(100));
     info!("writerResult:  {write_result:?}");
+  }
+
+  #[test]
+  fn only_a_preemptive_acknack_gets_an_immediate_heartbeat() {
+    use std::collections::BTreeSet;
+
+    use super::{acknack_asks_for_heartbeat, AckNack, SequenceNumber};
+    use crate::structure::{
+      guid::{EntityId, EntityKind},
+      sequence_number::SequenceNumberSet,
+    };
+    let acknack = |base: i64, requested: &[i64]| AckNack {
+      reader_id: EntityId::new([0, 0, 2], EntityKind::READER_WITH_KEY_USER_DEFINED),
+      writer_id: EntityId::new([0, 0, 1], EntityKind::WRITER_WITH_KEY_USER_DEFINED),
+      reader_sn_state: SequenceNumberSet::from_base_and_set(
+        SequenceNumber::new(base),
+        &requested.iter().map(|&sn| SequenceNumber::new(sn)).collect::<BTreeSet<_>>(),
+      ),
+      count: 1,
+    };
+    let sn = SequenceNumber::new;
+    // A reader that matched us late and has nothing: told what we have.
+    assert!(acknack_asks_for_heartbeat(&acknack(1, &[]), sn(1), sn(10)));
+    // A reader that has 1..=7 while 8..=10 are on the way: not answered (the
+    // exchange would never end on a slow link); the periodic HEARTBEAT serves it.
+    assert!(!acknack_asks_for_heartbeat(&acknack(8, &[]), sn(8), sn(10)));
+    // A reader that requests samples is repaired, not sent a HEARTBEAT here.
+    assert!(!acknack_asks_for_heartbeat(&acknack(1, &[1, 2]), sn(1), sn(10)));
+    // Everything acknowledged: nothing to say.
+    assert!(!acknack_asks_for_heartbeat(&acknack(1, &[]), sn(11), sn(10)));
   }
 
   #[test]

@@ -239,8 +239,11 @@ class Launcher:
         env.setdefault("RUST_BACKTRACE", "1")
         return env
 
-    def start(self, binary: str, *ros_args: str, label: str | None = None) -> NodeProcess:
-        """`binary` (plant, controller, reference) with `--ros-args ros_args...`."""
+    def start(self, binary: str, *ros_args: str, label: str | None = None,
+              netns: str | None = None) -> NodeProcess:
+        """`binary` (plant, controller, reference) with `--ros-args ros_args...`;
+        in the network namespace `netns` when given (`ip netns exec`, which
+        execs the binary: the process is the node itself)."""
         path = self.bin_dir / binary
         assert path.is_file(), f"{path} not built (tests/harness/run.sh builds it)"
         label = label or binary
@@ -248,6 +251,8 @@ class Launcher:
         self._names[label] = n + 1
         name = label if n == 0 else f"{label}-{n + 1}"
         argv = [str(path)] + (["--ros-args", *ros_args] if ros_args else [])
+        if netns is not None:
+            argv = ["ip", "netns", "exec", netns] + argv
         created = _participant_created.get(self.domain_id)
         if created is not None:
             time.sleep(max(0.0, created + PARTICIPANT_SETTLE_S - time.monotonic()))

@@ -341,10 +341,11 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
     staging.commit(&names)?;
     let _ = writeln!(
         std::io::stderr(),
-        "quadsim: batch: {} flights in {:.1} s on {} threads ({:.1} ms of wall time per flight)",
+        "quadsim: batch: {} flights in {:.1} s on {} thread{} ({:.1} ms of wall time per flight)",
         range.len(),
         wall_s,
         pool.current_num_threads(),
+        if pool.current_num_threads() == 1 { "" } else { "s" },
         1e3 * wall_s / range.len().max(1) as f64
     );
     emit(&format!(

@@ -110,7 +110,8 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Double(0.2),
         Mutability::StartUp,
         Constraint::positive_up_to(10.0),
-        "lockstep: while waiting, re-send odometry and /clock this often, wall s",
+        "lockstep: while waiting for a step's command, re-send odometry and /clock after 0.02 s, then at \
+         doubling intervals up to this one, wall s",
     )
     .declare(
         "output_dir",

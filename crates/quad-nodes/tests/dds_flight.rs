@@ -49,6 +49,16 @@ impl Nodes {
     }
 
     /// Sends `signal` (a `kill -s` name) to the `index`-th child started from `binary`.
+    /// The process id of the `index`-th child started from `binary`.
+    fn pid(&self, binary: &str, index: usize) -> u32 {
+        self.children
+            .iter()
+            .filter(|(b, _)| b == binary)
+            .nth(index)
+            .map(|(_, c)| c.id())
+            .expect("started")
+    }
+
     fn signal(&self, binary: &str, index: usize, signal: &str) {
         let (_, child) = self
             .children
@@ -354,6 +364,13 @@ fn probe_status(
     probe_status_where(domain_id, topic, move |s| s.header.stamp.as_seconds() >= t_s)
 }
 
+/// The number of open file descriptors of process `pid`.
+fn open_descriptors(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|entries| entries.count())
+        .unwrap_or_else(|e| panic!("/proc/{pid}/fd: {e}"))
+}
+
 /// As [`probe_status`], for the first status that `wanted` accepts.
 fn probe_status_where(
     domain_id: u16,
@@ -616,8 +633,20 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
     nodes.spawn(PLANT, &plant_args);
     let (first, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
+    // The controller's descriptors now (the plant lingers 2 s after its
+    // flight, so the first re-connection may have been made already) and after
+    // one or two more: a leak per re-connection shows as growth.
+    let controller_pid = nodes.pid(CONTROLLER, 0);
+    let fds_connected = open_descriptors(controller_pid);
     // Stale from the end of the first flight: attempts after 1 s and 3 s.
     std::thread::sleep(Duration::from_millis(3500));
+    // The replaced participants' sockets are gone (a new participant is made
+    // before the old one is closed, so for a moment there are both).
+    let fds_reconnected = open_descriptors(controller_pid);
+    assert!(
+        fds_reconnected <= fds_connected + 8,
+        "{fds_connected} descriptors before, {fds_reconnected} after the re-connections"
+    );
     nodes.spawn(PLANT, &plant_args);
     let (second, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "TERM");
@@ -735,7 +764,10 @@ fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
     let scenario_path = repo_root().join("config/scenarios/mass_mismatch.yaml");
     let mut scenario = load_scenario(&scenario_path).expect("mass_mismatch.yaml");
     scenario.duration_s = 8.0;
-    assert!(scenario.controller_model.is_some(), "the scenario has a controller model");
+    assert!(
+        scenario.controller_model.is_some(),
+        "the scenario has a controller model"
+    );
     let kind = ControllerKind::Backstepping;
     let in_process = simulate(&scenario, kind, RecordOptions { record_every: 0 }).expect("valid");
     let mut known = scenario.clone();

@@ -340,6 +340,43 @@ impl Outlets {
     }
 }
 
+/// The lock-step plant's wait before it re-sends a step's odometry and
+/// `/clock`: [`FIRST_REPEAT`] after the step, then doubling up to
+/// `republish_period_s`. A message lost on the link is the last one of its
+/// stream until the step is answered, so nothing tells the reader it is
+/// missing but the writer's periodic HEARTBEAT or a re-send: at a flat 0.2 s,
+/// 1 % loss on a relayed link took lock-step from 1,464 to 216 steps/s and
+/// 10 % to under 10 (docs/nodes.md). A controller that is simply not there
+/// gets a re-send every `republish_period_s` after the first few.
+struct RepeatDelay {
+    now: Duration,
+    longest: Duration,
+}
+
+/// The first re-send of a step, wall time.
+const FIRST_REPEAT: Duration = Duration::from_millis(20);
+
+impl RepeatDelay {
+    fn new(longest: Duration) -> Self {
+        Self {
+            now: FIRST_REPEAT.min(longest),
+            longest,
+        }
+    }
+
+    fn delay(&self) -> Duration {
+        self.now
+    }
+
+    fn repeated(&mut self) {
+        self.now = (self.now * 2).min(self.longest);
+    }
+
+    fn stepped(&mut self) {
+        self.now = FIRST_REPEAT.min(self.longest);
+    }
+}
+
 /// How the flight went, beyond the core's figures.
 #[derive(Default)]
 struct Flown {
@@ -391,6 +428,7 @@ async fn fly(
     let mut first_step_wall: Option<Instant> = None;
     outlets.publish(node, core, false)?;
     let mut last_publish = Instant::now();
+    let mut repeat = RepeatDelay::new(config.republish_period);
     // Real time: absolute deadlines on a thread of its own (ros2_edge::realtime).
     let clock = if realtime {
         Some(PeriodClock::start(Duration::from_secs_f64(dt)).context("cannot start the period clock")?)
@@ -435,9 +473,10 @@ async fn fly(
                     }
                 }
             }
-            _ = tokio::time::sleep_until((last_publish + config.republish_period).into()), if !realtime => {
+            _ = tokio::time::sleep_until((last_publish + repeat.delay()).into()), if !realtime => {
                 outlets.publish(node, core, true)?;
                 last_publish = Instant::now();
+                repeat.repeated();
             }
             periods = next_periods(clock.as_ref()), if realtime => {
                 say(node, core.on_periods(periods.count, periods.late_by));
@@ -456,6 +495,7 @@ async fn fly(
             if !core.diverged() {
                 outlets.publish(node, core, false)?;
                 last_publish = Instant::now();
+                repeat.stepped();
             }
         }
     }
@@ -575,4 +615,27 @@ fn report(
         println!("plant: wrote {}", dir.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_waiting_step_is_resent_soon_then_less_often_up_to_the_period() {
+        let mut repeat = RepeatDelay::new(Duration::from_millis(200));
+        let mut delays = vec![repeat.delay()];
+        for _ in 0..5 {
+            repeat.repeated();
+            delays.push(repeat.delay());
+        }
+        assert_eq!(delays, [20, 40, 80, 160, 200, 200].map(Duration::from_millis));
+        repeat.stepped();
+        assert_eq!(repeat.delay(), Duration::from_millis(20));
+        assert_eq!(
+            RepeatDelay::new(Duration::from_millis(5)).delay(),
+            Duration::from_millis(5),
+            "a period below the first re-send"
+        );
+    }
 }

@@ -74,6 +74,11 @@ pub enum Output {
 pub struct ControllerConfig {
     /// The scenario's step: the time step of the law when odometry comes at it, s.
     pub dt_s: f64,
+    /// The scenario's control period (`dt_s` times its hold; `dt_s` without
+    /// `control_rate_hz`): the plant sends odometry at this period, and the law
+    /// steps exactly this when two stamps are one period apart, as
+    /// `quad_sim::run_loop` does.
+    pub control_dt_s: f64,
     /// Odometry older than this (wall time) triggers the failsafe, s.
     pub odom_timeout_s: f64,
     /// How long to wait for the reference of an odometry's stamp, wall s.
@@ -418,7 +423,7 @@ impl ControllerCore {
         if self.failsafe {
             self.failsafe = false;
             let t_s = odom.header.stamp.as_seconds();
-            if plant_waited_for_commands(self.last_stamp_s, t_s, self.config.dt_s) {
+            if plant_waited_for_commands(self.last_stamp_s, t_s, self.config.control_dt_s) {
                 out.push(Output::Notice(notice!(
                     Info,
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
@@ -441,7 +446,7 @@ impl ControllerCore {
             if stamp_key(&stamp) < stamp_key(&answer.header.stamp) {
                 let answered_s = answer.header.stamp.as_seconds();
                 let t_s = stamp.as_seconds();
-                if answered_s - t_s <= CONTINUATION_STEPS * self.config.dt_s + 1e-9 {
+                if answered_s - t_s <= CONTINUATION_STEPS * self.config.control_dt_s + 1e-9 {
                     // A little behind our last answer: a late repeat of this flight.
                     return out;
                 }
@@ -726,10 +731,12 @@ impl ControllerCore {
         let t = stamp.as_seconds();
         // The time this answer stands for in the lost-track verdict: the whole gap,
         // even when the law's step is cut below.
-        let gap_s = self.last_stamp_s.map_or(self.config.dt_s, |prev| t - prev);
-        // The step the plant took; snapped to the scenario's dt when it is that
-        // one, so a lock-step run computes exactly what the in-process loop does.
+        let gap_s = self.last_stamp_s.map_or(self.config.control_dt_s, |prev| t - prev);
+        // The step the plant took; snapped to the scenario's control period when
+        // it is that one, so a lock-step run computes exactly what the in-process
+        // loop does.
         let dt = match self.last_stamp_s {
+            Some(prev) if (t - prev - self.config.control_dt_s).abs() < 1e-9 => self.config.control_dt_s,
             Some(prev) if (t - prev - self.config.dt_s).abs() < 1e-9 => self.config.dt_s,
             Some(prev) if t - prev > MAX_LAW_STEP_S => {
                 self.clamped_steps += 1;
@@ -744,7 +751,7 @@ impl ControllerCore {
                 MAX_LAW_STEP_S
             }
             Some(prev) if t > prev => t - prev,
-            _ => self.config.dt_s,
+            _ => self.config.control_dt_s,
         };
         self.last_stamp_s = Some(t);
         match self.law.update(&state, &reference, dt) {
@@ -800,6 +807,7 @@ mod tests {
         let scenario = Scenario::paper();
         let config = ControllerConfig {
             dt_s: scenario.dt_s,
+            control_dt_s: scenario.dt_s,
             odom_timeout_s,
             reference_wait_s: 0.5,
             reference_mode: ReferenceMode::Auto,

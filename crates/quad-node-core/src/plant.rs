@@ -264,6 +264,8 @@ pub struct FlightSummary {
 /// The plant's state machine.
 pub struct PlantCore {
     config: PlantConfig,
+    /// Physics steps per command: the scenario's `control_rate_hz` (1 without).
+    hold_steps: usize,
     flight: Flight<Wind>,
     recorder: MetricsRecorder,
     failsafe: Failsafe,
@@ -331,6 +333,7 @@ impl PlantCore {
             active: config.timing == Timing::RealTime,
         };
         Ok(Self {
+            hold_steps: scenario.control_hold_steps(),
             max_thrust_n: scenario.vehicle.rotor_max_thrust_n,
             flight,
             recorder,
@@ -389,6 +392,15 @@ impl PlantCore {
     /// answers it).
     pub fn stamp(&self) -> Time {
         step_stamp(self.flight.step_index(), self.flight.dt_s())
+    }
+
+    /// Whether the plant is at a control update (a step index that is a
+    /// multiple of the scenario's hold: every step without `control_rate_hz`):
+    /// the node publishes odometry there only, so the controller runs at the
+    /// control rate and its command is held in between (zero-order hold), as
+    /// `quad_sim::run_loop` does.
+    pub fn at_control_tick(&self) -> bool {
+        self.flight.step_index().is_multiple_of(self.hold_steps)
     }
 
     /// Whether the flight is over: every step flown, or the vehicle lost.
@@ -501,7 +513,16 @@ impl PlantCore {
                 if let Some(waiting) = self.wait_for_first_reference(now) {
                     return waiting;
                 }
-                let notices = self.fly(&actuation_of_command(command, thrusts));
+                // The command is held for the scenario's hold (one step without
+                // control_rate_hz), up to the end of the flight.
+                let actuation = actuation_of_command(command, thrusts);
+                let mut notices = Vec::new();
+                for _ in 0..self.hold_steps {
+                    if self.is_over() || self.diverged {
+                        break;
+                    }
+                    notices.extend(self.fly(&actuation));
+                }
                 (CommandOutcome::Stepped, notices)
             }
             Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
@@ -821,14 +842,26 @@ mod tests {
         let mut law = build_controller(kind, &scenario.gains, &scenario.vehicle).expect("valid");
         let now = Instant::now();
         let mut samples = Vec::new();
+        let hold = scenario.control_hold_steps();
+        let control_dt_s = hold as f64 * scenario.dt_s;
         while !plant.is_over() {
+            assert!(plant.at_control_tick());
             let odometry = plant.odometry();
             plant.odometry_sent(now);
             let t = plant.t_s();
             let reference = scenario.trajectory.reference(t);
-            plant.on_reference(&reference_to_msg(plant.stamp(), &reference));
+            // The reference node sends every step's reference, those of the held
+            // steps too.
+            let k = (t / scenario.dt_s).round() as usize;
+            for i in 0..hold {
+                let t_i = (k + i) as f64 * scenario.dt_s;
+                plant.on_reference(&reference_to_msg(
+                    crate::step_stamp(k + i, scenario.dt_s),
+                    &scenario.trajectory.reference(t_i),
+                ));
+            }
             let state = flight_state_from_odometry(&odometry, &StateLimits::default()).expect("valid");
-            let out = law.update(&state, &reference, scenario.dt_s).expect("flies");
+            let out = law.update(&state, &reference, control_dt_s).expect("flies");
             let command = rotor_command_from_output(odometry.header.stamp, &out);
             let (outcome, _) = plant.on_command(&command, now);
             assert_eq!(outcome, CommandOutcome::Stepped);
@@ -857,6 +890,33 @@ mod tests {
         assert!(largest <= 1e-12, "largest position difference {largest} m");
         assert!((summary.metrics.rmse_m - in_process.metrics.rmse_m).abs() <= 1e-12);
         assert_eq!(summary.steps_without_reference, 0);
+    }
+
+    #[test]
+    fn a_lockstep_flight_at_a_control_rate_holds_each_command_as_the_in_process_flight_does() {
+        let kind = ControllerKind::Backstepping;
+        let mut config = config(Timing::LockStep, 10.0);
+        config.scenario.control_rate_hz = Some(250.0);
+        let scenario = config.scenario.clone();
+        assert_eq!(scenario.control_hold_steps(), 4);
+        let (summary, samples) = fly_lockstep(config, kind);
+        let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
+        assert_eq!(summary.steps, in_process.metrics.steps);
+        assert_eq!(samples.len(), in_process.samples.len());
+        let largest = samples
+            .iter()
+            .zip(&in_process.samples)
+            .map(|(a, b)| (nalgebra::Vector3::from(a.position_m) - nalgebra::Vector3::from(b.position_m)).norm())
+            .fold(0.0_f64, f64::max);
+        assert!(largest <= 1e-12, "largest position difference {largest} m");
+        assert_eq!(summary.steps_without_reference, 0);
+        let mut every_step = scenario.clone();
+        every_step.control_rate_hz = None;
+        let full_rate = simulate(&every_step, kind, RecordOptions::default()).expect("valid");
+        assert!(
+            (full_rate.metrics.rmse_m - summary.metrics.rmse_m).abs() > 1e-12,
+            "the hold is flown: the flight differs from the one at the full rate"
+        );
     }
 
     #[test]

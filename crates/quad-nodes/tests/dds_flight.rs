@@ -796,6 +796,52 @@ fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
     );
 }
 
+/// A scenario with a control rate below the physics rate
+/// (config/scenarios/yaw_turn.yaml: control at 250 Hz, physics at 1 kHz) flies
+/// over DDS as quadsim flies it: the lock-step plant sends odometry every fourth
+/// step and holds each command over four steps, the controller steps its law by
+/// the control period. (Until 2026-12-20 the nodes ignored `control_rate_hz`.)
+#[test]
+fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
+    let scenario_path = repo_root().join("config/scenarios/yaw_turn.yaml");
+    let mut scenario = load_scenario(&scenario_path).expect("yaw_turn.yaml");
+    scenario.duration_s = 8.0;
+    assert_eq!(scenario.control_hold_steps(), 4);
+    let kind = ControllerKind::IntegralBackstepping;
+    let in_process = simulate(&scenario, kind, RecordOptions { record_every: 0 }).expect("valid");
+    let mut every_step = scenario.clone();
+    every_step.control_rate_hz = None;
+    let at_full_rate = simulate(&every_step, kind, RecordOptions { record_every: 0 }).expect("valid");
+
+    let mut nodes = Nodes::new();
+    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &scenario_arg,
+            "-p",
+            "controller_type:=integral_backstepping",
+        ],
+    );
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", "duration_s:=8.0"]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    assert!(stdout.contains("plant: 8000 of 8000 steps"), "{stdout}{stderr}");
+    let figures = tracking_figures(&stdout);
+    let rmse_m = figures["rmse_m"].as_f64().expect("rmse_m");
+    let (expected, other) = (in_process.metrics.rmse_m, at_full_rate.metrics.rmse_m);
+    assert!(
+        (expected - other).abs() > 1e-9,
+        "the control rate changes the flight: {expected} vs {other}"
+    );
+    assert!(
+        (rmse_m - expected).abs() <= 1e-9,
+        "over DDS {rmse_m} m, in-process {expected} m (at the full rate {other} m)\n{stdout}{stderr}"
+    );
+}
+
 /// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
 /// its lease ends, 50 s) fills the controller's reliable command window after
 /// 8,192 commands. The controller must drop, replace its writer and fly on: at

@@ -104,6 +104,8 @@ async fn run() -> anyhow::Result<()> {
     setup.apply_overrides(&mut parameters)?;
     let config = ControllerConfig {
         dt_s: scenario.dt_s,
+        // As quad_sim::run_loop: the hold times the step.
+        control_dt_s: scenario.control_hold_steps() as f64 * scenario.dt_s,
         odom_timeout_s: parameters.f64("odom_timeout_s")?,
         reference_wait_s: parameters.f64("reference_wait_s")?,
         reference_mode: parameters

@@ -138,12 +138,11 @@ async fn run() -> anyhow::Result<Flight> {
         println!("plant: {note}");
     }
     if let Some((control_hz, step_hz)) = control_rate {
-        // Not silently: the flight over DDS is not the one quadsim flies then.
         let text = format!(
-            "the scenario's control_rate_hz ({control_hz} Hz) is flown by quadsim only: over DDS the controller \
-             answers every step ({step_hz} Hz), so this flight differs from quadsim's"
+            "control at {control_hz} Hz (the scenario's control_rate_hz): odometry every control update, each \
+             command held over the physics steps at {step_hz} Hz in between"
         );
-        log!(node, LogLevel::Warn, &text);
+        log!(node, LogLevel::Info, &text);
     }
     let when_refused = when_refused(timing);
     let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
@@ -490,9 +489,10 @@ async fn fly(
         }
         if core.steps() > steps_before {
             first_step_wall.get_or_insert_with(Instant::now);
-            // The state after each step, the last one's included (readers see
+            // The state after each step (each control update, with the
+            // scenario's control_rate_hz), the last one's included (readers see
             // where the flight ended); not the state of a lost vehicle.
-            if !core.diverged() {
+            if !core.diverged() && (core.at_control_tick() || core.is_over()) {
                 outlets.publish(node, core, false)?;
                 last_publish = Instant::now();
                 repeat.stepped();

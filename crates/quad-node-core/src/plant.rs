@@ -872,6 +872,15 @@ mod tests {
         (summary, samples)
     }
 
+    /// The largest distance between the positions of two flights, step by step, m.
+    fn largest_position_difference_m(flown: &[Sample], in_process: &[Sample]) -> f64 {
+        flown
+            .iter()
+            .zip(in_process)
+            .map(|(a, b)| (nalgebra::Vector3::from(a.position_m) - nalgebra::Vector3::from(b.position_m)).norm())
+            .fold(0.0_f64, f64::max)
+    }
+
     #[test]
     fn a_lockstep_flight_through_messages_is_the_in_process_flight() {
         let kind = ControllerKind::IntegralBackstepping;
@@ -881,11 +890,7 @@ mod tests {
         let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
         assert_eq!(summary.steps, in_process.metrics.steps);
         assert_eq!(samples.len(), in_process.samples.len());
-        let largest = samples
-            .iter()
-            .zip(&in_process.samples)
-            .map(|(a, b)| (nalgebra::Vector3::from(a.position_m) - nalgebra::Vector3::from(b.position_m)).norm())
-            .fold(0.0_f64, f64::max);
+        let largest = largest_position_difference_m(&samples, &in_process.samples);
         // Odometry carries the state exactly (f64 in CDR), so the flights are equal.
         assert!(largest <= 1e-12, "largest position difference {largest} m");
         assert!((summary.metrics.rmse_m - in_process.metrics.rmse_m).abs() <= 1e-12);
@@ -903,11 +908,7 @@ mod tests {
         let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
         assert_eq!(summary.steps, in_process.metrics.steps);
         assert_eq!(samples.len(), in_process.samples.len());
-        let largest = samples
-            .iter()
-            .zip(&in_process.samples)
-            .map(|(a, b)| (nalgebra::Vector3::from(a.position_m) - nalgebra::Vector3::from(b.position_m)).norm())
-            .fold(0.0_f64, f64::max);
+        let largest = largest_position_difference_m(&samples, &in_process.samples);
         assert!(largest <= 1e-12, "largest position difference {largest} m");
         assert_eq!(summary.steps_without_reference, 0);
         let mut every_step = scenario.clone();

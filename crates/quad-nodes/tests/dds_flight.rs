@@ -754,6 +754,21 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
     assert!(controller_log.contains("lost track at t = "), "{controller_log}");
 }
 
+/// Flies the scenario file `path` in lock-step over DDS for `duration_s` with
+/// `kind`: the plant's RMSE and its output.
+fn fly_scenario_file_over_dds(path: &Path, kind: ControllerKind, duration_s: f64) -> (f64, String) {
+    let mut nodes = Nodes::new();
+    let scenario_arg = format!("scenario_file:={}", path.display());
+    let controller_arg = format!("controller_type:={kind}");
+    let duration_arg = format!("duration_s:={duration_s}");
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", &scenario_arg, "-p", &controller_arg]);
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", &duration_arg]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let rmse_m = tracking_figures(&stdout)["rmse_m"].as_f64().expect("rmse_m");
+    (rmse_m, format!("{stdout}{stderr}"))
+}
+
 /// A scenario whose controllers believe another vehicle (`controller_model`,
 /// config/scenarios/mass_mismatch.yaml: 20 % heavier than the laws think) flies
 /// over DDS as quadsim flies it: the controller node's `vehicle` defaults to the
@@ -774,17 +789,7 @@ fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
     known.controller_model = None;
     let without_mismatch = simulate(&known, kind, RecordOptions { record_every: 0 }).expect("valid");
 
-    let mut nodes = Nodes::new();
-    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
-    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", &scenario_arg, "-p", "controller_type:=backstepping"],
-    );
-    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", "duration_s:=8.0"]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    let figures = tracking_figures(&stdout);
-    let rmse_m = figures["rmse_m"].as_f64().expect("rmse_m");
+    let (rmse_m, logs) = fly_scenario_file_over_dds(&scenario_path, kind, 8.0);
     let (expected, other) = (in_process.metrics.rmse_m, without_mismatch.metrics.rmse_m);
     assert!(
         (expected - other).abs() > 1e-3,
@@ -792,7 +797,7 @@ fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
     );
     assert!(
         (rmse_m - expected).abs() <= 1e-9,
-        "over DDS {rmse_m} m, in-process {expected} m (without the mismatch {other} m)\n{stdout}{stderr}"
+        "over DDS {rmse_m} m, in-process {expected} m (without the mismatch {other} m)\n{logs}"
     );
 }
 
@@ -813,24 +818,8 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
     every_step.control_rate_hz = None;
     let at_full_rate = simulate(&every_step, kind, RecordOptions { record_every: 0 }).expect("valid");
 
-    let mut nodes = Nodes::new();
-    let scenario_arg = format!("scenario_file:={}", scenario_path.display());
-    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
-    nodes.spawn(
-        CONTROLLER,
-        &[
-            "--ros-args",
-            "-p",
-            &scenario_arg,
-            "-p",
-            "controller_type:=integral_backstepping",
-        ],
-    );
-    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", "duration_s:=8.0"]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    assert!(stdout.contains("plant: 8000 of 8000 steps"), "{stdout}{stderr}");
-    let figures = tracking_figures(&stdout);
-    let rmse_m = figures["rmse_m"].as_f64().expect("rmse_m");
+    let (rmse_m, logs) = fly_scenario_file_over_dds(&scenario_path, kind, 8.0);
+    assert!(logs.contains("plant: 8000 of 8000 steps"), "{logs}");
     let (expected, other) = (in_process.metrics.rmse_m, at_full_rate.metrics.rmse_m);
     assert!(
         (expected - other).abs() > 1e-9,
@@ -838,7 +827,7 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
     );
     assert!(
         (rmse_m - expected).abs() <= 1e-9,
-        "over DDS {rmse_m} m, in-process {expected} m (at the full rate {other} m)\n{stdout}{stderr}"
+        "over DDS {rmse_m} m, in-process {expected} m (at the full rate {other} m)\n{logs}"
     );
 }
 

@@ -429,7 +429,7 @@ impl ControllerCore {
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
                 )));
             } else {
-                self.start_new_flight();
+                self.start_new_flight(odom.header.stamp);
                 out.push(Output::Notice(notice!(
                     Info,
                     "odometry is back at t = {t_s:.3} s: failsafe off, control law restarted"
@@ -455,7 +455,7 @@ impl ControllerCore {
                 // the gap). Left as it was, every odometry stamped before our last
                 // answer would be dropped as a repeat: the new lock-step flight
                 // would wait at step 0 for ever.
-                self.start_new_flight();
+                self.start_new_flight(stamp);
                 out.push(Output::Notice(notice!(
                     Warn,
                     "odometry went back from t = {answered_s:.3} s to t = {t_s:.3} s: a new flight (a restarted \
@@ -474,7 +474,8 @@ impl ControllerCore {
 
     /// Forgets the flight flown so far: the law restarts from the next state, and
     /// nothing answered before counts (a restarted plant's time starts again at 0).
-    fn start_new_flight(&mut self) {
+    /// `first` is the stamp of the new flight's first odometry.
+    fn start_new_flight(&mut self, first: Time) {
         // A per-step reference stream belongs to the old flight's time: neither
         // its stamped references nor its newest one may fly the new flight's
         // first steps (the reference node re-sends the window of the new time).
@@ -482,7 +483,21 @@ impl ControllerCore {
         if self.last_exact_s.is_some() {
             self.latest = None;
         }
-        self.references.clear();
+        // Except the new flight's own: references stamped from its first odometry
+        // up to (not including) our last answer can only have come after that
+        // answer (every older one was dropped when it was used), so they are the
+        // new time's window, which often arrives before the odometry that shows
+        // the restart. Dropping them made the first step fly the newest
+        // reference instead of its own (a DDS test saw the tilt differ by 3e-5).
+        let new_flight = match &self.last_answer {
+            Some(answer) => self
+                .references
+                .range(stamp_key(&first)..stamp_key(&answer.header.stamp))
+                .map(|(k, r)| (*k, *r))
+                .collect(),
+            None => BTreeMap::new(),
+        };
+        self.references = new_flight;
         self.law.reset();
         self.last_stamp_s = None;
         self.track = quad_sim::LostTrackMonitor::default();
@@ -1122,6 +1137,14 @@ mod tests {
         }
         let out = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(1100));
         assert_eq!(commands(&out).len(), 1, "{out:?}");
+        let (mut fresh, _) = core_with(ControllerKind::Pid, 0.5);
+        fresh.on_reference(&reference(&scenario, 0), t0);
+        let first = fresh.on_odometry(&odometry(&scenario, 0), t0);
+        assert_eq!(
+            commands(&first),
+            commands(&out),
+            "the new flight's step 0 flew another reference"
+        );
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
@@ -1147,6 +1170,16 @@ mod tests {
         let answer = commands(&out);
         assert_eq!(answer.len(), 1, "step 0 of the new flight is answered: {out:?}");
         assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        // With its own reference (which came before the odometry showing the
+        // restart), exactly as a fresh controller answers step 0.
+        let (mut fresh, _) = core_with(ControllerKind::Pid, 0.5);
+        fresh.on_reference(&reference(&scenario, 0), t0);
+        let first = fresh.on_odometry(&odometry(&scenario, 0), t0);
+        assert_eq!(
+            commands(&first),
+            answer,
+            "the new flight's step 0 flew another reference"
+        );
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("a new flight"))));

@@ -5,7 +5,10 @@
 //!
 //! - [`std_types`]: serde mirrors of the standard ROS 2 messages the nodes use
 //!   (`builtin_interfaces/Time`, `std_msgs/Header`, the `geometry_msgs` they need,
-//!   `nav_msgs/Odometry`, `rosgraph_msgs/Clock`, `tf2_msgs/TFMessage`);
+//!   `nav_msgs/Odometry`, `rosgraph_msgs/Clock`, `tf2_msgs/TFMessage`,
+//!   `std_msgs/String`);
+//! - [`definitions`]: their `.msg` definitions and the `ros2msg` schemas a
+//!   recording (MCAP) stores for them;
 //! - [`quadrotor`]: mirrors of this project's `msgs/quadrotor_msgs` package
 //!   ([`RotorCommand`], [`TrajectoryReference`], [`ControllerStatus`]);
 //! - [`tf`]: the vehicle's tf2 frames (`odom -> base_link`, the rotors) and
@@ -24,6 +27,7 @@
 //! frame (FLU). This crate does not depend on `ros2-client`, `rustdds` or `tokio`.
 
 pub mod convert;
+pub mod definitions;
 pub mod quadrotor;
 pub mod std_types;
 pub mod tf;
@@ -36,8 +40,8 @@ pub use convert::{
 };
 pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
 pub use std_types::{
-    Clock, Header, Odometry, Path, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, TFMessage, Time,
-    Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,
+    Clock, Header, Odometry, Path, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, StringMessage, TFMessage,
+    Time, Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,
 };
 
 pub use ros2_common::RosMessageType;

@@ -260,6 +260,20 @@ pub struct Path {
     pub poses: Vec<PoseStamped>,
 }
 
+/// `std_msgs/msg/String` (the Rust name avoids `std::string::String`; serde and
+/// ROS see `String`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename = "String")]
+pub struct StringMessage {
+    /// The text.
+    pub data: String,
+}
+
+impl crate::RosMessageType for StringMessage {
+    const PACKAGE: &'static str = "std_msgs";
+    const NAME: &'static str = "String";
+}
+
 crate::ros_message_types! {
     Time => "builtin_interfaces",
     Header => "std_msgs",

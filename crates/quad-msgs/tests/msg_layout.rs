@@ -17,6 +17,7 @@ use std::path::PathBuf;
 
 use serde::ser::{self, Serialize};
 
+use quad_msgs::definitions::{QUADROTOR_DEFINITIONS, STANDARD_DEFINITIONS};
 use quad_msgs::*;
 
 // --- the shape of a Rust type, as serde sees it ------------------------------------
@@ -291,6 +292,7 @@ fn all_mirrors() -> Vec<Mirror> {
         mirror::<TwistWithCovariance>(),
         mirror::<Odometry>(),
         mirror::<Clock>(),
+        mirror::<StringMessage>(),
         mirror::<Transform>(),
         mirror::<TransformStamped>(),
         mirror_of(&TFMessage {
@@ -350,71 +352,10 @@ fn rust_fields(m: &Mirror, names: &BTreeMap<&'static str, String>) -> Vec<(Strin
 
 // --- .msg files ------------------------------------------------------------------
 
-const PRIMITIVES: [&str; 17] = [
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-    "uint64", "string", "wstring", "octet", "duration",
-];
-
-/// The fields of a `.msg` text as `(type, name)`, types fully qualified
-/// (`pkg/Type`); comments, blank lines, constants and default values are dropped.
+/// The fields of a `.msg` text, as the library parses them for its schemas.
 fn parse_msg(package: &str, text: &str) -> Vec<(String, String)> {
-    let mut fields = Vec::new();
-    for line in text.lines() {
-        let line = line.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let mut tokens = line.split_whitespace();
-        let (Some(ty), Some(name)) = (tokens.next(), tokens.next()) else {
-            panic!("malformed .msg line {line:?}");
-        };
-        if name.contains('=') || tokens.clone().next().is_some_and(|t| t.starts_with('=')) {
-            continue; // a constant: `TYPE NAME=VALUE`
-        }
-        let (base, suffix) = match ty.find('[') {
-            Some(i) => ty.split_at(i),
-            None => (ty, ""),
-        };
-        let base = if PRIMITIVES.contains(&base) || base.contains('/') {
-            base.to_owned()
-        } else if base == "Header" {
-            "std_msgs/Header".to_owned()
-        } else {
-            format!("{package}/{base}")
-        };
-        // ROS 2 spells bool `bool` and float arrays like `float64[4]`.
-        fields.push((format!("{base}{suffix}"), name.to_owned()));
-    }
-    fields
+    quad_msgs::definitions::fields(package, text).unwrap_or_else(|e| panic!("{e}"))
 }
-
-/// The ROS 2 Jazzy definitions of the standard types (fields only; the comments
-/// of the originals are left out). Checked against the installed wheels' `share/`
-/// `.msg` files when this test was written.
-const STANDARD_DEFINITIONS: [(&str, &str); 16] = [
-    ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
-    ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
-    ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
-    ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
-    ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
-    ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n"),
-    ("geometry_msgs/PoseStamped", "std_msgs/Header header\nPose pose\n"),
-    ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n"),
-    ("geometry_msgs/Twist", "Vector3  linear\nVector3  angular\n"),
-    ("geometry_msgs/TwistWithCovariance", "Twist twist\nfloat64[36] covariance\n"),
-    (
-        "nav_msgs/Odometry",
-        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
-    ),
-    ("rosgraph_msgs/Clock", "builtin_interfaces/Time clock\n"),
-    ("geometry_msgs/Transform", "Vector3 translation\nQuaternion rotation\n"),
-    (
-        "geometry_msgs/TransformStamped",
-        "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
-    ),
-    ("tf2_msgs/TFMessage", "geometry_msgs/TransformStamped[] transforms\n"),
-    ("nav_msgs/Path", "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n"),
-];
 
 fn quadrotor_msg_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../msgs/quadrotor_msgs/msg")
@@ -533,5 +474,68 @@ fn the_reflection_sees_renames_reorders_and_retypes() {
     assert_ne!(
         fields(Resized::default().serialize(Reflect).expect("ok")),
         parse_msg("p", "float64[4] a")
+    );
+}
+
+#[test]
+fn the_quadrotor_definitions_of_the_schemas_are_the_msg_files() {
+    let files = quadrotor_msg_files();
+    let table: BTreeMap<String, String> = QUADROTOR_DEFINITIONS
+        .iter()
+        .map(|(name, text)| {
+            (
+                name.trim_start_matches("quadrotor_msgs/").to_owned(),
+                (*text).to_owned(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        table, files,
+        "definitions::QUADROTOR_DEFINITIONS vs msgs/quadrotor_msgs/msg/"
+    );
+}
+
+#[test]
+fn every_mirrored_type_has_a_schema_with_each_type_it_uses_once() {
+    for m in all_mirrors() {
+        let schema = quad_msgs::definitions::ros2msg_schema(&m.ros_name).unwrap_or_else(|e| panic!("{e}"));
+        let sections: Vec<&str> = schema.split(&"=".repeat(80)).collect();
+        let mut named: Vec<String> = vec![m.ros_name.clone()];
+        for section in &sections[1..] {
+            let name = section
+                .strip_prefix("\nMSG: ")
+                .and_then(|rest| rest.lines().next())
+                .unwrap_or_else(|| panic!("{}: a section without `MSG: pkg/Type`: {section:?}", m.ros_name));
+            assert!(!named.contains(&name.to_owned()), "{}: {name} twice", m.ros_name);
+            named.push(name.to_owned());
+        }
+        // Every non-primitive field type of every section is one of the sections.
+        for (i, section) in sections.iter().enumerate() {
+            let text = if i == 0 {
+                section.to_string()
+            } else {
+                section.lines().skip(2).collect::<Vec<_>>().join("\n")
+            };
+            let package = named[i].split('/').next().expect("pkg/Type");
+            for (ty, _) in parse_msg(package, &text) {
+                let base = ty.split('[').next().expect("a type");
+                if base.contains('/') {
+                    assert!(
+                        named.iter().any(|n| n == base),
+                        "{}: {base} used, not defined",
+                        m.ros_name
+                    );
+                }
+            }
+        }
+    }
+    let odometry = quad_msgs::definitions::ros2msg_schema("nav_msgs/msg/Odometry").expect("known");
+    assert!(odometry.starts_with("std_msgs/Header header\n"));
+    assert!(odometry.contains("\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\n"));
+    assert_eq!(
+        quad_msgs::definitions::ros2msg_schema("sensor_msgs/msg/Imu"),
+        Err(quad_msgs::definitions::DefinitionError::Unknown(
+            "sensor_msgs/Imu".into()
+        ))
     );
 }

@@ -12,9 +12,11 @@ pub mod sim;
 pub mod sweep;
 
 pub use flight::{initial_state, Actuation, Flight};
-pub use scenario::{load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, Scenario};
+pub use scenario::{
+    load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, ResolvedScenarioError, Scenario,
+};
 pub use sim::{
-    run_loop, run_loop_into, simulate, simulate_into, FlightOutcome, LostTrackMonitor, Metrics, MetricsRecorder,
-    RecordOptions, Sample, SimError, SimResult, StreamError,
+    run_loop, run_loop_into, simulate, simulate_into, simulate_observed, FlightOutcome, LostTrackMonitor, Metrics,
+    MetricsRecorder, RecordOptions, Sample, SimError, SimResult, StepView, StreamError,
 };
 pub use sweep::{load_sweep, Sweep};

@@ -14,6 +14,27 @@ use quad_control::{ControllerGains, TrajectoryParams};
 use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
 use quad_model::{VehicleParams, WindParams};
 
+/// Why a resolved scenario could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ResolvedScenarioError {
+    /// Not a resolved scenario.
+    #[error("{source_name}: not a resolved scenario: {message}")]
+    Parse {
+        /// Where the text came from.
+        source_name: String,
+        /// What serde said.
+        message: String,
+    },
+    /// A scenario, but not a valid one.
+    #[error("{source_name}: invalid scenario: {error}")]
+    Invalid {
+        /// Where the text came from.
+        source_name: String,
+        /// What is wrong.
+        error: ParamError,
+    },
+}
+
 /// How the metrics are computed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -153,7 +174,14 @@ impl ControllerModelFile {
 }
 
 /// Everything a closed-loop run needs, fully resolved.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Serialisable as a whole (vehicle and gains included, not the files they came
+/// from): the plant publishes the scenario it flies this way on `scenario`, and a
+/// recording carries it, so a flight can be re-flown from its recording alone
+/// (`quadsim replay`). Read back with [`Scenario::from_resolved_json`], which
+/// validates it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Short name, e.g. `paper`.
     pub name: String,
@@ -189,6 +217,21 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// Reads a resolved scenario (as serialised with serde, e.g. JSON from the
+    /// plant's `scenario` topic) and validates it; `source` names where it came
+    /// from in the error.
+    pub fn from_resolved_json(text: &str, source: &str) -> Result<Self, ResolvedScenarioError> {
+        let scenario: Self = serde_json::from_str(text).map_err(|e| ResolvedScenarioError::Parse {
+            source_name: source.to_owned(),
+            message: e.to_string(),
+        })?;
+        scenario.validate().map_err(|error| ResolvedScenarioError::Invalid {
+            source_name: source.to_owned(),
+            error,
+        })?;
+        Ok(scenario)
+    }
+
     /// The paper's experiment with the project's defaults: the F450 of Table 1, the
     /// spiral, wind stepping from 0 to 6 m/s along +x at 25 s, 60 s at 1 kHz.
     pub fn paper() -> Self {

@@ -4,7 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use quad_control::{
-    build_controller, BindingLimits, ControlError, Controller, ControllerKind, FlightState, Trajectory,
+    build_controller, BindingLimits, ControlError, ControlOutput, Controller, ControllerKind, FlightState, Reference,
+    Trajectory,
 };
 use quad_model::attitude::tilt_rad;
 use quad_model::{ParamError, Quadrotor, VehicleState, Wind, WindModel};
@@ -342,6 +343,50 @@ pub fn simulate_into<E>(
     run_loop_into(scenario, &model, controller.as_mut(), &mut wind, options, &mut sink).map_err(StreamError::Sink)
 }
 
+/// What the loop sees at one physics step, before flying it: what a recording of
+/// the flight holds (`quad-mcap` turns it into the nodes' messages).
+pub struct StepView<'a> {
+    /// The step's index (0 first).
+    pub step: usize,
+    /// Time at the start of the step, s.
+    pub t_s: f64,
+    /// The vehicle's state at the start of the step.
+    pub state: &'a VehicleState,
+    /// The reference for this step.
+    pub reference: &'a Reference,
+    /// The controller's output, on the steps where it ran (`None` on the steps
+    /// between control updates, which hold the last one).
+    pub control: Option<&'a ControlOutput>,
+    /// The controller, after this step's update (for its status).
+    pub controller: &'a dyn Controller,
+}
+
+/// Runs `scenario` with the controller `kind`, showing `observer` every step
+/// before it is flown; the first error of `observer` stops the flight. Flies
+/// exactly what [`simulate`] flies.
+pub fn simulate_observed<E>(
+    scenario: &Scenario,
+    kind: ControllerKind,
+    mut observer: impl FnMut(&StepView<'_>) -> Result<(), E>,
+) -> Result<FlightOutcome, StreamError<E>> {
+    scenario.validate().map_err(SimError::from)?;
+    let model = Quadrotor::new(scenario.vehicle.clone()).map_err(SimError::from)?;
+    let mut controller =
+        build_controller(kind, &scenario.gains, scenario.controller_vehicle()).map_err(SimError::from)?;
+    let mut wind = Wind::new(scenario.wind.clone());
+    let options = RecordOptions { record_every: 0 };
+    fly(
+        scenario,
+        &model,
+        controller.as_mut(),
+        &mut wind,
+        options,
+        &mut |_: &Sample| Ok(()),
+        Some(&mut observer),
+    )
+    .map_err(StreamError::Sink)
+}
+
 /// The loop itself, for callers that bring their own controller or wind model.
 pub fn run_loop(
     scenario: &Scenario,
@@ -371,6 +416,21 @@ pub fn run_loop_into<E>(
     options: RecordOptions,
     sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
 ) -> Result<FlightOutcome, E> {
+    fly(scenario, model, controller, wind, options, sink, None)
+}
+
+/// The observer of [`simulate_observed`].
+type Observer<'o, E> = Option<&'o mut dyn FnMut(&StepView<'_>) -> Result<(), E>>;
+
+fn fly<E>(
+    scenario: &Scenario,
+    model: &Quadrotor,
+    controller: &mut dyn Controller,
+    wind: &mut dyn WindModel,
+    options: RecordOptions,
+    sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
+    mut observer: Observer<'_, E>,
+) -> Result<FlightOutcome, E> {
     // The controller runs every `hold` physics steps, with the time since its
     // last run as its step, and its command is held in between (zero-order hold).
     let hold = scenario.control_hold_steps();
@@ -384,9 +444,13 @@ pub fn run_loop_into<E>(
         let k = flight.step_index();
         let t = flight.t_s();
         let reference = trajectory.reference(t);
+        let mut control = None;
         if k.is_multiple_of(hold) {
             match controller.update(&FlightState::from(flight.state()), &reference, control_dt) {
-                Ok(output) => actuation = Some(Actuation::of(&output)),
+                Ok(output) => {
+                    actuation = Some(Actuation::of(&output));
+                    control = Some(output);
+                }
                 Err(
                     ControlError::NonFiniteState | ControlError::NonFiniteReference | ControlError::InvalidTimeStep(_),
                 ) => {
@@ -400,6 +464,16 @@ pub fn run_loop_into<E>(
             diverged = true;
             break;
         };
+        if let Some(observe) = observer.as_mut() {
+            observe(&StepView {
+                step: k,
+                t_s: t,
+                state: flight.state(),
+                reference: &reference,
+                control: control.as_ref(),
+                controller: &*controller,
+            })?;
+        }
         let error_m = (reference.position_m - flight.state().position_m).norm();
         if recorder.diverges(flight.state(), error_m) {
             diverged = true;

@@ -93,3 +93,32 @@ fn the_tuned_sweep_flies_the_tuned_gains_on_the_same_draws() {
         );
     }
 }
+
+#[test]
+fn a_resolved_scenario_reads_back_exactly_and_a_bad_one_is_refused_with_its_source() {
+    for file in [
+        "paper.yaml",
+        "mass_mismatch.yaml",
+        "turbulence.yaml",
+        "yaw_turn.yaml",
+        "setpoint_step.yaml",
+    ] {
+        let path = config(&format!("scenarios/{file}"));
+        let scenario = load_scenario(&path).expect("loads");
+        let text = serde_json::to_string(&scenario).expect("serialises");
+        assert_eq!(
+            Scenario::from_resolved_json(&text, file).expect("reads back"),
+            scenario,
+            "{file}"
+        );
+    }
+    let mut broken = serde_json::to_value(Scenario::paper()).expect("serialises");
+    broken["dt_s"] = serde_json::json!(-1.0);
+    let error = Scenario::from_resolved_json(&broken.to_string(), "topic /scenario").expect_err("invalid");
+    assert!(
+        error.to_string().starts_with("topic /scenario: invalid scenario"),
+        "{error}"
+    );
+    let error = Scenario::from_resolved_json("{\"name\": 3}", "x").expect_err("not a scenario");
+    assert!(error.to_string().starts_with("x: not a resolved scenario"), "{error}");
+}

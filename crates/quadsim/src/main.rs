@@ -12,7 +12,9 @@
 //! 3 an unusable scenario (missing or unreadable file, YAML that does not parse,
 //! unknown key, value out of range, also after the command-line overrides);
 //! 4 output that cannot be written; 5 recorded flights that cannot be read
-//! (`report`: missing directory or file, a CSV or metrics.json not in the format).
+//! (`report`: missing directory or file, a CSV or metrics.json not in the format;
+//! `replay`: a recording that is not MCAP or lacks what a replay needs); 6 a
+//! replayed recording further from its in-process flight than `--max-difference`.
 
 mod batch;
 mod tune;
@@ -37,6 +39,16 @@ const EXIT_INVALID_SCENARIO: u8 = 3;
 const EXIT_OUTPUT: u8 = 4;
 /// Exit code for recorded flights that cannot be read.
 const EXIT_FLIGHTS: u8 = 5;
+/// Exit code for a replay further from the recording than allowed.
+const EXIT_DIFFERENT: u8 = 6;
+
+/// A replay further from its recording than `--max-difference` (exit 6).
+#[derive(Debug, thiserror::Error)]
+#[error("the recorded flight is {found:e} from the in-process one, more than --max-difference {allowed:e}")]
+struct TooDifferent {
+    found: f64,
+    allowed: f64,
+}
 
 /// Samples the plots keep per controller, at the most: a long flight's figures
 /// come from evenly spaced samples of the whole run (`BoundedSeries`), so memory
@@ -114,6 +126,51 @@ enum Command {
         controller: ControllerKind,
         #[command(flatten)]
         output: OutputArgs,
+        /// Also record the flight to this MCAP file, with the topics and messages
+        /// of the ROS 2 nodes (/scenario, /odom, /tf, /tf_static, /command,
+        /// /reference, /status; times are simulated time), as `ros2 bag record -s
+        /// mcap` writes them: for Foxglove, `ros2 bag info`, `quadsim replay`.
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
+    },
+    /// Re-fly a recorded flight (MCAP) in-process; report how far the recording is
+    /// from it.
+    #[command(
+        long_about = "Re-fly a recorded flight in-process and report how far the recording is from it. \
+The recording is an MCAP file of the ROS 2 nodes' topics (the `recorder` node's, or `quadsim run --mcap`). \
+It brings its own scenario (the plant's `scenario` topic) and its law (the `active_controller` of its \
+first `status`); --scenario and --controller fly others instead. For every recorded odometry, the \
+recorded state is compared with the in-process state at the same stamp: position (m), velocity in \
+base_link (m/s), attitude (rad, the angle between the orientations), body rates (rad/s); recorded \
+commands are compared rotor by rotor (N).\n\n\
+A lock-step flight of the nodes is the in-process flight bit for bit: every difference is 0. A \
+real-time flight differs, as does one whose law or gains were changed live or on the controller's \
+command line (the recording holds the scenario, not the controller's parameters).\n\n\
+Exit codes: 0 replayed (within --max-difference if given); 3 an unusable --scenario; 5 a file that \
+is not MCAP, or a recording without odometry, scenario or status; 6 further than --max-difference.",
+        after_help = "Example:\n  quadsim replay tests/golden/paper-0.3s-lockstep.mcap --max-difference 0"
+    )]
+    Replay {
+        /// The recording (MCAP).
+        #[arg(value_name = "FILE.mcap")]
+        recording: PathBuf,
+        /// Scenario file to fly instead of the one the recording carries.
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Law to fly instead of the recorded status's: pid, backstepping,
+        /// integral_backstepping or se3.
+        #[arg(long, value_name = "NAME")]
+        controller: Option<ControllerKind>,
+        /// Odometry topic to compare (needed only when the recording has several).
+        #[arg(long, value_name = "TOPIC")]
+        odom_topic: Option<String>,
+        /// Fail (exit 6) when the largest state difference is above this (0: the
+        /// recording must be the in-process flight exactly).
+        #[arg(long, value_name = "VALUE", value_parser = non_negative, allow_negative_numbers = true)]
+        max_difference: Option<f64>,
+        /// Print the report as JSON instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Fly several controllers through the same scenario; overlay them in the plots.
     #[command(
@@ -237,6 +294,15 @@ struct OutputArgs {
     no_csv: bool,
 }
 
+fn non_negative(text: &str) -> Result<f64, String> {
+    let value: f64 = text.parse().map_err(|e| format!("`{text}` is not a number: {e}"))?;
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(format!("{value} is not a finite number >= 0"))
+    }
+}
+
 fn positive_seconds(text: &str) -> Result<f64, String> {
     let value: f64 = text.parse().map_err(|e| format!("`{text}` is not a number: {e}"))?;
     if value.is_finite() && value > 0.0 {
@@ -261,10 +327,15 @@ fn main() -> ExitCode {
 /// The exit code a failure maps to (see the crate documentation).
 fn exit_code(error: &anyhow::Error) -> u8 {
     let chain = || error.chain();
-    if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
+    if chain().any(|e| e.is::<TooDifferent>()) {
+        EXIT_DIFFERENT
+    } else if chain().any(|e| e.is::<ConfigError>() || e.is::<ParamError>() || e.is::<SimError>()) {
         EXIT_INVALID_SCENARIO
+    } else if chain().any(|e| e.is::<quad_mcap::replay::ReplayError>()) {
+        EXIT_FLIGHTS
     } else if chain().any(|e| {
         e.is::<OutputError>()
+            || e.is::<quad_mcap::WriteError>()
             || e.is::<WriteError>()
             || e.is::<ReportError>()
             || e.is::<batch::BatchOutputError>()
@@ -284,7 +355,29 @@ fn execute(command: Command) -> Result<()> {
             scenario,
             controller,
             output,
-        } => fly(&scenario, &[controller], &output),
+            mcap,
+        } => {
+            fly(&scenario, &[controller], &output)?;
+            match mcap {
+                Some(path) => record_mcap(&scenario, controller, &path),
+                None => Ok(()),
+            }
+        }
+        Command::Replay {
+            recording,
+            scenario,
+            controller,
+            odom_topic,
+            max_difference,
+            json,
+        } => replay(
+            &recording,
+            scenario.as_deref(),
+            controller,
+            odom_topic,
+            max_difference,
+            json,
+        ),
         Command::Compare {
             scenario,
             controllers,
@@ -331,6 +424,103 @@ fn execute(command: Command) -> Result<()> {
                 scenario.metrics.recovery_band_m
             ))
         }
+    }
+}
+
+/// `quadsim run --mcap`: the flight again (in-process flights are
+/// deterministic), recorded with the nodes' topics.
+fn record_mcap(args: &ScenarioArgs, kind: ControllerKind, path: &Path) -> Result<()> {
+    let (scenario, _) = prepare(args)?;
+    let (_, summary) = quad_mcap::in_process::record_flight(&scenario, kind, path).map_err(|e| match e {
+        quad_mcap::in_process::RecordError::Write(e) => anyhow::Error::new(e),
+        other => anyhow::Error::new(other),
+    })?;
+    let counts: Vec<String> = summary.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
+    emit(&format!("recorded {}: {}\n", summary.path.display(), counts.join(", ")))
+}
+
+/// `quadsim replay`.
+fn replay(
+    recording: &Path,
+    scenario: Option<&Path>,
+    controller: Option<ControllerKind>,
+    odometry_topic: Option<String>,
+    max_difference: Option<f64>,
+    json: bool,
+) -> Result<()> {
+    let scenario = match scenario {
+        Some(path) => Some(load_scenario(path).with_context(|| format!("cannot load scenario {}", path.display()))?),
+        None => None,
+    };
+    let options = quad_mcap::replay::ReplayOptions {
+        scenario,
+        controller,
+        odometry_topic,
+    };
+    let report = quad_mcap::replay::replay(recording, &options)
+        .with_context(|| format!("cannot replay {}", recording.display()))?;
+    let largest = report.largest_state_difference();
+    let text = if json {
+        let at = |d: &quad_mcap::replay::LargestDifference| serde_json::json!({"value": d.value, "t_s": d.t_s});
+        serde_json::to_string_pretty(&serde_json::json!({
+            "recording": recording.display().to_string(),
+            "scenario": report.scenario_name,
+            "scenario_from": report.scenario_from,
+            "controller": report.controller.as_str(),
+            "odometry_topic": report.odometry_topic,
+            "recorded_odometries": report.recorded_odometries,
+            "compared_odometries": report.compared_odometries,
+            "unmatched_odometries": report.unmatched_odometries,
+            "missing_odometries": report.missing_odometries,
+            "compared_commands": report.compared_commands,
+            "largest_state_difference": largest,
+            "position_m": at(&report.position_m),
+            "velocity_mps": at(&report.velocity_mps),
+            "attitude_rad": at(&report.attitude_rad),
+            "body_rates_radps": at(&report.body_rates_radps),
+            "rotor_thrust_n": at(&report.rotor_thrust_n),
+        }))? + "\n"
+    } else {
+        let line = |name: &str, d: &quad_mcap::replay::LargestDifference| {
+            format!("  {name:<18} {:.3e} (at t = {:.3} s)\n", d.value, d.t_s)
+        };
+        format!(
+            "replayed {}: scenario `{}` (from the {}), {}\n\
+             odometry {}: {} recorded, {} compared, {} beyond the in-process flight, {} control updates not \
+             recorded; {} commands compared\n\
+             largest difference from the in-process flight:\n{}{}{}{}{}\
+             largest state difference: {:e}\n",
+            recording.display(),
+            report.scenario_name,
+            if report.scenario_from == "given" {
+                "command line"
+            } else {
+                "recording"
+            },
+            report.controller,
+            report.odometry_topic,
+            report.recorded_odometries,
+            report.compared_odometries,
+            report.unmatched_odometries,
+            report.missing_odometries,
+            report.compared_commands,
+            line("position_m", &report.position_m),
+            line("velocity_mps", &report.velocity_mps),
+            line("attitude_rad", &report.attitude_rad),
+            line("body_rates_radps", &report.body_rates_radps),
+            line("rotor_thrust_n", &report.rotor_thrust_n),
+            largest
+        )
+    };
+    emit(&text)?;
+    match max_difference {
+        // NaN (a recorded non-finite state) is never within.
+        Some(allowed) if !(largest <= allowed) => Err(TooDifferent {
+            found: largest,
+            allowed,
+        }
+        .into()),
+        _ => Ok(()),
     }
 }
 

@@ -889,3 +889,58 @@ fn metrics_json_and_metrics_md_agree_on_values_that_are_null() {
         stdout(&out)
     );
 }
+
+const EXIT_DIFFERENT: i32 = 6;
+
+#[test]
+fn run_with_mcap_records_the_flight_and_replay_finds_it_exactly_the_in_process_one() {
+    let dir = temp_dir("mcap");
+    let mcap = dir.join("flight.mcap").display().to_string();
+    let out = run(
+        &config_scenario("paper"),
+        "integral_backstepping",
+        &["--duration-s", "0.5", "--no-plots", "--no-csv", "--mcap", &mcap],
+        &dir.join("out"),
+    );
+    assert_succeeds(&out);
+    assert!(stdout(&out).contains("/odom 500"), "{}", stdout(&out));
+    let out = quadsim(&["replay", &mcap, "--max-difference", "0"]);
+    assert_succeeds(&out);
+    let text = stdout(&out);
+    assert!(text.contains("(from the recording), integral_backstepping"), "{text}");
+    assert!(text.contains("500 recorded, 500 compared"), "{text}");
+    assert!(text.contains("largest state difference: 0e0"), "{text}");
+    // As JSON.
+    let out = quadsim(&["replay", &mcap, "--json"]);
+    assert_succeeds(&out);
+    let report: Value = serde_json::from_str(&stdout(&out)).expect("JSON");
+    assert_eq!(report["largest_state_difference"], 0.0);
+    assert_eq!(report["compared_commands"], 500);
+    // Another law is another flight: beyond --max-difference 0 is exit 6.
+    let out = quadsim(&["replay", &mcap, "--controller", "pid", "--max-difference", "0"]);
+    assert_fails(&out, EXIT_DIFFERENT, &["more than --max-difference 0e0"]);
+    assert!(stdout(&out).contains(", pid\n"), "{}", stdout(&out));
+}
+
+#[test]
+fn replay_of_a_file_that_is_not_a_recording_is_exit_5_and_a_bad_tolerance_a_usage_error() {
+    let dir = temp_dir("replay-bad");
+    let not_mcap = dir.join("notes.mcap");
+    std::fs::write(&not_mcap, "hello").expect("written");
+    let shown = not_mcap.display().to_string();
+    assert_fails(
+        &quadsim(&["replay", &shown]),
+        EXIT_FLIGHTS,
+        &["cannot replay", "not a readable MCAP file"],
+    );
+    assert_fails(
+        &quadsim(&["replay", &dir.join("missing.mcap").display().to_string()]),
+        EXIT_FLIGHTS,
+        &["missing.mcap"],
+    );
+    assert_fails(
+        &quadsim(&["replay", &shown, "--max-difference", "-1"]),
+        EXIT_USAGE,
+        &["not a finite number >= 0"],
+    );
+}

@@ -76,6 +76,14 @@ fn fly_into(scenario: &Scenario, kind: ControllerKind, recorder: &mut Recorder) 
     let command = recorder.channel::<quad_msgs::RotorCommand>("/command")?;
     let reference = recorder.channel::<quad_msgs::TrajectoryReference>("/reference")?;
     let status = recorder.channel::<quad_msgs::ControllerStatus>("/status")?;
+    recorder.metadata(
+        crate::replay::METADATA_NAME,
+        [(
+            crate::replay::FLOWN_BY_KEY.to_owned(),
+            crate::replay::FlownBy::InProcess.as_str().to_owned(),
+        )]
+        .into(),
+    )?;
     recorder.write(scenario_channel, 0, 0, &scenario_message(scenario)?)?;
     let rotors = quad_msgs::tf::rotor_transforms(&scenario.vehicle, step_stamp(0, scenario.dt_s), "");
     recorder.write(tf_static, 0, 0, &rotors)?;

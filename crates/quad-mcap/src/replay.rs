@@ -8,7 +8,11 @@
 //! (the angle between the two orientations) and body rates. Recorded commands
 //! are compared rotor by rotor the same way.
 //!
-//! A lock-step flight of the nodes is the in-process flight bit for bit: every
+//! The controller node sees the state through `nav_msgs/Odometry` (the velocity
+//! in `base_link`, the quaternion normalised again), which rounds it in the last
+//! bit; the replay of a recording of the nodes feeds its law the same way
+//! ([`FlownBy::Nodes`]), that of an in-process recording (its metadata says so)
+//! the state itself. Either way, a lock-step flight replays bit for bit: every
 //! difference is 0. A real-time flight differs (its commands answer late, its
 //! failsafe may fly), and so does a flight whose law or gains were changed live
 //! or set on the controller's command line: the replay knows only the scenario.
@@ -17,14 +21,75 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use nalgebra::{UnitQuaternion, Vector3};
-use quad_control::{ControllerKind, FlightState};
+use quad_control::{
+    build_controller, ControlError, ControlOutput, Controller, ControllerKind, FlightState, Handover, Reference,
+};
+use quad_model::{Quadrotor, Wind};
 use quad_msgs::{
-    odometry_from_state, rotor_command_from_output, ControllerStatus, Odometry, RotorCommand, StringMessage,
+    flight_state_from_odometry, odometry_from_state, rotor_command_from_output, ControllerStatus, Odometry,
+    RotorCommand, StateLimits, StringMessage, Time,
 };
 use quad_node_core::{stamp_key, step_stamp};
-use quad_sim::{Scenario, StreamError};
+use quad_sim::Scenario;
 
 use crate::read::{ReadError, Recording};
+
+/// Who flew a recording, and so how its law saw the state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlownBy {
+    /// `quadsim run --mcap` (metadata `quadrotor`: `flown_by: in-process`): the
+    /// law saw the simulator's state.
+    InProcess,
+    /// The ROS 2 nodes (any other recording): the law saw the odometry message.
+    Nodes,
+}
+
+impl FlownBy {
+    /// `in-process` or `nodes`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::InProcess => "in-process",
+            Self::Nodes => "nodes",
+        }
+    }
+}
+
+/// The metadata record that says who flew a recording.
+pub const METADATA_NAME: &str = "quadrotor";
+/// Its key.
+pub const FLOWN_BY_KEY: &str = "flown_by";
+
+/// A law that sees the state as the controller node does: through the
+/// odometry message it converts back (`quad_msgs::flight_state_from_odometry`).
+struct AsTheNodeSeesIt {
+    law: Box<dyn Controller>,
+    limits: StateLimits,
+}
+
+impl Controller for AsTheNodeSeesIt {
+    fn kind(&self) -> ControllerKind {
+        self.law.kind()
+    }
+    fn update(&mut self, state: &FlightState, reference: &Reference, dt_s: f64) -> Result<ControlOutput, ControlError> {
+        let odometry = odometry_from_state(Time::default(), state);
+        // The node refuses such an odometry and answers nothing; the loop's
+        // closest outcome is a state it cannot use.
+        let seen = flight_state_from_odometry(&odometry, &self.limits).map_err(|_| ControlError::NonFiniteState)?;
+        self.law.update(&seen, reference, dt_s)
+    }
+    fn reset(&mut self) {
+        self.law.reset();
+    }
+    fn status(&self) -> quad_control::ControllerStatus {
+        self.law.status()
+    }
+    fn handover(&self) -> Handover {
+        self.law.handover()
+    }
+    fn take_over(&mut self, from: &Handover) {
+        self.law.take_over(from);
+    }
+}
 
 /// What a replay may be told instead of what the recording says.
 #[derive(Debug, Clone, Default)]
@@ -64,6 +129,8 @@ pub struct ReplayReport {
     pub controller: ControllerKind,
     /// Where the scenario came from (`recording` or `given`).
     pub scenario_from: &'static str,
+    /// Who flew the recording (how the replay's law sees the state).
+    pub flown_by: FlownBy,
     /// The odometry topic compared.
     pub odometry_topic: String,
     /// Odometry messages in the recording (re-sends included).
@@ -148,6 +215,15 @@ pub enum ReplayError {
 pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let recording = Recording::open(path)?;
     let shown = path.display().to_string();
+    let flown_by = match recording
+        .metadata()?
+        .get(METADATA_NAME)
+        .and_then(|m| m.get(FLOWN_BY_KEY))
+        .map(String::as_str)
+    {
+        Some("in-process") => FlownBy::InProcess,
+        _ => FlownBy::Nodes,
+    };
     let topics = recording.topics()?;
     let odometry_topic = match &options.odometry_topic {
         Some(t) => {
@@ -239,6 +315,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
         scenario_name: scenario.name.clone(),
         controller,
         scenario_from,
+        flown_by,
         odometry_topic: odometry_topic.clone(),
         recorded_odometries,
         compared_odometries: 0,
@@ -251,7 +328,19 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
         body_rates_radps: LargestDifference::default(),
         rotor_thrust_n: LargestDifference::default(),
     };
-    let flown = quad_sim::simulate_observed(&scenario, controller, |view| -> Result<(), std::convert::Infallible> {
+    scenario.validate().map_err(quad_sim::SimError::from)?;
+    let model = Quadrotor::new(scenario.vehicle.clone()).map_err(quad_sim::SimError::from)?;
+    let law = build_controller(controller, &scenario.gains, scenario.controller_vehicle())
+        .map_err(quad_sim::SimError::from)?;
+    let mut law: Box<dyn Controller> = match flown_by {
+        FlownBy::InProcess => law,
+        FlownBy::Nodes => Box::new(AsTheNodeSeesIt {
+            law,
+            limits: StateLimits::default(),
+        }),
+    };
+    let mut wind = Wind::new(scenario.wind.clone());
+    let mut observe = |view: &quad_sim::StepView<'_>| -> Result<(), std::convert::Infallible> {
         let Some(output) = view.control else { return Ok(()) };
         let stamp = step_stamp(view.step, scenario.dt_s);
         let key = stamp_key(&stamp);
@@ -279,11 +368,19 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
             }
         }
         Ok(())
-    });
-    match flown {
-        Ok(_) => {}
-        Err(StreamError::Invalid(e)) => return Err(e.into()),
-        Err(StreamError::Sink(never)) => match never {},
+    };
+    let outcome = match quad_sim::run_loop_observed(&scenario, &model, law.as_mut(), &mut wind, &mut observe) {
+        Ok(outcome) => outcome,
+        Err(never) => match never {},
+    };
+    // The plant also sends the state the last step left (stamped at the end of
+    // the flight), which no control update answers.
+    let end = step_stamp(outcome.metrics.steps, scenario.dt_s);
+    if let Some(recorded) = odometries.remove(&stamp_key(&end)) {
+        let expected = odometry_from_state(end, &FlightState::from(&outcome.final_state));
+        for odometry in &recorded {
+            compare_odometry(&mut report, &expected, odometry, end.as_seconds());
+        }
     }
     report.unmatched_odometries = odometries.values().map(Vec::len).sum();
     Ok(report)

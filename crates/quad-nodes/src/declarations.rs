@@ -273,6 +273,19 @@ pub fn reference(scenario_path: &str) -> ParameterSet {
     set
 }
 
+/// The recorder's parameters.
+pub fn recorder() -> ParameterSet {
+    let mut set = ParameterSet::new();
+    set.declare(
+        "output",
+        Text(String::new()),
+        Mutability::StartUp,
+        Constraint::Any,
+        "MCAP file to write (required); .NAME.partial beside it until the recorder stops, then renamed",
+    );
+    set
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -284,6 +297,7 @@ mod tests {
             plant("p.yaml", &scenario),
             controller("p.yaml", &scenario),
             reference("p.yaml"),
+            recorder(),
         ] {
             for d in set.declarations() {
                 set.check(&d.name, d.default.clone(), true)

@@ -133,6 +133,7 @@ impl Drop for Nodes {
 const PLANT: &str = env!("CARGO_BIN_EXE_plant");
 const CONTROLLER: &str = env!("CARGO_BIN_EXE_controller");
 const REFERENCE: &str = env!("CARGO_BIN_EXE_reference");
+const RECORDER: &str = env!("CARGO_BIN_EXE_recorder");
 
 fn tracking_figures(stdout: &str) -> serde_json::Value {
     let line = stdout
@@ -997,4 +998,62 @@ fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() {
     let figures = tracking_figures(&stdout);
     assert_eq!(figures["diverged"].as_bool(), Some(false), "{logs}");
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.5, "{logs}");
+}
+
+/// The recorder writes a lock-step flight of the nodes that replays in-process
+/// to a difference of exactly 0 (issue 13): every step's odometry, command and
+/// transform recorded, the scenario carried by the plant's latched `scenario`.
+#[test]
+fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
+    let mut nodes = Nodes::new();
+    let dir = std::env::temp_dir().join(format!("dds-recorder-{}-{}", std::process::id(), nodes.domain_id));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("flight.mcap");
+    let output = format!("output:={}", file.display());
+    nodes.spawn(RECORDER, &["--ros-args", "-p", &output]);
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=0.5"]);
+    // The recorder and the plant find each other before the first step (the
+    // lock-step plant waits for its controller).
+    std::thread::sleep(Duration::from_secs(3));
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    nodes.spawn(REFERENCE, &[]);
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
+    assert!(
+        !file.exists(),
+        "the file is under its name only once the recorder stops"
+    );
+    nodes.signal(RECORDER, 0, "INT");
+    let (recorder_out, recorder_err) = nodes.wait_for(RECORDER, Duration::from_secs(20));
+    assert!(recorder_out.contains("recorder: wrote"), "{recorder_out}{recorder_err}");
+    let recording = quad_mcap::Recording::open(&file).expect("a recording");
+    let topics = recording.topics().expect("readable");
+    for (topic, type_name) in [
+        ("/scenario", "std_msgs/msg/String"),
+        ("/odom", "nav_msgs/msg/Odometry"),
+        ("/command", "quadrotor_msgs/msg/RotorCommand"),
+        ("/reference", "quadrotor_msgs/msg/TrajectoryReference"),
+        ("/status", "quadrotor_msgs/msg/ControllerStatus"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/tf_static", "tf2_msgs/msg/TFMessage"),
+        ("/clock", "rosgraph_msgs/msg/Clock"),
+    ] {
+        let info = topics.get(topic).unwrap_or_else(|| panic!("no {topic} in {topics:?}"));
+        assert_eq!(info.type_name, type_name, "{topic}");
+    }
+    assert_eq!(topics["/scenario"].messages, 1);
+    let report = quad_mcap::replay::replay(&file, &quad_mcap::replay::ReplayOptions::default()).expect("replays");
+    assert_eq!(report.controller, ControllerKind::Pid, "the law of the recorded status");
+    assert_eq!(report.scenario_from, "recording");
+    assert_eq!(
+        report.missing_odometries, 0,
+        "every step's odometry recorded: {report:?}"
+    );
+    assert_eq!(report.unmatched_odometries, 0, "{report:?}");
+    assert!(report.compared_odometries >= 501, "{report:?}");
+    assert!(report.compared_commands >= 500, "{report:?}");
+    assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
+    assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -16,7 +16,7 @@ pub use scenario::{
     load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, ResolvedScenarioError, Scenario,
 };
 pub use sim::{
-    run_loop, run_loop_into, simulate, simulate_into, simulate_observed, FlightOutcome, LostTrackMonitor, Metrics,
-    MetricsRecorder, RecordOptions, Sample, SimError, SimResult, StepView, StreamError,
+    run_loop, run_loop_into, run_loop_observed, simulate, simulate_into, simulate_observed, FlightOutcome,
+    LostTrackMonitor, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult, StepView, StreamError,
 };
 pub use sweep::{load_sweep, Sweep};

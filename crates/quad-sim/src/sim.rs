@@ -374,17 +374,28 @@ pub fn simulate_observed<E>(
     let mut controller =
         build_controller(kind, &scenario.gains, scenario.controller_vehicle()).map_err(SimError::from)?;
     let mut wind = Wind::new(scenario.wind.clone());
+    run_loop_observed(scenario, &model, controller.as_mut(), &mut wind, &mut observer).map_err(StreamError::Sink)
+}
+
+/// [`simulate_observed`] with the caller's controller and wind model (e.g. a
+/// controller that sees the state as a node does, through its messages).
+pub fn run_loop_observed<E>(
+    scenario: &Scenario,
+    model: &Quadrotor,
+    controller: &mut dyn Controller,
+    wind: &mut dyn WindModel,
+    observer: &mut dyn FnMut(&StepView<'_>) -> Result<(), E>,
+) -> Result<FlightOutcome, E> {
     let options = RecordOptions { record_every: 0 };
     fly(
         scenario,
-        &model,
-        controller.as_mut(),
-        &mut wind,
+        model,
+        controller,
+        wind,
         options,
         &mut |_: &Sample| Ok(()),
-        Some(&mut observer),
+        Some(observer),
     )
-    .map_err(StreamError::Sink)
 }
 
 /// The loop itself, for callers that bring their own controller or wind model.

@@ -466,6 +466,7 @@ fn replay(
             "recording": recording.display().to_string(),
             "scenario": report.scenario_name,
             "scenario_from": report.scenario_from,
+            "flown_by": report.flown_by.as_str(),
             "controller": report.controller.as_str(),
             "odometry_topic": report.odometry_topic,
             "recorded_odometries": report.recorded_odometries,
@@ -485,7 +486,7 @@ fn replay(
             format!("  {name:<18} {:.3e} (at t = {:.3} s)\n", d.value, d.t_s)
         };
         format!(
-            "replayed {}: scenario `{}` (from the {}), {}\n\
+            "replayed {}: scenario `{}` (from the {}), {}, flown by the {}\n\
              odometry {}: {} recorded, {} compared, {} beyond the in-process flight, {} control updates not \
              recorded; {} commands compared\n\
              largest difference from the in-process flight:\n{}{}{}{}{}\
@@ -498,6 +499,10 @@ fn replay(
                 "recording"
             },
             report.controller,
+            match report.flown_by {
+                quad_mcap::replay::FlownBy::InProcess => "in-process loop",
+                quad_mcap::replay::FlownBy::Nodes => "nodes (the law sees the odometry message)",
+            },
             report.odometry_topic,
             report.recorded_odometries,
             report.compared_odometries,
@@ -515,7 +520,7 @@ fn replay(
     emit(&text)?;
     match max_difference {
         // NaN (a recorded non-finite state) is never within.
-        Some(allowed) if !(largest <= allowed) => Err(TooDifferent {
+        Some(allowed) if largest.is_nan() || largest > allowed => Err(TooDifferent {
             found: largest,
             allowed,
         }

@@ -919,7 +919,11 @@ fn run_with_mcap_records_the_flight_and_replay_finds_it_exactly_the_in_process_o
     // Another law is another flight: beyond --max-difference 0 is exit 6.
     let out = quadsim(&["replay", &mcap, "--controller", "pid", "--max-difference", "0"]);
     assert_fails(&out, EXIT_DIFFERENT, &["more than --max-difference 0e0"]);
-    assert!(stdout(&out).contains(", pid\n"), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains(", pid, flown by the in-process loop\n"),
+        "{}",
+        stdout(&out)
+    );
 }
 
 #[test]

@@ -34,3 +34,10 @@ pub fn tf() -> QosProfile {
 pub fn tf_static() -> QosProfile {
     reliable_with_depth(1).durability(Durability::TransientLocal)
 }
+
+/// Reliable, keep-last 1, transient-local: a value set once that a reader
+/// started later still gets (as `robot_state_publisher`'s `robot_description`);
+/// the plant's `scenario`.
+pub fn latched() -> QosProfile {
+    tf_static()
+}

@@ -14,7 +14,7 @@ use anyhow::Context as _;
 use futures::{FutureExt as _, StreamExt};
 
 use quad_control::ControllerKind;
-use quad_msgs::{Clock, Odometry, RotorCommand, TrajectoryReference};
+use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
 use quad_node_core::Notice;
 use quad_nodes::frames::{self, PathOutlet, TfOutlet};
@@ -23,7 +23,7 @@ use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::{Node, Subscription};
+use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
@@ -191,6 +191,13 @@ async fn run() -> anyhow::Result<Flight> {
             participant,
         }),
     };
+    // The scenario flown, resolved (vehicle and gains included, the parameters'
+    // overrides applied), latched: a recording carries it, so `quadsim replay`
+    // re-flies the flight from the file alone.
+    let scenario_pub: Publisher<StringMessage> = setup.publisher(node, quad_mcap::SCENARIO_TOPIC, qos::latched())?;
+    scenario_pub
+        .publish(quad_mcap::in_process::scenario_message(core.scenario())?)
+        .map_err(|e| anyhow::anyhow!("publish {}: {e:?}", quad_mcap::SCENARIO_TOPIC))?;
     let commands: Subscription<RotorCommand> = setup.subscription(node, "command", qos::reliable())?;
     let references: Subscription<TrajectoryReference> =
         setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?;
@@ -235,7 +242,7 @@ async fn run() -> anyhow::Result<Flight> {
         );
         let _ = tokio::time::timeout(Duration::from_secs_f64(node_config.linger_s), shutdown).await;
     }
-    drop((outlets, commands, references));
+    drop((outlets, commands, references, scenario_pub));
     session.close().await;
     if let Some(e) = flown.dds_stopped {
         return reported.and(Err(e.into()));

@@ -1,0 +1,195 @@
+//! `recorder`: writes every topic of its vehicle into an MCAP file, as
+//! `ros2 bag record -s mcap` does (ros2msg schemas, CDR; `quad_mcap`), readable
+//! by `ros2 bag info`, Foxglove, Python's `mcap-ros2-support` and
+//! `quadsim replay`.
+//!
+//! It records the topics the nodes use, under its namespace (`scenario`, `odom`,
+//! `command`, `reference`, `setpoint`, `status`, `flown_path`, `reference_path`)
+//! and the global `/tf`, `/tf_static` and `/clock`; each can be remapped with
+//! `-r`. ros2-client reads typed messages only, so each message is decoded as its
+//! type and encoded again: for this project's messages the same bytes. Until the
+//! recorder stops (SIGINT or SIGTERM) the file is `.NAME.partial` beside the
+//! name asked for; then the summary is written and the file renamed.
+
+use std::pin::Pin;
+use std::sync::{Arc, Mutex};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context as _};
+use futures::stream::{select_all, Stream, StreamExt};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use quad_mcap::{ChannelId, Recorder};
+use quad_msgs::{
+    Clock, ControllerStatus, Odometry, Path, PoseStamped, RotorCommand, StringMessage, TFMessage, TrajectoryReference,
+};
+use quad_nodes::{declarations, usage, REFERENCE_DEPTH};
+use ros2_edge::ros2_client::log::LogLevel;
+use ros2_edge::ros2_client::{Node, QosProfile};
+use ros2_edge::session::{Session, SharedParameters};
+use ros2_edge::{log, qos, shutdown_signal, NodeSetup, RosMessage};
+
+const ABOUT: &str = "recorder: writes every topic of its vehicle into an MCAP file (ros2 bag's format)";
+const TOPICS: &str =
+    "subscribes scenario, odom, command, reference, setpoint, status, flown_path, reference_path,\n        \
+                      /tf, /tf_static, /clock (each as the nodes publish it); publishes nothing.";
+
+/// Depth of the readers of the per-step streams: a reliable reader that keeps
+/// fewer would lose samples of a lock-step burst before they are written.
+const STREAM_DEPTH: usize = 1000;
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    if let Err(e) = run().await {
+        eprintln!("recorder: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// One received message: its channel and its CDR, or why it could not be read.
+type Received = (usize, Result<Vec<u8>, String>);
+
+struct Topics<'a> {
+    setup: &'a NodeSetup,
+    recorder: &'a mut Recorder,
+    channels: Vec<(ChannelId, String)>,
+    streams: Vec<Pin<Box<dyn Stream<Item = Received>>>>,
+}
+
+impl Topics<'_> {
+    /// Subscribes to the topic the nodes call `name` with type `M`.
+    fn add<M>(&mut self, node: &mut Node, name: &str, qos: QosProfile) -> anyhow::Result<()>
+    where
+        M: RosMessage + Serialize + DeserializeOwned + 'static,
+    {
+        let resolved = self.setup.topic_name(name)?.to_string();
+        let channel = self.recorder.channel::<M>(&resolved)?;
+        let subscription = self.setup.subscription::<M>(node, name, qos)?;
+        let index = self.channels.len();
+        self.channels.push((channel, resolved));
+        // The subscription lives as long as its stream: moved into it.
+        let stream = futures::stream::unfold(subscription, move |subscription| async move {
+            let next = {
+                let mut stream = std::pin::pin!(subscription.async_stream());
+                stream.next().await
+            };
+            next.map(|received| {
+                let item = match received {
+                    Ok((message, _)) => quad_mcap::cdr::encode(&message).map_err(|e| e.to_string()),
+                    Err(e) => Err(format!("{e:?}")),
+                };
+                ((index, item), subscription)
+            })
+        });
+        self.streams.push(Box::pin(stream));
+        Ok(())
+    }
+}
+
+async fn run() -> anyhow::Result<()> {
+    let setup = NodeSetup::from_command_line("recorder", || usage(ABOUT, &declarations::recorder(), TOPICS))?;
+    let mut parameters = declarations::recorder();
+    setup.apply_overrides(&mut parameters)?;
+    let output = parameters.string("output")?;
+    if output.is_empty() {
+        bail!("no output file: give one with --ros-args -p output:=FILE.mcap");
+    }
+    let output = std::path::PathBuf::from(output);
+    let library = format!("quadrotor recorder {}", env!("CARGO_PKG_VERSION"));
+    // At start-up, so an unwritable place is said before anything flies.
+    let mut recorder = Recorder::create(&output, &library).with_context(|| format!("output {}", output.display()))?;
+
+    let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
+    let mut session = Session::open(&setup, &parameters, None)?;
+    let node = &mut session.node;
+    let mut topics = Topics {
+        setup: &setup,
+        recorder: &mut recorder,
+        channels: Vec::new(),
+        streams: Vec::new(),
+    };
+    // Transient-local readers for the latched topics, so a recorder started after
+    // the plant still gets them; best effort for `setpoint`, so it matches every
+    // publisher (a reliable reader does not match a best-effort writer).
+    topics.add::<StringMessage>(node, quad_mcap::SCENARIO_TOPIC, qos::tf_static())?;
+    topics.add::<TFMessage>(node, "/tf_static", qos::tf_static())?;
+    topics.add::<Odometry>(node, "odom", qos::reliable_with_depth(STREAM_DEPTH))?;
+    topics.add::<RotorCommand>(node, "command", qos::reliable_with_depth(STREAM_DEPTH))?;
+    topics.add::<TrajectoryReference>(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?;
+    topics.add::<PoseStamped>(node, "setpoint", qos::reliable().reliability_best_effort())?;
+    topics.add::<ControllerStatus>(node, "status", qos::reliable_with_depth(STREAM_DEPTH))?;
+    topics.add::<Path>(node, "flown_path", qos::reliable())?;
+    topics.add::<Path>(node, "reference_path", qos::reliable())?;
+    topics.add::<TFMessage>(node, "/tf", qos::reliable_with_depth(STREAM_DEPTH))?;
+    topics.add::<Clock>(node, "/clock", qos::reliable_with_depth(STREAM_DEPTH))?;
+    let Topics { channels, streams, .. } = topics;
+    let names: Vec<&str> = channels.iter().map(|(_, t)| t.as_str()).collect();
+    log!(
+        node,
+        LogLevel::Info,
+        &format!(
+            "recording {} into {} (Ctrl-C ends it)",
+            names.join(" "),
+            output.display()
+        )
+    );
+
+    let mut unreadable = 0u64;
+    let mut failed = None;
+    {
+        let shutdown = shutdown_signal();
+        tokio::pin!(shutdown);
+        let mut all = select_all(streams);
+        loop {
+            tokio::select! {
+                biased;
+                () = &mut shutdown => break,
+                Some((index, item)) = all.next() => {
+                    let (channel, topic) = &channels[index];
+                    match item {
+                        Ok(bytes) => {
+                            let now_ns = SystemTime::now()
+                                .duration_since(UNIX_EPOCH)
+                                .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+                            if let Err(e) = recorder.write_cdr(*channel, now_ns, now_ns, &bytes) {
+                                failed = Some(anyhow::Error::new(e).context(format!("recording {topic}")));
+                                break;
+                            }
+                        }
+                        Err(e) => {
+                            // Counted and said once: a reader error is the sender's
+                            // (a sample that does not decode), not the recording's.
+                            unreadable += 1;
+                            if unreadable == 1 {
+                                log!(node, LogLevel::Warn, &format!("{topic}: a sample that does not read: {e} (not recorded; counted)"));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    session.close().await;
+    if let Some(e) = failed {
+        recorder.abandon();
+        return Err(e);
+    }
+    let summary = recorder.finish()?;
+    let counts: Vec<String> = summary
+        .messages
+        .iter()
+        .filter(|(_, n)| **n > 0)
+        .map(|(t, n)| format!("{t} {n}"))
+        .collect();
+    println!(
+        "recorder: wrote {}: {}; {unreadable} unreadable samples",
+        summary.path.display(),
+        if counts.is_empty() {
+            "no messages".to_owned()
+        } else {
+            counts.join(", ")
+        }
+    );
+    Ok(())
+}

@@ -948,3 +948,24 @@ fn replay_of_a_file_that_is_not_a_recording_is_exit_5_and_a_bad_tolerance_a_usag
         &["not a finite number >= 0"],
     );
 }
+
+/// The golden recording (scripts/record-golden.sh: the three nodes over DDS,
+/// lock-step, 0.2 s of the paper with integral_backstepping, written by the
+/// `recorder` node) still replays to exactly the in-process flight: a change to
+/// the physics, a law, the messages or the recording format shows here.
+#[test]
+fn the_golden_recording_of_the_nodes_replays_to_exactly_zero() {
+    let golden = workspace().join("tests/golden/paper-0.2s-lockstep.mcap").display().to_string();
+    let out = quadsim(&["replay", &golden, "--max-difference", "0", "--json"]);
+    assert_succeeds(&out);
+    let report: Value = serde_json::from_str(&stdout(&out)).expect("JSON");
+    assert_eq!(report["flown_by"], "nodes");
+    assert_eq!(report["controller"], "integral_backstepping");
+    assert_eq!(report["scenario_from"], "recording");
+    assert_eq!(report["missing_odometries"], 0);
+    assert_eq!(report["unmatched_odometries"], 0);
+    assert!(report["compared_odometries"].as_u64().is_some_and(|n| n >= 201), "{report}");
+    assert!(report["compared_commands"].as_u64().is_some_and(|n| n >= 200), "{report}");
+    assert_eq!(report["largest_state_difference"], 0.0);
+    assert_eq!(report["rotor_thrust_n"]["value"], 0.0);
+}

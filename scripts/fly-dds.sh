@@ -6,8 +6,10 @@
 # `quadsim report` writes DIR/metrics.json for all of them, DIR/metrics.md and the
 # PNG plots with the controllers overlaid.
 #
-# Usage: scripts/fly-dds.sh [--scenario FILE] [--controllers a,b,c] [--out DIR] [--realtime]
+# Usage: scripts/fly-dds.sh [--scenario FILE] [--controllers a,b,c] [--out DIR] [--realtime] [--mcap]
 #   defaults: config/scenarios/paper.yaml, pid,backstepping,integral_backstepping, out/dds
+#   --mcap: the recorder node also writes each flight to DIR/<controller>/flight.mcap
+#           (`quadsim replay` re-flies it; docs/nodes.md, Recording and replay)
 # Environment: ROS_DOMAIN_ID (default: a free-ish one from the process id, 1..100).
 # Ctrl-C stops every node this script started.
 set -euo pipefail
@@ -19,13 +21,15 @@ scenario=config/scenarios/paper.yaml
 controllers=pid,backstepping,integral_backstepping
 out=out/dds
 timing=lockstep
+mcap=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --scenario) scenario="$2"; shift 2 ;;
     --controllers) controllers="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --realtime) timing=realtime; shift ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    --mcap) mcap=1; shift ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "fly-dds.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -51,15 +55,30 @@ for controller in "${list[@]}"; do
   dir="$out/$controller"
   rm -rf "$dir"; mkdir -p "$dir"
   echo "==> $controller: plant, controller and reference on ROS_DOMAIN_ID=$ROS_DOMAIN_ID ($timing)"
+  recorder=""
+  if [[ $mcap -eq 1 ]]; then
+    "$bin/recorder" --ros-args -p "output:=$dir/flight.mcap" >"$dir/recorder.log" 2>&1 & recorder=$!
+    pids+=($recorder)
+  fi
   "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & pids+=($!)
-  "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & pids+=($!)
   "$bin/plant" --ros-args -p "scenario_file:=$scenario" -p "timing_mode:=$timing" \
       -p "output_dir:=$dir" -p "run_label:=$controller" >"$dir/plant.out" 2>"$dir/plant.log" &
   plant=$!
   pids+=($plant)
+  if [[ -n "$recorder" ]]; then
+    # The recorder and the plant find each other before the first step: a
+    # lock-step plant does not step before its controller answers.
+    sleep 3
+  fi
+  "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & pids+=($!)
   status=0
   wait "$plant" || status=$?
   grep -E '^plant: (.* steps in|closed-loop|rejected|tracking)' "$dir/plant.out" || true
+  if [[ -n "$recorder" ]]; then
+    kill -INT "$recorder" 2>/dev/null || true
+    wait "$recorder" 2>/dev/null || true
+    grep -E '^recorder: wrote' "$dir/recorder.log" || echo "fly-dds.sh: the recorder wrote nothing; see $dir/recorder.log" >&2
+  fi
   stop_nodes
   if [[ $status -ne 0 ]]; then
     echo "fly-dds.sh: the plant failed ($status); its log:" >&2

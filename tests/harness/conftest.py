@@ -78,7 +78,7 @@ def bin_dir() -> Path:
         meta = subprocess.run(["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=qh.REPO,
                               check=True, capture_output=True, text=True)
         path = Path(json.loads(meta.stdout)["target_directory"]) / "release"
-    for binary in ("plant", "controller", "reference", "quadsim"):
+    for binary in ("plant", "controller", "reference", "recorder", "quadsim"):
         if not (path / binary).is_file():
             pytest.exit(f"{path / binary} is missing: build with "
                         f"`cargo build --release -p quad-nodes -p quadsim` (tests/harness/run.sh does)", 2)

@@ -41,7 +41,7 @@ TARGET_DIR="$(
         "$VENV/bin/python" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])'
 )"
 export QUAD_BIN_DIR="$TARGET_DIR/release"
-for binary in plant controller reference quadsim; do
+for binary in plant controller reference recorder quadsim; do
     if [[ ! -x "$QUAD_BIN_DIR/$binary" ]]; then
         log "built binary not found at $QUAD_BIN_DIR/$binary"
         exit 1

@@ -30,7 +30,8 @@ use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
-                      (tf2_msgs/TFMessage), flown_path and reference_path (nav_msgs/Path);\n        \
+                      (tf2_msgs/TFMessage), flown_path and reference_path (nav_msgs/Path), scenario\n        \
+                      (std_msgs/String: the resolved scenario as JSON, latched);\n        \
                       subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).";
 
 /// The node's own settings, beside the core's.

@@ -186,3 +186,85 @@ def test_paths_grow_decimated_and_stay_bounded(ros, launcher):
 
 def paths_of(recorder):
     return [m for m, _ in recorder.messages()]
+
+
+def test_markers_show_the_body_the_rotor_thrusts_and_the_wind_in_the_vehicle_frames(ros, launcher):
+    """`markers` (visualization_msgs/MarkerArray) every path_every_steps: arms and
+    rotor discs in the prefixed base_link, one thrust arrow per rotor whose
+    length follows its thrust, and the wind as an arrow in odom from the vehicle
+    along the scenario's constant wind [4, 3, 0] m/s."""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    scenario = "scenario_file:=config/scenarios/hover_constant_wind.yaml"
+    every = 100
+    markers = ros.record(MarkerArray, "markers")
+    flight = qh.start_lockstep_flight(
+        ros, launcher,
+        plant_args=["-p", scenario, "-p", "duration_s:=1.0", "-p", f"path_every_steps:={every}",
+                    "-p", "frame_prefix:=uav1"],
+        reference_args=["-p", scenario], controller_args=["-p", scenario])
+    report = flight.finish()
+    assert report.steps == report.planned_steps, report.text
+    qh.wait_while_progressing(lambda: markers.count() >= report.steps // every, markers.count, 10.0, "the markers")
+    arrays = [m for m, _ in markers.messages()]
+    assert len(arrays) == report.steps // every, len(arrays)
+    odometry = {qh.stamp_ns(m.header): m for m, _ in flight.odom.messages()}
+    for array in arrays:
+        by_ns = {}
+        for m in array.markers:
+            by_ns.setdefault(m.ns, []).append(m)
+        assert sorted((ns, len(ms)) for ns, ms in by_ns.items()) == [
+            ("body", 1), ("rotors", 4), ("thrust", 4), ("wind", 1)]
+        stamp = qh.stamp_ns(array.markers[0].header)
+        assert stamp % (every * qh.STEP_NS) == 0 and stamp in odometry
+        for m in by_ns["body"] + by_ns["rotors"] + by_ns["thrust"]:
+            assert m.header.frame_id == "uav1/base_link" and m.frame_locked, m
+        (arms,) = by_ns["body"]
+        assert arms.type == Marker.LINE_LIST and len(arms.points) == 8
+        for disc in by_ns["rotors"]:
+            assert disc.type == Marker.CYLINDER
+            assert abs(np.hypot(disc.pose.position.x, disc.pose.position.y) - ARM_LENGTH_M) < 1e-9
+        lengths = [a.points[1].z - a.points[0].z for a in by_ns["thrust"]]
+        assert all(a.type == Marker.ARROW for a in by_ns["thrust"])
+        # Hovering: the four arrows together stand for about the weight.
+        assert 0.2 < sum(lengths) < 1.2 and min(lengths) > 0.0, lengths
+        (wind,) = by_ns["wind"]
+        assert wind.header.frame_id == "uav1/odom" and wind.type == Marker.ARROW
+        start, end = wind.points
+        p = odometry[stamp].pose.pose.position
+        assert (start.x, start.y, start.z) == (p.x, p.y, p.z)
+        d = np.array([end.x - start.x, end.y - start.y, end.z - start.z])
+        assert np.allclose(d / np.linalg.norm(d), [0.8, 0.6, 0.0], atol=0.05), d
+
+
+def test_the_rviz_and_foxglove_views_show_topics_the_nodes_publish():
+    """docs/viz: both files parse, and every topic they show is one the nodes
+    publish (with the message field the Foxglove plots read); both show the
+    markers. (Opened in the GUIs by hand only: no display here.)"""
+    import json
+
+    import yaml
+
+    nodes_publish = {"/odom", "/flown_path", "/reference_path", "/markers", "/status", "/command", "/tf",
+                     "/tf_static"}
+    rviz = yaml.safe_load((qh.REPO / "docs/viz/quadrotor.rviz").read_text())
+    displays = rviz["Visualization Manager"]["Displays"]
+    rviz_topics = {d["Topic"]["Value"] for d in displays if "Topic" in d}
+    assert rviz_topics <= nodes_publish, rviz_topics
+    assert "rviz_default_plugins/MarkerArray" in {d["Class"] for d in displays}
+    assert rviz["Visualization Manager"]["Global Options"]["Fixed Frame"] == "odom"
+
+    layout = json.loads((qh.REPO / "docs/viz/foxglove-layout.json").read_text())
+    text = json.dumps(layout)
+    shown = set()
+    for config in layout["configById"].values():
+        shown |= set(config.get("topics", {}))
+        for path in config.get("paths", []):
+            shown.add(path["value"].split(".")[0])
+        if "topicPath" in config:
+            shown.add(config["topicPath"].split(".")[0])
+    assert "/markers" in shown and shown <= nodes_publish, shown
+    # The plotted fields exist in the messages.
+    from quadrotor_msgs.msg import ControllerStatus, RotorCommand
+    assert hasattr(ControllerStatus(), "position_error") and hasattr(RotorCommand(), "rotor_thrusts_n")
+    assert "rotor_thrusts_n[3]" in text

@@ -11,6 +11,8 @@
 //!   recording (MCAP) stores for them;
 //! - [`quadrotor`]: mirrors of this project's `msgs/quadrotor_msgs` package
 //!   ([`RotorCommand`], [`TrajectoryReference`], [`ControllerStatus`]);
+//! - [`visualization`]: `visualization_msgs/MarkerArray` (and the types it
+//!   uses) and the vehicle's markers for RViz and Foxglove;
 //! - [`tf`]: the vehicle's tf2 frames (`odom -> base_link`, the rotors) and
 //!   their `frame_prefix`;
 //! - [`convert`]: the conversions at the node boundary, which reject non-finite
@@ -31,6 +33,7 @@ pub mod definitions;
 pub mod quadrotor;
 pub mod std_types;
 pub mod tf;
+pub mod visualization;
 
 pub use convert::{
     flight_state_from_odometry, frame_matches, limits_from_command, odometry_from_state, reference_from_msg,

@@ -293,6 +293,21 @@ fn all_mirrors() -> Vec<Mirror> {
         mirror::<Odometry>(),
         mirror::<Clock>(),
         mirror::<StringMessage>(),
+        mirror::<quad_msgs::visualization::ColorRGBA>(),
+        mirror::<quad_msgs::visualization::RosDuration>(),
+        mirror::<quad_msgs::visualization::UVCoordinate>(),
+        mirror_of(&quad_msgs::visualization::MeshFile {
+            data: vec![0],
+            ..Default::default()
+        }),
+        mirror_of(&quad_msgs::visualization::CompressedImage {
+            data: vec![0],
+            ..Default::default()
+        }),
+        mirror_of(&marker_with_every_sequence()),
+        mirror_of(&quad_msgs::visualization::MarkerArray {
+            markers: vec![marker_with_every_sequence()],
+        }),
         mirror::<Transform>(),
         mirror::<TransformStamped>(),
         mirror_of(&TFMessage {
@@ -306,6 +321,26 @@ fn all_mirrors() -> Vec<Mirror> {
         mirror::<TrajectoryReference>(),
         mirror::<ControllerStatus>(),
     ]
+}
+
+/// A marker whose sequences are not empty (the reflection sees an element type
+/// only in a non-empty sequence).
+fn marker_with_every_sequence() -> quad_msgs::visualization::Marker {
+    use quad_msgs::visualization::*;
+    Marker {
+        points: vec![Point::default()],
+        colors: vec![ColorRGBA::default()],
+        uv_coordinates: vec![UVCoordinate::default()],
+        texture: CompressedImage {
+            data: vec![0],
+            ..Default::default()
+        },
+        mesh_file: MeshFile {
+            data: vec![0],
+            ..Default::default()
+        },
+        ..Default::default()
+    }
 }
 
 /// Rust struct name -> ROS name (`pkg/Type`), from the `RosMessageType` impls.

@@ -297,6 +297,8 @@ pub struct PlantCore {
     /// Lock-step: when the first command for step 0 came (the wait for its reference).
     first_command_at: Option<Instant>,
     first_reference_given_up: bool,
+    /// The rotor thrusts and the wind of the last step flown (for the markers).
+    last_flown: Option<([f64; 4], [f64; 3])>,
 }
 
 /// Real time: a valid command as the plant keeps it between periods.
@@ -359,6 +361,7 @@ impl PlantCore {
             duplicates_said: false,
             first_command_at: None,
             first_reference_given_up: false,
+            last_flown: None,
             config,
         })
     }
@@ -411,6 +414,12 @@ impl PlantCore {
     /// Whether the vehicle was lost.
     pub fn diverged(&self) -> bool {
         self.diverged
+    }
+
+    /// The rotor thrusts (N) and the wind (world ENU, m/s) of the last step
+    /// flown; `None` before the first.
+    pub fn last_flown(&self) -> Option<([f64; 4], [f64; 3])> {
+        self.last_flown
     }
 
     /// Whether the real-time failsafe flies the vehicle.
@@ -736,6 +745,7 @@ impl PlantCore {
 
     fn fly(&mut self, actuation: &Actuation) -> Vec<Notice> {
         let sample = self.flight.step(actuation);
+        self.last_flown = Some((sample.rotor_thrusts_n, sample.wind_mps));
         let state = self.flight.state();
         let mut notices = Vec::new();
         if !state.is_finite() || tilt_rad(&state.attitude) > std::f64::consts::FRAC_PI_2 {

@@ -177,6 +177,13 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         "the longest flown_path and reference_path, poses (the oldest go first; 0: no paths)",
     )
     .declare(
+        "publish_markers",
+        Boolean(true),
+        Mutability::StartUp,
+        Constraint::Any,
+        "publish markers (visualization_msgs/MarkerArray: arms, rotors, rotor thrusts, wind) every path_every_steps",
+    )
+    .declare(
         "linger_s",
         Double(2.0),
         Mutability::StartUp,

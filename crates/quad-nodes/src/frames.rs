@@ -1,5 +1,5 @@
 //! The plant's tf2 frames on `/tf` and `/tf_static`, its paths for RViz and
-//! Foxglove (`flown_path`, `reference_path`), and its `/clock` authority
+//! Foxglove (`flown_path`, `reference_path`, `markers`), and its `/clock` authority
 //! check: publishers of their own, beside the flight's.
 
 use std::collections::VecDeque;
@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 use anyhow::Context as _;
 use quad_model::VehicleParams;
 use quad_msgs::tf::{odometry_transform, rotor_transforms};
+use quad_msgs::visualization::{vehicle_markers, MarkerArray, MarkerInput};
 use quad_msgs::{Header, Odometry, Path, Pose, PoseStamped, Quaternion, TFMessage, Time, TrajectoryReference};
 use ros2_edge::ros2_client::{Node, Publisher};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
@@ -201,6 +202,64 @@ impl PathOutlet {
             self.reference_writer.publish(node, self.reference.path())?;
         }
         Ok(())
+    }
+}
+
+/// The vehicle's markers (`quad_msgs::visualization`) on `markers`
+/// (reliable, keep-last 1, volatile: each message is the whole picture), every
+/// `every_steps` steps flown.
+pub struct MarkerOutlet {
+    vehicle: VehicleParams,
+    prefix: String,
+    every_steps: usize,
+    writer: ResilientPublisher<MarkerArray>,
+}
+
+impl MarkerOutlet {
+    /// Opens `markers` for `vehicle`'s markers under `prefix`.
+    pub fn open(
+        setup: &NodeSetup,
+        node: &mut Node,
+        vehicle: &VehicleParams,
+        prefix: &str,
+        every_steps: usize,
+    ) -> anyhow::Result<Self> {
+        let drop = WhenRefused::Drop {
+            replace_after: std::time::Duration::from_millis(100),
+        };
+        let topic = setup.topic::<MarkerArray>(node, "markers", &qos::reliable_with_depth(1))?;
+        Ok(Self {
+            vehicle: vehicle.clone(),
+            prefix: prefix.to_owned(),
+            every_steps: every_steps.max(1),
+            writer: ResilientPublisher::new(node, "markers", topic, qos::reliable_with_depth(1), drop)?,
+        })
+    }
+
+    /// After step `steps` (the count flown so far) whose odometry is `odom`:
+    /// the markers of the step just flown, every `every_steps`.
+    pub fn flown(
+        &mut self,
+        node: &mut Node,
+        steps: usize,
+        odom: &Odometry,
+        flown: Option<([f64; 4], [f64; 3])>,
+    ) -> anyhow::Result<()> {
+        let Some((rotor_thrusts_n, wind_mps)) = flown else {
+            return Ok(());
+        };
+        if !steps.is_multiple_of(self.every_steps) {
+            return Ok(());
+        }
+        let p = &odom.pose.pose.position;
+        let input = MarkerInput {
+            stamp: odom.header.stamp,
+            position_m: [p.x, p.y, p.z],
+            rotor_thrusts_n,
+            wind_mps,
+        };
+        self.writer
+            .publish(node, vehicle_markers(&self.vehicle, &self.prefix, &input))
     }
 }
 

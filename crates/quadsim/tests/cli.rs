@@ -955,7 +955,10 @@ fn replay_of_a_file_that_is_not_a_recording_is_exit_5_and_a_bad_tolerance_a_usag
 /// the physics, a law, the messages or the recording format shows here.
 #[test]
 fn the_golden_recording_of_the_nodes_replays_to_exactly_zero() {
-    let golden = workspace().join("tests/golden/paper-0.2s-lockstep.mcap").display().to_string();
+    let golden = workspace()
+        .join("tests/golden/paper-0.2s-lockstep.mcap")
+        .display()
+        .to_string();
     let out = quadsim(&["replay", &golden, "--max-difference", "0", "--json"]);
     assert_succeeds(&out);
     let report: Value = serde_json::from_str(&stdout(&out)).expect("JSON");
@@ -964,8 +967,14 @@ fn the_golden_recording_of_the_nodes_replays_to_exactly_zero() {
     assert_eq!(report["scenario_from"], "recording");
     assert_eq!(report["missing_odometries"], 0);
     assert_eq!(report["unmatched_odometries"], 0);
-    assert!(report["compared_odometries"].as_u64().is_some_and(|n| n >= 201), "{report}");
-    assert!(report["compared_commands"].as_u64().is_some_and(|n| n >= 200), "{report}");
+    assert!(
+        report["compared_odometries"].as_u64().is_some_and(|n| n >= 201),
+        "{report}"
+    );
+    assert!(
+        report["compared_commands"].as_u64().is_some_and(|n| n >= 200),
+        "{report}"
+    );
     assert_eq!(report["largest_state_difference"], 0.0);
     assert_eq!(report["rotor_thrust_n"]["value"], 0.0);
 }

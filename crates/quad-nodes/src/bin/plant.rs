@@ -17,7 +17,7 @@ use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
 use quad_node_core::Notice;
-use quad_nodes::frames::{self, PathOutlet, TfOutlet};
+use quad_nodes::frames::{self, MarkerOutlet, PathOutlet, TfOutlet};
 use quad_nodes::output::FlightOutput;
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
@@ -31,7 +31,8 @@ use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
                       (tf2_msgs/TFMessage), flown_path and reference_path (nav_msgs/Path), scenario\n        \
-                      (std_msgs/String: the resolved scenario as JSON, latched);\n        \
+                      (std_msgs/String: the resolved scenario as JSON, latched), markers\n        \
+                      (visualization_msgs/MarkerArray: arms, rotors, rotor thrusts, wind);\n        \
                       subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).";
 
 /// The node's own settings, beside the core's.
@@ -46,6 +47,7 @@ struct NodeConfig {
     frame_prefix: String,
     path_every_steps: usize,
     path_max_poses: usize,
+    publish_markers: bool,
 }
 
 const EXIT_STATUS: &str = "Exit status: 0 the flight was flown (or interrupted by SIGINT/SIGTERM) and reported; \
@@ -120,6 +122,7 @@ async fn run() -> anyhow::Result<Flight> {
         frame_prefix: quad_msgs::tf::frame_prefix(&parameters.string("frame_prefix")?)?,
         path_every_steps: usize::try_from(parameters.i64("path_every_steps")?)?,
         path_max_poses: usize::try_from(parameters.i64("path_max_poses")?)?,
+        publish_markers: parameters.bool("publish_markers")?,
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
     let mut output = match &node_config.output_dir {
@@ -179,12 +182,23 @@ async fn run() -> anyhow::Result<Flight> {
             max_poses,
         )?),
     };
+    let markers = match node_config.publish_markers {
+        true => Some(MarkerOutlet::open(
+            &setup,
+            node,
+            &core.scenario().vehicle,
+            &node_config.frame_prefix,
+            node_config.path_every_steps,
+        )?),
+        false => None,
+    };
     let mut outlets = Outlets {
         odom: ResilientPublisher::new(node, "odometry", odom_topic, qos::reliable(), when_refused)?,
         clock,
         clock_every_steps: node_config.clock_every_steps,
         tf,
         paths,
+        markers,
         frame_prefix: node_config.frame_prefix.clone(),
         clock_check: Some(ClockCheck {
             at: Instant::now() + Duration::from_secs_f64(frames::CLOCK_CHECK_AFTER_S),
@@ -289,6 +303,8 @@ struct Outlets {
     tf: Option<TfOutlet>,
     /// `None` with `path_max_poses:=0`.
     paths: Option<PathOutlet>,
+    /// `None` with `publish_markers:=false`.
+    markers: Option<MarkerOutlet>,
     frame_prefix: String,
     /// When to look for other `/clock` writers (once).
     clock_check: Option<ClockCheck>,
@@ -327,6 +343,9 @@ impl Outlets {
         // Re-sends of a waiting lock-step plant are not new steps of the trail.
         if let (Some(paths), false) = (&mut self.paths, repeat) {
             paths.flown(node, &odom)?;
+        }
+        if let (Some(markers), false) = (&mut self.markers, repeat) {
+            markers.flown(node, core.steps(), &odom, core.last_flown())?;
         }
         self.odom.publish(node, odom)
     }

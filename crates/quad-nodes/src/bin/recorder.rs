@@ -4,7 +4,8 @@
 //! `quadsim replay`.
 //!
 //! It records the topics the nodes use, under its namespace (`scenario`, `odom`,
-//! `command`, `reference`, `setpoint`, `status`, `flown_path`, `reference_path`)
+//! `command`, `reference`, `setpoint`, `status`, `flown_path`, `reference_path`,
+//! `markers`)
 //! and the global `/tf`, `/tf_static` and `/clock`; each can be remapped with
 //! `-r`. ros2-client reads typed messages only, so each message is decoded as its
 //! type and encoded again: for this project's messages the same bytes. Until the
@@ -21,6 +22,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use quad_mcap::{ChannelId, Recorder};
+use quad_msgs::visualization::MarkerArray;
 use quad_msgs::{
     Clock, ControllerStatus, Odometry, Path, PoseStamped, RotorCommand, StringMessage, TFMessage, TrajectoryReference,
 };
@@ -33,7 +35,7 @@ use ros2_edge::{log, qos, shutdown_signal, NodeSetup, RosMessage};
 const ABOUT: &str = "recorder: writes every topic of its vehicle into an MCAP file (ros2 bag's format)";
 const TOPICS: &str =
     "subscribes scenario, odom, command, reference, setpoint, status, flown_path, reference_path,\n        \
-                      /tf, /tf_static, /clock (each as the nodes publish it); publishes nothing.";
+                      markers, /tf, /tf_static, /clock (each as the nodes publish it); publishes nothing.";
 
 /// Depth of the readers of the per-step streams: a reliable reader that keeps
 /// fewer would lose samples of a lock-step burst before they are written.
@@ -121,6 +123,7 @@ async fn run() -> anyhow::Result<()> {
     topics.add::<ControllerStatus>(node, "status", qos::reliable_with_depth(STREAM_DEPTH))?;
     topics.add::<Path>(node, "flown_path", qos::reliable())?;
     topics.add::<Path>(node, "reference_path", qos::reliable())?;
+    topics.add::<MarkerArray>(node, "markers", qos::reliable())?;
     topics.add::<TFMessage>(node, "/tf", qos::reliable_with_depth(STREAM_DEPTH))?;
     topics.add::<Clock>(node, "/clock", qos::reliable_with_depth(STREAM_DEPTH))?;
     let Topics { channels, streams, .. } = topics;

@@ -101,6 +101,9 @@ fn a_replay_sees_another_law_and_a_changed_odometry() {
     let recording = Recording::open(&path).expect("readable");
     let changed = scratch("changed");
     let mut copy = Recorder::create(&changed, "test").expect("created");
+    for (name, values) in recording.metadata().expect("metadata") {
+        copy.metadata(&name, values).expect("written");
+    }
     recording
         .each_message(|m| {
             let channel = copy

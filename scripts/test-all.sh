@@ -45,6 +45,16 @@ CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$repo/target}/rustdds-patch" \
   cargo test --manifest-path patches/rustdds-0.15.1/Cargo.toml --lib --quiet
 
 step "cargo test --release -p quad-nodes (nodes over DDS, each test on its own ROS_DOMAIN_ID)"
+# The security tests make their keystores with the system's openssl
+# (scripts/sros2-keystore.sh).
+if ! command -v openssl >/dev/null 2>&1; then
+  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+    apt-get install -y --no-install-recommends openssl
+  else
+    echo "test-all.sh: openssl not found: the DDS Security tests need it (on Debian: apt-get install openssl)" >&2
+    exit 1
+  fi
+fi
 cargo test --release --locked -p quad-nodes
 
 if [[ "${SKIP_DOCKER:-0}" != "1" ]]; then

@@ -10,86 +10,13 @@
 //!
 //! Run in release, like the other DDS tests (`cargo test --release -p quad-nodes forged`).
 
-use std::io::Read;
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
+use common::*;
 use ros2_edge::ros2_client::dds::rustdds::{DomainParticipant, DomainParticipantStatusEvent, StatusEvented, GUID};
-
-const PLANT: &str = env!("CARGO_BIN_EXE_plant");
-const CONTROLLER: &str = env!("CARGO_BIN_EXE_controller");
-const REFERENCE: &str = env!("CARGO_BIN_EXE_reference");
-
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// Child processes, killed when this guard drops (also when the test fails).
-struct Nodes {
-    children: Vec<(String, Child)>,
-    domain_id: u16,
-}
-
-impl Nodes {
-    fn spawn(&mut self, binary: &str, args: &[&str]) {
-        let child = Command::new(binary)
-            .args(args)
-            .current_dir(repo_root())
-            .env("ROS_DOMAIN_ID", self.domain_id.to_string())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {binary}: {e}"));
-        self.children.push((binary.to_owned(), child));
-    }
-
-    /// Waits for `binary` to exit; its status, stdout and stderr. Panics after `timeout`.
-    fn wait_for_exit(&mut self, binary: &str, timeout: Duration) -> (std::process::ExitStatus, String, String) {
-        let index = self.children.iter().position(|(b, _)| b == binary).expect("started");
-        let (_, mut child) = self.children.remove(index);
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(status) = child.try_wait().expect("wait") {
-                let mut out = String::new();
-                let mut err = String::new();
-                if let Some(mut s) = child.stdout.take() {
-                    let _ = s.read_to_string(&mut out);
-                }
-                if let Some(mut s) = child.stderr.take() {
-                    let _ = s.read_to_string(&mut err);
-                }
-                return (status, out, err);
-            }
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("{binary} did not finish within {timeout:?}");
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Nodes {
-    fn drop(&mut self) {
-        for (_, child) in &mut self.children {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
-
-/// The number after `label` in the plant's report (`label 12,` or `label 12`).
-fn count_after(stdout: &str, label: &str) -> u64 {
-    stdout
-        .lines()
-        .find_map(|l| l.split(label).nth(1))
-        .and_then(|rest| rest.split(',').next())
-        .and_then(|n| n.trim().parse().ok())
-        .unwrap_or_else(|| panic!("no `{label}` in {stdout}"))
-}
 
 /// The GUIDs of the writer and the reader of DDS topic `topic` (one of each),
 /// as discovery reports them to `participant`'s status listener.
@@ -205,10 +132,7 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
     let domain_id = 100 + ((std::process::id() + 1) % 10) as u16;
     // Before the nodes, so that it hears their discovery from the start.
     let participant = DomainParticipant::new(domain_id).expect("DDS participant");
-    let mut nodes = Nodes {
-        children: Vec::new(),
-        domain_id,
-    };
+    let mut nodes = Nodes::on_domain(domain_id);
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,

@@ -1,6 +1,6 @@
 //! The ROS 2 command line, parsed here because ros2-client does not:
 //! `--ros-args -p name:=value --params-file FILE -r __ns:=/uav1 -r __node:=name
-//! -r [node:]from:=to`.
+//! -r [node:]from:=to --enclave /NAME`.
 //! Arguments before `--ros-args` belong to the program (`--help`).
 
 use std::path::PathBuf;
@@ -21,6 +21,8 @@ pub struct RosArgs {
     pub remaps: Vec<RemapRule>,
     /// `--help` or `-h` before `--ros-args`.
     pub help: bool,
+    /// `-e` / `--enclave /NAME`: the DDS Security enclave (crate::security).
+    pub enclave: Option<String>,
 }
 
 /// A topic remap rule `-r [node:]from:=to`, the names as written (resolved
@@ -89,6 +91,10 @@ impl RosArgs {
                     let value = args.next().ok_or_else(|| ArgsError::MissingValue(arg.clone()))?;
                     out.overrides.push(split_assignment(&value)?);
                 }
+                "-e" | "--enclave" => {
+                    let value = args.next().ok_or_else(|| ArgsError::MissingValue(arg.clone()))?;
+                    out.enclave = Some(value);
+                }
                 "--params-file" => {
                     let value = args.next().ok_or_else(|| ArgsError::MissingValue(arg.clone()))?;
                     out.params_files.push(PathBuf::from(value));
@@ -147,6 +153,23 @@ mod tests {
                 ("controller_type".into(), "pid".into()),
                 ("x".into(), "[1.0,2.0]".into())
             ]
+        );
+    }
+
+    #[test]
+    fn parses_the_security_enclave_in_both_spellings() {
+        assert_eq!(
+            parse("--ros-args --enclave /plant").expect("valid").enclave.as_deref(),
+            Some("/plant")
+        );
+        assert_eq!(
+            parse("--ros-args -e /uav1/plant").expect("valid").enclave.as_deref(),
+            Some("/uav1/plant")
+        );
+        assert_eq!(parse("--ros-args").expect("valid").enclave, None);
+        assert_eq!(
+            parse("--ros-args --enclave"),
+            Err(ArgsError::MissingValue("--enclave".into()))
         );
     }
 

@@ -14,6 +14,7 @@
 //! - [`qos`]: the QoS profiles that match rclpy's defaults;
 //! - [`session`]: a participant with its node, spinner and live parameter
 //!   services, that can be closed and opened again;
+//! - [`security`]: DDS Security (SROS2) from `ROS_SECURITY_*` and `--enclave`;
 //! - [`writer`]: a reliable writer that survives a dead reader;
 //! - [`health`]: whether rustdds's own threads still run.
 //!
@@ -25,6 +26,7 @@ pub mod health;
 pub mod params;
 pub mod qos;
 pub mod realtime;
+pub mod security;
 pub mod session;
 pub mod writer;
 
@@ -119,6 +121,8 @@ pub struct NodeSetup {
     /// `-r from:=to` rules for this node, both names resolved to absolute ones
     /// (`/uav1/odom`), in order: the first whose `from` is a topic's name renames it.
     pub topic_remaps: Vec<(String, String)>,
+    /// DDS Security, from `ROS_SECURITY_*` and `--enclave` ([`security`]).
+    pub security: security::Security,
 }
 
 impl NodeSetup {
@@ -159,12 +163,15 @@ impl NodeSetup {
             };
             topic_remaps.push((resolve(&rule.from)?, resolve(&rule.to)?));
         }
+        let security = security::resolve(&security::SecurityEnv::from_process(), args.enclave.as_deref())
+            .context("DDS Security")?;
         Ok(Self {
             name,
             namespace,
             domain_id: domain_id_from_env()?,
             overrides,
             topic_remaps,
+            security,
         })
     }
 

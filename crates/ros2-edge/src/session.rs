@@ -14,6 +14,7 @@ use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions, Paramete
 use tokio::sync::mpsc::{error::TrySendError, Sender};
 
 use crate::params::ParameterSet;
+use crate::security::Security;
 use crate::NodeSetup;
 
 /// A parameter change accepted by the parameter services: the name and the
@@ -83,6 +84,54 @@ pub fn other_writers(participant: &DomainParticipant, topic: &str) -> usize {
 /// A parameter validator or set action, as ros2-client 0.12 takes them.
 type ParameterFunc = dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync;
 
+/// The participant's options with the node's DDS Security: the enclave's
+/// files (rustdds's built-in plugins: PKI-DH authentication, signed
+/// permissions, AES-GCM), or none.
+fn secured(options: ContextOptions, security: &Security) -> anyhow::Result<ContextOptions> {
+    match security {
+        Security::Off => Ok(options),
+        Security::PermissiveUnsecured { why } => {
+            // Said on every (re-)creation of the participant: never silently open.
+            eprintln!("warning: DDS Security: {why}");
+            Ok(options)
+        }
+        Security::Enclave { name, dir, strategy } => enclave_options(options, name, dir, *strategy),
+    }
+}
+
+#[cfg(feature = "security")]
+fn enclave_options(
+    options: ContextOptions,
+    name: &str,
+    dir: &std::path::Path,
+    _strategy: crate::security::Strategy,
+) -> anyhow::Result<ContextOptions> {
+    // SROS2 keys are not encrypted: no password.
+    let _ = name;
+    Ok(options.enable_security(dir, String::new()))
+}
+
+#[cfg(not(feature = "security"))]
+fn enclave_options(
+    options: ContextOptions,
+    name: &str,
+    dir: &std::path::Path,
+    strategy: crate::security::Strategy,
+) -> anyhow::Result<ContextOptions> {
+    let why = format!(
+        "enclave {name} ({}) is set up, but this build has no DDS Security: build the nodes with \
+         `--features security` (needs libssl-dev and pkg-config)",
+        dir.display()
+    );
+    match strategy {
+        crate::security::Strategy::Enforce => Err(anyhow!("ROS_SECURITY_STRATEGY=Enforce: {why}")),
+        crate::security::Strategy::Permissive => {
+            eprintln!("warning: DDS Security: {why}; Permissive: running unsecured");
+            Ok(options)
+        }
+    }
+}
+
 impl Session {
     /// Creates the participant on the setup's domain and the node with rosout,
     /// the parameter services over `parameters`, and the spinner. Every change
@@ -93,7 +142,8 @@ impl Session {
         changes: Option<ParameterChanges>,
     ) -> anyhow::Result<Self> {
         ros2_client::dds::rustdds::set_max_received_sample_bytes(MAX_RECEIVED_SAMPLE_BYTES);
-        let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
+        let options = secured(ContextOptions::new().domain_id(setup.domain_id), &setup.security)?;
+        let context = Context::with_options(options)
             .map_err(|e| anyhow!("cannot create a DDS participant on domain {}: {e:?}", setup.domain_id))?;
         // ros2-client 0.12 runs the validator and the set action on each declared
         // parameter while it creates the node: those are the start-up values,

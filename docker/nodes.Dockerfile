@@ -19,6 +19,8 @@ FROM ${BUILD_IMAGE} AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY crates crates
+# quad-msgs embeds msgs/quadrotor_msgs/msg/*.msg (the schemas of its MCAP recordings).
+COPY msgs msgs
 # The upstream fixes carried with [patch.crates-io] (patches/*/README.md).
 COPY patches patches
 COPY docker/offline/cargo docker/offline/cargo

@@ -919,3 +919,80 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A reader of `reference` that stops acknowledging in lock-step (here the
+/// recorder, kept off the other streams by remaps, stopped with SIGSTOP) fills
+/// the reference node's window after 8,192 references without holding up the
+/// plant. The node holds the refused references back only until the flight
+/// needs them, then replaces its writer and sends them: the controller, with a
+/// reference wait of 2 s, never flies without its step's reference, and the
+/// flight equals the in-process one. (A node that waited 5 s for the stopped
+/// reader, as the plant does for a silent reader of odometry, left the
+/// controller without references: 1.28 m RMSE.)
+#[test]
+fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
+    let kind = ControllerKind::IntegralBackstepping;
+    let mut nodes = Nodes::new();
+    let dir = std::env::temp_dir().join(format!("dds-stopped-reader-{}-{}", std::process::id(), nodes.domain_id));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let output = format!("output:={}", dir.join("flight.mcap").display());
+    nodes.spawn(
+        RECORDER,
+        &[
+            "--ros-args",
+            "-p",
+            &output,
+            "-r",
+            "odom:=unread/odom",
+            "-r",
+            "command:=unread/command",
+            "-r",
+            "status:=unread/status",
+        ],
+    );
+    nodes.spawn(REFERENCE, &[]);
+    let out_arg = format!("output_dir:={}", dir.display());
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
+    );
+    // All three matched with each other before the first step.
+    std::thread::sleep(Duration::from_secs(3));
+    let probe = probe_status(nodes.domain_id, "status", 0.5);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &format!("controller_type:={kind}"),
+            "-p",
+            "reference_wait_s:=2.0",
+        ],
+    );
+    let flying = probe.recv_timeout(Duration::from_secs(30));
+    assert!(flying.is_ok(), "the flight never reached 0.5 s: {flying:?}");
+    nodes.signal(RECORDER, 0, "STOP");
+    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
+    nodes.signal(RECORDER, 0, "CONT");
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(REFERENCE, 0, "TERM");
+    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
+    let logs = format!(
+        "plant:\n{stdout}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
+    );
+    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{logs}");
+    assert!(stdout.contains("steps without a received reference 0"), "{logs}");
+    assert!(
+        count_after(&reference_out, "reference writer replacements ") >= 1,
+        "the stopped recorder filled the window and the writer was replaced:\n{logs}"
+    );
+    assert!(
+        !controller_log.contains("no reference for t ="),
+        "the controller flew without its step's reference:\n{logs}"
+    );
+    let worst = largest_difference_from_in_process(&dir.join(format!("{kind}.csv")), kind);
+    assert!(worst < 1e-9, "{worst:.3e} m from the in-process flight:\n{logs}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

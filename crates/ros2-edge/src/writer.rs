@@ -129,6 +129,30 @@ impl<M: Serialize> ResilientPublisher<M> {
         }
     }
 
+    /// Publishes `message` if the window has room, else hands it back: never
+    /// waits, drops or replaces (the caller decides when to [`Self::replace`]).
+    /// Construct with [`WhenRefused::Drop`] so that a full window refuses at
+    /// once; its `replace_after` is not used here.
+    pub fn try_publish(&mut self, node: &Node, message: M) -> anyhow::Result<Option<M>> {
+        match self.publisher.publish(message) {
+            Ok(()) => {
+                self.refused_since = None;
+                Ok(None)
+            }
+            Err(WriteError::WouldBlock { data }) => {
+                self.refused_since.get_or_insert_with(Instant::now);
+                self.warn_refused(node, false);
+                Ok(Some(data))
+            }
+            Err(e) => Err(anyhow!("publish {}: {e}", self.what)),
+        }
+    }
+
+    /// How long samples have been refused in a row (`None`: the last one went through).
+    pub fn refused_for(&self) -> Option<Duration> {
+        self.refused_since.map(|since| since.elapsed())
+    }
+
     fn warn_refused(&mut self, node: &Node, dropping: bool) {
         if self.last_warning.is_some_and(|t| t.elapsed() < WARNING_INTERVAL) {
             return;
@@ -148,8 +172,10 @@ impl<M: Serialize> ResilientPublisher<M> {
     }
 
     /// Drops the DDS writer and makes a new one on the same topic with the same
-    /// QoS: its window is empty, and only a reader that stays silent fills it again.
-    fn replace(&mut self, node: &mut Node, refused_for: Duration) -> anyhow::Result<()> {
+    /// QoS: its window is empty, and only a reader that stays silent fills it
+    /// again. What the old writer held unacknowledged is lost to the silent
+    /// reader (the live ones had it).
+    pub fn replace(&mut self, node: &mut Node, refused_for: Duration) -> anyhow::Result<()> {
         let fresh = node
             .create_publisher::<M>(&self.topic, Some(self.qos.clone()))
             .map_err(|e| anyhow!("{} publisher (replacement): {e:?}", self.what))?;

@@ -7,7 +7,22 @@
 //! (the lock-step loop then never waits on this node). A repeated tick (the
 //! lock-step plant waiting) re-sends the window, so a restarted controller gets
 //! what it missed.
+//!
+//! A full writer window (a reader 8,192 references behind: slow, stopped, or
+//! killed without a goodbye) holds the references back, in order, instead of
+//! dropping them, for as long as nobody needs them: while the oldest one held is
+//! more than `NEEDED_WITHIN_STEPS` (or half the lookahead) ahead of the newest
+//! clock tick, and the lock-step plant does not repeat a tick (it repeats one
+//! when it waits for its controller, which may be waiting for them). A slow reader
+//! of both `odom` and `reference` (the rclpy harness's recorder) holds up the
+//! lock-step plant as well, so the clock stops with it and the reader loses
+//! nothing. When the flight does move on towards the references held back (a
+//! reader of `reference` only, or real time), the writer is replaced and they go
+//! out at once: the live controller never waits, and only the reader that
+//! stopped acknowledging loses what the old writer held. A reader silent for
+//! `DEAD_READER` is replaced in any case.
 
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -46,11 +61,8 @@ async fn run() -> anyhow::Result<()> {
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;
-    // A controller killed without a goodbye, or cut off, stays matched and fills
-    // the reliable window after 8,192 references (8 s in real time); waiting for
-    // it would starve the live controller, so a refused reference is dropped and
-    // the writer replaced (ros2_edge::writer). A dropped reference is re-sent when
-    // the lock-step plant repeats its tick; in real time the next ones supersede it.
+    // A full window refuses at once (never blocks the loop); the references it
+    // refuses are held back here (see the module's documentation).
     let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH);
     let reference_topic = setup.topic::<TrajectoryReference>(node, "reference", &reference_qos)?;
     let mut reference_pub = ResilientPublisher::new(
@@ -59,7 +71,7 @@ async fn run() -> anyhow::Result<()> {
         reference_topic,
         reference_qos,
         WhenRefused::Drop {
-            replace_after: Duration::from_millis(100),
+            replace_after: DEAD_READER,
         },
     )?;
     let clock_sub = setup.subscription::<Clock>(node, "/clock", qos::reliable())?;
@@ -71,6 +83,7 @@ async fn run() -> anyhow::Result<()> {
     );
 
     let dt = scenario.dt_s;
+    let mut held_back = HeldBack::new(lookahead);
     let mut published_up_to: Option<usize> = None;
     let mut last_tick: Option<usize> = None;
     let mut stopped: Option<DdsThreadsStopped> = None;
@@ -81,9 +94,13 @@ async fn run() -> anyhow::Result<()> {
         tokio::pin!(clock);
         let mut health = Watch::new();
         loop {
+            let retry = tokio::time::sleep(RETRY_PERIOD);
             tokio::select! {
                 biased;
                 () = &mut shutdown => break,
+                () = retry, if !held_back.is_empty() => {
+                    held_back.send(node, &mut reference_pub)?;
+                }
                 _ = health.due() => {
                     // Without its event loop the participant is deaf: stop, loudly,
                     // so whoever runs the node restarts it.
@@ -111,27 +128,126 @@ async fn run() -> anyhow::Result<()> {
                     }
                     let from = published_up_to.map_or(k, |up_to| (up_to + 1).max(k));
                     last_tick = Some(k);
+                    let mut window = Vec::with_capacity(lookahead + 1);
                     for j in from..=k + lookahead {
                         let tj = j as f64 * dt;
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
-                        let msg = reference_to_msg(stamp, &scenario.trajectory.reference(tj));
-                        if let Err(e) = reference_pub.publish(node, msg) {
-                            log!(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
-                        }
+                        window.push((j, reference_to_msg(stamp, &scenario.trajectory.reference(tj))));
                     }
+                    held_back.tick(k, again, window);
+                    held_back.send(node, &mut reference_pub)?;
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
                 }
             }
         }
     }
     println!(
-        "reference: dropped references {}, reference writer replacements {}",
-        reference_pub.dropped, reference_pub.replacements
+        "reference: references held back for a full window {} times, reference writer replacements {}, \
+         references still held back at the end {}",
+        held_back.times_held,
+        reference_pub.replacements,
+        held_back.len()
     );
     drop((reference_pub, clock_sub));
     session.close().await;
     match stopped {
         Some(e) => Err(e.into()),
         None => Ok(()),
+    }
+}
+
+/// How long a reader may let nothing through before it is taken for dead and
+/// the writer replaced, whatever the clock does (as the lock-step plant's).
+const DEAD_READER: Duration = Duration::from_secs(5);
+
+/// Held back this close to the newest clock tick, a reference is about to be
+/// needed: twice the plant's default `clock_every_steps` (the plant may be up to
+/// that far past its last tick).
+const NEEDED_WITHIN_STEPS: usize = 20;
+
+/// How often references held back are offered to the writer again.
+const RETRY_PERIOD: Duration = Duration::from_millis(5);
+
+/// The references a full window refused, oldest first, with their steps.
+struct HeldBack {
+    references: VecDeque<(usize, TrajectoryReference)>,
+    /// The newest clock tick's step.
+    tick: usize,
+    /// Held back this close to the newest tick (steps), a reference is about
+    /// to be needed.
+    needed_within: usize,
+    /// A tick was repeated while references were held back: the lock-step
+    /// plant waits for a command, and its controller may wait for them.
+    plant_waiting: bool,
+    /// How many times references began to be held back.
+    times_held: u64,
+}
+
+impl HeldBack {
+    fn new(lookahead: usize) -> Self {
+        Self {
+            references: VecDeque::new(),
+            tick: 0,
+            needed_within: NEEDED_WITHIN_STEPS.min(lookahead / 2),
+            plant_waiting: false,
+            times_held: 0,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.references.is_empty()
+    }
+
+    fn len(&self) -> usize {
+        self.references.len()
+    }
+
+    /// A clock tick at step `k` with the references it brings (`again`: a
+    /// repeated or earlier tick, whose window replaces what is held for it).
+    fn tick(&mut self, k: usize, again: bool, window: Vec<(usize, TrajectoryReference)>) {
+        self.tick = k;
+        self.plant_waiting |= again && !self.references.is_empty();
+        if again {
+            let last = window.last().map_or(k, |(j, _)| *j);
+            let later: Vec<_> = self.references.drain(..).filter(|(j, _)| *j > last).collect();
+            self.references.extend(window);
+            self.references.extend(later);
+        } else {
+            self.references.extend(window);
+        }
+    }
+
+    /// Offers the references held back to the writer, oldest first, until one
+    /// is refused; replaces the writer when the oldest one left is about to be
+    /// needed or the reader has been silent for [`DEAD_READER`], then sends on.
+    fn send(
+        &mut self,
+        node: &mut ros2_edge::ros2_client::Node,
+        writer: &mut ResilientPublisher<TrajectoryReference>,
+    ) -> anyhow::Result<()> {
+        let was_holding = writer.refused_for().is_some();
+        let mut replaced = false;
+        while let Some((j, reference)) = self.references.pop_front() {
+            match writer.try_publish(node, reference)? {
+                None => continue,
+                Some(refused) => {
+                    self.references.push_front((j, refused));
+                    if !was_holding && !replaced {
+                        self.times_held += 1;
+                    }
+                    let refused_for = writer.refused_for().unwrap_or_default();
+                    let needed = self.plant_waiting || j <= self.tick + self.needed_within;
+                    if replaced || !(needed || refused_for >= DEAD_READER) {
+                        // Held back (a new writer refusing too waits for the next try).
+                        return Ok(());
+                    }
+                    writer.replace(node, refused_for)?;
+                    replaced = true;
+                    self.plant_waiting = false;
+                }
+            }
+        }
+        self.plant_waiting = false;
+        Ok(())
     }
 }

@@ -11,16 +11,19 @@
 //! A full writer window (a reader 8,192 references behind: slow, stopped, or
 //! killed without a goodbye) holds the references back, in order, instead of
 //! dropping them, for as long as nobody needs them: while the oldest one held is
-//! more than `NEEDED_WITHIN_STEPS` (or half the lookahead) ahead of the newest
-//! clock tick, and the lock-step plant does not repeat a tick (it repeats one
-//! when it waits for its controller, which may be waiting for them). A slow reader
+//! more than half the lookahead ahead of the newest clock tick (the plant is at
+//! most `clock_every_steps` past its last tick, and the lookahead must exceed
+//! that). A slow reader
 //! of both `odom` and `reference` (the rclpy harness's recorder) holds up the
 //! lock-step plant as well, so the clock stops with it and the reader loses
 //! nothing. When the flight does move on towards the references held back (a
 //! reader of `reference` only, or real time), the writer is replaced and they go
 //! out at once: the live controller never waits, and only the reader that
 //! stopped acknowledging loses what the old writer held. A reader silent for
-//! `DEAD_READER` is replaced in any case.
+//! `DEAD_READER` is replaced in any case. The window a repeated tick re-sends
+//! (for a restarted controller) is only offered: what a full window refuses of
+//! it is dropped, never held back and never a reason to replace the writer,
+//! since every live reader had it the first time.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -134,8 +137,7 @@ async fn run() -> anyhow::Result<()> {
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
                         window.push((j, reference_to_msg(stamp, &scenario.trajectory.reference(tj))));
                     }
-                    held_back.tick(k, again, window);
-                    held_back.send(node, &mut reference_pub)?;
+                    held_back.tick(node, &mut reference_pub, k, again, window)?;
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
                 }
             }
@@ -143,9 +145,10 @@ async fn run() -> anyhow::Result<()> {
     }
     println!(
         "reference: references held back for a full window {} times, reference writer replacements {}, \
-         references still held back at the end {}",
+         re-sent references refused {}, references still held back at the end {}",
         held_back.times_held,
         reference_pub.replacements,
+        held_back.resends_refused,
         held_back.len()
     );
     drop((reference_pub, clock_sub));
@@ -160,11 +163,6 @@ async fn run() -> anyhow::Result<()> {
 /// the writer replaced, whatever the clock does (as the lock-step plant's).
 const DEAD_READER: Duration = Duration::from_secs(5);
 
-/// Held back this close to the newest clock tick, a reference is about to be
-/// needed: twice the plant's default `clock_every_steps` (the plant may be up to
-/// that far past its last tick).
-const NEEDED_WITHIN_STEPS: usize = 20;
-
 /// How often references held back are offered to the writer again.
 const RETRY_PERIOD: Duration = Duration::from_millis(5);
 
@@ -174,11 +172,10 @@ struct HeldBack {
     /// The newest clock tick's step.
     tick: usize,
     /// Held back this close to the newest tick (steps), a reference is about
-    /// to be needed.
+    /// to be needed: half the lookahead.
     needed_within: usize,
-    /// A tick was repeated while references were held back: the lock-step
-    /// plant waits for a command, and its controller may wait for them.
-    plant_waiting: bool,
+    /// References of a re-sent window that a full window refused (dropped).
+    resends_refused: u64,
     /// How many times references began to be held back.
     times_held: u64,
 }
@@ -188,8 +185,8 @@ impl HeldBack {
         Self {
             references: VecDeque::new(),
             tick: 0,
-            needed_within: NEEDED_WITHIN_STEPS.min(lookahead / 2),
-            plant_waiting: false,
+            needed_within: lookahead / 2,
+            resends_refused: 0,
             times_held: 0,
         }
     }
@@ -202,19 +199,33 @@ impl HeldBack {
         self.references.len()
     }
 
-    /// A clock tick at step `k` with the references it brings (`again`: a
-    /// repeated or earlier tick, whose window replaces what is held for it).
-    fn tick(&mut self, k: usize, again: bool, window: Vec<(usize, TrajectoryReference)>) {
+    /// A clock tick at step `k` with the references it brings, in step order
+    /// (`again`: a repeated or earlier tick, whose window re-sends references
+    /// already sent); then [`Self::send`].
+    fn tick(
+        &mut self,
+        node: &mut ros2_edge::ros2_client::Node,
+        writer: &mut ResilientPublisher<TrajectoryReference>,
+        k: usize,
+        again: bool,
+        window: Vec<(usize, TrajectoryReference)>,
+    ) -> anyhow::Result<()> {
         self.tick = k;
-        self.plant_waiting |= again && !self.references.is_empty();
-        if again {
-            let last = window.last().map_or(k, |(j, _)| *j);
-            let later: Vec<_> = self.references.drain(..).filter(|(j, _)| *j > last).collect();
+        if !again {
             self.references.extend(window);
-            self.references.extend(later);
-        } else {
-            self.references.extend(window);
+            return self.send(node, writer);
         }
+        // The references from the oldest one held on are held already.
+        let held_from = self.references.front().map(|(j, _)| *j);
+        for (j, reference) in window {
+            if held_from.is_some_and(|from| j >= from) {
+                break;
+            }
+            if !self.references.is_empty() || writer.try_publish(node, reference)?.is_some() {
+                self.resends_refused += 1;
+            }
+        }
+        self.send(node, writer)
     }
 
     /// Offers the references held back to the writer, oldest first, until one
@@ -236,18 +247,16 @@ impl HeldBack {
                         self.times_held += 1;
                     }
                     let refused_for = writer.refused_for().unwrap_or_default();
-                    let needed = self.plant_waiting || j <= self.tick + self.needed_within;
+                    let needed = j <= self.tick + self.needed_within;
                     if replaced || !(needed || refused_for >= DEAD_READER) {
                         // Held back (a new writer refusing too waits for the next try).
                         return Ok(());
                     }
                     writer.replace(node, refused_for)?;
                     replaced = true;
-                    self.plant_waiting = false;
                 }
             }
         }
-        self.plant_waiting = false;
         Ok(())
     }
 }

@@ -312,7 +312,7 @@ fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
 /// restarted law took the swap test's flight 0.1 m off.) Here a second
 /// controller, its outputs remapped out of the way, reads `odom` and then goes
 /// silent (SIGSTOP: still matched, never acknowledging): the lock-step plant
-/// fills its window, waits, and after 5 s replaces its writer and flies on,
+/// fills its window, waits, and after 20 s replaces its writer and flies on,
 /// dropping nothing. Domain in 100..=109.
 #[test]
 fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {

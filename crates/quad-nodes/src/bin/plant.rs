@@ -281,14 +281,17 @@ async fn run() -> anyhow::Result<Flight> {
 ///
 /// Lock-step: every odometry must reach a live reader, however slow (the rclpy
 /// harness records them all), so the plant waits and retries; a reader that has
-/// let nothing through for 5 s of wall time is taken for dead.
+/// let nothing through for 20 s of wall time is taken for dead. (5 s was too
+/// short: the harness's rclpy recorder on the 2-core CI machine was once silent
+/// longer, and lost the 8,000 samples the replaced writer held. The flight is
+/// frozen meanwhile, so waiting costs wall time only.)
 fn when_refused(timing: Timing) -> WhenRefused {
     match timing {
         Timing::RealTime => WhenRefused::Drop {
             replace_after: Duration::from_millis(100),
         },
         Timing::LockStep => WhenRefused::Wait {
-            replace_after: Duration::from_secs(5),
+            replace_after: Duration::from_secs(20),
         },
     }
 }

@@ -161,7 +161,7 @@ async fn run() -> anyhow::Result<()> {
 
 /// How long a reader may let nothing through before it is taken for dead and
 /// the writer replaced, whatever the clock does (as the lock-step plant's).
-const DEAD_READER: Duration = Duration::from_secs(5);
+const DEAD_READER: Duration = Duration::from_secs(20);
 
 /// How often references held back are offered to the writer again.
 const RETRY_PERIOD: Duration = Duration::from_millis(5);

@@ -26,6 +26,11 @@ pub const DEFAULT_SCENARIO: &str = "config/scenarios/paper.yaml";
 /// reference node (it publishes up to `lookahead_steps` ahead at once).
 pub const REFERENCE_DEPTH: usize = 2000;
 
+/// How long a reader of a lock-step stream (the plant's odometry, the
+/// reference node's references) may let nothing through before it is taken for
+/// dead and the writer replaced (the plant's `when_refused` says why 20 s).
+pub const LOCKSTEP_DEAD_READER: std::time::Duration = std::time::Duration::from_secs(20);
+
 /// The scenario named by the `scenario_file` parameter (start-up only): it sets
 /// the defaults of the other parameters, so it is read first.
 pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenario)> {

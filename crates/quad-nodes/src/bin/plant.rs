@@ -291,7 +291,7 @@ fn when_refused(timing: Timing) -> WhenRefused {
             replace_after: Duration::from_millis(100),
         },
         Timing::LockStep => WhenRefused::Wait {
-            replace_after: Duration::from_secs(20),
+            replace_after: quad_nodes::LOCKSTEP_DEAD_READER,
         },
     }
 }

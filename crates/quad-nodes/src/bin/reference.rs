@@ -13,14 +13,14 @@
 //! dropping them, for as long as nobody needs them: while the oldest one held is
 //! more than half the lookahead ahead of the newest clock tick (the plant is at
 //! most `clock_every_steps` past its last tick, and the lookahead must exceed
-//! that). A slow reader
-//! of both `odom` and `reference` (the rclpy harness's recorder) holds up the
+//! that). A slow reader of both `odom` and `reference` (the rclpy harness's
+//! recorder) holds up the
 //! lock-step plant as well, so the clock stops with it and the reader loses
 //! nothing. When the flight does move on towards the references held back (a
 //! reader of `reference` only, or real time), the writer is replaced and they go
 //! out at once: the live controller never waits, and only the reader that
 //! stopped acknowledging loses what the old writer held. A reader silent for
-//! `DEAD_READER` is replaced in any case. The window a repeated tick re-sends
+//! `LOCKSTEP_DEAD_READER` is replaced in any case. The window a repeated tick re-sends
 //! (for a restarted controller) is only offered: what a full window refuses of
 //! it is dropped, never held back and never a reason to replace the writer,
 //! since every live reader had it the first time.
@@ -34,7 +34,7 @@ use futures::StreamExt;
 
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
-use quad_nodes::{declarations, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::{declarations, scenario_from_setup, usage, LOCKSTEP_DEAD_READER, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::session::{Session, SharedParameters};
@@ -74,7 +74,7 @@ async fn run() -> anyhow::Result<()> {
         reference_topic,
         reference_qos,
         WhenRefused::Drop {
-            replace_after: DEAD_READER,
+            replace_after: LOCKSTEP_DEAD_READER,
         },
     )?;
     let clock_sub = setup.subscription::<Clock>(node, "/clock", qos::reliable())?;
@@ -102,7 +102,9 @@ async fn run() -> anyhow::Result<()> {
                 biased;
                 () = &mut shutdown => break,
                 () = retry, if !held_back.is_empty() => {
-                    held_back.send(node, &mut reference_pub)?;
+                    if let Err(e) = held_back.send(node, &mut reference_pub) {
+                        log!(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
+                    }
                 }
                 _ = health.due() => {
                     // Without its event loop the participant is deaf: stop, loudly,
@@ -137,7 +139,9 @@ async fn run() -> anyhow::Result<()> {
                         let stamp = Time::from_seconds(tj).map_err(|e| anyhow!("stamp: {e}"))?;
                         window.push((j, reference_to_msg(stamp, &scenario.trajectory.reference(tj))));
                     }
-                    held_back.tick(node, &mut reference_pub, k, again, window)?;
+                    if let Err(e) = held_back.tick(node, &mut reference_pub, k, again, window) {
+                        log!(node, LogLevel::Warn, &format!("publish reference: {e:#}"));
+                    }
                     published_up_to = Some(published_up_to.map_or(k + lookahead, |p| p.max(k + lookahead)));
                 }
             }
@@ -158,10 +162,6 @@ async fn run() -> anyhow::Result<()> {
         None => Ok(()),
     }
 }
-
-/// How long a reader may let nothing through before it is taken for dead and
-/// the writer replaced, whatever the clock does (as the lock-step plant's).
-const DEAD_READER: Duration = Duration::from_secs(20);
 
 /// How often references held back are offered to the writer again.
 const RETRY_PERIOD: Duration = Duration::from_millis(5);
@@ -230,7 +230,7 @@ impl HeldBack {
 
     /// Offers the references held back to the writer, oldest first, until one
     /// is refused; replaces the writer when the oldest one left is about to be
-    /// needed or the reader has been silent for [`DEAD_READER`], then sends on.
+    /// needed or the reader has been silent for [`LOCKSTEP_DEAD_READER`], then sends on.
     fn send(
         &mut self,
         node: &mut ros2_edge::ros2_client::Node,
@@ -248,7 +248,7 @@ impl HeldBack {
                     }
                     let refused_for = writer.refused_for().unwrap_or_default();
                     let needed = j <= self.tick + self.needed_within;
-                    if replaced || !(needed || refused_for >= DEAD_READER) {
+                    if replaced || !(needed || refused_for >= LOCKSTEP_DEAD_READER) {
                         // Held back (a new writer refusing too waits for the next try).
                         return Ok(());
                     }

@@ -30,7 +30,14 @@ OVERSIZED_MESSAGES = 35
 OVERSIZED_FRAME_BYTES = 1_000_000
 #: The warm-up before the baseline (see the test).
 WARM_UP_MESSAGES = 20_000
-WARM_UP_OVERSIZED = 5
+WARM_UP_OVERSIZED = 6
+#: How long after the flood the resident set is read: rustdds keeps an
+#: incomplete reassembly of a fragmented sample (a 1 MB frame id whose fragments
+#: a loaded socket dropped, and that the rclpy keep-last-10 writer no longer
+#: has to repair) for FRAGMENT_ASSEMBLY_TIMEOUT (10 s, src/rtps/reader.rs of
+#: patches/rustdds-0.15.1), and collects it at the next sample after a 2 s GC
+#: interval: bounded, not growth, so the flood's last one has expired by then.
+SETTLE_AFTER_FLOOD_S = 13.0
 #: quad_node_core::NOTICE_PERIOD.
 NOTICE_PERIOD_S = 5.0
 
@@ -85,17 +92,24 @@ def bad_reference(frame_id: str = "odom") -> TrajectoryReference:
 
 def flood(odom_pub, reference_pub, messages: int, oversized: int):
     """`messages` bad messages, half odometry, half references, each one a
-    refusal; `oversized` of them, spread through, with a 1 MB frame id."""
+    refusal; `oversized` of them, spread through, with a 1 MB frame id, odometry and
+    references in turn (so that a warm-up goes through both readers' paths)."""
     oversized_every = messages // oversized if oversized else messages + 1
     huge = "x" * OVERSIZED_FRAME_BYTES
     small_odometry, small_reference = bad_odometry(), bad_reference()
     big_odometry, big_reference = bad_odometry(huge), bad_reference(huge)
+    bigs_sent = 0
     for k in range(messages):
-        big = k % oversized_every == oversized_every // 2
-        if k % 2:
-            odom_pub.publish(big_odometry if big else small_odometry)
+        if k % oversized_every == oversized_every // 2:
+            if bigs_sent % 2:
+                odom_pub.publish(big_odometry)
+            else:
+                reference_pub.publish(big_reference)
+            bigs_sent += 1
+        elif k % 2:
+            odom_pub.publish(small_odometry)
         else:
-            reference_pub.publish(big_reference if big else small_reference)
+            reference_pub.publish(small_reference)
 
 
 def test_rosout_names_the_namespaced_node_and_the_site_that_logged(ros, launcher):
@@ -160,9 +174,10 @@ def test_a_flood_of_bad_input_is_logged_throttled_and_leaves_memory_flat(ros, la
     flood_start = time.monotonic()
     flood(odom_pub, reference_pub, FLOOD_MESSAGES, OVERSIZED_MESSAGES)
     flood_s = time.monotonic() - flood_start
-    # Let the controller drain its queues, then one more of each kind after a
-    # whole notice period, so its log line carries the count so far.
-    time.sleep(NOTICE_PERIOD_S + 1.0)
+    # Let the controller drain its queues and rustdds expire what it holds for
+    # a while (SETTLE_AFTER_FLOOD_S), then one more of each kind after a whole
+    # notice period, so its log line carries the count so far.
+    time.sleep(max(NOTICE_PERIOD_S + 1.0, SETTLE_AFTER_FLOOD_S))
     logged = (counted("odometry"), counted("reference"))
     odom_pub.publish(bad_odometry())
     reference_pub.publish(bad_reference())

@@ -22,6 +22,7 @@
 //! it can go when upstream fixes it.
 
 pub mod args;
+pub mod dds_log;
 pub mod health;
 pub mod params;
 pub mod qos;

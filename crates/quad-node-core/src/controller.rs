@@ -489,13 +489,16 @@ impl ControllerCore {
         // new time's window, which often arrives before the odometry that shows
         // the restart. Dropping them made the first step fly the newest
         // reference instead of its own (a DDS test saw the tilt differ by 3e-5).
+        // Odometry that comes back after a failsafe further on than our last
+        // answer (a plant that flew on without us) has no such window: the range
+        // would be empty, and BTreeMap::range panics on a reversed one.
         let new_flight = match &self.last_answer {
-            Some(answer) => self
+            Some(answer) if stamp_key(&first) < stamp_key(&answer.header.stamp) => self
                 .references
                 .range(stamp_key(&first)..stamp_key(&answer.header.stamp))
                 .map(|(k, r)| (*k, *r))
                 .collect(),
-            None => BTreeMap::new(),
+            _ => BTreeMap::new(),
         };
         self.references = new_flight;
         self.law.reset();
@@ -1145,6 +1148,29 @@ mod tests {
             commands(&out),
             "the new flight's step 0 flew another reference"
         );
+        assert!(out
+            .iter()
+            .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
+    }
+
+    #[test]
+    fn odometry_back_after_a_failsafe_further_on_than_the_last_answer_starts_a_new_flight() {
+        // Seen in the rclpy harness on a loaded machine: the controller panicked
+        // ("range start is greater than range end in BTreeMap").
+        let (mut core, scenario) = core(ControllerKind::Pid);
+        let t0 = Instant::now();
+        for k in 0..=600 {
+            core.on_reference(&reference(&scenario, k), t0);
+            core.on_odometry(&odometry(&scenario, k), t0);
+        }
+        core.on_tick(t0 + Duration::from_secs(1));
+        assert!(core.failsafe_active());
+        for k in 700..=702 {
+            core.on_reference(&reference(&scenario, k), t0);
+        }
+        let out = core.on_odometry(&odometry(&scenario, 700), t0 + Duration::from_millis(1100));
+        assert!(!core.failsafe_active());
+        assert_eq!(commands(&out).len(), 1, "{out:?}");
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));

@@ -1125,8 +1125,9 @@ mod tests {
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("continues"))));
     }
 
-    #[test]
-    fn a_restarted_plant_whose_time_starts_again_is_answered() {
+    /// A PID core that answered steps 0..=600, then went to its failsafe (no
+    /// odometry for 1 s); with its scenario and the start time.
+    fn flown_600_steps_then_failsafe() -> (ControllerCore, Scenario, Instant) {
         let (mut core, scenario) = core(ControllerKind::Pid);
         let t0 = Instant::now();
         for k in 0..=600 {
@@ -1135,6 +1136,12 @@ mod tests {
         }
         core.on_tick(t0 + Duration::from_secs(1));
         assert!(core.failsafe_active());
+        (core, scenario, t0)
+    }
+
+    #[test]
+    fn a_restarted_plant_whose_time_starts_again_is_answered() {
+        let (mut core, scenario, t0) = flown_600_steps_then_failsafe();
         for k in 0..2 {
             core.on_reference(&reference(&scenario, k), t0);
         }
@@ -1157,14 +1164,7 @@ mod tests {
     fn odometry_back_after_a_failsafe_further_on_than_the_last_answer_starts_a_new_flight() {
         // Seen in the rclpy harness on a loaded machine: the controller panicked
         // ("range start is greater than range end in BTreeMap").
-        let (mut core, scenario) = core(ControllerKind::Pid);
-        let t0 = Instant::now();
-        for k in 0..=600 {
-            core.on_reference(&reference(&scenario, k), t0);
-            core.on_odometry(&odometry(&scenario, k), t0);
-        }
-        core.on_tick(t0 + Duration::from_secs(1));
-        assert!(core.failsafe_active());
+        let (mut core, scenario, t0) = flown_600_steps_then_failsafe();
         for k in 700..=702 {
             core.on_reference(&reference(&scenario, k), t0);
         }

@@ -928,9 +928,11 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
 /// reference wait of 2 s, never flies without its step's reference, and the
 /// flight equals the in-process one. (A node that waited 5 s for the stopped
 /// reader, as the plant does for a silent reader of odometry, left the
-/// controller without references: 1.28 m RMSE.)
+/// controller without references: 1.28 m RMSE.) With a volatile reference
+/// writer this failed 3 of 10 runs: the replacement's first references went
+/// out before rustdds matched it with the plant's reader, which was then told
+/// they were not for it; the writer is transient-local since.
 #[test]
-#[ignore = "flaky (failed 2 of 6 runs, 2026-12-20): references sent on a replaced writer before the plant's reader matched it are missed; run with --ignored"]
 fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     let kind = ControllerKind::IntegralBackstepping;
     let mut nodes = Nodes::new();

@@ -16,9 +16,13 @@
 # may write it.
 #
 # Usage:
-#   scripts/sros2-keystore.sh create KEYSTORE [--days N] [--domains MIN-MAX]
+#   scripts/sros2-keystore.sh create KEYSTORE [--days N] [--domains MIN-MAX] [--protection full|discovery]
 #       the CA, the governance and the enclaves /plant /controller /reference
-#       /recorder /operator
+#       /recorder /operator. --protection full (the default): discovery,
+#       liveliness and data encrypted, RTPS messages signed; discovery: only
+#       discovery and liveliness encrypted, data and messages in the clear
+#       (authentication and access control as with full). With rustdds 0.15.1
+#       only `discovery` flies the trio yet (docs/security.md).
 #   scripts/sros2-keystore.sh enclave KEYSTORE /NAME ROLE [--namespace /NS] [--days N]
 #       one more enclave; ROLE: plant, controller, reference, recorder, operator
 #       (--namespace: the role's relative topics under /NS, e.g. /uav1)
@@ -33,6 +37,7 @@ command -v openssl >/dev/null 2>&1 || die "openssl not found (on Debian: apt-get
 
 days=3650
 domains="0-232"
+protection=full
 
 make_ca() {
   local ks="$1"
@@ -63,6 +68,12 @@ domain_range() {
 
 make_governance() {
   local ks="$1"
+  local rtps=SIGN data=ENCRYPT
+  case "$protection" in
+    full) ;;
+    discovery) rtps=NONE data=NONE ;;
+    *) die "--protection $protection: full or discovery" ;;
+  esac
   mkdir -p "$ks/enclaves"
   cat >"$ks/enclaves/governance.xml" <<XML
 <?xml version="1.0" encoding="UTF-8"?>
@@ -74,7 +85,7 @@ make_governance() {
       <enable_join_access_control>true</enable_join_access_control>
       <discovery_protection_kind>ENCRYPT</discovery_protection_kind>
       <liveliness_protection_kind>ENCRYPT</liveliness_protection_kind>
-      <rtps_protection_kind>SIGN</rtps_protection_kind>
+      <rtps_protection_kind>${rtps}</rtps_protection_kind>
       <topic_access_rules>
         <topic_rule>
           <topic_expression>*</topic_expression>
@@ -82,8 +93,8 @@ make_governance() {
           <enable_liveliness_protection>true</enable_liveliness_protection>
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
-          <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
-          <data_protection_kind>ENCRYPT</data_protection_kind>
+          <metadata_protection_kind>${data}</metadata_protection_kind>
+          <data_protection_kind>${data}</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
     </domain_rule>
@@ -213,6 +224,9 @@ case "$cmd" in
       case "$1" in
         --days) days="$2"; shift 2 ;;
         --domains) domains="$2"; shift 2 ;;
+        --protection)
+          [[ "${2:-}" == full || "${2:-}" == discovery ]] || die "--protection ${2:-}: full or discovery"
+          protection="$2"; shift 2 ;;
         *) die "unknown argument $1" ;;
       esac
     done
@@ -238,6 +252,6 @@ case "$cmd" in
   ca)
     make_ca "${1:?usage: ca DIR}"
     ;;
-  -h|--help|"") sed -n '2,29p' "$0" ;;
+  -h|--help|"") sed -n '2,32p' "$0" ;;
   *) die "unknown command $cmd (create, enclave, ca; --help)" ;;
 esac

@@ -6,10 +6,12 @@
 //! The keystores come from `scripts/sros2-keystore.sh` (the system's openssl),
 //! one per test, in a temporary directory.
 //!
-//! The two secured flights are `#[ignore]`d: with rustdds 0.15.1's built-in
-//! plugins the participants never finish matching each other (docs/security.md
-//! has what was seen); `cargo test --release -p quad-nodes --features security
-//! security -- --ignored` runs them.
+//! The secured flights run with the keystore tool's `--protection discovery`
+//! governance (authentication, access control, encrypted discovery; data in the
+//! clear): with rustdds 0.15.1's built-in plugins, protected user data does not
+//! get through between the nodes (docs/security.md has what was seen). The same
+//! flight under the full governance is `#[ignore]`d; `cargo test --release -p
+//! quad-nodes --features security security -- --ignored` runs it.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -25,11 +27,16 @@ struct Keystore(PathBuf);
 
 impl Keystore {
     fn create(test: &str) -> Self {
+        Self::create_with(test, "full")
+    }
+
+    /// As [`Self::create`] with the tool's `--protection` (`full`, `discovery`).
+    fn create_with(test: &str, protection: &str) -> Self {
         let dir = std::env::temp_dir().join(format!("quad-security-{}-{test}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let status = Command::new("bash")
             .arg(repo_root().join("scripts/sros2-keystore.sh"))
-            .args(["create", &dir.display().to_string()])
+            .args(["create", &dir.display().to_string(), "--protection", protection])
             .stdout(std::process::Stdio::null())
             .status()
             .expect("bash");
@@ -130,13 +137,26 @@ fn security_enforce_in_a_build_without_security_refuses_to_start() {
 }
 
 /// The trio, each node in its own enclave, flies the paper's first 3 s in
-/// lock-step with the figures of the unsecured in-process flight.
+/// lock-step with the figures of the unsecured in-process flight: every
+/// participant authenticated by the keystore's CA and its topics granted by
+/// its signed permissions, discovery encrypted.
 #[cfg(feature = "security")]
 #[test]
-#[ignore = "rustdds 0.15.1: secure discovery between two of its participants does not complete (docs/security.md)"]
 fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
+    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio", "discovery"));
+}
+
+/// As above with data encrypted and RTPS messages signed (the full governance).
+#[cfg(feature = "security")]
+#[test]
+#[ignore = "rustdds 0.15.1: protected user data between the nodes fails to decode (MAC check) for some writers, the command writer among them (docs/security.md)"]
+fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
+    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio-full", "full"));
+}
+
+#[cfg(feature = "security")]
+fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
     use quad_control::ControllerKind;
-    let keystore = Keystore::create("trio");
     let env = keystore.env("Enforce");
     let mut nodes = Nodes::new();
     spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
@@ -162,16 +182,25 @@ fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
     )
     .expect("valid");
     let figures = tracking_figures(&stdout);
+    let mut compared = 0;
     for (name, expected) in [
+        ("rmse_m", in_process.metrics.rmse_m),
         ("max_tilt_rad", in_process.metrics.max_tilt_rad),
         ("steady_state_error_m", in_process.metrics.steady_state_error_m),
     ] {
-        let got = figures[name].as_f64().expect(name);
-        assert!(
-            (got - expected).abs() <= 1e-9,
-            "{name}: secured {got} vs in-process {expected}"
-        );
+        // A figure with no value (too short a flight) is null in the plant's JSON.
+        match figures[name].as_f64() {
+            Some(got) => {
+                assert!(
+                    (got - expected).abs() <= 1e-9,
+                    "{name}: secured {got} vs in-process {expected}"
+                );
+                compared += 1;
+            }
+            None => assert!(!expected.is_finite(), "{name}: null, in-process {expected}\n{figures}"),
+        }
     }
+    assert!(compared >= 2, "too few figures to compare: {figures}");
 }
 
 /// An unsecured controller (a plain participant) cannot fly a secured plant:
@@ -179,9 +208,8 @@ fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
 /// then flies it.
 #[cfg(feature = "security")]
 #[test]
-#[ignore = "rustdds 0.15.1: secure discovery between two of its participants does not complete (docs/security.md)"]
 fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() {
-    let keystore = Keystore::create("rogue");
+    let keystore = Keystore::create_with("rogue", "discovery");
     let env = keystore.env("Enforce");
     let mut nodes = Nodes::new();
     spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);

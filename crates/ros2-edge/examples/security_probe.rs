@@ -8,6 +8,10 @@
 //! target/release/examples/security_probe --ros-args --enclave /plant -r __node:=plant &
 //! target/release/examples/security_probe --ros-args --enclave /controller -r __node:=controller
 //! ```
+//!
+//! A probe not named `plant` counts the samples of `/clock`, `odom`,
+//! `reference`, `command` and `status` it receives (run it in the `/recorder`
+//! enclave beside the secured nodes to see which topic does not get through).
 
 use std::sync::{Arc, Mutex};
 
@@ -55,18 +59,53 @@ async fn main() -> anyhow::Result<()> {
             clock.get_subscription_count(node)
         );
     } else {
-        let clock = setup.subscription::<ProbeClock>(node, "/clock", qos)?;
-        let mut received = 0u32;
-        while let Ok(Ok(_)) = tokio::time::timeout_at(deadline, clock.async_take()).await {
-            received += 1;
+        // Beside the nodes, the probe counts what each of their topics carries
+        // that its enclave may read (a topic its permissions refuse is said so
+        // and skipped): which of them does not get through.
+        let mut counts = Vec::new();
+        let counted = Arc::new(Mutex::new(std::collections::BTreeMap::<&'static str, u32>::new()));
+        macro_rules! count {
+            ($name:expr, $type:ty) => {
+                match setup.subscription::<$type>(node, $name, qos.clone()) {
+                    Ok(sub) => {
+                        let counted = Arc::clone(&counted);
+                        counts.push(Box::pin(async move {
+                            while let Ok(Ok((sample, _))) = tokio::time::timeout_at(deadline, sub.async_take()).await {
+                                let mut counted = counted.lock().expect("counts");
+                                let n = counted.entry($name).or_default();
+                                *n += 1;
+                                if *n <= 3 {
+                                    eprintln!("PROBE {} #{n}: {}", $name, describe(&sample));
+                                }
+                            }
+                        })
+                            as std::pin::Pin<Box<dyn std::future::Future<Output = ()>>>);
+                    }
+                    Err(e) => eprintln!("PROBE {}: {e:#}", $name),
+                }
+            };
         }
-        eprintln!("PROBE received {received} /clock samples");
+        count!("/clock", ProbeClock);
+        count!("odom", quad_msgs::Odometry);
+        count!("reference", quad_msgs::TrajectoryReference);
+        count!("command", quad_msgs::RotorCommand);
+        count!("status", quad_msgs::ControllerStatus);
+        futures::future::join_all(counts).await;
+        for (topic, received) in counted.lock().expect("counts").iter() {
+            eprintln!("PROBE received {received} {topic} samples");
+        }
     }
     Ok(())
 }
 
+/// The first samples of a topic, in a line.
+fn describe<M: std::fmt::Debug>(sample: &M) -> String {
+    let text = format!("{sample:?}");
+    text.chars().take(200).collect()
+}
+
 /// `rosgraph_msgs/Clock` (its one field, `builtin_interfaces/Time`, inlined).
-#[derive(serde::Serialize, serde::Deserialize)]
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
 struct ProbeClock {
     sec: i32,
     nanosec: u32,

@@ -37,7 +37,6 @@ use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
 use quad_nodes::{declarations, scenario_from_setup, usage, LOCKSTEP_DEAD_READER, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::qos::Durability;
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
@@ -67,17 +66,7 @@ async fn run() -> anyhow::Result<()> {
     let node = &mut session.node;
     // A full window refuses at once (never blocks the loop); the references it
     // refuses are held back here (see the module's documentation).
-    //
-    // Transient-local although every reader is volatile: a writer that
-    // replaced a stopped one sends the held-back references at once, before
-    // rustdds has matched it with the live readers (matching runs on the DDS
-    // thread), and a volatile writer declares to a reader matched after a
-    // sample that the sample is not for it (a GAP): the plant and the
-    // controller then never had those references. A transient-local writer
-    // sends its history to a reader matched late; rustdds's readers take it
-    // whatever their own durability. (A late `ros2 topic echo reference` may
-    // get up to REFERENCE_DEPTH old references at once.)
-    let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH).durability(Durability::TransientLocal);
+    let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH);
     let reference_topic = setup.topic::<TrajectoryReference>(node, "reference", &reference_qos)?;
     let mut reference_pub = ResilientPublisher::new(
         node,

@@ -6,7 +6,10 @@
 //! normally holds the reference for an odometry stamp before the odometry arrives
 //! (the lock-step loop then never waits on this node). A repeated tick (the
 //! lock-step plant waiting) re-sends the window, so a restarted controller gets
-//! what it missed.
+//! what it missed; at most once every [`RESEND_EVERY`] for ticks of one step,
+//! since a plant waiting on a slow reader repeats its tick every 20 ms or more
+//! and each re-send is a whole window (`lookahead_steps` + 1 references) in
+//! every reader's queue. An earlier tick (a restarted plant) is always answered.
 //!
 //! A full writer window (a reader 8,192 references behind: slow, stopped, or
 //! killed without a goodbye) holds the references back, in order, instead of
@@ -89,6 +92,8 @@ async fn run() -> anyhow::Result<()> {
     let mut held_back = HeldBack::new(lookahead);
     let mut published_up_to: Option<usize> = None;
     let mut last_tick: Option<usize> = None;
+    let mut last_resend: Option<tokio::time::Instant> = None;
+    let mut repeats_not_resent = 0u64;
     let mut stopped: Option<DdsThreadsStopped> = None;
     {
         let shutdown = shutdown_signal();
@@ -128,7 +133,16 @@ async fn run() -> anyhow::Result<()> {
                     // earlier ticks covered), so each reference goes out once in a steady
                     // flight.
                     let again = last_tick.is_some_and(|prev| k <= prev);
+                    let now = tokio::time::Instant::now();
+                    if again
+                        && last_tick == Some(k)
+                        && last_resend.is_some_and(|at| now.duration_since(at) < RESEND_EVERY)
+                    {
+                        repeats_not_resent += 1;
+                        continue;
+                    }
                     if again {
+                        last_resend = Some(now);
                         published_up_to = None;
                     }
                     let from = published_up_to.map_or(k, |up_to| (up_to + 1).max(k));
@@ -149,10 +163,11 @@ async fn run() -> anyhow::Result<()> {
     }
     println!(
         "reference: references held back for a full window {} times, reference writer replacements {}, \
-         re-sent references refused {}, references still held back at the end {}",
+         re-sent references refused {}, repeated ticks not re-sent {}, references still held back at the end {}",
         held_back.times_held,
         reference_pub.replacements,
         held_back.resends_refused,
+        repeats_not_resent,
         held_back.len()
     );
     drop((reference_pub, clock_sub));
@@ -162,6 +177,9 @@ async fn run() -> anyhow::Result<()> {
         None => Ok(()),
     }
 }
+
+/// A repeated tick of the same step re-sends the window at most this often.
+const RESEND_EVERY: Duration = Duration::from_millis(250);
 
 /// How often references held back are offered to the writer again.
 const RETRY_PERIOD: Duration = Duration::from_millis(5);

@@ -423,7 +423,11 @@ impl ControllerCore {
         if self.failsafe {
             self.failsafe = false;
             let t_s = odom.header.stamp.as_seconds();
-            if plant_waited_for_commands(self.last_stamp_s, t_s, self.config.control_dt_s) {
+            // The last answer's stamp, not `last_stamp_s`: a law change clears
+            // that (its next step is the scenario's), and a swap during the
+            // failsafe must not be taken for a new flight.
+            let last_answered_s = self.last_answer.as_ref().map(|a| a.header.stamp.as_seconds());
+            if plant_waited_for_commands(last_answered_s, t_s, self.config.control_dt_s) {
                 out.push(Output::Notice(notice!(
                     Info,
                     "odometry is back at t = {t_s:.3} s, where it stopped: failsafe off, control law continues"
@@ -1158,6 +1162,36 @@ mod tests {
         assert!(out
             .iter()
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("restarted"))));
+    }
+
+    #[test]
+    fn a_swap_during_a_failsafe_carries_the_law_on_when_the_plant_waited() {
+        // Seen in the rclpy harness's live-swap flight on a slow machine: the
+        // swap cleared the last step's time, and the odometry that ended the
+        // failsafe one step on was taken for a new flight ("control law
+        // restarted"), integrators reset: 0.11 m off the in-process flight.
+        let (mut swapped, scenario, t0) = flown_600_steps_then_failsafe();
+        swapped.change_law(LawChange::Kind(ControllerKind::Backstepping));
+        swapped.on_reference(&reference(&scenario, 601), t0);
+        let out = swapped.on_odometry(&odometry(&scenario, 601), t0 + Duration::from_millis(1100));
+        assert!(
+            out.iter()
+                .any(|o| matches!(o, Output::Notice(n) if n.text.contains("control law continues"))),
+            "{out:?}"
+        );
+        let (mut twin, _) = core(ControllerKind::Pid);
+        for k in 0..=600 {
+            twin.on_reference(&reference(&scenario, k), t0);
+            twin.on_odometry(&odometry(&scenario, k), t0);
+        }
+        twin.change_law(LawChange::Kind(ControllerKind::Backstepping));
+        twin.on_reference(&reference(&scenario, 601), t0);
+        let without_failsafe = twin.on_odometry(&odometry(&scenario, 601), t0);
+        assert_eq!(
+            commands(&out),
+            commands(&without_failsafe),
+            "the failsafe changed the law's state"
+        );
     }
 
     #[test]

@@ -1131,13 +1131,19 @@ mod tests {
 
     /// A PID core that answered steps 0..=600, then went to its failsafe (no
     /// odometry for 1 s); with its scenario and the start time.
-    fn flown_600_steps_then_failsafe() -> (ControllerCore, Scenario, Instant) {
+    /// A PID core that answered steps 0..=600 (all at `t0`).
+    fn flown_600_steps(t0: Instant) -> (ControllerCore, Scenario) {
         let (mut core, scenario) = core(ControllerKind::Pid);
-        let t0 = Instant::now();
         for k in 0..=600 {
             core.on_reference(&reference(&scenario, k), t0);
             core.on_odometry(&odometry(&scenario, k), t0);
         }
+        (core, scenario)
+    }
+
+    fn flown_600_steps_then_failsafe() -> (ControllerCore, Scenario, Instant) {
+        let t0 = Instant::now();
+        let (mut core, scenario) = flown_600_steps(t0);
         core.on_tick(t0 + Duration::from_secs(1));
         assert!(core.failsafe_active());
         (core, scenario, t0)
@@ -1179,11 +1185,7 @@ mod tests {
                 .any(|o| matches!(o, Output::Notice(n) if n.text.contains("control law continues"))),
             "{out:?}"
         );
-        let (mut twin, _) = core(ControllerKind::Pid);
-        for k in 0..=600 {
-            twin.on_reference(&reference(&scenario, k), t0);
-            twin.on_odometry(&odometry(&scenario, k), t0);
-        }
+        let (mut twin, _) = flown_600_steps(t0);
         twin.change_law(LawChange::Kind(ControllerKind::Backstepping));
         twin.on_reference(&reference(&scenario, 601), t0);
         let without_failsafe = twin.on_odometry(&odometry(&scenario, 601), t0);

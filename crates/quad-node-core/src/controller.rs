@@ -1129,8 +1129,6 @@ mod tests {
             .any(|o| matches!(o, Output::Notice(n) if n.text.contains("continues"))));
     }
 
-    /// A PID core that answered steps 0..=600, then went to its failsafe (no
-    /// odometry for 1 s); with its scenario and the start time.
     /// A PID core that answered steps 0..=600 (all at `t0`).
     fn flown_600_steps(t0: Instant) -> (ControllerCore, Scenario) {
         let (mut core, scenario) = core(ControllerKind::Pid);
@@ -1141,6 +1139,8 @@ mod tests {
         (core, scenario)
     }
 
+    /// As [`flown_600_steps`], then gone to its failsafe (no odometry for 1 s);
+    /// with its scenario and the start time.
     fn flown_600_steps_then_failsafe() -> (ControllerCore, Scenario, Instant) {
         let t0 = Instant::now();
         let (mut core, scenario) = flown_600_steps(t0);

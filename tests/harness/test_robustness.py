@@ -3,6 +3,7 @@ topics, the odometry stopping (the controller's failsafe), and the controller
 being killed and restarted mid-flight."""
 
 import math
+import re
 import time
 
 import numpy as np
@@ -165,13 +166,21 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
     # Reception times are the DDS reception times of this process's readers.
     last_odom_rx = max(rx for _, rx in flight.odom.messages())
     delay_s = (first_failsafe_rx - last_odom_rx) / 1e9
-    print(f"\nfailsafe {delay_s:.3f} s after the last odometry (timeout {timeout_s} s)")
-    # Not well before the timeout and within it plus the controller's 10 ms tick
-    # and delivery. Both ends are this process's reception times, and on a loaded
-    # machine (CI with two cores) the last odometry was seen here up to ~0.15 s
-    # after the controller had it (0.37 s measured once), so 0.2 s of margin on
-    # each side.
-    assert timeout_s - 0.2 <= delay_s <= timeout_s + 0.25
+    # The controller's own measure of the silence, on its clock, from its log.
+    said = qh.wait_until(lambda: re.search(r"no odometry for ([0-9.]+) s: failsafe", flight.controller.stderr()),
+                         5.0, "the controller's failsafe notice")
+    silent_s = float(said.group(1))
+    print(f"\nfailsafe after {silent_s:.3f} s without odometry (controller), {delay_s:.3f} s after the last "
+          f"odometry seen here (timeout {timeout_s} s)")
+    # The controller: after the timeout, and within it plus its 10 ms tick and
+    # some scheduling delay on a loaded machine.
+    assert timeout_s < silent_s <= timeout_s + 0.25
+    # Seen from here, both ends are this process's reception times of two
+    # streams: on a loaded 2-core CI machine the last odometry was seen here up
+    # to 0.37 s after the controller had it, and the failsafe status up to 0.73 s
+    # late (1.23 s in all, CI of 2026-12-21), so this only says that the
+    # failsafe reaches ROS, and not well before the timeout.
+    assert timeout_s - 0.2 <= delay_s <= timeout_s + 1.5
 
     # Its output: every rotor at hover thrust, no moments, every 10 ms.
     qh.wait_until(lambda: sum(1 for _, rx in commands.messages() if rx > first_failsafe_rx) >= 10, 5.0,

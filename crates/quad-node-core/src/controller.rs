@@ -578,14 +578,17 @@ impl ControllerCore {
             }
         }
         let Some(last) = self.last_odometry else { return out };
-        if now.saturating_duration_since(last).as_secs_f64() <= self.config.odom_timeout_s {
+        let silent_s = now.saturating_duration_since(last).as_secs_f64();
+        if silent_s <= self.config.odom_timeout_s {
             return out;
         }
         if !self.failsafe {
             self.failsafe = true;
+            // The silence as measured here, on the controller's clock: how late the
+            // failsafe came, without the delays of whoever reads the log or status.
             out.push(Output::Notice(notice!(
                 Warn,
-                "no odometry for {} s: failsafe (level, hover thrust)",
+                "no odometry for {silent_s:.3} s: failsafe (level, hover thrust), odom_timeout_s = {} s",
                 self.config.odom_timeout_s
             )));
         }
@@ -1114,6 +1117,11 @@ mod tests {
         assert!(!core.failsafe_active());
         let out = core.on_tick(t0 + Duration::from_millis(600));
         assert!(core.failsafe_active());
+        assert!(
+            out.iter().any(|o| matches!(o, Output::Notice(n)
+                if n.text.starts_with("no odometry for 0.600 s: failsafe") && n.text.contains("odom_timeout_s = 0.5 s"))),
+            "the notice says the silence measured: {out:?}"
+        );
         let failsafe = commands(&out);
         assert_eq!(failsafe.len(), 1);
         let hover = scenario.vehicle.mass_kg * scenario.vehicle.gravity_mps2;

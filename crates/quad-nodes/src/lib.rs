@@ -26,6 +26,20 @@ pub const DEFAULT_SCENARIO: &str = "config/scenarios/paper.yaml";
 /// reference node (it publishes up to `lookahead_steps` ahead at once).
 pub const REFERENCE_DEPTH: usize = 2000;
 
+/// The reference writer's window: how many references a matched reader may
+/// leave unacknowledged before the writer refuses more (ResourceLimits
+/// max_samples). Four times the odometry writer's
+/// ([`ros2_edge::writer::DEFAULT_WINDOW`]), because a reader slow on both
+/// streams (a recorder) must fill the odometry window first: the lock-step plant
+/// then waits for it, the clock stops, and no reference is held back or lost.
+/// With equal windows the reference one always filled first, as the reference
+/// stream runs `lookahead_steps` (100) ahead of odometry, plus the windows that
+/// repeated ticks re-send (up to 4 a second of 101 references each): the
+/// reference node then replaced its writer mid-flight and the slow reader lost
+/// every reference the old writer still held (the rclpy harness on a slow
+/// machine: 6,400 to 7,800 reference steps missing of a 60 s flight).
+pub const REFERENCE_WINDOW: usize = 4 * ros2_edge::writer::DEFAULT_WINDOW;
+
 /// How long a reader of a lock-step stream (the plant's odometry, the
 /// reference node's references) may let nothing through before it is taken for
 /// dead and the writer replaced (the plant's `when_refused` says why 20 s).

@@ -382,9 +382,9 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
 }
 
 /// A controller stopped and continued (SIGSTOP, 1.5 s, SIGCONT: Ctrl-Z and `fg`,
-/// a debugger attaching) often comes back with its rustdds threads gone (rustdds
-/// 0.15 ends them on an interrupted poll), deaf for good: the lock-step flight
-/// then waited for ever. The controller sees it (`ros2_edge::health`),
+/// a debugger attaching) often came back with its rustdds threads gone (rustdds
+/// 0.15.1 ended them on an interrupted poll, until the patch's fix of
+/// 2026-12-21), deaf for good: the lock-step flight then waited for ever. The controller sees it (`ros2_edge::health`),
 /// re-creates its participant, and carries its law on: the flight ends, equal to
 /// the in-process one. (When the threads survive the pause, the same holds.)
 /// Domain in 100..=109.
@@ -917,6 +917,168 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     assert!(report.compared_commands >= 500, "{report:?}");
     assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The simulated time of `/clock` on `domain_id`, watched by a best-effort
+/// reader on its own thread: (latest time in s, wall time it last advanced).
+/// The thread stops soon after the returned handle is dropped.
+fn watch_clock(domain_id: u16) -> std::sync::Arc<std::sync::Mutex<Option<(f64, std::time::Instant)>>> {
+    use std::sync::{Arc, Mutex};
+    let latest: Arc<Mutex<Option<(f64, std::time::Instant)>>> = Arc::new(Mutex::new(None));
+    let shared = Arc::downgrade(&latest);
+    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use futures::StreamExt;
+        use ros2_edge::ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+        let runtime = tokio::runtime::Runtime::new().expect("tokio runtime");
+        runtime.block_on(async {
+            let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).expect("DDS participant");
+            let mut node = context
+                .new_node(
+                    NodeName::new("/", "dds_flight_clock").expect("name"),
+                    NodeOptions::new(),
+                )
+                .expect("node");
+            let spinner = tokio::spawn(node.spinner().expect("spinner").spin());
+            let names =
+                ros2_edge::NodeSetup::from_args("dds_flight_clock", ros2_edge::RosArgs::default()).expect("names");
+            let qos = ros2_edge::qos::reliable().reliability_best_effort();
+            let clock = names
+                .subscription::<quad_msgs::Clock>(&mut node, "/clock", qos)
+                .expect("subscription");
+            let _ = subscribed_tx.send(());
+            let stream = clock.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(latest) = shared.upgrade() {
+                let next = tokio::time::timeout(Duration::from_millis(100), stream.next()).await;
+                if let Ok(Some(Ok((tick, _)))) = next {
+                    let t = tick.clock.as_seconds();
+                    let mut latest = latest.lock().expect("clock lock");
+                    if latest.is_none_or(|(before, _)| t > before) {
+                        *latest = Some((t, std::time::Instant::now()));
+                    }
+                }
+            }
+            node.stop_spinner();
+            let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
+        });
+    });
+    assert_eq!(
+        subscribed.recv_timeout(Duration::from_secs(30)),
+        Ok(()),
+        "the clock watch did not subscribe"
+    );
+    latest
+}
+
+/// A recorder of every stream that stops in lock-step for a while (SIGSTOP
+/// until the clock has stood still for 2 s, then SIGCONT) loses nothing: the
+/// plant waits on its full odometry window (8,192), the reference node never
+/// replaces its writer, the recorder's rustdds threads survive the stop
+/// (patches/rustdds-0.15.1: an interrupted poll is waited again; before, the
+/// recorder came back deaf and the plant replaced its odometry writer twice),
+/// and the burst it gets when it comes back fits its readers (with a depth of
+/// 1,000 it lost 725 odometry steps; with 8,192, 1,161 to 3,076, as the plant
+/// flies on at full speed while the recorder catches up).
+#[test]
+fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
+    let steps = 20_000usize;
+    let mut nodes = Nodes::new();
+    let dir = std::env::temp_dir().join(format!(
+        "dds-paused-recorder-{}-{}",
+        std::process::id(),
+        nodes.domain_id
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("flight.mcap");
+    let clock = watch_clock(nodes.domain_id);
+    nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())]);
+    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(
+        PLANT,
+        &["--ros-args", "-p", &format!("duration_s:={}", steps as f64 / 1000.0)],
+    );
+    // All four matched with each other before the first step.
+    std::thread::sleep(Duration::from_secs(3));
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    let started = std::time::Instant::now();
+    while clock.lock().expect("clock lock").is_none_or(|(t, _)| t < 0.5) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the flight never reached 0.5 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    nodes.signal(RECORDER, 0, "STOP");
+    // Held up: the clock stands still for 2 s (the plant waits on the full
+    // odometry window), well before the plant would take the recorder for dead
+    // (20 s of silence).
+    let stopped_at = std::time::Instant::now();
+    let held_at_s = loop {
+        let (t, advanced) = clock.lock().expect("clock lock").expect("ticking");
+        if advanced.elapsed() >= Duration::from_secs(2) {
+            break t;
+        }
+        assert!(
+            stopped_at.elapsed() < Duration::from_secs(15),
+            "the stopped recorder did not hold up the plant within 15 s (clock at {t} s)"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    nodes.signal(RECORDER, 0, "CONT");
+    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(300));
+    nodes.signal(REFERENCE, 0, "TERM");
+    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
+    // The recorder has had every sample once the plant ended (the lock-step
+    // plant waits for it); give its writer thread a moment to catch up.
+    std::thread::sleep(Duration::from_secs(2));
+    nodes.signal(RECORDER, 0, "INT");
+    let (recorder_out, recorder_log) = nodes.wait_for(RECORDER, Duration::from_secs(60));
+    let logs = format!(
+        "held at {held_at_s} s\nplant:\n{stdout}{plant_log}\nreference:\n{reference_out}{reference_log}\n\
+         recorder:\n{recorder_out}{recorder_log}"
+    );
+    println!("held at {held_at_s} s; {}", reference_out.trim());
+    assert!(stdout.contains(&format!("plant: {steps} of {steps} steps")), "{logs}");
+    assert!(
+        held_at_s < steps as f64 / 1000.0,
+        "held up before the end of the flight: {logs}"
+    );
+    assert!(
+        plant_log.contains("odometry: the writer's window is full"),
+        "the plant waited on the odometry window: {logs}"
+    );
+    assert_eq!(
+        count_after(&reference_out, "reference writer replacements "),
+        0,
+        "{logs}"
+    );
+    let recording = quad_mcap::Recording::open(&file).expect("a recording");
+    let mut reference_steps = std::collections::BTreeSet::new();
+    recording
+        .each_message(|message| {
+            if message.topic == "/reference" {
+                let reference: quad_msgs::TrajectoryReference = message.decode()?;
+                reference_steps.insert((reference.header.stamp.as_seconds() * 1000.0).round() as usize);
+            }
+            Ok(())
+        })
+        .expect("readable");
+    let missing: Vec<usize> = (0..=steps).filter(|k| !reference_steps.contains(k)).collect();
+    assert!(
+        missing.is_empty(),
+        "{} reference steps missing (first {:?}): {logs}",
+        missing.len(),
+        &missing[..missing.len().min(5)]
+    );
+    let report = quad_mcap::replay::replay(&file, &quad_mcap::replay::ReplayOptions::default()).expect("replays");
+    assert_eq!(
+        report.missing_odometries, 0,
+        "every step's odometry recorded: {report:?}\n{logs}"
+    );
+    assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

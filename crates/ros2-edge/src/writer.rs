@@ -12,12 +12,11 @@
 //! repeats, about every 8 s at 1 kHz, until the lease ends and rustdds drops the
 //! reader).
 //!
-//! Why not a smaller window instead (ResourceLimits max_samples): ros2-client
-//! 0.12's `QosProfile` has no resource limits, so it cannot be set here; and it
-//! would not help: the window is how long a dead reader is tolerated before
-//! *every* reader loses samples, so the larger it is, the less often the live
-//! readers see the gap of a replacement. 8,192 odometry messages of about 800
-//! bytes are under 7 MB.
+//! Why not a smaller window instead (ResourceLimits max_samples, which the
+//! patched ros2-client's `QosProfile::max_samples` sets): it would not help: the
+//! window is how long a dead reader is tolerated before *every* reader loses
+//! samples, so the larger it is, the less often the live readers see the gap of
+//! a replacement. 8,192 odometry messages of about 800 bytes are under 7 MB.
 
 use std::time::{Duration, Instant};
 
@@ -27,6 +26,11 @@ use ros2_client::log::LogLevel;
 use ros2_client::qos::WhenFull;
 use ros2_client::{Node, Publisher, QosProfile, WriteError};
 use serde::Serialize;
+
+/// rustdds's window of a reliable writer without ResourceLimits: how many
+/// samples a matched reader may leave unacknowledged before a write is refused
+/// (`DEFAULT_WRITER_MAX_SAMPLES`).
+pub const DEFAULT_WINDOW: usize = 8192;
 
 /// What to do with a sample the writer's window has no room for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -104,6 +104,11 @@ pub struct QosProfile {
   pub liveliness: Liveliness,
   /// Liveliness lease duration; `None` = infinite.
   pub liveliness_lease: Option<Duration>,
+  /// ResourceLimits `max_samples`: how many samples the entity may hold;
+  /// `None` = the DDS implementation's default. In rustdds this is also a
+  /// reliable writer's window, the number of samples a matched reader may
+  /// leave unacknowledged before a write waits (default 8,192).
+  pub max_samples: Option<usize>,
 }
 
 impl QosProfile {
@@ -119,6 +124,7 @@ impl QosProfile {
       lifespan: None,
       liveliness: Liveliness::Automatic,
       liveliness_lease: None,
+      max_samples: None,
     }
   }
 
@@ -193,6 +199,14 @@ impl QosProfile {
     self.liveliness_lease = liveliness_lease;
     self
   }
+
+  /// Builder-style setter for ResourceLimits `max_samples` (`None` = the
+  /// implementation's default).
+  #[must_use]
+  pub const fn max_samples(mut self, max_samples: Option<usize>) -> Self {
+    self.max_samples = max_samples;
+    self
+  }
 }
 
 impl Default for QosProfile {
@@ -257,7 +271,19 @@ mod dds_conv {
 
   impl From<&QosProfile> for QosPolicies {
     fn from(p: &QosProfile) -> Self {
-      QosPolicyBuilder::new()
+      let builder = match p.max_samples {
+        // ROS 2 topics have no keys: one instance holds every sample.
+        Some(max_samples) => {
+          let max_samples = i32::try_from(max_samples).unwrap_or(i32::MAX);
+          QosPolicyBuilder::new().resource_limits(policy::ResourceLimits {
+            max_samples,
+            max_instances: 1,
+            max_samples_per_instance: max_samples,
+          })
+        }
+        None => QosPolicyBuilder::new(),
+      };
+      builder
         .durability(match p.durability {
           Durability::Volatile => policy::Durability::Volatile,
           Durability::TransientLocal => policy::Durability::TransientLocal,
@@ -337,6 +363,10 @@ mod dds_conv {
         lifespan: q.lifespan().and_then(|ls| from_dds_duration(ls.duration)),
         liveliness,
         liveliness_lease,
+        max_samples: q
+          .resource_limits()
+          .and_then(|rl| usize::try_from(rl.max_samples).ok())
+          .filter(|&max_samples| max_samples > 0),
       }
     }
   }
@@ -405,7 +435,9 @@ mod tests {
         lifespan: Some(Duration::from_secs(10)),
         liveliness: Liveliness::Automatic,
         liveliness_lease: Some(Duration::from_secs(2)),
+        max_samples: None,
       },
+      QosProfile::publisher_default().max_samples(Some(32_768)),
       QosProfile::publisher_default().reliability_reliable(WhenFull::Fail),
       QosProfile::publisher_default().reliability_reliable(WhenFull::Block),
       QosProfile::publisher_default()

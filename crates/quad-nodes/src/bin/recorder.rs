@@ -26,7 +26,7 @@ use quad_msgs::visualization::MarkerArray;
 use quad_msgs::{
     Clock, ControllerStatus, Odometry, Path, PoseStamped, RotorCommand, StringMessage, TFMessage, TrajectoryReference,
 };
-use quad_nodes::{declarations, usage, REFERENCE_DEPTH};
+use quad_nodes::{declarations, usage, REFERENCE_WINDOW};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, QosProfile};
 use ros2_edge::session::{Session, SharedParameters};
@@ -37,9 +37,17 @@ const TOPICS: &str =
     "subscribes scenario, odom, command, reference, setpoint, status, flown_path, reference_path,\n        \
                       markers, /tf, /tf_static, /clock (each as the nodes publish it); publishes nothing.";
 
-/// Depth of the readers of the per-step streams: a reliable reader that keeps
-/// fewer would lose samples of a lock-step burst before they are written.
-const STREAM_DEPTH: usize = 1000;
+/// Depth of the readers of the per-step streams: four writer windows. A
+/// recorder back from a stall (a stopped process, a loaded machine) gets a
+/// burst of up to a window of samples it had not acknowledged, while the
+/// lock-step plant flies on at full speed as soon as they are acknowledged
+/// (rustdds acknowledges on reception, not when the recorder takes them): the
+/// backlog keeps growing for a while before the recorder catches up, and a
+/// reader that keeps fewer drops the oldest. With 1,000 a recorder stopped
+/// until the plant's odometry window was full lost 725 odometry steps; with
+/// 8,192, 1,161 to 3,076 (`a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream`).
+/// Memory only while behind: about 1 kB a sample.
+const STREAM_DEPTH: usize = 4 * ros2_edge::writer::DEFAULT_WINDOW;
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
@@ -118,7 +126,12 @@ async fn run() -> anyhow::Result<()> {
     topics.add::<TFMessage>(node, "/tf_static", qos::tf_static())?;
     topics.add::<Odometry>(node, "odom", qos::reliable_with_depth(STREAM_DEPTH))?;
     topics.add::<RotorCommand>(node, "command", qos::reliable_with_depth(STREAM_DEPTH))?;
-    topics.add::<TrajectoryReference>(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?;
+    // The reference writer's window is larger than the others' (REFERENCE_WINDOW says why).
+    topics.add::<TrajectoryReference>(
+        node,
+        "reference",
+        qos::reliable_with_depth(STREAM_DEPTH.max(REFERENCE_WINDOW)),
+    )?;
     topics.add::<PoseStamped>(node, "setpoint", qos::reliable().reliability_best_effort())?;
     topics.add::<ControllerStatus>(node, "status", qos::reliable_with_depth(STREAM_DEPTH))?;
     topics.add::<Path>(node, "flown_path", qos::reliable())?;

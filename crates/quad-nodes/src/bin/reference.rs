@@ -11,15 +11,15 @@
 //! and each re-send is a whole window (`lookahead_steps` + 1 references) in
 //! every reader's queue. An earlier tick (a restarted plant) is always answered.
 //!
-//! A full writer window (a reader 8,192 references behind: slow, stopped, or
-//! killed without a goodbye) holds the references back, in order, instead of
-//! dropping them, for as long as nobody needs them: while the oldest one held is
-//! more than half the lookahead ahead of the newest clock tick (the plant is at
-//! most `clock_every_steps` past its last tick, and the lookahead must exceed
-//! that). A slow reader of both `odom` and `reference` (the rclpy harness's
-//! recorder) holds up the
-//! lock-step plant as well, so the clock stops with it and the reader loses
-//! nothing. When the flight does move on towards the references held back (a
+//! A full writer window (a reader [`REFERENCE_WINDOW`] references behind:
+//! slow, stopped, or killed without a goodbye) holds the references back, in
+//! order, instead of dropping them, for as long as nobody needs them: while the
+//! oldest one held is more than half the lookahead ahead of the newest clock
+//! tick (the plant is at most `clock_every_steps` past its last tick, and the
+//! lookahead must exceed that). A slow reader of both `odom` and `reference`
+//! (the rclpy harness's recorder) fills the plant's smaller odometry window
+//! first, so the lock-step plant waits for it, the clock stops with it, and the
+//! reader loses nothing. When the flight does move on towards the references held back (a
 //! reader of `reference` only, or real time), the writer is replaced and they go
 //! out at once: the live controller never waits, and only the reader that
 //! stopped acknowledging loses what the old writer held. A reader silent for
@@ -37,7 +37,7 @@ use futures::StreamExt;
 
 use quad_control::Trajectory;
 use quad_msgs::{reference_to_msg, Clock, Time, TrajectoryReference};
-use quad_nodes::{declarations, scenario_from_setup, usage, LOCKSTEP_DEAD_READER, REFERENCE_DEPTH};
+use quad_nodes::{declarations, scenario_from_setup, usage, LOCKSTEP_DEAD_READER, REFERENCE_DEPTH, REFERENCE_WINDOW};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::session::{Session, SharedParameters};
@@ -69,7 +69,7 @@ async fn run() -> anyhow::Result<()> {
     let node = &mut session.node;
     // A full window refuses at once (never blocks the loop); the references it
     // refuses are held back here (see the module's documentation).
-    let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH);
+    let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH).max_samples(Some(REFERENCE_WINDOW));
     let reference_topic = setup.topic::<TrajectoryReference>(node, "reference", &reference_qos)?;
     let mut reference_pub = ResilientPublisher::new(
         node,

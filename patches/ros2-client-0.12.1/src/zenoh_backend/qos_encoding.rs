@@ -176,6 +176,8 @@ pub fn decode_qos(s: &str) -> Result<QosProfile, QosDecodeError> {
     lifespan,
     liveliness,
     liveliness_lease,
+    // rmw_zenoh's QoS string has no resource limits.
+    max_samples: None,
   })
 }
 
@@ -198,6 +200,7 @@ mod tests {
       lifespan: None,
       liveliness: Liveliness::Automatic,
       liveliness_lease: None,
+      max_samples: None,
     }
   }
 
@@ -220,6 +223,7 @@ mod tests {
         lifespan: Some(Duration::new(10, 0)),
         liveliness: Liveliness::ManualByTopic,
         liveliness_lease: Some(Duration::new(2, 0)),
+        max_samples: None,
       },
     ];
     for p in profiles {

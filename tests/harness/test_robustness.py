@@ -176,11 +176,11 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
     # some scheduling delay on a loaded machine.
     assert timeout_s < silent_s <= timeout_s + 0.25
     # Seen from here, both ends are this process's reception times of two
-    # streams: on a loaded 2-core CI machine the last odometry was seen here up
-    # to 0.37 s after the controller had it, and the failsafe status up to 0.73 s
-    # late (1.23 s in all, CI of 2026-12-21), so this only says that the
-    # failsafe reaches ROS, and not well before the timeout.
-    assert timeout_s - 0.2 <= delay_s <= timeout_s + 1.5
+    # streams, and on a loaded 2-core machine this process lags: 1.23 s in all
+    # (CI, 2026-12-21) and 1.85 s (a clean-clone CI run here the same day, with
+    # the controller's own measure at 0.501 s). So from here only: the failsafe
+    # status reached ROS (waited for above), and not well before the timeout.
+    assert delay_s >= timeout_s - 0.2
 
     # Its output: every rotor at hover thrust, no moments, every 10 ms.
     qh.wait_until(lambda: sum(1 for _, rx in commands.messages() if rx > first_failsafe_rx) >= 10, 5.0,

@@ -972,6 +972,23 @@ fn watch_clock(domain_id: u16) -> std::sync::Arc<std::sync::Mutex<Option<(f64, s
     latest
 }
 
+/// The steps of `0..=steps` (1 ms each) of which the recording at `file` holds
+/// no reference.
+fn reference_steps_missing(file: &Path, steps: usize) -> Vec<usize> {
+    let recording = quad_mcap::Recording::open(file).expect("a recording");
+    let mut recorded = std::collections::BTreeSet::new();
+    recording
+        .each_message(|message| {
+            if message.topic == "/reference" {
+                let reference: quad_msgs::TrajectoryReference = message.decode()?;
+                recorded.insert((reference.header.stamp.as_seconds() * 1000.0).round() as usize);
+            }
+            Ok(())
+        })
+        .expect("readable");
+    (0..=steps).filter(|k| !recorded.contains(k)).collect()
+}
+
 /// A recorder of every stream that stops in lock-step for a while (SIGSTOP
 /// until the clock has stood still for 2 s, then SIGCONT) loses nothing: the
 /// plant waits on its full odometry window (8,192), the reference node never
@@ -1055,18 +1072,7 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
         0,
         "{logs}"
     );
-    let recording = quad_mcap::Recording::open(&file).expect("a recording");
-    let mut reference_steps = std::collections::BTreeSet::new();
-    recording
-        .each_message(|message| {
-            if message.topic == "/reference" {
-                let reference: quad_msgs::TrajectoryReference = message.decode()?;
-                reference_steps.insert((reference.header.stamp.as_seconds() * 1000.0).round() as usize);
-            }
-            Ok(())
-        })
-        .expect("readable");
-    let missing: Vec<usize> = (0..=steps).filter(|k| !reference_steps.contains(k)).collect();
+    let missing = reference_steps_missing(&file, steps);
     assert!(
         missing.is_empty(),
         "{} reference steps missing (first {:?}): {logs}",

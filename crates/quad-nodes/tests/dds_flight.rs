@@ -240,8 +240,29 @@ fn probe_status_where(
     topic: &'static str,
     wanted: impl Fn(&quad_msgs::ControllerStatus) -> bool + Send + 'static,
 ) -> std::sync::mpsc::Receiver<quad_msgs::ControllerStatus> {
-    use quad_msgs::ControllerStatus;
     let (tx, rx) = std::sync::mpsc::channel();
+    spawn_probe::<quad_msgs::ControllerStatus>(domain_id, "dds_flight_probe", topic, move |status| match status {
+        Some(status) if wanted(&status) => {
+            let _ = tx.send(status);
+            false
+        }
+        _ => true,
+    });
+    rx
+}
+
+/// A best-effort reader (it never holds a reliable writer back) of `topic` on
+/// `domain_id`, as node `node_name`, on its own thread; returns once it is
+/// subscribed. `each` is called with every message, and with `None` after
+/// 100 ms without one; the reader stops when it returns false.
+fn spawn_probe<M>(
+    domain_id: u16,
+    node_name: &'static str,
+    topic: &'static str,
+    mut each: impl FnMut(Option<M>) -> bool + Send + 'static,
+) where
+    M: ros2_edge::RosMessage + serde::de::DeserializeOwned + Send + 'static,
+{
     let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         use futures::StreamExt;
@@ -250,27 +271,23 @@ fn probe_status_where(
         runtime.block_on(async {
             let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).expect("DDS participant");
             let mut node = context
-                .new_node(
-                    NodeName::new("/", "dds_flight_probe").expect("name"),
-                    NodeOptions::new(),
-                )
+                .new_node(NodeName::new("/", node_name).expect("name"), NodeOptions::new())
                 .expect("node");
             let spinner = tokio::spawn(node.spinner().expect("spinner").spin());
-            let names =
-                ros2_edge::NodeSetup::from_args("dds_flight_probe", ros2_edge::RosArgs::default()).expect("names");
+            let names = ros2_edge::NodeSetup::from_args(node_name, ros2_edge::RosArgs::default()).expect("names");
             let qos = ros2_edge::qos::reliable().reliability_best_effort();
-            let status = names
-                .subscription::<ControllerStatus>(&mut node, topic, qos)
-                .expect("subscription");
+            let subscription = names.subscription::<M>(&mut node, topic, qos).expect("subscription");
             let _ = subscribed_tx.send(());
-            let stream = status.async_stream();
+            let stream = subscription.async_stream();
             futures::pin_mut!(stream);
-            while let Some(received) = stream.next().await {
-                if let Ok((msg, _)) = received {
-                    if wanted(&msg) {
-                        let _ = tx.send(msg);
-                        break;
-                    }
+            loop {
+                let message = match tokio::time::timeout(Duration::from_millis(100), stream.next()).await {
+                    Ok(None) => break,
+                    Ok(Some(received)) => received.ok().map(|(message, _)| message),
+                    Err(_) => None,
+                };
+                if !each(message) {
+                    break;
                 }
             }
             node.stop_spinner();
@@ -280,9 +297,8 @@ fn probe_status_where(
     assert_eq!(
         subscribed.recv_timeout(Duration::from_secs(30)),
         Ok(()),
-        "the probe did not subscribe"
+        "the {node_name} reader of {topic} did not subscribe"
     );
-    rx
 }
 
 /// Starts a lock-step plant flying the paper scenario that writes its CSV of
@@ -927,48 +943,17 @@ fn watch_clock(domain_id: u16) -> std::sync::Arc<std::sync::Mutex<Option<(f64, s
     use std::sync::{Arc, Mutex};
     let latest: Arc<Mutex<Option<(f64, std::time::Instant)>>> = Arc::new(Mutex::new(None));
     let shared = Arc::downgrade(&latest);
-    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        use futures::StreamExt;
-        use ros2_edge::ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
-        let runtime = tokio::runtime::Runtime::new().expect("tokio runtime");
-        runtime.block_on(async {
-            let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).expect("DDS participant");
-            let mut node = context
-                .new_node(
-                    NodeName::new("/", "dds_flight_clock").expect("name"),
-                    NodeOptions::new(),
-                )
-                .expect("node");
-            let spinner = tokio::spawn(node.spinner().expect("spinner").spin());
-            let names =
-                ros2_edge::NodeSetup::from_args("dds_flight_clock", ros2_edge::RosArgs::default()).expect("names");
-            let qos = ros2_edge::qos::reliable().reliability_best_effort();
-            let clock = names
-                .subscription::<quad_msgs::Clock>(&mut node, "/clock", qos)
-                .expect("subscription");
-            let _ = subscribed_tx.send(());
-            let stream = clock.async_stream();
-            futures::pin_mut!(stream);
-            while let Some(latest) = shared.upgrade() {
-                let next = tokio::time::timeout(Duration::from_millis(100), stream.next()).await;
-                if let Ok(Some(Ok((tick, _)))) = next {
-                    let t = tick.clock.as_seconds();
-                    let mut latest = latest.lock().expect("clock lock");
-                    if latest.is_none_or(|(before, _)| t > before) {
-                        *latest = Some((t, std::time::Instant::now()));
-                    }
-                }
+    spawn_probe::<quad_msgs::Clock>(domain_id, "dds_flight_clock", "/clock", move |tick| {
+        let Some(latest) = shared.upgrade() else { return false };
+        if let Some(tick) = tick {
+            let t = tick.clock.as_seconds();
+            let mut latest = latest.lock().expect("clock lock");
+            if latest.is_none_or(|(before, _)| t > before) {
+                *latest = Some((t, std::time::Instant::now()));
             }
-            node.stop_spinner();
-            let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
-        });
+        }
+        true
     });
-    assert_eq!(
-        subscribed.recv_timeout(Duration::from_secs(30)),
-        Ok(()),
-        "the clock watch did not subscribe"
-    );
     latest
 }
 
@@ -1031,7 +1016,8 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
     nodes.signal(RECORDER, 0, "STOP");
     // Held up: the clock stands still for 2 s (the plant waits on the full
     // odometry window), well before the plant would take the recorder for dead
-    // (20 s of silence).
+    // (20 s of waiting). Filling the window takes 8,192 steps: seconds in
+    // release, up to a minute in a debug build on a slow machine.
     let stopped_at = std::time::Instant::now();
     let held_at_s = loop {
         let (t, advanced) = clock.lock().expect("clock lock").expect("ticking");
@@ -1039,8 +1025,8 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
             break t;
         }
         assert!(
-            stopped_at.elapsed() < Duration::from_secs(15),
-            "the stopped recorder did not hold up the plant within 15 s (clock at {t} s)"
+            stopped_at.elapsed() < Duration::from_secs(120),
+            "the stopped recorder did not hold up the plant within 120 s (clock at {t} s)"
         );
         std::thread::sleep(Duration::from_millis(50));
     };

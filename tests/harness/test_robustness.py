@@ -156,9 +156,8 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
                                       controller_args=["-p", f"odom_timeout_s:={timeout_s}"])
     commands = ros.record(RotorCommand, "command")
     flight.wait_sim_time(3.0)
-    # Stop the odometry: kill the plant (the lock-step plant would otherwise re-send
-    # its last odometry every 0.2 s while it waits). Not SIGSTOP: rustdds's event
-    # loops end on the EINTR that a stop and continue gives, see the report.
+    # Stop the odometry: kill the plant (a live lock-step plant re-sends its last
+    # odometry every 0.2 s while it waits).
     flight.plant.kill()
     qh.wait_until(lambda: any(m.failsafe_active for m, _ in flight.status.messages()), 10.0,
                   "status.failsafe_active")

@@ -52,6 +52,12 @@ impl TfOutlet {
         })
     }
 
+    /// Whether every matched reliable reader of `/tf` has acknowledged all that
+    /// was sent, within `max_wait`.
+    pub fn acknowledged(&self, max_wait: std::time::Duration) -> anyhow::Result<bool> {
+        self.tf.wait_for_acknowledgments(max_wait)
+    }
+
     /// Sends the transform of `odom` on `/tf`: `odom` is the odometry as
     /// published, its frames already under the prefix.
     pub fn publish(&mut self, node: &mut Node, odom: &Odometry) -> anyhow::Result<()> {

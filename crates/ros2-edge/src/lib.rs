@@ -267,26 +267,52 @@ pub fn expand_topic_name(namespace: &str, name: &str) -> anyhow::Result<Name> {
     Name::parse(&full).map_err(|e| anyhow!("bad topic name `{name}` in namespace {namespace}: {e:?}"))
 }
 
-/// Completes on Ctrl-C or SIGTERM (what `docker stop` and test harnesses send).
-pub async fn shutdown_signal() {
+/// Ctrl-C (SIGINT) and SIGTERM (what `docker stop` and test harnesses send),
+/// listened for from the moment it is made. A node makes it first thing, so a
+/// signal that comes while it starts up (the DDS participant, discovery, the
+/// scenario) ends it once it is up. Without that such a Ctrl-C could be lost
+/// altogether: a node started in the background by a script inherits SIGINT
+/// ignored (a shell without job control does that) until a handler exists, and
+/// a recorder stopped that way never stopped.
+pub struct ShutdownSignal {
     #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
+    interrupt: tokio::signal::unix::Signal,
+    #[cfg(unix)]
+    terminate: tokio::signal::unix::Signal,
+}
+
+impl ShutdownSignal {
+    /// Starts listening; within a tokio runtime.
+    pub fn listen() -> anyhow::Result<Self> {
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{signal, SignalKind};
+            Ok(Self {
+                interrupt: signal(SignalKind::interrupt()).context("cannot listen for SIGINT")?,
+                terminate: signal(SignalKind::terminate()).context("cannot listen for SIGTERM")?,
+            })
+        }
+        #[cfg(not(unix))]
+        {
+            Ok(Self {})
         }
     }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
+
+    /// Completes on the first signal since [`listen`](Self::listen) or the
+    /// last call that completed. Cancel-safe: a `select!` loop can call it in
+    /// every turn without losing a signal.
+    pub async fn recv(&mut self) {
+        #[cfg(unix)]
+        {
+            tokio::select! {
+                _ = self.interrupt.recv() => {}
+                _ = self.terminate.recv() => {}
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = tokio::signal::ctrl_c().await;
+        }
     }
 }
 

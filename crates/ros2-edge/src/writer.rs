@@ -133,6 +133,15 @@ impl<M: Serialize> ResilientPublisher<M> {
         }
     }
 
+    /// Waits, at most `max_wait`, until every matched reliable reader has
+    /// acknowledged all that was published: `true` if they have (or none is
+    /// matched), `false` on time-out. Blocks the calling thread.
+    pub fn wait_for_acknowledgments(&self, max_wait: Duration) -> anyhow::Result<bool> {
+        self.publisher
+            .wait_for_acknowledgments(max_wait)
+            .map_err(|e| anyhow!("{}: waiting for acknowledgments: {e}", self.what))
+    }
+
     /// Publishes `message` if the window has room, else hands it back: never
     /// waits, drops or replaces (the caller decides when to [`Self::replace`]).
     /// Construct with [`WhenRefused::Drop`] so that a full window refuses at

@@ -41,6 +41,18 @@ impl<M: Serialize> Publisher<M> {
     self.datawriter.assert_liveliness().map_err(Into::into)
   }
 
+  /// Waits, at most `max_wait`, until every matched reliable reader has
+  /// acknowledged every sample published so far; `Ok(true)` if they have
+  /// (also when there is no reliable reader), `Ok(false)` on time-out. Blocks
+  /// the calling thread. What a writer that is about to be dropped calls, so a
+  /// reader that is behind still gets the tail (`DataWriter::wait_for_acknowledgments`).
+  pub fn wait_for_acknowledgments(&self, max_wait: std::time::Duration) -> WriteResult<bool, ()> {
+    self
+      .datawriter
+      .wait_for_acknowledgments(max_wait)
+      .map_err(Into::into)
+  }
+
   pub fn guid(&self) -> rustdds::GUID {
     self.datawriter.guid()
   }

@@ -22,7 +22,7 @@ use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{ParameterValue, Subscription};
 use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, shutdown_signal, NodeSetup, ParameterSet};
+use ros2_edge::{log, qos, NodeSetup, ParameterSet, ShutdownSignal};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
 const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
@@ -92,6 +92,7 @@ impl Delivery {
 }
 
 async fn run() -> anyhow::Result<()> {
+    let mut shutdown = ShutdownSignal::listen()?;
     let setup = NodeSetup::from_command_line("controller", || {
         usage(
             ABOUT,
@@ -132,8 +133,6 @@ async fn run() -> anyhow::Result<()> {
     let mut endpoints = Endpoints::open(&setup, &mut session)?;
     log!(&session.node, LogLevel::Info, &format!("flying {kind}"));
 
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
     let mut delivery = Delivery::default();
     let command_topic = setup.topic_name("command")?.to_string();
     loop {
@@ -220,7 +219,7 @@ async fn fly(
     endpoints: &mut Endpoints,
     parameters: &SharedParameters,
     changes: &mut Receiver<ParameterChange>,
-    shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
+    shutdown: &mut ShutdownSignal,
 ) -> Outcome {
     let odometry = endpoints.odometry.async_stream();
     tokio::pin!(odometry);
@@ -235,7 +234,7 @@ async fn fly(
     loop {
         let outputs = tokio::select! {
             biased;
-            () = shutdown.as_mut() => return Outcome::Shutdown,
+            () = shutdown.recv() => return Outcome::Shutdown,
             Some(change) = changes.recv() => match law_change(change, parameters) {
                 Ok(change) => core.change_law(change),
                 Err(e) => {

@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use futures::{FutureExt as _, StreamExt};
+use futures::StreamExt;
 
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
@@ -26,7 +26,7 @@ use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
+use ros2_edge::{log, qos, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
@@ -79,6 +79,7 @@ enum Flight {
 }
 
 async fn run() -> anyhow::Result<Flight> {
+    let mut shutdown = ShutdownSignal::listen()?;
     let setup = NodeSetup::from_command_line("plant", || {
         let help = usage(
             ABOUT,
@@ -213,9 +214,10 @@ async fn run() -> anyhow::Result<Flight> {
     scenario_pub
         .publish(quad_mcap::in_process::scenario_message(core.scenario())?)
         .map_err(|e| anyhow::anyhow!("publish {}: {e:?}", quad_mcap::SCENARIO_TOPIC))?;
-    let commands: Subscription<RotorCommand> = setup.subscription(node, "command", qos::reliable())?;
-    let references: Subscription<TrajectoryReference> =
-        setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?;
+    let inlets = Inlets {
+        commands: setup.subscription(node, "command", qos::reliable())?,
+        references: setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?,
+    };
 
     let flown = fly(
         &mut session.node,
@@ -223,8 +225,8 @@ async fn run() -> anyhow::Result<Flight> {
         &mut output,
         &mut outlets,
         &node_config,
-        &commands,
-        &references,
+        &inlets,
+        &mut shutdown,
     )
     .await;
     let flown = match flown {
@@ -247,17 +249,32 @@ async fn run() -> anyhow::Result<Flight> {
         // A reliable reader that fell behind (a Python recorder on a busy
         // machine) may not have the tail of the flight yet, and dropping the
         // writer would lose it. The report is out, so whoever reads it can stop
-        // the plant as soon as it has what it needs; SIGTERM is listened for
-        // before saying so.
-        let mut shutdown = Box::pin(shutdown_signal());
-        let _ = (&mut shutdown).now_or_never();
+        // the plant as soon as it has what it needs (signals are listened for
+        // since start-up).
         println!(
             "plant: flight over; keeping the writers for {} s (Ctrl-C ends this)",
             node_config.linger_s
         );
-        let _ = tokio::time::timeout(Duration::from_secs_f64(node_config.linger_s), shutdown).await;
+        let _ = tokio::time::timeout(Duration::from_secs_f64(node_config.linger_s), shutdown.recv()).await;
     }
-    drop((outlets, commands, references, scenario_pub));
+    // Reliable delivery ends with the writer: a reader that is behind (the
+    // rust recorder on a loaded machine, stopped right after rclpy had the
+    // tail, missed the last 190 odometries in CI on 2026-12-21) gets the rest
+    // only while the writer lives.
+    match outlets.wait_for_readers(ACKNOWLEDGMENT_WAIT, &mut shutdown).await {
+        Ok(behind) if behind.is_empty() => {}
+        Ok(behind) => log!(
+            &session.node,
+            LogLevel::Warn,
+            &format!(
+                "a reader of {} has not acknowledged the end of the flight (waited up to {} s): it misses the rest",
+                behind.join(", "),
+                ACKNOWLEDGMENT_WAIT.as_secs_f64()
+            )
+        ),
+        Err(e) => log!(&session.node, LogLevel::Warn, &format!("{e:#}")),
+    }
+    drop((outlets, inlets, scenario_pub));
     session.close().await;
     if let Some(e) = flown.dds_stopped {
         return reported.and(Err(e.into()));
@@ -297,6 +314,18 @@ fn when_refused(timing: Timing) -> WhenRefused {
 }
 
 /// The plant's writers.
+/// What the plant reads.
+struct Inlets {
+    commands: Subscription<RotorCommand>,
+    references: Subscription<TrajectoryReference>,
+}
+
+/// At exit, the longest the plant waits for its readers to acknowledge the
+/// last samples (a second Ctrl-C ends it); a dead reader costs this much.
+const ACKNOWLEDGMENT_WAIT: Duration = Duration::from_secs(2);
+/// How often that wait looks again.
+const ACKNOWLEDGMENT_POLL: Duration = Duration::from_millis(10);
+
 struct Outlets {
     odom: ResilientPublisher<Odometry>,
     /// `None` with `publish_clock:=false` (another plant is the clock authority).
@@ -322,6 +351,47 @@ struct ClockCheck {
 }
 
 impl Outlets {
+    /// The per-step writers whose matched reliable readers have not yet
+    /// acknowledged everything sent (a reader that is behind, or dead).
+    fn unacknowledged(&self) -> anyhow::Result<Vec<&'static str>> {
+        let mut behind = Vec::new();
+        if !self.odom.wait_for_acknowledgments(Duration::ZERO)? {
+            behind.push("odom");
+        }
+        if let Some(clock) = &self.clock {
+            if !clock.wait_for_acknowledgments(Duration::ZERO)? {
+                behind.push("/clock");
+            }
+        }
+        if let Some(tf) = &self.tf {
+            if !tf.acknowledged(Duration::ZERO)? {
+                behind.push("/tf");
+            }
+        }
+        Ok(behind)
+    }
+
+    /// Waits, at most `limit` (and not past a signal), until every matched
+    /// reliable reader has acknowledged all that was sent; returns the writers
+    /// still waiting on a reader then.
+    async fn wait_for_readers(
+        &self,
+        limit: Duration,
+        shutdown: &mut ShutdownSignal,
+    ) -> anyhow::Result<Vec<&'static str>> {
+        let deadline = tokio::time::Instant::now() + limit;
+        loop {
+            let behind = self.unacknowledged()?;
+            if behind.is_empty() || tokio::time::Instant::now() >= deadline {
+                return Ok(behind);
+            }
+            tokio::select! {
+                () = shutdown.recv() => return Ok(behind),
+                () = tokio::time::sleep(ACKNOWLEDGMENT_POLL) => {}
+            }
+        }
+    }
+
     /// Publishes the current step's odometry and its `/tf` (and `/clock` every
     /// `clock_every_steps`, or always when `repeat`: a waiting plant re-sends both
     /// so a restarted reference node catches up).
@@ -428,8 +498,8 @@ async fn fly(
     output: &mut Option<FlightOutput>,
     outlets: &mut Outlets,
     config: &NodeConfig,
-    commands: &Subscription<RotorCommand>,
-    references: &Subscription<TrajectoryReference>,
+    inlets: &Inlets,
+    shutdown: &mut ShutdownSignal,
 ) -> anyhow::Result<Flown> {
     let scenario = core.scenario().clone();
     let dt = scenario.dt_s;
@@ -447,11 +517,9 @@ async fn fly(
         ),
     );
     let mut run = Flown::default();
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
-    let commands = commands.async_stream();
+    let commands = inlets.commands.async_stream();
     tokio::pin!(commands);
-    let references = references.async_stream();
+    let references = inlets.references.async_stream();
     tokio::pin!(references);
     let wall_start = Instant::now();
     let mut first_step_wall: Option<Instant> = None;
@@ -469,7 +537,7 @@ async fn fly(
         let steps_before = core.steps();
         tokio::select! {
             biased;
-            () = &mut shutdown => {
+            () = shutdown.recv() => {
                 run.interrupted = true;
                 break;
             }

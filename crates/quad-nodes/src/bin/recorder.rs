@@ -14,7 +14,7 @@
 
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context as _};
 use futures::stream::{select_all, Stream, StreamExt};
@@ -30,7 +30,7 @@ use quad_nodes::{declarations, usage, REFERENCE_WINDOW};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, QosProfile};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::{log, qos, shutdown_signal, NodeSetup, RosMessage};
+use ros2_edge::{log, qos, NodeSetup, RosMessage, ShutdownSignal};
 
 const ABOUT: &str = "recorder: writes every topic of its vehicle into an MCAP file (ros2 bag's format)";
 const TOPICS: &str =
@@ -57,8 +57,18 @@ async fn main() {
     }
 }
 
-/// One received message: its channel and its CDR, or why it could not be read.
-type Received = (usize, Result<Vec<u8>, String>);
+/// One received message: its channel, when the DDS reader received it (wall
+/// clock, ns since the epoch; `None` if it did not say), and its CDR or why it
+/// could not be read.
+type Received = (usize, Option<i64>, Result<Vec<u8>, String>);
+
+/// After the stop, how long the recorder waits for a sample it has already
+/// received to come out of its readers before it closes the file. The samples
+/// a reader holds come out at once; this is only for a recorder starved of CPU.
+const DRAIN_IDLE: Duration = Duration::from_millis(200);
+/// The longest the recorder goes on taking received samples after the stop
+/// (a second Ctrl-C ends it at once).
+const DRAIN_LIMIT: Duration = Duration::from_secs(10);
 
 struct Topics<'a> {
     setup: &'a NodeSetup,
@@ -85,11 +95,14 @@ impl Topics<'_> {
                 stream.next().await
             };
             next.map(|received| {
-                let item = match received {
-                    Ok((message, _)) => quad_mcap::cdr::encode(&message).map_err(|e| e.to_string()),
-                    Err(e) => Err(format!("{e:?}")),
+                let (received_ns, item) = match received {
+                    Ok((message, info)) => (
+                        info.received_timestamp().map(|t| t.to_nanos()),
+                        quad_mcap::cdr::encode(&message).map_err(|e| e.to_string()),
+                    ),
+                    Err(e) => (None, Err(format!("{e:?}"))),
                 };
-                ((index, item), subscription)
+                ((index, received_ns, item), subscription)
             })
         });
         self.streams.push(Box::pin(stream));
@@ -97,7 +110,51 @@ impl Topics<'_> {
     }
 }
 
+/// Writes received messages into the file, counting those that do not read.
+struct Taker<'a> {
+    recorder: &'a mut Recorder,
+    channels: &'a [(ChannelId, String)],
+    unreadable: u64,
+}
+
+impl Taker<'_> {
+    /// Records one received message; an error is the file's (the recording
+    /// cannot go on), a sample that does not read is only counted.
+    fn take(&mut self, node: &Node, index: usize, item: Result<Vec<u8>, String>) -> anyhow::Result<()> {
+        let (channel, topic) = &self.channels[index];
+        match item {
+            Ok(bytes) => {
+                let now_ns = wall_clock_ns();
+                self.recorder
+                    .write_cdr(*channel, now_ns, now_ns, &bytes)
+                    .with_context(|| format!("recording {topic}"))
+            }
+            Err(e) => {
+                // Said once: a reader error is the sender's (a sample that
+                // does not decode), not the recording's.
+                self.unreadable += 1;
+                if self.unreadable == 1 {
+                    log!(
+                        node,
+                        LogLevel::Warn,
+                        &format!("{topic}: a sample that does not read: {e} (not recorded; counted)")
+                    );
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The wall clock in ns since the epoch (the MCAP log and publish times).
+fn wall_clock_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 async fn run() -> anyhow::Result<()> {
+    let mut shutdown = ShutdownSignal::listen()?;
     let setup = NodeSetup::from_command_line("recorder", || usage(ABOUT, &declarations::recorder(), TOPICS))?;
     let mut parameters = declarations::recorder();
     setup.apply_overrides(&mut parameters)?;
@@ -151,41 +208,64 @@ async fn run() -> anyhow::Result<()> {
         )
     );
 
-    let mut unreadable = 0u64;
+    let mut taker = Taker {
+        recorder: &mut recorder,
+        channels: &channels,
+        unreadable: 0,
+    };
     let mut failed = None;
+    let mut drained = 0u64;
     {
-        let shutdown = shutdown_signal();
-        tokio::pin!(shutdown);
         let mut all = select_all(streams);
         loop {
             tokio::select! {
                 biased;
-                () = &mut shutdown => break,
-                Some((index, item)) = all.next() => {
-                    let (channel, topic) = &channels[index];
-                    match item {
-                        Ok(bytes) => {
-                            let now_ns = SystemTime::now()
-                                .duration_since(UNIX_EPOCH)
-                                .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
-                            if let Err(e) = recorder.write_cdr(*channel, now_ns, now_ns, &bytes) {
-                                failed = Some(anyhow::Error::new(e).context(format!("recording {topic}")));
-                                break;
-                            }
-                        }
-                        Err(e) => {
-                            // Counted and said once: a reader error is the sender's
-                            // (a sample that does not decode), not the recording's.
-                            unreadable += 1;
-                            if unreadable == 1 {
-                                log!(node, LogLevel::Warn, &format!("{topic}: a sample that does not read: {e} (not recorded; counted)"));
-                            }
-                        }
+                () = shutdown.recv() => break,
+                Some((index, _, item)) = all.next() => {
+                    if let Err(e) = taker.take(node, index, item) {
+                        failed = Some(e);
+                        break;
                     }
                 }
             }
         }
+        if failed.is_none() {
+            // What the readers received before the stop is part of the
+            // recording: a recorder behind a lock-step burst (starved of CPU)
+            // still holds it. What arrives after the stop is not.
+            let stop_ns = wall_clock_ns();
+            let limit = tokio::time::sleep(DRAIN_LIMIT);
+            let idle = tokio::time::sleep(DRAIN_IDLE);
+            tokio::pin!(limit, idle);
+            loop {
+                tokio::select! {
+                    biased;
+                    () = shutdown.recv() => break,
+                    () = &mut limit => {
+                        log!(node, LogLevel::Warn, &format!(
+                            "still taking samples received before the stop after {} s: closing the file without the rest",
+                            DRAIN_LIMIT.as_secs()
+                        ));
+                        break;
+                    }
+                    () = &mut idle => break,
+                    Some((index, received_ns, item)) = all.next() => {
+                        if received_ns.is_some_and(|ns| i128::from(ns) > i128::from(stop_ns)) {
+                            continue;
+                        }
+                        idle.as_mut().reset(tokio::time::Instant::now() + DRAIN_IDLE);
+                        drained += 1;
+                        if let Err(e) = taker.take(node, index, item) {
+                            failed = Some(e);
+                            break;
+                        }
+                    }
+                    else => break,
+                }
+            }
+        }
     }
+    let unreadable = taker.unreadable;
     session.close().await;
     if let Some(e) = failed {
         recorder.abandon();
@@ -199,7 +279,7 @@ async fn run() -> anyhow::Result<()> {
         .map(|(t, n)| format!("{t} {n}"))
         .collect();
     println!(
-        "recorder: wrote {}: {}; {unreadable} unreadable samples",
+        "recorder: wrote {}: {}; {unreadable} unreadable samples; {drained} taken after the stop (received before it)",
         summary.path.display(),
         if counts.is_empty() {
             "no messages".to_owned()

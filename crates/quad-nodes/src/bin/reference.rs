@@ -42,7 +42,7 @@ use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, shutdown_signal, NodeSetup};
+use ros2_edge::{log, qos, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "reference: publishes the scenario's trajectory, driven by /clock";
 const TOPICS: &str =
@@ -57,6 +57,7 @@ async fn main() {
 }
 
 async fn run() -> anyhow::Result<()> {
+    let mut shutdown = ShutdownSignal::listen()?;
     let setup = NodeSetup::from_command_line("reference", || {
         usage(ABOUT, &declarations::reference(quad_nodes::DEFAULT_SCENARIO), TOPICS)
     })?;
@@ -96,8 +97,6 @@ async fn run() -> anyhow::Result<()> {
     let mut repeats_not_resent = 0u64;
     let mut stopped: Option<DdsThreadsStopped> = None;
     {
-        let shutdown = shutdown_signal();
-        tokio::pin!(shutdown);
         let clock = clock_sub.async_stream();
         tokio::pin!(clock);
         let mut health = Watch::new();
@@ -105,7 +104,7 @@ async fn run() -> anyhow::Result<()> {
             let retry = tokio::time::sleep(RETRY_PERIOD);
             tokio::select! {
                 biased;
-                () = &mut shutdown => break,
+                () = shutdown.recv() => break,
                 () = retry, if !held_back.is_empty() => {
                     if let Err(e) = held_back.send(node, &mut reference_pub) {
                         log!(node, LogLevel::Warn, &format!("publish reference: {e:#}"));

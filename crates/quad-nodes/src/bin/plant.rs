@@ -313,7 +313,6 @@ fn when_refused(timing: Timing) -> WhenRefused {
     }
 }
 
-/// The plant's writers.
 /// What the plant reads.
 struct Inlets {
     commands: Subscription<RotorCommand>,
@@ -326,6 +325,7 @@ const ACKNOWLEDGMENT_WAIT: Duration = Duration::from_secs(2);
 /// How often that wait looks again.
 const ACKNOWLEDGMENT_POLL: Duration = Duration::from_millis(10);
 
+/// The plant's writers.
 struct Outlets {
     odom: ResilientPublisher<Odometry>,
     /// `None` with `publish_clock:=false` (another plant is the clock authority).

@@ -88,6 +88,8 @@ services:
       - --ros-args
       - -p
       - scenario_file:=config/scenarios/${SCENARIO:-paper}.yaml
+      - -p
+      - realtime_priority:=${REALTIME_PRIORITY:-0}
     networks:
       dds:
         ipv4_address: ${QUAD_IP_PREFIX:-172.28.117}.12

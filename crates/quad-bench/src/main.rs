@@ -55,8 +55,8 @@ enum Bench {
     Realtime {
         #[command(flatten)]
         flight: FlightArgs,
-        /// SCHED_FIFO priority for the plant and the controller (their
-        /// `realtime_priority`; 0 = normal scheduling). Needs CAP_SYS_NICE or an
+        /// SCHED_FIFO priority for the plant, the controller and the reference
+        /// node (their `realtime_priority`; 0 = normal scheduling). Needs CAP_SYS_NICE or an
         /// rtprio limit; when refused, the nodes say so and run normally.
         #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=99))]
         priority: u8,
@@ -427,7 +427,10 @@ fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
     let d = format!("duration_s:={duration_s}");
     let p = format!("realtime_priority:={priority}");
     let pids = [
-        ("reference", procs.spawn("reference", &[], domain)?),
+        (
+            "reference",
+            procs.spawn("reference", &["--ros-args", "-p", &p], domain)?,
+        ),
         (
             "controller",
             procs.spawn(

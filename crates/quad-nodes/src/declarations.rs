@@ -28,7 +28,8 @@ fn vehicle(set: &mut ParameterSet, vehicle: &VehicleParams, what: &str) {
     });
 }
 
-/// Opt-in real-time scheduling (plant and controller): ros2_edge::realtime.
+/// Opt-in real-time scheduling (plant, controller and reference node):
+/// ros2_edge::realtime.
 fn realtime_scheduling(set: &mut ParameterSet) {
     set.declare(
         "realtime_priority",
@@ -277,6 +278,9 @@ pub fn reference(scenario_path: &str) -> ParameterSet {
         Constraint::IntegerRange { min: 0, max: 1000 },
         "publish this many steps ahead of /clock (keep it above the plant's clock_every_steps)",
     );
+    // A reference node at normal scheduling beside a plant and controller at
+    // SCHED_FIFO was late for 110 steps of a real-time flight (docs/benchmarks.md).
+    realtime_scheduling(&mut set);
     set
 }
 

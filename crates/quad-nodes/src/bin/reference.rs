@@ -65,9 +65,14 @@ async fn run() -> anyhow::Result<()> {
     let mut parameters = declarations::reference(&scenario_path);
     setup.apply_overrides(&mut parameters)?;
     let lookahead = usize::try_from(parameters.i64("lookahead_steps")?)?;
+    // Before the participant exists, so that its threads inherit the policy.
+    let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;
+    for (level, note) in scheduling {
+        log(node, level, &note);
+    }
     // A full window refuses at once (never blocks the loop); the references it
     // refuses are held back here (see the module's documentation).
     let reference_qos = qos::reliable_with_depth(REFERENCE_DEPTH).max_samples(Some(REFERENCE_WINDOW));

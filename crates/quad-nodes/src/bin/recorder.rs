@@ -60,7 +60,7 @@ async fn main() {
 /// One received message: its channel, when the DDS reader received it (wall
 /// clock, ns since the epoch; `None` if it did not say), and its CDR or why it
 /// could not be read.
-type Received = (usize, Option<i64>, Result<Vec<u8>, String>);
+type Received = (usize, Option<u64>, Result<Vec<u8>, String>);
 
 /// After the stop, how long the recorder waits for a sample it has already
 /// received to come out of its readers before it closes the file. The samples
@@ -97,7 +97,7 @@ impl Topics<'_> {
             next.map(|received| {
                 let (received_ns, item) = match received {
                     Ok((message, info)) => (
-                        info.received_timestamp().map(|t| t.to_nanos()),
+                        info.received_timestamp().and_then(|t| u64::try_from(t.to_nanos()).ok()),
                         quad_mcap::cdr::encode(&message).map_err(|e| e.to_string()),
                     ),
                     Err(e) => (None, Err(format!("{e:?}"))),
@@ -250,7 +250,7 @@ async fn run() -> anyhow::Result<()> {
                     }
                     () = &mut idle => break,
                     Some((index, received_ns, item)) = all.next() => {
-                        if received_ns.is_some_and(|ns| i128::from(ns) > i128::from(stop_ns)) {
+                        if received_ns.is_some_and(|ns| ns > stop_ns) {
                             continue;
                         }
                         idle.as_mut().reset(tokio::time::Instant::now() + DRAIN_IDLE);

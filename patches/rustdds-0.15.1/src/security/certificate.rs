@@ -41,6 +41,12 @@ use crate::security::{
 pub struct Certificate {
   cert: CapturedX509Certificate,
   subject_name: DistinguishedName,
+  // notBefore and notAfter, as durations since the Unix epoch. Patched (see
+  // README.md, "certificates outside their validity"): upstream 0.15.1 never
+  // looked at them, so an expired identity certificate (or one not yet valid)
+  // authenticated like any other.
+  not_before: std::time::Duration,
+  not_after: std::time::Duration,
 }
 
 impl Certificate {
@@ -52,8 +58,41 @@ impl Certificate {
       .map_err(to_config_error_parse("Cannot read X.509 Certificate(2)"))?;
 
     let subject_name = other_cert.tbs_certificate().subject().clone().into();
+    let validity = other_cert.tbs_certificate().validity();
+    let not_before = validity.not_before.to_unix_duration();
+    let not_after = validity.not_after.to_unix_duration();
 
-    Ok(Certificate { cert, subject_name })
+    Ok(Certificate {
+      cert,
+      subject_name,
+      not_before,
+      not_after,
+    })
+  }
+
+  /// Whether `now` lies within the certificate's validity period (RFC 5280
+  /// 4.1.2.5: both ends included). A certificate outside it must not be
+  /// accepted (DDS Security 1.1 9.3.2.1: the identity certificate is verified
+  /// as an X.509 certificate chain, validity included).
+  pub fn verify_valid_at(&self, now: std::time::SystemTime) -> SecurityResult<()> {
+    let now = now
+      .duration_since(std::time::UNIX_EPOCH)
+      .map_err(|_| security_error("The system clock is before 1970"))?;
+    if now < self.not_before || now > self.not_after {
+      return Err(security_error(&format!(
+        "Certificate of {:?} is not valid now: valid from {} to {} (seconds since 1970), now {}",
+        self.subject_name.serialize(),
+        self.not_before.as_secs(),
+        self.not_after.as_secs(),
+        now.as_secs()
+      )));
+    }
+    Ok(())
+  }
+
+  /// [`Self::verify_valid_at`] the current time.
+  pub fn verify_valid_now(&self) -> SecurityResult<()> {
+    self.verify_valid_at(std::time::SystemTime::now())
   }
 
   pub fn to_pem(&self) -> String {
@@ -212,5 +251,30 @@ iHhbVPRB9Uxts9CwglxYgZoUdGUAxreYIIaLO4yLqw==
     let cert = Certificate::from_pem(cert_pem).unwrap();
 
     println!("{cert:?}");
+  }
+
+  // The certificate of parse_example: valid from 2023-07-23T08:28:36Z
+  // (1690100916) to 2033-07-21T08:28:36Z (2005547316).
+  #[test]
+  pub fn validity_is_checked_at_both_ends() {
+    let cert_pem = r#"-----BEGIN CERTIFICATE-----
+MIIBOzCB4qADAgECAhR361786/qVPfJWWDw4Wg5cmJUwBTAKBggqhkjOPQQDAjAS
+MRAwDgYDVQQDDAdzcm9zMkNBMB4XDTIzMDcyMzA4MjgzNloXDTMzMDcyMTA4Mjgz
+NlowEjEQMA4GA1UEAwwHc3JvczJDQTBZMBMGByqGSM49AgEGCCqGSM49AwEHA0IA
+BMpvJQ/91ZqnmRRteTL2qaEFz2d7SGAQQk9PIhhZCV1tlLwYf/hI4xWLJaEv8FxJ
+TjxXRGJ1U+/IqqqIvJVpWaSjFjAUMBIGA1UdEwEB/wQIMAYBAf8CAQEwCgYIKoZI
+zj0EAwIDSAAwRQIgEiyVGRc664+/TE/HImA4WNwsSi/alHqPYB58BWINj34CIQDD
+iHhbVPRB9Uxts9CwglxYgZoUdGUAxreYIIaLO4yLqw==
+-----END CERTIFICATE-----
+"#;
+    let cert = Certificate::from_pem(cert_pem).unwrap();
+    let at = |secs: u64| std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs);
+    for inside in [1_690_100_916, 1_735_689_600, 2_005_547_316] {
+      assert!(cert.verify_valid_at(at(inside)).is_ok(), "{inside}");
+    }
+    for outside in [1_690_100_915, 1_577_836_800, 2_005_547_317, 2_019_686_400] {
+      let e = cert.verify_valid_at(at(outside)).unwrap_err();
+      assert!(e.msg.contains("not valid now"), "{outside}: {}", e.msg);
+    }
   }
 }

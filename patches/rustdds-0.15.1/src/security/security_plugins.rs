@@ -1082,11 +1082,26 @@ impl SecurityPlugins {
           return Ok(EncodedSubmessage::Unencoded(plain_submessage));
         }
 
-        // Convert the destination GUIDs to crypto handles
-        let mut receiving_datareader_crypto_list: Vec<DatareaderCryptoHandle> =
-          SecurityResult::from_iter(destination_guid_list.iter().map(|destination_guid| {
-            self.get_remote_endpoint_crypto_handle((source_guid, destination_guid))
-          }))?;
+        // Convert the destination GUIDs to crypto handles. Patched (see
+        // README.md, "a reader still without keys"): a matched reader whose key
+        // exchange is not over yet has no handle; upstream 0.15.1 then failed the
+        // whole submessage, for every reader it was for ("Failed to send message
+        // to readers. Encoding failed"). It is encoded for the readers that have
+        // keys; the others cannot decode it anyway, and get it repaired once
+        // their keys are there (as a sample written before they matched).
+        let mut receiving_datareader_crypto_list: Vec<DatareaderCryptoHandle> = destination_guid_list
+          .iter()
+          .filter_map(|destination_guid| {
+            self
+              .remote_endpoint_crypto_handle_cache
+              .get(&(*source_guid, *destination_guid))
+              .copied()
+          })
+          .collect();
+        if receiving_datareader_crypto_list.is_empty() && !destination_guid_list.is_empty() {
+          // Nobody to encode it for: the error names the first of them, as before.
+          self.get_remote_endpoint_crypto_handle((source_guid, &destination_guid_list[0]))?;
+        }
         // Remove duplicates
         receiving_datareader_crypto_list.sort();
         receiving_datareader_crypto_list.dedup();

@@ -178,6 +178,16 @@ impl Authentication for AuthenticationBuiltin {
         )
       })?;
 
+    // Patched (see README.md, "certificates outside their validity"): an
+    // expired or not yet valid identity (or identity CA) certificate is refused
+    // at start-up, as the remote side now refuses it in the handshake.
+    identity_ca.verify_valid_now().map_err(|e| {
+      create_security_error_and_log!("The identity CA certificate is not usable: {}", e.msg)
+    })?;
+    identity_certificate.verify_valid_now().map_err(|e| {
+      create_security_error_and_log!("My own identity certificate is not usable: {}", e.msg)
+    })?;
+
     // TODO: Check (somehow) that my identity has not been revoked.
 
     // Compute the new adjusted GUID. The start is computed from the hash of the
@@ -534,6 +544,8 @@ impl Authentication for AuthenticationBuiltin {
 
     // Verify that 1's identity cert checks out against CA.
     cert1.verify_signed_by_certificate(&local_info.identity_ca)?;
+    // ... and is valid now (patched, see Certificate::verify_valid_at).
+    cert1.verify_valid_now()?;
 
     // Verify that the remote GUID is as specified by the spec
     let remote_pdata =
@@ -724,6 +736,8 @@ impl Authentication for AuthenticationBuiltin {
 
         // Verify that 2's identity cert checks out against CA.
         cert2.verify_signed_by_certificate(&local_info.identity_ca)?;
+        // ... and is valid now (patched, see Certificate::verify_valid_at).
+        cert2.verify_valid_now()?;
 
         // Verify that the remote GUID is as specified by the spec.
         // Note that spec does say that this check needs to be done here. But it seems

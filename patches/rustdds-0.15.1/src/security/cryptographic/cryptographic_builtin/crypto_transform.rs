@@ -770,14 +770,23 @@ impl CryptoTransform for CryptographicBuiltin {
     // or
     // CryptoHeader + CryptoContent + CryptoFooter
     //
-    // We can detect which one it is from CryptoHeader contents.
-    // splitting to the three parts has to be done by byte offset, because
-    // SerializedPayload does not have a length marker, but both header and footer
-    // have a fixed length. Footer is not allowed to have receiver specific MACs
-    // here, which makes its size fixed.
+    // followed by up to 3 bytes of padding. Patched (see README.md, "secured
+    // payloads of a length not a multiple of 4"): the DATA submessage pads its
+    // serializedPayload to a multiple of 4 (RTPS v2.5 9.4.1, `Data::write_to`),
+    // and the reader gets that padding with the payload (`Data` reads the rest of
+    // the submessage). Upstream 0.15.1 took the footer from the last bytes of the
+    // buffer, so every encoded payload whose length was not a multiple of 4 (a
+    // `RotorCommand`: 101 plain bytes, 145 encoded) failed its MAC check, always,
+    // and the reader never got a sample of that writer. The footer (no
+    // receiver-specific MACs here, 9.5.3.3.1: fixed size) is now found from the
+    // front: after the CryptoContent, whose length it carries, when encrypted;
+    // when only signed, the SerializedPayload has no length, so each padding of 0
+    // to 3 bytes is tried and the one whose MAC validates is taken (a wrong split
+    // cannot validate).
 
     let head_len = BuiltinCryptoHeader::serialized_len();
     let foot_len = BuiltinCryptoFooter::minimal_serialized_len();
+    const MAX_PADDING: usize = 3;
 
     // check length so that following split do not panic and subtract does not
     // underflow
@@ -785,10 +794,8 @@ impl CryptoTransform for CryptographicBuiltin {
       return Err(security_error("Encoded payload smaller than minimum size"));
     }
     let (header_bytes, content_and_footer_bytes) = encoded_buffer.split_at(head_len);
-    let (content_bytes, footer_bytes) =
-      content_and_footer_bytes.split_at(content_and_footer_bytes.len() - foot_len);
 
-    // Deserialize crypto header and footer
+    // Deserialize crypto header
 
     // .read_from_buffer() does not need endianness, because BuiltinCryptoHeader
     // only contains byte-oriented data, which is insensitive to endianness.
@@ -802,8 +809,6 @@ impl CryptoTransform for CryptographicBuiltin {
         },
       builtin_crypto_header_extra: BuiltinCryptoHeaderExtra(initialization_vector),
     } = crypto_header.try_into()?;
-
-    let BuiltinCryptoFooter { common_mac, .. } = BuiltinCryptoFooter::try_from(footer_bytes)?;
 
     // Get the payload decode key material
     let decode_key_material = self.session_decode_crypto_materials(
@@ -835,14 +840,178 @@ impl CryptoTransform for CryptographicBuiltin {
       }
       BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GMAC
       | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GMAC => {
-        validate_mac(decode_key, initialization_vector, content_bytes, common_mac)
-          // if validate_mac succeeds, then map result to content bytes
-          .map(|()| Vec::from(content_bytes))
+        let mut last_error = None;
+        for padding in 0..=MAX_PADDING {
+          let Some(content_len) = content_and_footer_bytes
+            .len()
+            .checked_sub(foot_len + padding)
+          else {
+            break;
+          };
+          let (content_bytes, footer_and_padding) = content_and_footer_bytes.split_at(content_len);
+          let BuiltinCryptoFooter { common_mac, .. } =
+            match BuiltinCryptoFooter::try_from(&footer_and_padding[..foot_len]) {
+              Ok(footer) => footer,
+              Err(e) => {
+                last_error = Some(e);
+                continue;
+              }
+            };
+          match validate_mac(decode_key, initialization_vector, content_bytes, common_mac) {
+            Ok(()) => return Ok(Vec::from(content_bytes)),
+            Err(e) => last_error = Some(e),
+          }
+        }
+        Err(last_error.unwrap_or_else(|| security_error("Encoded payload smaller than minimum size")))
       }
       BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GCM
       | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM => {
-        let ciphertext = CryptoContent::read_from_buffer(content_bytes)?.data;
-        decrypt(decode_key, initialization_vector, &ciphertext, common_mac)
+        // CryptoContent: a big-endian length, then the ciphertext.
+        let Some(length_bytes) = content_and_footer_bytes.get(..4) else {
+          return Err(security_error("Encoded payload smaller than minimum size"));
+        };
+        let ciphertext_len = usize::try_from(u32::from_be_bytes([
+          length_bytes[0],
+          length_bytes[1],
+          length_bytes[2],
+          length_bytes[3],
+        ]))
+        .map_err(|_| security_error("CryptoContent length does not fit in memory"))?;
+        let footer_start = ciphertext_len
+          .checked_add(4)
+          .filter(|start| {
+            start
+              .checked_add(foot_len)
+              .is_some_and(|end| end <= content_and_footer_bytes.len())
+          })
+          .ok_or_else(|| {
+            security_error("CryptoContent length runs past the end of the encoded payload")
+          })?;
+        let trailing = content_and_footer_bytes.len() - footer_start - foot_len;
+        if trailing > MAX_PADDING {
+          return Err(create_security_error_and_log!(
+            "{} bytes after the CryptoFooter of an encoded payload: at most {} of padding expected",
+            trailing,
+            MAX_PADDING
+          ));
+        }
+        let ciphertext = &content_and_footer_bytes[4..footer_start];
+        let BuiltinCryptoFooter { common_mac, .. } = BuiltinCryptoFooter::try_from(
+          &content_and_footer_bytes[footer_start..footer_start + foot_len],
+        )?;
+        decrypt(decode_key, initialization_vector, ciphertext, common_mac)
+      }
+    }
+  }
+}
+
+#[cfg(test)]
+mod padded_payload_tests {
+  use super::{super::aes_gcm_gmac::keygen, *};
+
+  // A writer's key material for payloads, registered as the local writer's
+  // (encode) and the matched remote writer's (decode) material of one plugin.
+  fn plugin_with_payload_key(
+    transformation_kind: BuiltinCryptoTransformationKind,
+  ) -> (CryptographicBuiltin, CryptoHandle, CryptoHandle) {
+    let key_length = KeyLength::from(transformation_kind);
+    let key_material = KeyMaterial_AES_GCM_GMAC {
+      transformation_kind,
+      master_salt: BuiltinKey::generate_random(key_length),
+      sender_key_id: CryptoTransformKeyId::random(),
+      master_sender_key: keygen(key_length),
+      receiver_specific_key_id: CryptoTransformKeyId::ZERO,
+      master_receiver_specific_key: BuiltinKey::None,
+    };
+    let mut plugin = CryptographicBuiltin::new();
+    let (local_writer, remote_writer) = (1, 2);
+    plugin
+      .insert_common_encode_key_materials(
+        local_writer,
+        CommonEncodeKeyMaterials::Some(KeyMaterial_AES_GCM_GMAC_seq::One(key_material.clone())),
+      )
+      .unwrap();
+    plugin
+      .insert_decode_key_materials(
+        remote_writer,
+        KeyMaterial_AES_GCM_GMAC_seq::One(key_material),
+      )
+      .unwrap();
+    (plugin, local_writer, remote_writer)
+  }
+
+  // What a reader gets from a DATA submessage: the payload padded to 4 bytes
+  // with zeros, as Data::write_to sends it.
+  fn as_received(mut encoded: Vec<u8>) -> Vec<u8> {
+    while encoded.len() % 4 != 0 {
+      encoded.push(0);
+    }
+    encoded
+  }
+
+  #[test]
+  fn payloads_of_every_length_modulo_4_decode_with_the_submessage_padding() {
+    for transformation_kind in [
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM,
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GCM,
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GMAC,
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GMAC,
+    ] {
+      let (plugin, local_writer, remote_writer) = plugin_with_payload_key(transformation_kind);
+      // 101 bytes: a RotorCommand, which never decoded before the fix.
+      for plain_len in [0, 1, 2, 3, 4, 5, 6, 7, 8, 101, 1000] {
+        let plain: Vec<u8> = (0..plain_len).map(|i| (i * 7 + 3) as u8).collect();
+        let (encoded, _) = plugin
+          .encode_serialized_payload(plain.clone(), local_writer)
+          .unwrap();
+        let received = as_received(encoded);
+        let decoded = plugin
+          .decode_serialized_payload(received, ParameterList::new(), 0, remote_writer)
+          .unwrap_or_else(|e| panic!("{transformation_kind:?}, {plain_len} bytes: {e:?}"));
+        assert_eq!(decoded, plain, "{transformation_kind:?}, {plain_len} bytes");
+      }
+    }
+  }
+
+  #[test]
+  fn a_payload_altered_anywhere_is_refused_padded_or_not() {
+    for transformation_kind in [
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM,
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GMAC,
+    ] {
+      let (plugin, local_writer, remote_writer) = plugin_with_payload_key(transformation_kind);
+      for plain_len in [4, 101] {
+        let plain = vec![0x5a_u8; plain_len];
+        let (encoded, _) = plugin.encode_serialized_payload(plain, local_writer).unwrap();
+        let received = as_received(encoded);
+        let header_len = BuiltinCryptoHeader::serialized_len();
+        // Every byte after the header (the header's key id and session id select
+        // the key: altering them is refused too, but by the lookup).
+        for index in header_len..received.len() {
+          let mut altered = received.clone();
+          altered[index] ^= 0x01;
+          let result =
+            plugin.decode_serialized_payload(altered.clone(), ParameterList::new(), 0, remote_writer);
+          // The padding itself carries nothing: flipping it may decode, but only
+          // to the original payload.
+          if let Ok(decoded) = result {
+            assert_eq!(
+              decoded,
+              vec![0x5a_u8; plain_len],
+              "{transformation_kind:?}, {plain_len} bytes, byte {index} altered"
+            );
+            assert!(
+              index >= received.len() - 3,
+              "{transformation_kind:?}, {plain_len} bytes: byte {index} altered and accepted"
+            );
+          }
+        }
+        // Too much trailing data is not padding.
+        let mut extended = received.clone();
+        extended.extend_from_slice(&[0; 4]);
+        assert!(plugin
+          .decode_serialized_payload(extended, ParameterList::new(), 0, remote_writer)
+          .is_err());
       }
     }
   }

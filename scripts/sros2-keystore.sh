@@ -21,8 +21,8 @@
 #       /recorder /operator. --protection full (the default): discovery,
 #       liveliness and data encrypted, RTPS messages signed; discovery: only
 #       discovery and liveliness encrypted, data and messages in the clear
-#       (authentication and access control as with full). With rustdds 0.15.1
-#       only `discovery` flies the trio yet (docs/security.md).
+#       (authentication and access control as with full). Both fly the trio
+#       with the patched rustdds 0.15.1 (docs/security.md).
 #   scripts/sros2-keystore.sh enclave KEYSTORE /NAME ROLE [--namespace /NS] [--days N]
 #       one more enclave; ROLE: plant, controller, reference, recorder, operator
 #       (--namespace: the role's relative topics under /NS, e.g. /uav1)

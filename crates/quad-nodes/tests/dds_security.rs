@@ -6,12 +6,11 @@
 //! The keystores come from `scripts/sros2-keystore.sh` (the system's openssl),
 //! one per test, in a temporary directory.
 //!
-//! The secured flights run with the keystore tool's `--protection discovery`
-//! governance (authentication, access control, encrypted discovery; data in the
-//! clear): with rustdds 0.15.1's built-in plugins, protected user data does not
-//! get through between the nodes (docs/security.md has what was seen). The same
-//! flight under the full governance is `#[ignore]`d; `cargo test --release -p
-//! quad-nodes --features security security -- --ignored` runs it.
+//! The secured flights run under both governances of the keystore tool: the
+//! full one (data encrypted, submessages encrypted, RTPS messages signed) and
+//! `--protection discovery` (authentication, access control, encrypted
+//! discovery; data in the clear). Protected data needed three fixes in rustdds
+//! 0.15.1's security code (patches/rustdds-0.15.1/README.md).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -44,6 +43,22 @@ impl Keystore {
             status.success(),
             "scripts/sros2-keystore.sh create failed (is openssl installed?)"
         );
+        Self(dir)
+    }
+
+    /// A copy of this keystore (same CA, same enclaves) under a directory of
+    /// its own, to change one enclave of it.
+    #[cfg(feature = "security")]
+    fn copy(&self, test: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("quad-security-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let status = Command::new("cp")
+            .arg("-a")
+            .arg(&self.0)
+            .arg(&dir)
+            .status()
+            .expect("cp");
+        assert!(status.success(), "cp -a {} {}", self.0.display(), dir.display());
         Self(dir)
     }
 
@@ -139,7 +154,7 @@ fn security_enforce_in_a_build_without_security_refuses_to_start() {
 /// The trio, each node in its own enclave, flies the paper's first 3 s in
 /// lock-step with the figures of the unsecured in-process flight: every
 /// participant authenticated by the keystore's CA and its topics granted by
-/// its signed permissions, discovery encrypted.
+/// its signed permissions, discovery encrypted, data in the clear.
 #[cfg(feature = "security")]
 #[test]
 fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
@@ -149,7 +164,6 @@ fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
 /// As above with data encrypted and RTPS messages signed (the full governance).
 #[cfg(feature = "security")]
 #[test]
-#[ignore = "rustdds 0.15.1: protected user data between the nodes fails to decode (MAC check) for some writers, the command writer among them (docs/security.md)"]
 fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
     secured_trio_flies_the_paper_figures(&Keystore::create_with("trio-full", "full"));
 }
@@ -170,6 +184,10 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
     spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=3.0"]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(180));
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{stdout}{stderr}");
+    // The controller's side of it, for a figure that differs.
+    nodes.signal(CONTROLLER, 0, "INT");
+    let (_, controller_stdout, controller_stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20));
+    let stderr = format!("{stderr}\ncontroller:\n{controller_stdout}{controller_stderr}");
     let scenario = quad_sim::load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
     let short = quad_sim::Scenario {
         duration_s: 3.0,
@@ -193,7 +211,7 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
             Some(got) => {
                 assert!(
                     (got - expected).abs() <= 1e-9,
-                    "{name}: secured {got} vs in-process {expected}"
+                    "{name}: secured {got} vs in-process {expected}\n{stdout}\n{stderr}"
                 );
                 compared += 1;
             }
@@ -203,18 +221,20 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
     assert!(compared >= 2, "too few figures to compare: {figures}");
 }
 
-/// An unsecured controller (a plain participant) cannot fly a secured plant:
-/// the lock-step plant takes no step on its commands; the enrolled controller
-/// then flies it.
+/// A secured lock-step plant (and reference) of `keystore`, with `intruder`
+/// started beside them: the plant must take no step in 8 s, then the
+/// keystore's own controller flies it (so the wait was not for nothing else).
+/// Returns the intruder's exit status and stderr if it stopped by itself.
 #[cfg(feature = "security")]
-#[test]
-fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() {
-    let keystore = Keystore::create_with("rogue", "discovery");
+fn an_intruder_is_not_obeyed(
+    keystore: &Keystore,
+    intruder: impl FnOnce(&mut Nodes),
+) -> Option<(std::process::ExitStatus, String)> {
     let env = keystore.env("Enforce");
     let mut nodes = Nodes::new();
     spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
     spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=0.5"]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-r", "__node:=rogue"]);
+    intruder(&mut nodes);
     std::thread::sleep(Duration::from_secs(8));
     let waiting = nodes
         .children
@@ -223,9 +243,96 @@ fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() {
         .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
     assert!(
         waiting,
-        "the secured lock-step plant stepped on an unsecured controller's commands"
+        "the secured lock-step plant stepped on the intruder's commands"
     );
+    let intruder_stopped = nodes
+        .children
+        .iter_mut()
+        .find(|(b, _)| b == CONTROLLER)
+        .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_some());
+    let intruder_exit = intruder_stopped.then(|| {
+        let (status, _, stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(1));
+        (status, stderr)
+    });
     spawn_secured(&mut nodes, CONTROLLER, "/controller", &env, &[]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
+    intruder_exit
+}
+
+/// An unsecured controller (a plain participant, as any ROS 2 node without
+/// SROS2) cannot fly a secured plant: it is not even matched.
+#[cfg(feature = "security")]
+#[test]
+fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() {
+    let keystore = Keystore::create("rogue");
+    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| nodes.spawn(CONTROLLER, &[]));
+    assert!(exit.is_none(), "the unsecured controller stopped: {exit:?}");
+}
+
+/// A controller whose certificate and permissions come from another keystore
+/// (another CA, the same enclave names) fails authentication.
+#[cfg(feature = "security")]
+#[test]
+fn security_a_controller_certified_by_another_ca_is_not_obeyed() {
+    let keystore = Keystore::create("ca");
+    let other = Keystore::create("other-ca");
+    let other_env = other.env("Enforce");
+    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
+        spawn_secured(nodes, CONTROLLER, "/controller", &other_env, &[]);
+    });
+    assert!(exit.is_none(), "the other CA's controller stopped: {exit:?}");
+}
+
+/// A controller enclave whose certificate expired (signed by the right CA, with
+/// the controller's permissions): refused at start-up, naming the reason, and
+/// never obeyed. rustdds 0.15.1 accepted it (patches/rustdds-0.15.1/README.md).
+#[cfg(feature = "security")]
+#[test]
+fn security_a_controller_with_an_expired_certificate_is_refused() {
+    let keystore = Keystore::create("expired");
+    let expired = keystore.copy("expired-copy");
+    std::fs::remove_dir_all(expired.path().join("enclaves/controller")).expect("remove");
+    let status = Command::new("bash")
+        .arg(repo_root().join("scripts/sros2-keystore.sh"))
+        .args([
+            "enclave",
+            &expired.path().display().to_string(),
+            "/controller",
+            "controller",
+        ])
+        .env("SROS2_NOT_BEFORE", "20200101000000Z")
+        .env("SROS2_NOT_AFTER", "20210101000000Z")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("bash");
+    assert!(status.success(), "sros2-keystore.sh enclave with an expired validity");
+    let expired_env = expired.env("Enforce");
+    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
+        spawn_secured(nodes, CONTROLLER, "/controller", &expired_env, &[]);
+    });
+    let (status, stderr) = exit.expect("the controller with an expired certificate kept running");
+    assert!(!status.success(), "{stderr}");
+    assert!(stderr.contains("not valid now"), "{stderr}");
+}
+
+/// A controller with a valid identity of the keystore's CA but the recorder's
+/// permissions (which let it read every topic, and publish none of them):
+/// refused the `command` writer at start-up, and never obeyed.
+#[cfg(feature = "security")]
+#[test]
+fn security_a_controller_without_the_command_grant_cannot_publish_it() {
+    let keystore = Keystore::create("grant");
+    let env = keystore.env("Enforce");
+    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
+        // Named `recorder`, so that its parameter services are the recorder's
+        // (granted): only the topics it publishes are not.
+        spawn_secured(nodes, CONTROLLER, "/recorder", &env, &["-r", "__node:=recorder"]);
+    });
+    let (status, stderr) = exit.expect("the controller without the command grant kept running");
+    assert!(!status.success(), "{stderr}");
+    assert!(
+        stderr.contains("not allowed by security") && stderr.contains("rt/command"),
+        "{stderr}"
+    );
 }

@@ -3,8 +3,13 @@
 #   1. cargo fmt --check
 #   2. cargo clippy --workspace --all-targets -D warnings
 #   3. cargo test (unit, property, closed-loop and CLI tests; debug build)
-#   3b. the unit tests of our rustdds patch (patches/rustdds-0.15.1; about 2 min cold)
+#   3b. the unit tests of our rustdds patch (patches/rustdds-0.15.1, with its
+#       `security` feature: the DDS Security plugins' tests too)
 #   4. the DDS integration tests of the nodes (release build: they fly whole scenarios)
+#   4a. the DDS Security tests with the nodes built with `--features security`
+#       (tests/dds_security.rs; scripts/build-secured.sh then keeps those binaries in
+#       target/release/secured for the rclpy harness and restores the default ones;
+#       installs libssl-dev and pkg-config with apt-get as root when missing)
 #   4b. containers: `bash docker/run.sh --quick` (hadolint, base images made locally,
 #       both images, the lock-step paper flight across containers checked from the
 #       harness container; 40 s when the images are cached, 9 to 14 min from an
@@ -30,6 +35,20 @@ step() {
   printf '\n==> %s\n' "$*"
 }
 
+# OpenSSL's development files for the `security` feature (libssl-dev, pkg-config).
+ensure_openssl_dev() {
+  if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists openssl; then return; fi
+  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config ||
+      { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config; }
+  fi
+  if ! { command -v pkg-config >/dev/null 2>&1 && pkg-config --exists openssl; }; then
+    echo "test-all.sh: OpenSSL's development files not found: the security feature needs them" \
+      "(on Debian: apt-get install libssl-dev pkg-config)" >&2
+    exit 1
+  fi
+}
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
@@ -39,10 +58,13 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 step "cargo test --workspace (debug; the DDS tests of quad-nodes run in release below)"
 cargo test --workspace --locked --exclude quad-nodes
 
-step "rustdds patch unit tests (patches/rustdds-0.15.1: receive-path hardening, seeded fuzz)"
-# Its own package outside the workspace: built in its own target directory.
+step "rustdds patch unit tests (patches/rustdds-0.15.1: receive-path hardening, seeded fuzz, security plugins)"
+# Its own package outside the workspace: built in its own target directory. With
+# the security feature, which needs OpenSSL's development files (installed here
+# as root when missing).
+ensure_openssl_dev
 CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$repo/target}/rustdds-patch" \
-  cargo test --manifest-path patches/rustdds-0.15.1/Cargo.toml --lib --quiet
+  cargo test --manifest-path patches/rustdds-0.15.1/Cargo.toml --features security --lib --quiet
 
 step "cargo test --release -p quad-nodes (nodes over DDS, each test on its own ROS_DOMAIN_ID)"
 # The security tests make their keystores with the system's openssl
@@ -56,6 +78,16 @@ if ! command -v openssl >/dev/null 2>&1; then
   fi
 fi
 cargo test --release --locked -p quad-nodes
+
+step "DDS Security over DDS: cargo test --release -p quad-nodes --features security --test dds_security"
+# One flight at a time: a secured flight's start-up (authentication, key
+# exchange) is slower, and with two in parallel beside a build on 2 cores one
+# lock-step figure differed by 5e-7 once (1 run of 14; cause not found: the
+# assertion now prints both nodes' logs).
+cargo test --release --locked -p quad-nodes --features security --test dds_security -- --test-threads=1
+# The secured binaries for the harness's test_security.py (already built: a copy),
+# and the default ones back in target/release (a re-link at most).
+bash scripts/build-secured.sh >/dev/null
 
 if [[ "${SKIP_DOCKER:-0}" != "1" ]]; then
   step "containers: docker/run.sh --quick (images built locally, lock-step flight across containers)"

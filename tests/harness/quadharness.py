@@ -225,15 +225,18 @@ _participant_created: dict[int, float] = {}
 class Launcher:
     """Starts the node binaries on one domain; `stop_all` ends every group it started."""
 
-    def __init__(self, bin_dir: Path, domain_id: int, log_dir: Path):
+    def __init__(self, bin_dir: Path, domain_id: int, log_dir: Path,
+                 extra_env: dict[str, str] | None = None):
         self.bin_dir = bin_dir
         self.domain_id = domain_id
         self.log_dir = log_dir
+        self.extra_env = dict(extra_env or {})
         self.processes: list[NodeProcess] = []
         self._names: dict[str, int] = {}
 
     def env(self) -> dict[str, str]:
         env = dict(os.environ)
+        env.update(self.extra_env)
         env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env.setdefault("ROS_DISTRO", "jazzy")
         env.setdefault("RUST_BACKTRACE", "1")

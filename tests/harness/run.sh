@@ -6,9 +6,11 @@
 #
 # 1. setup_env.sh: the virtual environment with the pinned ROS 2 Jazzy wheels
 #    (requirements.txt) and msgs/quadrotor_msgs built for Python.
-# 2. Builds the release binaries once: cargo build --release -p quad-nodes -p quadsim
-#    (the target directory comes from `cargo metadata`, so CARGO_TARGET_DIR is honoured;
-#    cargo waits if another build holds the lock).
+# 2. Builds the release binaries once: the nodes with DDS Security into
+#    target/release/secured (scripts/build-secured.sh, for test_security.py; it
+#    installs libssl-dev as root when missing), then cargo build --release -p
+#    quad-nodes -p quadsim (the target directory comes from `cargo metadata`, so
+#    CARGO_TARGET_DIR is honoured; cargo waits if another build holds the lock).
 # 3. Runs pytest on tests/harness with ROS_PYTHON_CHECK_FIELDS=1; each test on its own
 #    ROS_DOMAIN_ID in 150..232, the nodes' logs in QUAD_HARNESS_LOG_DIR (default: a new
 #    directory under ${TMPDIR:-/tmp}, printed at the end).
@@ -35,6 +37,8 @@ command -v cargo >/dev/null 2>&1 || {
 VENV="$(bash "$HERE/setup_env.sh")"
 
 cd "$REPO"
+QUAD_SECURED_BIN_DIR="$(bash "$REPO/scripts/build-secured.sh")"
+export QUAD_SECURED_BIN_DIR
 cargo build --release -p quad-nodes -p quadsim
 TARGET_DIR="$(
     cargo metadata --format-version 1 --no-deps |

@@ -26,6 +26,9 @@ from quadrotor_msgs.msg import ControllerStatus, RotorCommand, TrajectoryReferen
 from rosgraph_msgs.msg import Clock
 
 import quadharness as qh
+from conftest import DomainAllocator
+
+qh_release = DomainAllocator.release
 
 FLIGHT_S = 5.0
 CONTROLLER = "integral_backstepping"
@@ -59,8 +62,7 @@ def in_process_figures(bin_dir: Path, out: Path) -> dict:
     subprocess.run([str(bin_dir / "quadsim"), "run", "--scenario", "config/scenarios/paper.yaml",
                     "--duration-s", str(FLIGHT_S), "--controller", CONTROLLER, "--out", str(out),
                     "--no-plots"], cwd=qh.REPO, check=True, capture_output=True)
-    metrics = json.loads((out / "metrics.json").read_text())
-    return metrics.get("metrics", metrics)
+    return json.loads((out / "metrics.json").read_text())["controllers"][CONTROLLER]
 
 
 def test_security_an_unsecured_rclpy_node_neither_sees_the_secured_flight_nor_commands_it(
@@ -179,22 +181,63 @@ def fly_and_capture(launcher: qh.Launcher, *enclaves: str) -> tuple[qh.PlantRepo
     return qh.parse_plant_report(plant.stdout()), payloads
 
 
+#: Where discovery metadata still travels in the clear with DDS Security on, by
+#: writer entity id: the authentication handshake (DCPSParticipantStatelessMessage,
+#: which carries the signed permissions document, topic names included, as the
+#: DDS Security specification has it) and rustdds's DCPSTopic announcements
+#: (a builtin topic DDS Security has no secure variant of: docs/security.md).
+CLEAR_METADATA_WRITERS = {bytes.fromhex("000201c3"): "handshake (permissions document)",
+                          bytes.fromhex("000002c2"): "DCPSTopic"}
+
+
+def writers_carrying(datagram: bytes, marker: bytes) -> set[bytes]:
+    """The writer entity ids of the DATA / DATA_FRAG submessages of an RTPS
+    datagram that contain `marker` (b"?" for any other submessage that does)."""
+    found = set()
+    i = 20  # RTPS header
+    while i + 4 <= len(datagram):
+        kind, flags = datagram[i], datagram[i + 1]
+        length = int.from_bytes(datagram[i + 2:i + 4], "little" if flags & 1 else "big")
+        body = datagram[i + 4:i + 4 + length] if length else datagram[i + 4:]
+        if marker in body:
+            found.add(body[8:12] if kind in (0x15, 0x16) else b"?")
+        if length == 0:
+            break
+        i += 4 + length
+    return found
+
+
 @pytest.mark.skipif(os.geteuid() != 0, reason="capturing loopback traffic needs root (AF_PACKET)")
 def test_security_the_secured_flight_has_no_plaintext_on_the_wire(
-        domain_id, test_log_dir, bin_dir, secured_bin_dir, keystore):
+        domain_id, domain_ids, test_log_dir, bin_dir, secured_bin_dir, keystore):
     # The odometry's frame names travel in every Odometry sample, and topic and
     # type names in every endpoint announcement: in the clear without security
-    # (which shows the capture sees the flight), nowhere with it.
+    # (which shows the capture sees the flight). With it, no sample's data, and
+    # discovery metadata only where CLEAR_METADATA_WRITERS says.
     markers = [b"base_link", b"nav_msgs::msg", b"rt/odom", b"rt/command"]
+    for sub in ("unsecured", "secured"):
+        (test_log_dir / sub).mkdir(parents=True, exist_ok=True)
     plain = qh.Launcher(bin_dir, domain_id, test_log_dir / "unsecured")
     report, payloads = fly_and_capture(plain)
     assert report.steps == 1000, report.text
     seen = {m.decode(): sum(m in p for p in payloads) for m in markers}
     assert all(seen.values()), f"the capture missed the unsecured flight's plaintext: {seen} in {len(payloads)} datagrams"
 
-    secured = qh.Launcher(secured_bin_dir, domain_id, test_log_dir / "secured", extra_env=security_env(keystore))
-    report, payloads = fly_and_capture(secured, "/reference", "/controller", "/plant")
+    # A domain of its own: the unsecured flight's participants are gone, but a
+    # secured reference node started on their domain at once was seen (once)
+    # never to start publishing (docs/security.md).
+    secured_domain, lock = domain_ids.claim()
+    try:
+        secured = qh.Launcher(secured_bin_dir, secured_domain, test_log_dir / "secured",
+                              extra_env=security_env(keystore))
+        report, payloads = fly_and_capture(secured, "/reference", "/controller", "/plant")
+    finally:
+        qh_release(lock)
     assert report.steps == 1000, report.text
     assert len(payloads) > 1000, f"only {len(payloads)} RTPS datagrams captured during the secured flight"
-    leaked = {m.decode(): sum(m in p for p in payloads) for m in markers}
-    assert not any(leaked.values()), f"plaintext in the secured flight's datagrams: {leaked}"
+    samples_in_clear = sum(b"base_link" in p for p in payloads)
+    assert samples_in_clear == 0, f"Odometry data in the clear in {samples_in_clear} secured datagrams"
+    for marker in markers[1:]:
+        writers = set().union(*(writers_carrying(p, marker) for p in payloads if marker in p))
+        unexpected = {w.hex() for w in writers if w not in CLEAR_METADATA_WRITERS}
+        assert not unexpected, f"{marker!r} in the clear from writers {unexpected} of the secured flight"

@@ -15,9 +15,18 @@ use std::time::{Duration, Instant};
 
 use common::{repo_root, Nodes, CONTROLLER, PLANT, RECORDER, REFERENCE};
 
-/// Whether process `pid` has a handler of its own for `signal` (its `SigCgt`
-/// mask in /proc).
-fn catches(pid: u32, signal: u32) -> bool {
+/// Whether process `pid` runs `binary` (it has exec'd) and has a handler of
+/// its own for `signal` (its `SigCgt` mask in /proc). The process starts as the
+/// `sh` that ignores SIGINT and execs the node, and the shell itself catches
+/// SIGINT for a moment while it sets up its trap: a SIGINT sent then went to
+/// the shell, which either died of it or swallowed it and exec'd a node that
+/// never got one (both seen, about 1 run in 10 under load).
+fn catches(pid: u32, binary: &str, signal: u32) -> bool {
+    let exe = std::fs::read_link(format!("/proc/{pid}/exe"));
+    let expected = std::fs::canonicalize(binary);
+    if !matches!((exe, expected), (Ok(exe), Ok(expected)) if exe == expected) {
+        return false;
+    }
     let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
         return false;
     };
@@ -53,7 +62,7 @@ fn interrupted_at_start_up(binary: &str, args: &[&str]) -> (std::process::ExitSt
         .expect("start the node");
     let pid = child.id();
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !catches(pid, SIGINT) {
+    while !catches(pid, binary, SIGINT) {
         if Instant::now() > deadline || child.try_wait().expect("wait").is_some() {
             let _ = child.kill();
             let _ = child.wait();

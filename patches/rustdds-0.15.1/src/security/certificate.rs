@@ -253,21 +253,15 @@ iHhbVPRB9Uxts9CwglxYgZoUdGUAxreYIIaLO4yLqw==
     println!("{cert:?}");
   }
 
-  // The certificate of parse_example: valid from 2023-07-23T08:28:36Z
-  // (1690100916) to 2033-07-21T08:28:36Z (2005547316).
+  // The certificate of parse_example (the same PEM): valid from
+  // 2023-07-23T08:28:36Z (1690100916) to 2033-07-21T08:28:36Z (2005547316).
   #[test]
   pub fn validity_is_checked_at_both_ends() {
-    let cert_pem = r#"-----BEGIN CERTIFICATE-----
-MIIBOzCB4qADAgECAhR361786/qVPfJWWDw4Wg5cmJUwBTAKBggqhkjOPQQDAjAS
-MRAwDgYDVQQDDAdzcm9zMkNBMB4XDTIzMDcyMzA4MjgzNloXDTMzMDcyMTA4Mjgz
-NlowEjEQMA4GA1UEAwwHc3JvczJDQTBZMBMGByqGSM49AgEGCCqGSM49AwEHA0IA
-BMpvJQ/91ZqnmRRteTL2qaEFz2d7SGAQQk9PIhhZCV1tlLwYf/hI4xWLJaEv8FxJ
-TjxXRGJ1U+/IqqqIvJVpWaSjFjAUMBIGA1UdEwEB/wQIMAYBAf8CAQEwCgYIKoZI
-zj0EAwIDSAAwRQIgEiyVGRc664+/TE/HImA4WNwsSi/alHqPYB58BWINj34CIQDD
-iHhbVPRB9Uxts9CwglxYgZoUdGUAxreYIIaLO4yLqw==
------END CERTIFICATE-----
-"#;
-    let cert = Certificate::from_pem(cert_pem).unwrap();
+    let parse_example_source = include_str!("certificate.rs");
+    let begin = parse_example_source.find("-----BEGIN CERTIFICATE-----").unwrap();
+    let end = parse_example_source.find("-----END CERTIFICATE-----").unwrap();
+    let cert_pem = format!("{}-----END CERTIFICATE-----\n", &parse_example_source[begin..end]);
+    let cert = Certificate::from_pem(&cert_pem).unwrap();
     let at = |secs: u64| std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs);
     for inside in [1_690_100_916, 1_735_689_600, 2_005_547_316] {
       assert!(cert.verify_valid_at(at(inside)).is_ok(), "{inside}");

@@ -16,23 +16,10 @@ set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
-me="build-secured.sh"
 
-have_openssl_dev() {
-  command -v pkg-config >/dev/null 2>&1 && pkg-config --exists openssl
-}
-if ! have_openssl_dev; then
-  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
-    echo "$me: installing libssl-dev and pkg-config (the security feature builds against OpenSSL)" >&2
-    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >&2 ||
-      { apt-get update >&2 && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >&2; }
-  fi
-  have_openssl_dev || {
-    echo "$me: OpenSSL's development files not found (pkg-config openssl): on Debian," \
-      "apt-get install libssl-dev pkg-config" >&2
-    exit 1
-  }
-fi
+# shellcheck source=scripts/lib/openssl-dev.sh
+source "$repo/scripts/lib/openssl-dev.sh"
+ensure_openssl_dev || exit 1
 
 target="${CARGO_TARGET_DIR:-$repo/target}"
 cargo build --release --locked -p quad-nodes --features security --bins >&2

@@ -35,19 +35,9 @@ step() {
   printf '\n==> %s\n' "$*"
 }
 
-# OpenSSL's development files for the `security` feature (libssl-dev, pkg-config).
-ensure_openssl_dev() {
-  if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists openssl; then return; fi
-  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
-    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config ||
-      { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config; }
-  fi
-  if ! { command -v pkg-config >/dev/null 2>&1 && pkg-config --exists openssl; }; then
-    echo "test-all.sh: OpenSSL's development files not found: the security feature needs them" \
-      "(on Debian: apt-get install libssl-dev pkg-config)" >&2
-    exit 1
-  fi
-}
+# OpenSSL's development files for the `security` feature.
+# shellcheck source=scripts/lib/openssl-dev.sh
+source "$repo/scripts/lib/openssl-dev.sh"
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -62,7 +52,7 @@ step "rustdds patch unit tests (patches/rustdds-0.15.1: receive-path hardening, 
 # Its own package outside the workspace: built in its own target directory. With
 # the security feature, which needs OpenSSL's development files (installed here
 # as root when missing).
-ensure_openssl_dev
+ensure_openssl_dev || exit 1
 CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$repo/target}/rustdds-patch" \
   cargo test --manifest-path patches/rustdds-0.15.1/Cargo.toml --features security --lib --quiet
 

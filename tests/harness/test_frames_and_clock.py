@@ -47,8 +47,12 @@ def test_tf_is_the_odometry_pose_and_tf_static_has_the_rotors(ros, launcher):
     qh.wait_until(lambda: static, 30.0, "the rotor frames on /tf_static")
     # QoS as tf2_ros: /tf reliable volatile, /tf_static reliable transient-local.
     for topic, durability in (("/tf", DurabilityPolicy.VOLATILE), ("/tf_static", DurabilityPolicy.TRANSIENT_LOCAL)):
-        infos = [i for i in ros.node.get_publishers_info_by_topic(topic) if i.node_name == "plant"]
-        assert infos, f"no plant publisher on {topic}"
+        # Each writer is announced on its own: the /tf_static sample may come in
+        # before the /tf writer's announcement (CI 2026-12-21: no plant publisher
+        # on /tf yet, right after the /tf_static sample).
+        infos = qh.wait_until(
+            lambda: [i for i in ros.node.get_publishers_info_by_topic(topic) if i.node_name == "plant"],
+            10.0, f"the plant's publisher on {topic} in the ROS graph")
         assert infos[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE, topic
         assert infos[0].qos_profile.durability == durability, topic
     report = flight.finish()

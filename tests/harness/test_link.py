@@ -62,8 +62,16 @@ def fly_across(launcher, link: link_relay.Link, *plant_args: str) -> qh.PlantRep
 def test_commands_older_than_max_command_age_are_not_flown_the_plant_holds_the_vehicle(launcher):
     with link_relay.Link(delay_s=0.015) as link:  # a 30 ms round trip
         report = fly_across(launcher, link)
+    # Held by the plant, not flown on the controller's commands, nearly throughout,
+    failsafe = counter(report, "failsafe steps")
+    assert failsafe >= 0.9 * STEPS, f"only {failsafe} of {STEPS} steps held by the plant"
+    # and mostly because the commands came too old. Not all of them: on a loaded
+    # machine the controller, too, can go 0.5 s without odometry; its own failsafe
+    # commands answer no odometry, and the steps the plant holds meanwhile are not
+    # counted as stale (CI 2026-12-21, the plant at 655 steps/s, the controller's
+    # failsafe on: 11,966 steps held, 10,012 of them on stale commands).
     stale = counter(report, "stale-command steps")
-    assert stale >= 0.9 * STEPS, f"only {stale} of {STEPS} steps held on stale commands"
+    assert stale >= 0.5 * STEPS, f"only {stale} of {STEPS} steps held on stale commands"
     figures = report.figures
     assert figures["diverged"] is False
     # Held, not flown on old commands: level and where it started.

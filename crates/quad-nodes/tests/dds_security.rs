@@ -170,7 +170,6 @@ fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
 
 #[cfg(feature = "security")]
 fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
-    use quad_control::ControllerKind;
     let env = keystore.env("Enforce");
     let mut nodes = Nodes::new();
     spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
@@ -188,18 +187,23 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
     nodes.signal(CONTROLLER, 0, "INT");
     let (_, controller_stdout, controller_stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20));
     let stderr = format!("{stderr}\ncontroller:\n{controller_stdout}{controller_stderr}");
+    assert_in_process_figures(3.0, &stdout, &stderr);
+}
+
+/// The plant's tracking figures (its `stdout`) are those of the in-process
+/// flight of the paper's first `duration_s` with integral backstepping, to 1e-9.
+#[cfg(feature = "security")]
+fn assert_in_process_figures(duration_s: f64, stdout: &str, stderr: &str) {
+    use quad_control::ControllerKind;
     let scenario = quad_sim::load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
-    let short = quad_sim::Scenario {
-        duration_s: 3.0,
-        ..scenario
-    };
+    let short = quad_sim::Scenario { duration_s, ..scenario };
     let in_process = quad_sim::simulate(
         &short,
         ControllerKind::IntegralBackstepping,
         quad_sim::RecordOptions { record_every: 0 },
     )
     .expect("valid");
-    let figures = tracking_figures(&stdout);
+    let figures = tracking_figures(stdout);
     let mut compared = 0;
     for (name, expected) in [
         ("rmse_m", in_process.metrics.rmse_m),
@@ -335,4 +339,99 @@ fn security_a_controller_without_the_command_grant_cannot_publish_it() {
         stderr.contains("not allowed by security") && stderr.contains("rt/command"),
         "{stderr}"
     );
+}
+
+/// Forged HEARTBEATs and GAPs in the controller's name (its command writer's
+/// GUID learnt through secure discovery by an enrolled participant, the
+/// recorder's enclave: an insider, or a sniffer who guessed rustdds's entity
+/// numbering) sent to the secured plant's command reader as plain RTPS, the
+/// datagrams that ended the unsecured command stream or killed the plant before
+/// the patch (dds_forged.rs): under the full governance the plant refuses every
+/// one of them, rustdds says so, and the lock-step flight goes on to the
+/// in-process figures. The first check that refuses them is the command
+/// reader's submessage protection (`metadata_protection_kind` ENCRYPT: a
+/// submessage for it must come in a SEC_PREFIX/SEC_BODY/SEC_POSTFIX sealed
+/// with the writer's keys); a topic without it would still have RTPS message
+/// protection (`rtps_protection_kind` SIGN) refuse a message not signed with
+/// the session's keys.
+#[cfg(feature = "security")]
+#[test]
+fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
+    use common::rtps::{discover_endpoints, gap, heartbeat, user_unicast_ports};
+    use ros2_edge::ros2_client::dds::rustdds::{DomainParticipantBuilder, DomainParticipantSecurityConfigFiles};
+    let keystore = Keystore::create("forged");
+    let mut nodes = Nodes::new();
+    // Before the nodes, so that it hears their discovery from the start.
+    let insider = DomainParticipantBuilder::new(nodes.domain_id)
+        .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(
+            keystore.path().join("enclaves/recorder"),
+            String::new(),
+        ))
+        .build()
+        .expect("a participant in the recorder's enclave");
+    let env = keystore.env("Enforce");
+    let mut plant_env = env.clone();
+    // rustdds's own records: where a refused message is said.
+    plant_env.push(("QUAD_DDS_LOG", "error".to_owned()));
+    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
+    spawn_secured(
+        &mut nodes,
+        CONTROLLER,
+        "/controller",
+        &env,
+        &["-p", "controller_type:=integral_backstepping"],
+    );
+    let flight_s = 10.0;
+    let duration_arg = format!("duration_s:={flight_s}");
+    spawn_secured(&mut nodes, PLANT, "/plant", &plant_env, &["-p", &duration_arg]);
+    let (writer, reader) = discover_endpoints(&insider, "rt/command", Duration::from_secs(60));
+    assert_ne!(writer.prefix, reader.prefix, "the controller writes, the plant reads");
+
+    // Every 0.1 s while the plant runs, at most 20 rounds: few enough that the
+    // plant's stderr, read only at its exit, stays far below a pipe's 64 KiB
+    // (each refusal is a line of about 200 bytes, besides rustdds's start-up
+    // records of docs/security.md).
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").expect("UDP socket");
+    let two_pow_40: i64 = 1 << 40;
+    let mut rounds = 0;
+    while rounds < 20
+        && nodes
+            .children
+            .iter_mut()
+            .any(|(b, c)| b == PLANT && c.try_wait().ok().flatten().is_none())
+    {
+        let count = 0x4000_0000 + 3 * rounds;
+        for bytes in [
+            heartbeat(writer, reader, 1, two_pow_40, count),
+            heartbeat(writer, reader, two_pow_40, two_pow_40, count + 1),
+            gap(writer, reader, 1, two_pow_40),
+            gap(writer, reader, 1, 60_000),
+        ] {
+            for port in user_unicast_ports(nodes.domain_id, 8) {
+                socket.send_to(&bytes, ("127.0.0.1", port)).expect("send");
+            }
+        }
+        rounds += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(180));
+    let steps = (flight_s * 1000.0) as u64;
+    assert!(
+        stdout.contains(&format!("plant: {steps} of {steps} steps")),
+        "{stdout}{stderr}"
+    );
+    // rustdds's record of each refusal names the command reader (the GUID's
+    // Debug form, as in the record).
+    let refusal = format!("No reader with unprotected submessages found for the GUID {reader:?}");
+    let refused = stderr.matches(&refusal).count();
+    let sent = 4 * rounds as usize;
+    println!("{rounds} rounds of 4 forged datagrams; the plant refused {refused}");
+    // Every one (2026-12-21: 80 of 80), but maybe the last round, sent as the
+    // plant was closing. Each datagram names the plant (INFO_DST): the other
+    // participants drop it unread.
+    assert!(
+        refused + 4 >= sent && refused <= sent,
+        "{refused} refusals naming {reader:?} of {sent} forged datagrams:\n{stderr}"
+    );
+    assert_in_process_figures(flight_s, &stdout, &stderr);
 }

@@ -4,6 +4,7 @@
 //! dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N] [--domain-base D]  # ping-pong vs lock-step loop
 //! dds_bench realtime [--duration-s S] [--domain-base D]                                  # real time at 1 kHz
 //! dds_bench spoof    [--datagrams N] [--rate HZ] [--duration-s S] [--domain-base D]      # lock-step under spoofed RTPS
+//! dds_bench security --keystore DIR [--secured-bin-dir DIR] [--repeats N] [--duration-s S] [--domain-base D]  # DDS Security on vs off
 //! dds_bench --help
 //! ```
 //!
@@ -14,7 +15,7 @@
 //! three per repeat).
 
 use std::io::Read;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -75,6 +76,26 @@ enum Bench {
         #[arg(long, default_value_t = 1_000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         rate: u32,
     },
+    /// DDS Security's cost: the lock-step flight and the real-time flight of the
+    /// three nodes without security and with it (each node in its enclave of the
+    /// keystore, `ROS_SECURITY_STRATEGY=Enforce`), interleaved `repeats` times;
+    /// prints each repeat's rates, latencies and CPU side by side with their
+    /// ratios, and checks that the two lock-step flights have the same figures.
+    Security {
+        #[command(flatten)]
+        flight: FlightArgs,
+        /// The SROS2 keystore with the enclaves /plant, /controller and
+        /// /reference (`scripts/sros2-keystore.sh create DIR`).
+        #[arg(long, value_name = "DIR")]
+        keystore: PathBuf,
+        /// The nodes built with `--features security` (`scripts/build-secured.sh`
+        /// puts them in target/release/secured) [default: `secured/` beside this binary].
+        #[arg(long, value_name = "DIR")]
+        secured_bin_dir: Option<PathBuf>,
+        /// How many times to interleave the four flights.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=20))]
+        repeats: u16,
+    },
     /// The echo side of the ping-pong (started by `compare`).
     #[command(hide = true)]
     Echo,
@@ -86,7 +107,7 @@ struct FlightArgs {
     #[arg(long, default_value_t = 20.0, value_parser = positive_seconds)]
     duration_s: f64,
     /// First ROS_DOMAIN_ID; each part runs on its own from there (`compare`
-    /// takes three per repeat).
+    /// takes three per repeat, `security` four).
     #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u16).range(0..=232))]
     domain_base: u16,
 }
@@ -99,26 +120,88 @@ fn positive_seconds(text: &str) -> Result<f64, String> {
     }
 }
 
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    let dir = exe.parent().ok_or_else(|| anyhow!("no parent of {}", exe.display()))?;
-    Ok(dir.join(name))
+/// Which node binaries a flight starts, and how: plain, or each node in its
+/// own enclave of an SROS2 keystore.
+#[derive(Debug, Clone)]
+struct NodeSet {
+    bin_dir: PathBuf,
+    /// DDS Security under Enforce, the enclave named after the node.
+    keystore: Option<PathBuf>,
+}
+
+impl NodeSet {
+    /// The default binaries, beside this one.
+    fn plain() -> anyhow::Result<Self> {
+        let exe = std::env::current_exe()?;
+        let bin_dir = exe.parent().ok_or_else(|| anyhow!("no parent of {}", exe.display()))?;
+        Ok(Self {
+            bin_dir: bin_dir.to_owned(),
+            keystore: None,
+        })
+    }
+
+    /// The binaries of `bin_dir`, secured with `keystore`: checked here, so that
+    /// a wrong path is said before any flight.
+    fn secured(bin_dir: &Path, keystore: &Path) -> anyhow::Result<Self> {
+        for name in ["plant", "controller", "reference"] {
+            let binary = bin_dir.join(name);
+            if !binary.is_file() {
+                bail!(
+                    "no {name} at {}: build the secured nodes with scripts/build-secured.sh, or give --secured-bin-dir",
+                    binary.display()
+                );
+            }
+            let enclave = keystore.join("enclaves").join(name);
+            if !enclave.is_dir() {
+                bail!(
+                    "no enclave /{name} in the keystore {} (no folder {}): create it with scripts/sros2-keystore.sh create",
+                    keystore.display(),
+                    enclave.display()
+                );
+            }
+        }
+        Ok(Self {
+            bin_dir: bin_dir.to_owned(),
+            keystore: Some(keystore.to_owned()),
+        })
+    }
 }
 
 /// Children killed on drop.
-struct Procs(Vec<(String, Child)>);
+struct Procs(Vec<(String, Child, PathBuf)>);
 
 impl Procs {
     fn spawn(&mut self, name: &str, args: &[&str], domain: u16) -> anyhow::Result<u32> {
-        let child = Command::new(sibling(name)?)
+        self.spawn_from(&NodeSet::plain()?, name, args, domain)
+    }
+
+    /// Starts `name` of `nodes` on `domain`; its stderr goes to a file in the
+    /// temporary directory, quoted when it fails.
+    fn spawn_from(&mut self, nodes: &NodeSet, name: &str, args: &[&str], domain: u16) -> anyhow::Result<u32> {
+        let log = std::env::temp_dir().join(format!("dds_bench-{}-{domain}-{name}.err.log", std::process::id()));
+        let stderr = std::fs::File::create(&log).with_context(|| format!("create {}", log.display()))?;
+        let mut command = Command::new(nodes.bin_dir.join(name));
+        command
             .args(args)
             .env("ROS_DOMAIN_ID", domain.to_string())
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(stderr);
+        match &nodes.keystore {
+            Some(keystore) => command
+                .env("ROS_SECURITY_ENABLE", "true")
+                .env("ROS_SECURITY_STRATEGY", "Enforce")
+                .env("ROS_SECURITY_KEYSTORE", keystore)
+                .env("ROS_SECURITY_ENCLAVE_OVERRIDE", format!("/{name}")),
+            // Nothing inherited from the caller's shell turns security on by surprise.
+            None => command
+                .env_remove("ROS_SECURITY_ENABLE")
+                .env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE"),
+        };
+        let child = command
             .spawn()
-            .with_context(|| format!("start {name}"))?;
+            .with_context(|| format!("start {}", nodes.bin_dir.join(name).display()))?;
         let pid = child.id();
-        self.0.push((name.to_owned(), child));
+        self.0.push((name.to_owned(), child, log));
         Ok(pid)
     }
 
@@ -126,30 +209,47 @@ impl Procs {
         let i = self
             .0
             .iter()
-            .position(|(n, _)| n == name)
+            .position(|(n, _, _)| n == name)
             .ok_or_else(|| anyhow!("{name} not started"))?;
-        let (_, mut child) = self.0.remove(i);
+        let (_, mut child, log) = self.0.remove(i);
         let deadline = Instant::now() + timeout;
-        while child.try_wait()?.is_none() {
+        let status = loop {
+            if let Some(status) = child.try_wait()? {
+                break status;
+            }
             if Instant::now() > deadline {
                 let _ = child.kill();
-                bail!("{name} did not finish in {timeout:?}");
+                let _ = child.wait();
+                bail!("{name} did not finish in {timeout:?}{}", stderr_tail(&log));
             }
             std::thread::sleep(Duration::from_millis(20));
-        }
+        };
         let mut out = String::new();
         if let Some(mut s) = child.stdout.take() {
             s.read_to_string(&mut out)?;
         }
+        if !status.success() {
+            bail!("{name} ended with {status}{}\n{out}", stderr_tail(&log));
+        }
+        let _ = std::fs::remove_file(&log);
         Ok(out)
     }
 }
 
+/// The last lines of a node's stderr, for an error message.
+fn stderr_tail(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    let tail = lines[lines.len().saturating_sub(20)..].join("\n");
+    format!("; its stderr ({}):\n{tail}", log.display())
+}
+
 impl Drop for Procs {
     fn drop(&mut self) {
-        for (_, c) in &mut self.0 {
+        for (_, c, log) in &mut self.0 {
             let _ = c.kill();
             let _ = c.wait();
+            let _ = std::fs::remove_file(log);
         }
     }
 }
@@ -259,33 +359,40 @@ async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f64, 
 }
 
 fn field_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
-    text.split(key)
-        .nth(1)
-        .map(|rest| rest.split([' ', ',', ';']).find(|s| !s.is_empty()).unwrap_or(""))
+    text.split(key).nth(1).map(|rest| {
+        rest.split(|c: char| c.is_whitespace() || c == ',' || c == ';')
+            .find(|s| !s.is_empty())
+            .unwrap_or("")
+    })
 }
 
 /// The lock-step flight: closed-loop steps per second (the plant's own figure,
 /// from its first applied command to its last step: discovery and the end-of-flight
 /// drain are left out). `plant_params` are extra `-p` assignments for the plant.
 fn lockstep(duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<f64> {
-    let out = lockstep_report(duration_s, domain, plant_params)?;
-    // The rate after the first step leaves discovery out.
-    field_after(&out, "rate after the first step: ")
+    let out = lockstep_report(&NodeSet::plain()?, duration_s, domain, plant_params)?;
+    closed_loop_rate(&out)
+}
+
+/// The plant's closed-loop rate, steps/s: from its first applied command to its
+/// last step, so discovery and the end-of-flight drain are left out.
+fn closed_loop_rate(plant_report: &str) -> anyhow::Result<f64> {
+    field_after(plant_report, "rate after the first step: ")
         .and_then(|s| s.parse().ok())
-        .ok_or_else(|| anyhow!("no closed-loop rate in {out}"))
+        .ok_or_else(|| anyhow!("no closed-loop rate in {plant_report}"))
 }
 
 /// The plant's report (stdout) of a lock-step flight of the three nodes.
-fn lockstep_report(duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<String> {
+fn lockstep_report(nodes: &NodeSet, duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<String> {
     let mut procs = Procs(Vec::new());
     let d = format!("duration_s:={duration_s}");
-    procs.spawn("reference", &[], domain)?;
-    procs.spawn("controller", &[], domain)?;
+    procs.spawn_from(nodes, "reference", &[], domain)?;
+    procs.spawn_from(nodes, "controller", &[], domain)?;
     let mut args = vec!["--ros-args", "-p", &d];
     for p in plant_params {
         args.extend(["-p", p]);
     }
-    procs.spawn("plant", &args, domain)?;
+    procs.spawn_from(nodes, "plant", &args, domain)?;
     procs.wait_stdout("plant", Duration::from_secs_f64(duration_s * 10.0 + 120.0))
 }
 
@@ -364,6 +471,13 @@ fn spoof_domain(domain: u16, datagrams: u32, rate: u32, stop: &std::sync::atomic
     Ok(sent)
 }
 
+/// The plant's tracking figures, as it printed them (JSON).
+fn tracking_figures(plant_report: &str) -> Option<&str> {
+    plant_report
+        .lines()
+        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
+}
+
 /// The quiet and the spoofed lock-step flight, side by side.
 fn spoof(duration_s: f64, domain_base: u16, datagrams: u32, rate: u32) -> anyhow::Result<()> {
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -372,17 +486,13 @@ fn spoof(duration_s: f64, domain_base: u16, datagrams: u32, rate: u32) -> anyhow
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| anyhow!("no wall time in {out}"))
     };
-    let figures = |out: &str| {
-        out.lines()
-            .find_map(|l| l.strip_prefix("plant: tracking figures: "))
-            .map(str::to_owned)
-    };
-    let quiet = lockstep_report(duration_s, domain_base, &[])?;
+    let plain = NodeSet::plain()?;
+    let quiet = lockstep_report(&plain, duration_s, domain_base, &[])?;
     let spoofed_domain = domain_base + 1;
     let stop = AtomicBool::new(false);
     let (spoofed, sent) = std::thread::scope(|scope| {
         let spoofer = scope.spawn(|| spoof_domain(spoofed_domain, datagrams, rate, &stop));
-        let flight = lockstep_report(duration_s, spoofed_domain, &[]);
+        let flight = lockstep_report(&plain, duration_s, spoofed_domain, &[]);
         stop.store(true, Ordering::Relaxed);
         let sent = spoofer.join().map_err(|_| anyhow!("the spoofing thread panicked"))?;
         anyhow::Ok((flight?, sent?))
@@ -392,7 +502,7 @@ fn spoof(duration_s: f64, domain_base: u16, datagrams: u32, rate: u32) -> anyhow
     println!("|---|---|---|---|");
     println!("| quiet | 0 | {quiet_s:.2} | 1.00 |");
     println!("| spoofed | {sent} | {spoofed_s:.2} | {:.2} |", spoofed_s / quiet_s);
-    let same = figures(&quiet).is_some() && figures(&quiet) == figures(&spoofed);
+    let same = tracking_figures(&quiet).is_some() && tracking_figures(&quiet) == tracking_figures(&spoofed);
     println!(
         "\n{duration_s} s of simulated lock-step flight each; {rate} spoofed datagrams/s to the domain's RTPS ports; \
          tracking figures identical: {}",
@@ -422,18 +532,64 @@ fn proc_usage(pid: u32) -> Option<(f64, u64)> {
     Some((ticks / 100.0, rss))
 }
 
+/// What a real-time flight measured: the plant's report and each node's CPU
+/// and memory (in the order of [`RealtimeFlight::NODES`]).
+struct RealtimeFlight {
+    plant_report: String,
+    /// % of one core, from the first sample after discovery to the last.
+    cpu_percent: [f64; 3],
+    max_rss_kib: [u64; 3],
+}
+
+impl RealtimeFlight {
+    const NODES: [&'static str; 3] = ["reference", "controller", "plant"];
+    const CONTROLLER: usize = 1;
+    const PLANT: usize = 2;
+
+    /// A figure of the plant's report that follows `key` (e.g. `"p99 "`).
+    fn figure(&self, key: &str) -> anyhow::Result<f64> {
+        field_after(&self.plant_report, key)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| anyhow!("no '{key}' in the plant's report:\n{}", self.plant_report))
+    }
+}
+
 fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
+    let flight = realtime_flight(&NodeSet::plain()?, duration_s, domain, priority)?;
+    println!("\nreal-time mode, {duration_s} s at 1 kHz:");
+    for line in flight
+        .plant_report
+        .lines()
+        .filter(|l| l.starts_with("plant:") && !l.contains("tracking figures"))
+    {
+        println!("  {line}");
+    }
+    println!("| node | CPU (% of one core) | max resident memory (MiB) |");
+    println!("|---|---|---|");
+    for (i, name) in RealtimeFlight::NODES.iter().enumerate() {
+        println!(
+            "| {name} | {:.1} | {:.1} |",
+            flight.cpu_percent[i],
+            flight.max_rss_kib[i] as f64 / 1024.0
+        );
+    }
+    Ok(())
+}
+
+/// A real-time flight of the three nodes of `nodes`, sampled every 0.5 s.
+fn realtime_flight(nodes: &NodeSet, duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<RealtimeFlight> {
     let mut procs = Procs(Vec::new());
     let d = format!("duration_s:={duration_s}");
     let p = format!("realtime_priority:={priority}");
     let pids = [
         (
             "reference",
-            procs.spawn("reference", &["--ros-args", "-p", &p], domain)?,
+            procs.spawn_from(nodes, "reference", &["--ros-args", "-p", &p], domain)?,
         ),
         (
             "controller",
-            procs.spawn(
+            procs.spawn_from(
+                nodes,
                 "controller",
                 &["--ros-args", "-p", "odom_timeout_s:=1.0", "-p", &p],
                 domain,
@@ -441,7 +597,8 @@ fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
         ),
         (
             "plant",
-            procs.spawn(
+            procs.spawn_from(
+                nodes,
                 "plant",
                 &["--ros-args", "-p", "timing_mode:=realtime", "-p", &d, "-p", &p],
                 domain,
@@ -472,22 +629,84 @@ fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
         }
     }
     let window = t_first.elapsed().as_secs_f64();
-    let out = procs.wait_stdout("plant", Duration::from_secs(30))?;
-    println!("\nreal-time mode, {duration_s} s at 1 kHz:");
-    for line in out
-        .lines()
-        .filter(|l| l.starts_with("plant:") && !l.contains("tracking figures"))
-    {
-        println!("  {line}");
-    }
-    println!("| node | CPU (% of one core) | max resident memory (MiB) |");
-    println!("|---|---|---|");
-    for (i, (name, _)) in pids.iter().enumerate() {
-        let cpu = first[i]
+    let plant_report = procs.wait_stdout("plant", Duration::from_secs(30))?;
+    let cpu_percent = std::array::from_fn(|i| {
+        first[i]
             .map(|f| (last[i].0 - f.0) / window.max(1e-9) * 100.0)
-            .unwrap_or(f64::NAN);
-        println!("| {name} | {cpu:.1} | {:.1} |", max_rss[i] as f64 / 1024.0);
+            .unwrap_or(f64::NAN)
+    });
+    Ok(RealtimeFlight {
+        plant_report,
+        cpu_percent,
+        max_rss_kib: max_rss,
+    })
+}
+
+/// Security off against on, interleaved: per repeat a lock-step flight and a
+/// real-time flight of each, on four domains of their own.
+fn security(
+    duration_s: f64,
+    domain_base: u16,
+    repeats: usize,
+    keystore: &Path,
+    secured_bin_dir: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    let plain = NodeSet::plain()?;
+    let secured_bin_dir = secured_bin_dir.unwrap_or_else(|| plain.bin_dir.join("secured"));
+    let secured = NodeSet::secured(&secured_bin_dir, keystore)?;
+    println!(
+        "| repeat | lock-step off (steps/s) | on | ratio | real-time latency p50 off / on (us) | p99 off / on (us) | max off / on (us) | missed periods off / on | plant's failsafe steps off / on | controller CPU off / on (% of a core) | plant CPU off / on |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let (mut rate_ratios, mut p99_ratios) = (Vec::new(), Vec::new());
+    for i in 0..repeats {
+        let base = domain_base + 4 * i as u16;
+        let lockstep_off = lockstep_report(&plain, duration_s, base, &[])?;
+        let lockstep_on = lockstep_report(&secured, duration_s, base + 1, &[])?;
+        // Security must not change a single figure: what is flown is the same.
+        if tracking_figures(&lockstep_off).is_none()
+            || tracking_figures(&lockstep_off) != tracking_figures(&lockstep_on)
+        {
+            bail!("the secured lock-step flight's figures differ:\noff: {lockstep_off}\non: {lockstep_on}");
+        }
+        let (rate_off, rate_on) = (closed_loop_rate(&lockstep_off)?, closed_loop_rate(&lockstep_on)?);
+        let realtime_off = realtime_flight(&plain, duration_s, base + 2, 0)?;
+        let realtime_on = realtime_flight(&secured, duration_s, base + 3, 0)?;
+        let both =
+            |key: &str| -> anyhow::Result<(f64, f64)> { Ok((realtime_off.figure(key)?, realtime_on.figure(key)?)) };
+        let (p50, p99, max, missed) = (both("p50 ")?, both("p99 ")?, both("max ")?, both("missed periods ")?);
+        let failsafe = both("failsafe steps ")?;
+        rate_ratios.push(rate_on / rate_off);
+        p99_ratios.push(p99.1 / p99.0);
+        let (controller, plant) = (RealtimeFlight::CONTROLLER, RealtimeFlight::PLANT);
+        println!(
+            "| {} | {rate_off:.0} | {rate_on:.0} | {:.2} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.1} / {:.1} | {:.1} / {:.1} |",
+            i + 1,
+            rate_on / rate_off,
+            p50.0,
+            p50.1,
+            p99.0,
+            p99.1,
+            max.0,
+            max.1,
+            missed.0,
+            missed.1,
+            failsafe.0,
+            failsafe.1,
+            realtime_off.cpu_percent[controller],
+            realtime_on.cpu_percent[controller],
+            realtime_off.cpu_percent[plant],
+            realtime_on.cpu_percent[plant],
+        );
     }
+    println!(
+        "\n{duration_s} s of simulated flight per run; median ratio on/off: lock-step rate {:.2}, real-time p99 latency {:.2}; \
+         secured: {} with the keystore {}; lock-step figures identical in every repeat",
+        median(&rate_ratios),
+        median(&p99_ratios),
+        secured_bin_dir.display(),
+        keystore.display()
+    );
     Ok(())
 }
 
@@ -563,6 +782,27 @@ async fn main() {
             .await
         }
         Bench::Realtime { flight, priority } => realtime(flight.duration_s, flight.domain_base, priority),
+        Bench::Security {
+            flight,
+            keystore,
+            secured_bin_dir,
+            repeats,
+        } => {
+            if usize::from(flight.domain_base) + 4 * usize::from(repeats) > 233 {
+                eprintln!(
+                    "dds_bench: error: --domain-base {} leaves no room for {repeats} repeats (4 domains each, ids up to 232)",
+                    flight.domain_base
+                );
+                std::process::exit(2);
+            }
+            security(
+                flight.duration_s,
+                flight.domain_base,
+                usize::from(repeats),
+                &keystore,
+                secured_bin_dir,
+            )
+        }
         Bench::Spoof {
             flight,
             datagrams,

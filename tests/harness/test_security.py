@@ -184,10 +184,11 @@ def fly_and_capture(launcher: qh.Launcher, *enclaves: str) -> tuple[qh.PlantRepo
 #: Where discovery metadata still travels in the clear with DDS Security on, by
 #: writer entity id: the authentication handshake (DCPSParticipantStatelessMessage,
 #: which carries the signed permissions document, topic names included, as the
-#: DDS Security specification has it) and rustdds's DCPSTopic announcements
-#: (a builtin topic DDS Security has no secure variant of: docs/security.md).
-CLEAR_METADATA_WRITERS = {bytes.fromhex("000201c3"): "handshake (permissions document)",
-                          bytes.fromhex("000002c2"): "DCPSTopic"}
+#: DDS Security specification has it). rustdds's DCPSTopic writer (000002c2), a
+#: builtin topic DDS Security has no secure variant of, announced every topic's
+#: name and type name in the clear until our patch stopped it for topics whose
+#: discovery is protected (patches/rustdds-0.15.1/README.md).
+CLEAR_METADATA_WRITERS = {bytes.fromhex("000201c3"): "handshake (permissions document)"}
 
 
 def writers_carrying(datagram: bytes, marker: bytes) -> set[bytes]:

@@ -1951,6 +1951,32 @@ impl Discovery {
       return;
     }
 
+    // DDS Security has no secure variant of DCPSTopic: a topic whose discovery
+    // the governance protects would have its name and type name announced in
+    // the clear, to any participant, authenticated or not. Not announced (ROS 2
+    // builds its graph from the endpoints, not from DCPSTopic, and Cyclone DDS
+    // announces no DCPSTopic unless configured to); its publications and
+    // subscriptions still go out on the secure SEDP writers. When the
+    // attributes cannot be read, not announced either.
+    #[cfg(feature = "security")]
+    if let Some(security) = self.security_opt.as_ref() {
+      match security
+        .security_plugins
+        .get_plugins()
+        .get_topic_sec_attributes(security.local_participant_guid.prefix, topic_name)
+      {
+        Ok(attributes) if !attributes.is_discovery_protected => {}
+        Ok(_) => {
+          debug!("Topic {topic_name} is discovery-protected: not published to DCPSTopic");
+          return;
+        }
+        Err(e) => {
+          warn!("Topic {topic_name} not published to DCPSTopic: no security attributes: {e}");
+          return;
+        }
+      }
+    }
+
     match self.dcps_topic.writer.write(topic_data.clone(), None) {
       Ok(()) => {
         debug!("Published topic {topic_name} to DCPSTopic");

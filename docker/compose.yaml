@@ -18,7 +18,8 @@
 #                   cut off and reconnected gets its address back
 # The plant writes metrics.json and the CSV to the volume `out` (/out in the
 # plant and the harness); `quadsim report` draws the plots from them on the host.
-# docs/docker.md says more.
+# With DDS Security (SROS2): add `-f docker/compose.secured.yaml` (its header says
+# how). docs/docker.md says more.
 #
 # Works with Compose v2 (`docker compose`) and with docker-compose 1.29.
 

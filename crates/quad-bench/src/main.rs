@@ -756,6 +756,19 @@ fn bench_names(domain_id: u16) -> anyhow::Result<NodeSetup> {
     Ok(setup)
 }
 
+/// Exits with a usage error unless `repeats` of `per_repeat` domains from
+/// `domain_base` stay within the ids ROS 2 allows (up to 232).
+fn exit_unless_domains_fit(domain_base: u16, repeats: u16, per_repeat: usize) {
+    let last = usize::from(domain_base) + per_repeat * usize::from(repeats) - 1;
+    if last > 232 {
+        eprintln!(
+            "dds_bench: error: --domain-base {domain_base} leaves no room for {repeats} repeats \
+             ({per_repeat} domains each, ids up to 232)"
+        );
+        std::process::exit(2);
+    }
+}
+
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
     let cli = Cli::parse();
@@ -766,13 +779,7 @@ async fn main() {
             flight,
             repeats,
         } => {
-            if usize::from(flight.domain_base) + 3 * usize::from(repeats) > 232 {
-                eprintln!(
-                    "dds_bench: error: --domain-base {} leaves no room for {repeats} repeats (3 domains each, ids up to 232)",
-                    flight.domain_base
-                );
-                std::process::exit(2);
-            }
+            exit_unless_domains_fit(flight.domain_base, repeats, 3);
             compare(
                 round_trips as usize,
                 flight.duration_s,
@@ -788,13 +795,7 @@ async fn main() {
             secured_bin_dir,
             repeats,
         } => {
-            if usize::from(flight.domain_base) + 4 * usize::from(repeats) > 233 {
-                eprintln!(
-                    "dds_bench: error: --domain-base {} leaves no room for {repeats} repeats (4 domains each, ids up to 232)",
-                    flight.domain_base
-                );
-                std::process::exit(2);
-            }
+            exit_unless_domains_fit(flight.domain_base, repeats, 4);
             security(
                 flight.duration_s,
                 flight.domain_base,

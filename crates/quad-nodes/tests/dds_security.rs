@@ -168,18 +168,25 @@ fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
     secured_trio_flies_the_paper_figures(&Keystore::create_with("trio-full", "full"));
 }
 
+/// The keystore's reference node and its controller (integral backstepping,
+/// the law of [`assert_in_process_figures`]), each in its enclave.
+#[cfg(feature = "security")]
+fn spawn_secured_reference_and_controller(nodes: &mut Nodes, env: &[(&'static str, String)]) {
+    spawn_secured(nodes, REFERENCE, "/reference", env, &[]);
+    spawn_secured(
+        nodes,
+        CONTROLLER,
+        "/controller",
+        env,
+        &["-p", "controller_type:=integral_backstepping"],
+    );
+}
+
 #[cfg(feature = "security")]
 fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
     let env = keystore.env("Enforce");
     let mut nodes = Nodes::new();
-    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
-    spawn_secured(
-        &mut nodes,
-        CONTROLLER,
-        "/controller",
-        &env,
-        &["-p", "controller_type:=integral_backstepping"],
-    );
+    spawn_secured_reference_and_controller(&mut nodes, &env);
     spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=3.0"]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(180));
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{stdout}{stderr}");
@@ -373,14 +380,7 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
     let mut plant_env = env.clone();
     // rustdds's own records: where a refused message is said.
     plant_env.push(("QUAD_DDS_LOG", "error".to_owned()));
-    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
-    spawn_secured(
-        &mut nodes,
-        CONTROLLER,
-        "/controller",
-        &env,
-        &["-p", "controller_type:=integral_backstepping"],
-    );
+    spawn_secured_reference_and_controller(&mut nodes, &env);
     let flight_s = 10.0;
     let duration_arg = format!("duration_s:={flight_s}");
     spawn_secured(&mut nodes, PLANT, "/plant", &plant_env, &["-p", &duration_arg]);

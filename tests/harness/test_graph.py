@@ -35,7 +35,13 @@ PARAMETER_SERVICES = {
 def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, launcher):
     launcher.start("reference")
     launcher.start("controller")
-    launcher.start("plant", "-p", "duration_s:=30.0")  # flies while we look; stopped at the end
+    # Real time, for longer than the test looks (stopped at the end): a lock-step
+    # flight of 30 s was over in 10 s, and a controller 4 s without odometry
+    # re-creates its participant, a new start-up under the checks below. (CI,
+    # 2026-12-21: the controller's /rosout and parameter services missing for
+    # 30 s, through two re-creations: the start-up race of docs/nodes.md,
+    # "Known issues", before the rustdds patch's re-announce.)
+    launcher.start("plant", "-p", "timing_mode:=realtime", "-p", "duration_s:=300.0")
 
     ros.wait_for_nodes(["plant", "controller", "reference"])
     shown = {name: ros.wait_for_endpoints(name, "/", expected) for name, expected in EXPECTED.items()}
@@ -45,13 +51,13 @@ def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, 
             for topic, msg_type in expected[kind].items():
                 types = shown[name][kind][topic]
                 assert types == {msg_type}, f"{name} {kind} {topic}: {types}"
-        # Not asserted: the node's /rosout writer. When rclpy starts at the same
-        # moment as the nodes, rustdds sometimes never announces a participant's
-        # first endpoints to it (ros2-client's ros_discovery_info writer, /rosout,
-        # /parameter_events); ros2_edge::session::announce_nodes_periodically makes up for
-        # the node list, nothing here for /rosout (reported upstream).
-        if shown[name]["pub"].get("/rosout") != {"rcl_interfaces/msg/Log"}:
-            print(f"\nnote: {name}'s /rosout writer is not in the rclpy graph")
+    # Each node's /rosout writer, its first endpoint: the one Fast DDS lost most
+    # often when the nodes start beside rclpy (docs/nodes.md, "Known issues"),
+    # until the rustdds patch announced the endpoints again after start-up.
+    rosout = {name: ros.wait_for_endpoints(name, "/", {"pub": {"/rosout": "rcl_interfaces/msg/Log"}}, timeout=15.0)
+              for name in EXPECTED}
+    for name, endpoints in rosout.items():
+        assert endpoints["pub"]["/rosout"] == {"rcl_interfaces/msg/Log"}, (name, endpoints["pub"])
 
     # Nothing else publishes our topics, and every type on them is the documented one.
     topics = dict(ros.node.get_topic_names_and_types())
@@ -72,7 +78,10 @@ def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, 
     services = qh.wait_until(
         lambda: (s := ros.endpoints_by_node("controller", "/")["srv"])
         and all(PARAMETER_SERVICES[n] in s.get(n, set()) for n in PARAMETER_SERVICES) and s,
-        30.0, "the controller's parameter services")
+        30.0, "the controller's parameter services",
+        context=lambda: f"the controller shows {ros.endpoints_by_node('controller', '/')['srv']}; nodes "
+                        f"{sorted(ros.node.get_node_names_and_namespaces())}; services in the graph "
+                        f"{sorted(n for n, _ in ros.node.get_service_names_and_types() if 'controller' in n)}")
     for name, srv_type in PARAMETER_SERVICES.items():
         assert services[name] == {srv_type}, (name, services[name])
     # ... which answer: the documented parameters are declared.

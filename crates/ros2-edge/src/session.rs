@@ -291,12 +291,15 @@ pub const NODE_ANNOUNCE_DELAY: Duration = Duration::from_secs(2);
 ///
 /// Works around rustdds 0.15.1 with ros2-client 0.12.1: ROS 2 tools learn which
 /// node owns which endpoint from `ros_discovery_info`, which ros2-client publishes
-/// only when a node or an endpoint is created, and rustdds may never announce a
-/// participant's first endpoints to a Fast DDS participant that starts within
-/// about a second of it (about one start in three, docs/nodes.md), so the rclpy
-/// graph never shows the node (tests/harness/test_graph.py). A writer made once
-/// start-up is over, re-sending the node list, reaches every matched reader
-/// within `period`.
+/// only when a node or an endpoint is created, and a Fast DDS participant that
+/// starts beside this one may lose the endpoints announced in the first moments,
+/// the `ros_discovery_info` writer among them (docs/nodes.md, "Known issues"), so
+/// the rclpy graph never shows the node (tests/harness/test_graph.py). A writer
+/// made once start-up is over, re-sending the node list, reaches every matched
+/// reader within `period`. (The rustdds patch now also announces the endpoints
+/// again after start-up, `Discovery::schedule_endpoint_reannounce`; this stays,
+/// because a node list lost at start-up is otherwise only re-sent when an
+/// endpoint is created.)
 pub fn announce_nodes_periodically(
     context: &Context,
     delay: Duration,

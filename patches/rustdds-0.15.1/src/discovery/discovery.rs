@@ -197,6 +197,9 @@ enum DiscoveryTimerEvent {
   PublishParticipantMessage,
   #[cfg(feature = "security")]
   CachedSecureMessageResend,
+  // Once, a while after a new remote participant appeared during our start-up:
+  // announce our user endpoints again. See `Discovery::schedule_endpoint_reannounce`.
+  ReannounceLocalEndpoints,
 }
 
 // Enum indicating if secure discovery allows normal discovery to process
@@ -296,12 +299,21 @@ pub(crate) struct Discovery {
   // discovery phase. See `spdp_receive`.
   #[cfg(feature = "security")]
   spdp_quick_response_sent: std::collections::HashSet<GuidPrefix>,
+
+  // See `schedule_endpoint_reannounce`.
+  started_at: std::time::Instant,
+  endpoint_reannounces_left: u8,
+  endpoint_reannounce_scheduled: bool,
 }
 
 impl Discovery {
   const PARTICIPANT_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(2);
   const TOPIC_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(60); // timer for cleaning up inactive topics
   const SPDP_PUBLISH_PERIOD: StdDuration = StdDuration::from_secs(10);
+  // See `schedule_endpoint_reannounce`.
+  const ENDPOINT_REANNOUNCE_WINDOW: StdDuration = StdDuration::from_secs(30);
+  const ENDPOINT_REANNOUNCE_DELAY: StdDuration = StdDuration::from_secs(2);
+  const ENDPOINT_REANNOUNCES: u8 = 5;
   const CHECK_PARTICIPANT_MESSAGES: StdDuration = StdDuration::from_secs(1);
   #[cfg(feature = "security")]
   const CACHED_SECURE_DISCOVERY_MESSAGE_RESEND_PERIOD: StdDuration = StdDuration::from_secs(1);
@@ -693,7 +705,62 @@ impl Discovery {
       dcps_participant_volatile_message_secure,
       #[cfg(feature = "security")]
       spdp_quick_response_sent: std::collections::HashSet::new(),
+
+      started_at: std::time::Instant::now(),
+      endpoint_reannounces_left: Self::ENDPOINT_REANNOUNCES,
+      endpoint_reannounce_scheduled: false,
     })
+  }
+
+  /// A new remote participant appeared while this participant is starting up:
+  /// announce every local user endpoint again (new SEDP samples, same content)
+  /// `ENDPOINT_REANNOUNCE_DELAY` later.
+  ///
+  /// Why: with Fast DDS 2.14 (ROS 2 Jazzy's rmw_fastrtps) started before or
+  /// beside a rustdds participant on a loaded machine, some of the endpoints
+  /// this participant announced in its first moments never reach the Fast DDS
+  /// participant's graph, although the loopback capture shows every one of
+  /// their DATA(w)/DATA(r) delivered (the repair included) and acknowledged:
+  /// 6 of 20 start-ups under two CPU hogs, a node's /rosout writer or some of
+  /// its parameter services missing from `ros2 node info` for good. The later
+  /// endpoints (created after that moment) always arrive. A fresh sample of
+  /// each endpoint's discovery data, after the start-up burst, is taken as an
+  /// update (or as the endpoint, if it was lost).
+  ///
+  /// Bounded: only during the first `ENDPOINT_REANNOUNCE_WINDOW` of this
+  /// participant, coalesced, at most `ENDPOINT_REANNOUNCES` times (the SEDP
+  /// writers keep all their samples for late joiners).
+  fn schedule_endpoint_reannounce(&mut self) {
+    if self.endpoint_reannounce_scheduled
+      || self.endpoint_reannounces_left == 0
+      || self.started_at.elapsed() > Self::ENDPOINT_REANNOUNCE_WINDOW
+    {
+      return;
+    }
+    self.endpoint_reannounce_scheduled = true;
+    self.discovery_timer.borrow_mut().set_timeout(
+      Self::ENDPOINT_REANNOUNCE_DELAY,
+      DiscoveryTimerEvent::ReannounceLocalEndpoints,
+    );
+  }
+
+  fn reannounce_local_endpoints(&mut self) {
+    self.endpoint_reannounce_scheduled = false;
+    self.endpoint_reannounces_left = self.endpoint_reannounces_left.saturating_sub(1);
+    let db = discovery_db_read(&self.discovery_db);
+    let mut count = 0;
+    for reader in db.get_all_local_topic_readers() {
+      self.sedp_publish_single_user_reader(reader);
+      count += 1;
+    }
+    for writer in db.get_all_local_topic_writers() {
+      self.sedp_publish_single_user_writer(writer);
+      count += 1;
+    }
+    debug!(
+      "Re-announced {count} local endpoints ({} re-announces left)",
+      self.endpoint_reannounces_left
+    );
   }
 
   pub fn discovery_event_loop(&mut self) {
@@ -899,6 +966,9 @@ impl Discovery {
                     DiscoveryTimerEvent::CachedSecureMessageResend,
                   );
                 }
+                DiscoveryTimerEvent::ReannounceLocalEndpoints => {
+                  self.reannounce_local_endpoints();
+                }
               }
             }
           }
@@ -1086,6 +1156,7 @@ impl Discovery {
           StdDuration::from_millis(10),
           DiscoveryTimerEvent::SendParticipantInfo { reschedule: false },
         );
+        self.schedule_endpoint_reannounce();
       }
 
       // This may be a rediscovery of a previously seen participant that

@@ -552,6 +552,22 @@ impl RealtimeFlight {
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| anyhow!("no '{key}' in the plant's report:\n{}", self.plant_report))
     }
+
+    /// A figure of the plant's latency line for the answers after the start-up
+    /// (`"p99 "`, or `"from t = "` for when the start-up ended, s).
+    fn figure_after_startup(&self, key: &str) -> anyhow::Result<f64> {
+        self.plant_report
+            .lines()
+            .find(|l| l.contains("latency after the start-up"))
+            .and_then(|line| field_after(line, key))
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| {
+                anyhow!(
+                    "no '{key}' in the plant's latency after the start-up:\n{}",
+                    self.plant_report
+                )
+            })
+    }
 }
 
 fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
@@ -655,10 +671,10 @@ fn security(
     let secured_bin_dir = secured_bin_dir.unwrap_or_else(|| plain.bin_dir.join("secured"));
     let secured = NodeSet::secured(&secured_bin_dir, keystore)?;
     println!(
-        "| repeat | lock-step off (steps/s) | on | ratio | real-time latency p50 off / on (us) | p99 off / on (us) | max off / on (us) | missed periods off / on | plant's failsafe steps off / on | controller CPU off / on (% of a core) | plant CPU off / on |"
+        "| repeat | lock-step off (steps/s) | on | ratio | real-time latency p50 off / on (us) | p99 off / on (us) | max off / on (us) | start-up ends off / on (s) | p99 after it off / on (us) | max after it off / on (us) | missed periods off / on | plant's failsafe steps off / on | controller CPU off / on (% of a core) | plant CPU off / on |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    let (mut rate_ratios, mut p99_ratios) = (Vec::new(), Vec::new());
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let (mut rate_ratios, mut p99_ratios, mut loop_p99_ratios) = (Vec::new(), Vec::new(), Vec::new());
     for i in 0..repeats {
         let base = domain_base + 4 * i as u16;
         let lockstep_off = lockstep_report(&plain, duration_s, base, &[])?;
@@ -676,11 +692,19 @@ fn security(
             |key: &str| -> anyhow::Result<(f64, f64)> { Ok((realtime_off.figure(key)?, realtime_on.figure(key)?)) };
         let (p50, p99, max, missed) = (both("p50 ")?, both("p99 ")?, both("max ")?, both("missed periods ")?);
         let failsafe = both("failsafe steps ")?;
+        let after = |key: &str| -> anyhow::Result<(f64, f64)> {
+            Ok((
+                realtime_off.figure_after_startup(key)?,
+                realtime_on.figure_after_startup(key)?,
+            ))
+        };
+        let (startup_end, loop_p99, loop_max) = (after("from t = ")?, after("p99 ")?, after("max ")?);
         rate_ratios.push(rate_on / rate_off);
         p99_ratios.push(p99.1 / p99.0);
+        loop_p99_ratios.push(loop_p99.1 / loop_p99.0);
         let (controller, plant) = (RealtimeFlight::CONTROLLER, RealtimeFlight::PLANT);
         println!(
-            "| {} | {rate_off:.0} | {rate_on:.0} | {:.2} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.1} / {:.1} | {:.1} / {:.1} |",
+            "| {} | {rate_off:.0} | {rate_on:.0} | {:.2} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.3} / {:.3} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.1} / {:.1} | {:.1} / {:.1} |",
             i + 1,
             rate_on / rate_off,
             p50.0,
@@ -689,6 +713,12 @@ fn security(
             p99.1,
             max.0,
             max.1,
+            startup_end.0,
+            startup_end.1,
+            loop_p99.0,
+            loop_p99.1,
+            loop_max.0,
+            loop_max.1,
             missed.0,
             missed.1,
             failsafe.0,
@@ -700,10 +730,11 @@ fn security(
         );
     }
     println!(
-        "\n{duration_s} s of simulated flight per run; median ratio on/off: lock-step rate {:.2}, real-time p99 latency {:.2}; \
+        "\n{duration_s} s of simulated flight per run; median ratio on/off: lock-step rate {:.2}, real-time p99 latency {:.2}, after the start-up {:.2}; \
          secured: {} with the keystore {}; lock-step figures identical in every repeat",
         median(&rate_ratios),
         median(&p99_ratios),
+        median(&loop_p99_ratios),
         secured_bin_dir.display(),
         keystore.display()
     );

@@ -177,19 +177,26 @@ impl Failsafe {
     }
 }
 
-/// Odometry-to-command latency, recorded with bounded memory.
+/// Odometry-to-command latency, recorded with bounded memory: over the whole
+/// flight, and once the start-up is over (see [`FlightSummary::startup_end_s`]).
 struct Latency {
     published_at: BTreeMap<(i32, u32), Instant>,
     histogram: hdrhistogram::Histogram<u64>,
+    after_startup: hdrhistogram::Histogram<u64>,
+}
+
+/// 1 us to 1000 s at 3 significant figures: a few tens of kilobytes.
+fn latency_histogram() -> hdrhistogram::Histogram<u64> {
+    hdrhistogram::Histogram::new_with_bounds(1, 1_000_000_000, 3)
+        .expect("constant bounds: low >= 1, high >= 2 low, 3 significant figures")
 }
 
 impl Latency {
     fn new() -> Self {
         Self {
             published_at: BTreeMap::new(),
-            // 1 us to 1000 s at 3 significant figures: a few tens of kilobytes.
-            histogram: hdrhistogram::Histogram::new_with_bounds(1, 1_000_000_000, 3)
-                .expect("constant bounds: low >= 1, high >= 2 low, 3 significant figures"),
+            histogram: latency_histogram(),
+            after_startup: latency_histogram(),
         }
     }
 
@@ -200,11 +207,15 @@ impl Latency {
         }
     }
 
-    fn answered(&mut self, stamp: Time, now: Instant) {
+    fn answered(&mut self, stamp: Time, now: Instant, startup_over: bool) {
         let key = stamp_key(&stamp);
         if let Some(sent) = self.published_at.remove(&key) {
             let us = now.saturating_duration_since(sent).as_micros().max(1);
-            self.histogram.saturating_record(u64::try_from(us).unwrap_or(u64::MAX));
+            let us = u64::try_from(us).unwrap_or(u64::MAX);
+            self.histogram.saturating_record(us);
+            if startup_over {
+                self.after_startup.saturating_record(us);
+            }
             // Odometry that was never answered: real time moved on.
             self.published_at = self.published_at.split_off(&key);
         }
@@ -257,6 +268,14 @@ pub struct FlightSummary {
     pub stale_command_steps: usize,
     /// Odometry-to-command latency.
     pub latency: Option<LatencyFigures>,
+    /// Simulated time at which the start-up ended, s: real time, when the
+    /// plant first handed the vehicle from its own hold to the controller;
+    /// lock-step, at the first step flown. Before it, latency is mostly
+    /// discovery and (secured) the key exchange: seconds, not the loop's.
+    pub startup_end_s: Option<f64>,
+    /// Odometry-to-command latency of the answers after [`Self::startup_end_s`]
+    /// (the loop's own; later failsafe episodes included).
+    pub latency_after_startup: Option<LatencyFigures>,
     /// The state at the end.
     pub final_state: VehicleState,
 }
@@ -281,6 +300,8 @@ pub struct PlantCore {
     /// Recorded steps the node has not taken yet (for its CSV).
     finished: Vec<Sample>,
     latency: Latency,
+    /// See [`FlightSummary::startup_end_s`].
+    startup_end_s: Option<f64>,
     diverged: bool,
     rejected_commands: u64,
     rejected_command_notices: Throttle,
@@ -347,6 +368,7 @@ impl PlantCore {
             references: BTreeMap::new(),
             finished: Vec::new(),
             latency: Latency::new(),
+            startup_end_s: None,
             diverged: false,
             rejected_commands: 0,
             rejected_command_notices: Throttle::default(),
@@ -502,7 +524,8 @@ impl PlantCore {
     /// [`Self::on_command_from`]). In lock-step a command for the current stamp
     /// flies the step at once.
     pub fn on_command(&mut self, command: &RotorCommand, now: Instant) -> (CommandOutcome, Vec<Notice>) {
-        self.latency.answered(command.header.stamp, now);
+        self.latency
+            .answered(command.header.stamp, now, self.startup_end_s.is_some());
         let thrusts = match rotor_thrusts_from_command(command, self.max_thrust_n) {
             Ok(t) => t,
             Err(e) => {
@@ -532,6 +555,7 @@ impl PlantCore {
                     }
                     notices.extend(self.fly(&actuation));
                 }
+                self.startup_end_s.get_or_insert(self.t_s());
                 (CommandOutcome::Stepped, notices)
             }
             Timing::LockStep => (CommandOutcome::Stale, Vec::new()),
@@ -640,6 +664,7 @@ impl PlantCore {
             Some(actuation) if !self.failsafe.active || steady => {
                 if self.failsafe.active {
                     self.failsafe.release();
+                    self.startup_end_s.get_or_insert(t);
                     notices.push(notice!(
                         Info,
                         "commands are back at t = {t:.3} s (fresh for {} s): failsafe released",
@@ -719,12 +744,14 @@ impl PlantCore {
             self.finished.push(sample);
         }
         let steps = self.flight.step_index();
-        let latency = (!self.latency.histogram.is_empty()).then(|| LatencyFigures {
-            answers: self.latency.histogram.len(),
-            p50_us: self.latency.histogram.value_at_quantile(0.5),
-            p99_us: self.latency.histogram.value_at_quantile(0.99),
-            max_us: self.latency.histogram.max(),
-        });
+        let figures = |h: &hdrhistogram::Histogram<u64>| {
+            (!h.is_empty()).then(|| LatencyFigures {
+                answers: h.len(),
+                p50_us: h.value_at_quantile(0.5),
+                p99_us: h.value_at_quantile(0.99),
+                max_us: h.max(),
+            })
+        };
         FlightSummary {
             metrics: self.recorder.finish(steps, self.diverged),
             steps,
@@ -738,7 +765,9 @@ impl PlantCore {
             periods: self.periods,
             late_periods: self.late_periods,
             duplicate_commands: self.duplicate_commands,
-            latency,
+            latency: figures(&self.latency.histogram),
+            startup_end_s: self.startup_end_s,
+            latency_after_startup: figures(&self.latency.after_startup),
             final_state: *self.flight.state(),
         }
     }
@@ -905,6 +934,14 @@ mod tests {
         assert!(largest <= 1e-12, "largest position difference {largest} m");
         assert!((summary.metrics.rmse_m - in_process.metrics.rmse_m).abs() <= 1e-12);
         assert_eq!(summary.steps_without_reference, 0);
+        // Lock-step's start-up is the answer of step 0 (discovery): every later one counts.
+        let startup_end_s = summary.startup_end_s.expect("stepped");
+        assert!((startup_end_s - scenario.dt_s).abs() < 1e-12, "{startup_end_s}");
+        let (all, after) = (
+            summary.latency.expect("answered"),
+            summary.latency_after_startup.expect("answered"),
+        );
+        assert_eq!((all.answers, after.answers), (30_000, 29_999));
     }
 
     #[test]
@@ -1063,6 +1100,39 @@ mod tests {
         // The two missed and the 200 taken 150 us late.
         assert_eq!(summary.late_periods, 202);
         assert_eq!(summary.stale_command_steps, 0);
+    }
+
+    #[test]
+    fn the_latency_after_the_start_up_leaves_out_the_answers_the_start_up_hold_waited_for() {
+        let mut plant = PlantCore::new(config(Timing::RealTime, 1.0)).expect("valid");
+        let t0 = Instant::now();
+        for k in 0..300 {
+            let sent = t0 + Duration::from_millis(k);
+            plant.odometry_sent(sent);
+            // Slow answers while the plant holds the vehicle (discovery, a key
+            // exchange still going on), fast ones once it has handed it over.
+            let delay = if plant.failsafe_active() {
+                Duration::from_millis(40)
+            } else {
+                Duration::from_micros(200)
+            };
+            plant.on_command(&hover_command(&plant, plant.stamp()), sent + delay);
+            plant.on_periods(1, Duration::ZERO);
+        }
+        assert!(!plant.failsafe_active());
+        let summary = plant.finish();
+        // Released after 0.1 s of fresh commands (the hold's 101 answers, from t = 0 to 0.1 s).
+        let startup_end_s = summary.startup_end_s.expect("released");
+        assert!((startup_end_s - 0.1).abs() < 1e-9, "{startup_end_s}");
+        let all = summary.latency.expect("answered");
+        assert_eq!((all.answers, all.p50_us), (300, 200));
+        // 40 ms at the histogram's 3 significant figures (its bucket's top: 40,031 us).
+        assert!((40_000..40_100).contains(&all.p99_us), "{all:?}");
+        let after = summary.latency_after_startup.expect("answered");
+        assert_eq!(
+            (after.answers, after.p50_us, after.p99_us, after.max_us),
+            (199, 200, 200, 200)
+        );
     }
 
     #[test]

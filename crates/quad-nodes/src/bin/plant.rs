@@ -667,6 +667,15 @@ fn report(
             l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
         );
     }
+    // The loop's own latency: before the start-up ends, answers wait for
+    // discovery (and, secured, the key exchange), seconds that can make the p99.
+    if let (Some(l), Some(from_s)) = (summary.latency_after_startup, summary.startup_end_s) {
+        println!(
+            "plant: odometry-to-command latency after the start-up (from t = {from_s:.3} s) over {} answers: \
+             p50 {} us, p99 {} us, max {} us",
+            l.answers, l.p50_us, l.p99_us, l.max_us
+        );
+    }
     if core.timing() == Timing::RealTime {
         println!(
             "plant: periods late by more than {} us: {} of {}",
@@ -702,6 +711,9 @@ fn report(
             "periods": summary.periods,
             "periods_late_over_100us": summary.late_periods,
             "wall_time_s": run.wall_time_s,
+            "latency_us": summary.latency,
+            "startup_end_s": summary.startup_end_s,
+            "latency_after_startup_us": summary.latency_after_startup,
             "delivery": {
                 "dropped_odometry": outlets.odom.dropped,
                 "odometry_writer_replacements": outlets.odom.replacements,

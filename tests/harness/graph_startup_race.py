@@ -40,11 +40,9 @@ def watch(domain: int, settle_s: float, window_s: float, out) -> None:
     rclpy.init()
     node = rclpy.create_node("graph_startup_race")
     time.sleep(settle_s)
-    procs = [subprocess.Popen([str(BIN / NODES[0])], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-             subprocess.Popen([str(BIN / NODES[1])], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-             subprocess.Popen([str(BIN / NODES[2]), "--ros-args", "-p", "timing_mode:=realtime", "-p",
-                               "duration_s:=600.0"], cwd=REPO, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+    args = {"plant": ["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=600.0"]}
+    procs = [subprocess.Popen([str(BIN / name), *args.get(name, [])], cwd=REPO, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for name in NODES]
     started = time.monotonic()
     seen: dict[str, float] = {}
     try:

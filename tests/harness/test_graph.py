@@ -9,13 +9,17 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 COMMAND = "quadrotor_msgs/msg/RotorCommand"
 REFERENCE = "quadrotor_msgs/msg/TrajectoryReference"
 STATUS = "quadrotor_msgs/msg/ControllerStatus"
+LOG = "rcl_interfaces/msg/Log"
 
+# Each node's /rosout writer too, its first endpoint: the one Fast DDS lost most
+# often when the nodes start beside rclpy (docs/nodes.md, "Known issues"), until
+# the rustdds patch announced the endpoints again after start-up.
 EXPECTED = {
-    "plant": {"pub": {"/odom": ODOM, "/clock": CLOCK},
+    "plant": {"pub": {"/odom": ODOM, "/clock": CLOCK, "/rosout": LOG},
               "sub": {"/command": COMMAND, "/reference": REFERENCE}},
-    "controller": {"pub": {"/command": COMMAND, "/status": STATUS},
+    "controller": {"pub": {"/command": COMMAND, "/status": STATUS, "/rosout": LOG},
                    "sub": {"/odom": ODOM, "/reference": REFERENCE}},
-    "reference": {"pub": {"/reference": REFERENCE},
+    "reference": {"pub": {"/reference": REFERENCE, "/rosout": LOG},
                   "sub": {"/clock": CLOCK}},
 }
 
@@ -51,13 +55,6 @@ def test_the_graph_shows_the_nodes_their_topics_and_the_parameter_services(ros, 
             for topic, msg_type in expected[kind].items():
                 types = shown[name][kind][topic]
                 assert types == {msg_type}, f"{name} {kind} {topic}: {types}"
-    # Each node's /rosout writer, its first endpoint: the one Fast DDS lost most
-    # often when the nodes start beside rclpy (docs/nodes.md, "Known issues"),
-    # until the rustdds patch announced the endpoints again after start-up.
-    rosout = {name: ros.wait_for_endpoints(name, "/", {"pub": {"/rosout": "rcl_interfaces/msg/Log"}}, timeout=15.0)
-              for name in EXPECTED}
-    for name, endpoints in rosout.items():
-        assert endpoints["pub"]["/rosout"] == {"rcl_interfaces/msg/Log"}, (name, endpoints["pub"])
 
     # Nothing else publishes our topics, and every type on them is the documented one.
     topics = dict(ros.node.get_topic_names_and_types())

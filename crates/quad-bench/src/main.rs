@@ -546,27 +546,16 @@ impl RealtimeFlight {
     const CONTROLLER: usize = 1;
     const PLANT: usize = 2;
 
-    /// A figure of the plant's report that follows `key` (e.g. `"p99 "`).
-    fn figure(&self, key: &str) -> anyhow::Result<f64> {
-        field_after(&self.plant_report, key)
+    /// A figure of the plant's report that follows `key` (e.g. `"p99 "`): its
+    /// first, or with `line` its first in the first line containing `line`.
+    fn figure_in(&self, line: Option<&str>, key: &str) -> anyhow::Result<f64> {
+        let text = match line {
+            Some(marker) => self.plant_report.lines().find(|l| l.contains(marker)),
+            None => Some(self.plant_report.as_str()),
+        };
+        text.and_then(|t| field_after(t, key))
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| anyhow!("no '{key}' in the plant's report:\n{}", self.plant_report))
-    }
-
-    /// A figure of the plant's latency line for the answers after the start-up
-    /// (`"p99 "`, or `"from t = "` for when the start-up ended, s).
-    fn figure_after_startup(&self, key: &str) -> anyhow::Result<f64> {
-        self.plant_report
-            .lines()
-            .find(|l| l.contains("latency after the start-up"))
-            .and_then(|line| field_after(line, key))
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| {
-                anyhow!(
-                    "no '{key}' in the plant's latency after the start-up:\n{}",
-                    self.plant_report
-                )
-            })
     }
 }
 
@@ -688,16 +677,14 @@ fn security(
         let (rate_off, rate_on) = (closed_loop_rate(&lockstep_off)?, closed_loop_rate(&lockstep_on)?);
         let realtime_off = realtime_flight(&plain, duration_s, base + 2, 0)?;
         let realtime_on = realtime_flight(&secured, duration_s, base + 3, 0)?;
-        let both =
-            |key: &str| -> anyhow::Result<(f64, f64)> { Ok((realtime_off.figure(key)?, realtime_on.figure(key)?)) };
+        let figures = |line: Option<&str>, key: &str| -> anyhow::Result<(f64, f64)> {
+            Ok((realtime_off.figure_in(line, key)?, realtime_on.figure_in(line, key)?))
+        };
+        let both = |key: &str| figures(None, key);
         let (p50, p99, max, missed) = (both("p50 ")?, both("p99 ")?, both("max ")?, both("missed periods ")?);
         let failsafe = both("failsafe steps ")?;
-        let after = |key: &str| -> anyhow::Result<(f64, f64)> {
-            Ok((
-                realtime_off.figure_after_startup(key)?,
-                realtime_on.figure_after_startup(key)?,
-            ))
-        };
+        // The plant's line for the answers after the start-up (`from t = `: when it ended, s).
+        let after = |key: &str| figures(Some("latency after the start-up"), key);
         let (startup_end, loop_p99, loop_max) = (after("from t = ")?, after("p99 ")?, after("max ")?);
         rate_ratios.push(rate_on / rate_off);
         p99_ratios.push(p99.1 / p99.0);

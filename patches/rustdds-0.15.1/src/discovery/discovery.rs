@@ -747,16 +747,7 @@ impl Discovery {
   fn reannounce_local_endpoints(&mut self) {
     self.endpoint_reannounce_scheduled = false;
     self.endpoint_reannounces_left = self.endpoint_reannounces_left.saturating_sub(1);
-    let db = discovery_db_read(&self.discovery_db);
-    let mut count = 0;
-    for reader in db.get_all_local_topic_readers() {
-      self.sedp_publish_single_user_reader(reader);
-      count += 1;
-    }
-    for writer in db.get_all_local_topic_writers() {
-      self.sedp_publish_single_user_writer(writer);
-      count += 1;
-    }
+    let count = self.sedp_publish_all_local_endpoints();
     debug!(
       "Re-announced {count} local endpoints ({} re-announces left)",
       self.endpoint_reannounces_left
@@ -775,14 +766,7 @@ impl Discovery {
     // but better make sure.
     // TODO: Check if there can acually be any. If not, then this code is
     // unnecessary.
-    let db = discovery_db_read(&self.discovery_db);
-    for reader in db.get_all_local_topic_readers() {
-      self.sedp_publish_single_user_reader(reader);
-    }
-    for writer in db.get_all_local_topic_writers() {
-      self.sedp_publish_single_user_writer(writer);
-    }
-    drop(db);
+    self.sedp_publish_all_local_endpoints();
 
     if self.discovery_started_sender.send(Ok(())).is_err() {
       error!("Discovery start notification send failed: main thread receiver dropped");
@@ -1848,6 +1832,21 @@ impl Discovery {
 
   pub fn topic_cleanup(&self) {
     discovery_db_write(&self.discovery_db).topic_cleanup();
+  }
+
+  /// Publishes every local user reader and writer to SEDP; returns how many.
+  fn sedp_publish_all_local_endpoints(&self) -> usize {
+    let db = discovery_db_read(&self.discovery_db);
+    let mut count = 0;
+    for reader in db.get_all_local_topic_readers() {
+      self.sedp_publish_single_user_reader(reader);
+      count += 1;
+    }
+    for writer in db.get_all_local_topic_writers() {
+      self.sedp_publish_single_user_writer(writer);
+      count += 1;
+    }
+    count
   }
 
   fn sedp_publish_single_user_reader(&self, reader_data: &DiscoveredReaderData) {

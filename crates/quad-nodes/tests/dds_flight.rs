@@ -1084,7 +1084,6 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
 /// reader, as the plant does for a silent reader of odometry, left the
 /// controller without references: 1.28 m RMSE.)
 #[test]
-#[ignore = "flaky (failed 3 of 10 runs, 2026-12-20/21): references sent on a replaced writer before rustdds matched it with the plant's reader are GAPped to it; a transient-local writer passed 7 of 7 but a restarted controller then flew 0.25 to 0.46 m off (harness); run with --ignored"]
 fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     let kind = ControllerKind::IntegralBackstepping;
     let mut nodes = Nodes::new();

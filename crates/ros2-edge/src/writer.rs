@@ -50,6 +50,10 @@ pub enum WhenRefused {
     },
 }
 
+/// How long a lossless stream's replacement writer waits for its matches
+/// ([`ResilientPublisher::replace_and_rematch`]); they take milliseconds.
+pub const REMATCH_WAIT: Duration = Duration::from_secs(2);
+
 /// Wall time between two "samples refused" warnings on /rosout.
 const WARNING_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -124,7 +128,13 @@ impl<M: Serialize> ResilientPublisher<M> {
             }
             self.warn_refused(node, dropping);
             if since.elapsed() >= replace_after {
-                self.replace(node, since.elapsed())?;
+                if dropping {
+                    // Real time: the loop must not wait for the new writer's
+                    // matches; what it writes before them is lost to those readers.
+                    self.replace(node, since.elapsed())?;
+                } else {
+                    self.replace_and_rematch(node, since.elapsed(), REMATCH_WAIT)?;
+                }
             }
             if dropping {
                 return Ok(());
@@ -184,10 +194,58 @@ impl<M: Serialize> ResilientPublisher<M> {
         crate::log!(node, LogLevel::Warn, &message);
     }
 
+    /// [`Self::replace`], then waits, at most `max_wait`, until the new writer
+    /// is matched with as many readers as the old one was: `true` if it is.
+    ///
+    /// Why: rustdds's volatile writer GAPs to a reader everything it wrote
+    /// before it matched that reader (`set_pending_gap_up_to` in
+    /// `Writer::matched_reader_update`), and the match of a new writer with the
+    /// readers its participant already knows is an event of the DDS thread, a
+    /// moment after the writer exists. A sample written in that moment is lost
+    /// to every reader, the live ones too, so a lossless stream (lock-step
+    /// references and odometry) waits for the matches before writing again.
+    /// Seen as a lock-step controller missing the references written right
+    /// after the reference node replaced its writer (3 of 10 runs of
+    /// `a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law`).
+    /// The stopped reader is matched too (its participant still knows it), so
+    /// the count is reached without it acknowledging anything.
+    pub fn replace_and_rematch(
+        &mut self,
+        node: &mut Node,
+        refused_for: Duration,
+        max_wait: Duration,
+    ) -> anyhow::Result<bool> {
+        let matched_before = self.publisher.get_subscription_count(node);
+        self.replace(node, refused_for)?;
+        let started = Instant::now();
+        loop {
+            let matched = self.publisher.get_subscription_count(node);
+            if matched >= matched_before {
+                return Ok(true);
+            }
+            if started.elapsed() >= max_wait {
+                let what = self.what;
+                crate::log!(
+                    node,
+                    LogLevel::Warn,
+                    &format!(
+                        "{what}: the new writer is matched with {matched} of the old one's {matched_before} readers \
+                         after {:.2} s: writing on (a reader matched later loses what comes before)",
+                        max_wait.as_secs_f64()
+                    ),
+                );
+                return Ok(false);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
     /// Drops the DDS writer and makes a new one on the same topic with the same
     /// QoS: its window is empty, and only a reader that stays silent fills it
     /// again. What the old writer held unacknowledged is lost to the silent
-    /// reader (the live ones had it).
+    /// reader (the live ones had it). The new writer's first samples are lost
+    /// to readers it is not matched with yet: [`Self::replace_and_rematch`]
+    /// waits for them.
     pub fn replace(&mut self, node: &mut Node, refused_for: Duration) -> anyhow::Result<()> {
         let fresh = node
             .create_publisher::<M>(&self.topic, Some(self.qos.clone()))

@@ -41,7 +41,7 @@ use quad_nodes::{declarations, scenario_from_setup, usage, LOCKSTEP_DEAD_READER,
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::writer::{ResilientPublisher, WhenRefused};
+use ros2_edge::writer::{ResilientPublisher, WhenRefused, REMATCH_WAIT};
 use ros2_edge::{log, qos, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "reference: publishes the scenario's trajectory, driven by /clock";
@@ -274,7 +274,8 @@ impl HeldBack {
                         // Held back (a new writer refusing too waits for the next try).
                         return Ok(());
                     }
-                    writer.replace(node, refused_for)?;
+                    // Lock-step needs every reference: wait for the new writer's matches.
+                    writer.replace_and_rematch(node, refused_for, REMATCH_WAIT)?;
                     replaced = true;
                 }
             }

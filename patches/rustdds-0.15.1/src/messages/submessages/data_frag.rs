@@ -8,6 +8,7 @@ use bytes::Bytes;
 
 use crate::{
   messages::submessages::{elements::parameter_list::ParameterList, submessages::*},
+  serialization::{padding_needed_for_alignment_4, round_up_to_4},
   structure::{
     guid::EntityId,
     sequence_number::{FragmentNumber, SequenceNumber},
@@ -77,7 +78,9 @@ impl DataFrag {
   // This is compatible with the definition of the definition of
   // "octetsToNextHeader" field in RTPS spec v2.5 Section "9.4.5.1 Submessage
   // Header".
+  /// With the padding that aligns the submessage to 4 bytes (see `write_to`).
   pub fn len_serialized(&self) -> usize {
+    round_up_to_4(
     2 + // extraFlags (unused in RTPS v2.5)
     2 + // octetsToInlineSos
     4 + // readerId
@@ -88,7 +91,8 @@ impl DataFrag {
     2 + // fragmentSize
     4 + // sampleSize
     self.inline_qos.as_ref().map(|q| q.len_serialized() ).unwrap_or(0) + // QoS ParameterList
-    self.serialized_payload.len()
+    self.serialized_payload.len(),
+    )
   }
 
   /// Spec talks about (expected) total number of fragments.
@@ -310,6 +314,17 @@ impl<C: Context> Writable<C> for DataFrag {
       writer.write_value(inline_qos)?;
     }
     writer.write_bytes(&self.serialized_payload)?;
+    // Every submessage is aligned to 4 bytes (RTPS v2.5 9.4.1), as DATA's is
+    // (`Data::write_to`). The last fragment of a sample whose size is not a
+    // multiple of 4 left the submessage unaligned, and Cyclone DDS 0.10 drops
+    // such a submessage as malformed (`octetsToNextHeader % 4 != 0`): it never
+    // completed a fragmented sample from rustdds, the DDS Security handshake
+    // reply among them. Receivers take the fragments' lengths from
+    // `fragmentSize` and `sampleSize`, so the padding is ignored (rustdds's
+    // own `FragmentAssembler` too).
+    for _ in 0..padding_needed_for_alignment_4(self.serialized_payload.len()) {
+      writer.write_u8(0)?;
+    }
     Ok(())
   }
 }
@@ -337,6 +352,31 @@ mod tests {
     df.write_to_stream_with_ctx(Endianness::LittleEndian, &mut buf)
       .expect("serialize DataFrag body");
     Bytes::from(buf)
+  }
+
+  // The last fragment of a sample whose size is not a multiple of 4 (4639
+  // bytes in 256-byte fragments: the DDS Security handshake reply that Cyclone
+  // DDS dropped) is padded to a 4-byte boundary, and what was sent reads back.
+  #[test]
+  fn an_unaligned_last_fragment_is_padded_to_4_bytes_and_reads_back() {
+    let payload: Vec<u8> = (0..799u32).map(|i| (i % 251) as u8).collect();
+    let df = DataFrag {
+      writer_sn: SequenceNumber::new(1),
+      fragment_starting_num: FragmentNumber::new(16),
+      fragments_in_submessage: 4,
+      fragment_size: 256,
+      data_size: 4639,
+      serialized_payload: Bytes::from(payload.clone()),
+      ..Default::default()
+    };
+    let bytes = serialize_body(&df);
+    assert_eq!(bytes.len() % 4, 0);
+    assert_eq!(bytes.len(), df.len_serialized());
+    assert_eq!(bytes.len(), 32 + 800);
+    let read = DataFrag::deserialize(&bytes, BitFlags::<DATAFRAG_Flags>::from_flag(DATAFRAG_Flags::Endianness))
+      .expect("a padded last fragment is valid");
+    assert_eq!(&read.serialized_payload[..799], &payload[..]);
+    assert_eq!(read.fragment_starting_num, FragmentNumber::new(16));
   }
 
   #[test]

@@ -303,11 +303,25 @@ pub const ECDH_KAGREE_ALGO_NAME: &str = "ECDH+prime256v1-CEUM";
 pub const RSA_SIGNATURE_ALGO_NAME: &[u8] = b"RSASSA-PSS-SHA256";
 pub const ECDSA_SIGNATURE_ALGO_NAME: &[u8] = b"ECDSA-SHA256";
 
+/// Whether an algorithm identifier received in a handshake token names
+/// `expected`. The identifiers are binary properties, and Cyclone DDS sends
+/// them with their C string's terminating NUL ("ECDH+prime256v1-CEUM\0",
+/// `DDS_Security_BinaryProperty_set_by_string` in 0.10.2), while rustdds
+/// sends them without; one trailing NUL is therefore allowed, as Cyclone
+/// allows it (`str_octseq_equal`). rustdds 0.15.1 compared the bytes exactly
+/// and refused every handshake request from Cyclone DDS ("Unexpected
+/// c_kagree_algo in handshake request").
+pub(crate) fn algo_name_is(received: &[u8], expected: &[u8]) -> bool {
+  received == expected || received.strip_suffix(&[0]) == Some(expected)
+}
+
 // Recognize standard string constatns and convert to
 // corresponging algorithm identifiers in ring library.
 pub(crate) fn parse_signature_algo_name_to_ring(
   algo_name: &[u8],
 ) -> SecurityResult<&'static dyn ring::signature::VerificationAlgorithm> {
+  // One trailing NUL allowed: see `algo_name_is`.
+  let algo_name = algo_name.strip_suffix(&[0]).unwrap_or(algo_name);
   match algo_name {
     RSA_SIGNATURE_ALGO_NAME => Ok(&ring::signature::RSA_PSS_2048_8192_SHA256),
     ECDSA_SIGNATURE_ALGO_NAME => Ok(&ring::signature::ECDSA_P256_SHA256_ASN1),
@@ -423,9 +437,10 @@ impl BuiltinHandshakeMessageToken {
       .challenge2
       .ok_or_else(|| create_security_error_and_log!("challenge2 not found"))
       .and_then(|b| Challenge::try_from(b.as_ref()))?;
-    let dh1 = self
-      .dh1
-      .ok_or_else(|| create_security_error_and_log!("dh1 not found"))?;
+    // dh1 is optional in the reply (DDS Security 1.1 Table 50): the initiator
+    // has its own. Cyclone DDS 0.10 leaves it out; rustdds 0.15.1 required it
+    // and failed every handshake it initiated with a Cyclone DDS participant.
+    let dh1 = self.dh1;
     let dh2 = self
       .dh2
       .ok_or_else(|| create_security_error_and_log!("dh2 not found"))?;
@@ -468,12 +483,13 @@ impl BuiltinHandshakeMessageToken {
       .challenge2
       .ok_or_else(|| create_security_error_and_log!("challenge2 not found"))
       .and_then(|b| Challenge::try_from(b.as_ref()))?;
-    let dh1 = self
-      .dh1
-      .ok_or_else(|| create_security_error_and_log!("dh1 not found"))?;
-    let dh2 = self
-      .dh2
-      .ok_or_else(|| create_security_error_and_log!("dh2 not found"))?;
+    // dh1 and dh2 are optional in the final message (DDS Security 1.1 Table
+    // 52, like hash_c1 and hash_c2): the replier has both from the request and
+    // its reply, and the signature covers them. Cyclone DDS 0.10 leaves them
+    // out; rustdds 0.15.1 required them and failed every handshake that a
+    // Cyclone DDS participant initiated ("dh1 not found").
+    let dh1 = self.dh1;
+    let dh2 = self.dh2;
     let signature = self
       .signature
       .ok_or_else(|| create_security_error_and_log!("signature not found"))?;
@@ -515,7 +531,8 @@ pub(in crate::security) struct HandshakeReply {
   pub hash_c2: Option<Sha256>,
   pub challenge1: Challenge,
   pub challenge2: Challenge,
-  pub dh1: Bytes,
+  /// Optional (Table 50): when present, it must be the initiator's own.
+  pub dh1: Option<Bytes>,
   pub dh2: Bytes,
   pub signature: Bytes,
 }
@@ -526,8 +543,10 @@ pub(in crate::security) struct HandshakeFinal {
   pub hash_c2: Option<Sha256>,
   pub challenge1: Challenge,
   pub challenge2: Challenge,
-  pub dh1: Bytes,
-  pub dh2: Bytes,
+  /// Optional (Table 52): when present, it must match.
+  pub dh1: Option<Bytes>,
+  /// Optional (Table 52): when present, it must match.
+  pub dh2: Option<Bytes>,
   pub signature: Bytes,
 }
 
@@ -686,5 +705,59 @@ impl From<BuiltinAuthenticatedPeerCredentialToken> for AuthenticatedPeerCredenti
           true,
         );
     AuthenticatedPeerCredentialToken::from(dh_builder.build())
+  }
+}
+
+#[cfg(test)]
+mod tests {
+  use super::*;
+
+  // Cyclone DDS sends algorithm identifiers with their C string's NUL.
+  #[test]
+  fn an_algorithm_identifier_may_end_in_one_nul() {
+    let name = ECDH_KAGREE_ALGO_NAME.as_bytes();
+    assert!(algo_name_is(name, name));
+    assert!(algo_name_is(b"ECDH+prime256v1-CEUM\0", name));
+    assert!(!algo_name_is(b"ECDH+prime256v1-CEUM\0\0", name));
+    assert!(!algo_name_is(b"ECDH+prime256v1-CEU\0", name));
+    assert!(!algo_name_is(b"DH+MODP-2048-256", name));
+    assert!(parse_signature_algo_name_to_ring(b"ECDSA-SHA256\0").is_ok());
+    assert!(parse_signature_algo_name_to_ring(b"ECDSA-SHA256\0\0").is_err());
+  }
+
+  fn message(class_id: &'static [u8]) -> BuiltinHandshakeMessageToken {
+    BuiltinHandshakeMessageToken {
+      class_id: Bytes::from_static(class_id),
+      c_id: Some(Bytes::from_static(b"cert")),
+      c_perm: Some(Bytes::from_static(b"perm")),
+      c_pdata: Some(Bytes::from_static(b"pdata")),
+      c_dsign_algo: Some(Bytes::from_static(ECDSA_SIGNATURE_ALGO_NAME)),
+      c_kagree_algo: Some(Bytes::from_static(b"ECDH+prime256v1-CEUM\0")),
+      ocsp_status: None,
+      hash_c1: None,
+      dh1: None,
+      hash_c2: None,
+      dh2: Some(Bytes::from_static(b"dh2")),
+      challenge1: Some(Bytes::from(vec![1u8; 32])),
+      challenge2: Some(Bytes::from(vec![2u8; 32])),
+      signature: Some(Bytes::from_static(b"signature")),
+    }
+  }
+
+  // Cyclone DDS 0.10 leaves the optional dh1 out of its reply and dh1 and dh2
+  // out of its final message (DDS Security 1.1 Tables 50 and 52).
+  #[test]
+  fn a_reply_without_dh1_and_a_final_without_dh1_and_dh2_are_read() {
+    let reply = message(HANDSHAKE_REPLY_CLASS_ID)
+      .extract_reply()
+      .expect("a reply without dh1");
+    assert!(reply.dh1.is_none());
+    let mut final_message = message(HANDSHAKE_FINAL_CLASS_ID);
+    final_message.dh2 = None;
+    let final_message = final_message.extract_final().expect("a final without dh1 and dh2");
+    assert!(final_message.dh1.is_none() && final_message.dh2.is_none());
+    let mut no_signature = message(HANDSHAKE_FINAL_CLASS_ID);
+    no_signature.signature = None;
+    assert!(no_signature.extract_final().is_err());
   }
 }

@@ -290,6 +290,24 @@ impl TryFrom<Vec<CryptoToken>> for KeyMaterial_AES_GCM_GMAC_seq {
 impl TryFrom<KeyMaterial_AES_GCM_GMAC_seq> for Vec<CryptoToken> {
   type Error = SecurityError;
   fn try_from(key_materials: KeyMaterial_AES_GCM_GMAC_seq) -> Result<Self, Self::Error> {
+    // A payload key material that protects nothing (transformation kind NONE:
+    // the endpoint's payload is not protected) is not sent. The second token of
+    // an endpoint is its payload key (DDS Security 1.1 9.5.2.1.2), and Cyclone
+    // DDS 0.10 refuses a token of kind NONE for an endpoint whose submessages
+    // are protected ("set_remote_datawriter_crypto_tokens: Invalid Crypto
+    // token"), so it never took rustdds's keys for the secure discovery
+    // writers. rustdds's own receiver takes one token as the key for both
+    // (`KeyMaterial_AES_GCM_GMAC_seq::select`) and decodes a payload only
+    // when the endpoint's attributes say it is protected.
+    let key_materials = match key_materials {
+      KeyMaterial_AES_GCM_GMAC_seq::Two(key_material, payload_key_material)
+        if payload_key_material.transformation_kind
+          == BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_NONE =>
+      {
+        KeyMaterial_AES_GCM_GMAC_seq::One(key_material)
+      }
+      other => other,
+    };
     Vec::from(key_materials)
       .iter()
       .map(|key_material| CryptoToken::try_from(key_material.clone()))
@@ -381,4 +399,39 @@ impl From<KeyMaterial_AES_GCM_GMAC> for Serializable_KeyMaterial_AES_GCM_GMAC {
 pub(super) enum CommonEncodeKeyMaterials {
   Some(KeyMaterial_AES_GCM_GMAC_seq),
   Volatile(bool), // bool is for use_256_bit_key
+}
+
+#[cfg(test)]
+mod tests {
+  use super::*;
+
+  fn key_material(kind: BuiltinCryptoTransformationKind, key: BuiltinKey) -> KeyMaterial_AES_GCM_GMAC {
+    KeyMaterial_AES_GCM_GMAC {
+      transformation_kind: kind,
+      master_salt: key.clone(),
+      sender_key_id: CryptoTransformKeyId::ZERO,
+      master_sender_key: key,
+      receiver_specific_key_id: CryptoTransformKeyId::ZERO,
+      master_receiver_specific_key: BuiltinKey::None,
+    }
+  }
+
+  // The payload key of an endpoint whose payload is not protected is not sent:
+  // Cyclone DDS refuses the whole token set for it.
+  #[test]
+  fn a_payload_key_material_that_protects_nothing_is_not_sent() {
+    let submessage = key_material(
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM,
+      BuiltinKey::AES256([7; AES256_KEY_LENGTH]),
+    );
+    let none = key_material(
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_NONE,
+      BuiltinKey::None,
+    );
+    let tokens =
+      Vec::<CryptoToken>::try_from(KeyMaterial_AES_GCM_GMAC_seq::Two(submessage.clone(), none)).expect("tokens");
+    assert_eq!(tokens.len(), 1);
+    let both = KeyMaterial_AES_GCM_GMAC_seq::Two(submessage.clone(), submessage);
+    assert_eq!(Vec::<CryptoToken>::try_from(both).expect("tokens").len(), 2);
+  }
 }

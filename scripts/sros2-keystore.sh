@@ -22,7 +22,9 @@
 #       liveliness and data encrypted, RTPS messages signed; discovery: only
 #       discovery and liveliness encrypted, data and messages in the clear
 #       (authentication and access control as with full). Both fly the trio
-#       with the patched rustdds 0.15.1 (docs/security.md).
+#       with the patched rustdds 0.15.1 (docs/security.md). --domains: the
+#       domain ids the governance and permissions cover (default 0-230, as
+#       sros2; Cyclone DDS refuses a governance with ids above 230).
 #   scripts/sros2-keystore.sh enclave KEYSTORE /NAME ROLE [--namespace /NS] [--days N]
 #       one more enclave; ROLE: plant, controller, reference, recorder, operator
 #       (--namespace: the role's relative topics under /NS, e.g. /uav1)
@@ -36,7 +38,9 @@ die() { echo "sros2-keystore.sh: $*" >&2; exit 2; }
 command -v openssl >/dev/null 2>&1 || die "openssl not found (on Debian: apt-get install openssl)"
 
 days=3650
-domains="0-232"
+# sros2's range. Cyclone DDS refuses a governance with a domain above 230
+# ("Can not parse governance file"); the PyPI Fast DDS has no security.
+domains="0-230"
 protection=full
 
 make_ca() {
@@ -223,7 +227,10 @@ case "$cmd" in
     while [[ $# -gt 0 ]]; do
       case "$1" in
         --days) days="$2"; shift 2 ;;
-        --domains) domains="$2"; shift 2 ;;
+        --domains)
+          [[ "${2:-}" =~ ^([0-9]+)-([0-9]+)$ ]] && (( BASH_REMATCH[1] <= BASH_REMATCH[2] && BASH_REMATCH[2] <= 232 )) \
+            || die "--domains ${2:-}: MIN-MAX, 0 <= MIN <= MAX <= 232 (e.g. 0-230)"
+          domains="$2"; shift 2 ;;
         --protection)
           [[ "${2:-}" == full || "${2:-}" == discovery ]] || die "--protection ${2:-}: full or discovery"
           protection="$2"; shift 2 ;;

@@ -47,7 +47,9 @@ def secured_bin_dir(bin_dir) -> Path:
 @pytest.fixture
 def keystore(tmp_path) -> Path:
     path = tmp_path / "keystore"
-    subprocess.run(["bash", str(qh.REPO / "scripts/sros2-keystore.sh"), "create", str(path)],
+    # The harness's domains go up to 232; the tool's default (sros2's) ends at 230.
+    subprocess.run(["bash", str(qh.REPO / "scripts/sros2-keystore.sh"), "create", str(path),
+                    "--domains", "0-232"],
                    check=True, capture_output=True, text=True)
     return path
 

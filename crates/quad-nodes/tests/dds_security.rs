@@ -435,3 +435,120 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
     );
     assert_in_process_figures(flight_s, &stdout, &stderr);
 }
+
+/// The Cyclone DDS peer of `tests/interop/cyclone` (built here with the
+/// system's Cyclone DDS, which `build.sh` installs as root on Debian 12).
+#[cfg(feature = "security")]
+fn cyclone_peer() -> PathBuf {
+    let out = std::env::temp_dir().join(format!("quad-cyclone-peer-{}", std::process::id()));
+    let built = Command::new("bash")
+        .arg(repo_root().join("tests/interop/cyclone/build.sh"))
+        .arg(&out)
+        .output()
+        .expect("bash");
+    assert!(
+        built.status.success(),
+        "tests/interop/cyclone/build.sh failed:\n{}",
+        String::from_utf8_lossy(&built.stderr)
+    );
+    PathBuf::from(String::from_utf8_lossy(&built.stdout).trim())
+}
+
+/// Cyclone DDS's `<Security>` configuration for one enclave of an SROS2
+/// keystore, with the plugins of Debian 12's `libddsc0debian`.
+#[cfg(feature = "security")]
+fn cyclone_security_config(enclave: &Path) -> String {
+    let plugins = "/usr/lib/x86_64-linux-gnu/libddsc0debian";
+    let file = |name: &str| format!("file:{}", enclave.join(name).display());
+    format!(
+        r#"<CycloneDDS xmlns="https://cdds.io/config"><Domain id="any"><Security>
+  <Authentication>
+    <Library path="{plugins}/libdds_security_auth.so" initFunction="init_authentication" finalizeFunction="finalize_authentication"/>
+    <IdentityCA>{}</IdentityCA><IdentityCertificate>{}</IdentityCertificate><PrivateKey>{}</PrivateKey>
+  </Authentication>
+  <AccessControl>
+    <Library path="{plugins}/libdds_security_ac.so" initFunction="init_access_control" finalizeFunction="finalize_access_control"/>
+    <PermissionsCA>{}</PermissionsCA><Governance>{}</Governance><Permissions>{}</Permissions>
+  </AccessControl>
+  <Cryptographic>
+    <Library path="{plugins}/libdds_security_crypto.so" initFunction="init_crypto" finalizeFunction="finalize_crypto"/>
+  </Cryptographic>
+</Security></Domain></CycloneDDS>"#,
+        file("identity_ca.cert.pem"),
+        file("cert.pem"),
+        file("key.pem"),
+        file("permissions_ca.cert.pem"),
+        file("governance.p7s"),
+        file("permissions.p7s"),
+    )
+}
+
+/// Runs the Cyclone DDS peer's `read-clock` for `seconds` with the security
+/// configuration of `enclave`, and returns the /clock samples it decrypted and
+/// the newest clock time, with its output.
+#[cfg(feature = "security")]
+fn cyclone_reads_clock(peer: &Path, enclave: &Path, domain_id: u16, seconds: f64) -> (u64, f64, String) {
+    let config = enclave.join("cyclonedds-security.xml");
+    std::fs::write(&config, cyclone_security_config(enclave)).expect("write the Cyclone DDS configuration");
+    let run = Command::new(peer)
+        .args(["read-clock", &domain_id.to_string(), &seconds.to_string()])
+        .env("CYCLONEDDS_URI", format!("file://{}", config.display()))
+        .output()
+        .expect("run the Cyclone DDS peer");
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    let output = format!("{stdout}{}", String::from_utf8_lossy(&run.stderr));
+    assert!(run.status.success(), "the Cyclone DDS peer failed: {output}");
+    let samples = stdout
+        .split("received ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no sample count in: {output}"));
+    let newest_s = stdout
+        .split("newest t = ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|t| t.parse::<f64>().ok())
+        .unwrap_or_else(|| panic!("no newest clock time in: {output}"));
+    (samples, newest_s, output)
+}
+
+/// Interoperability with another DDS Security implementation: Cyclone DDS
+/// 0.10.2 (Debian 12, with its authentication, access-control and crypto
+/// plugins), given the `/operator` enclave of the keystore, authenticates with
+/// the secured real-time plant, matches its encrypted `/clock` (full
+/// governance: data and submessages encrypted, RTPS messages signed) and
+/// decrypts it; with the same enclave from another CA it gets nothing. Before
+/// five fixes (patches/rustdds-0.15.1/README.md, and the keystore tool's
+/// domain range) no handshake between the two completed.
+#[cfg(feature = "security")]
+#[test]
+fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_clock_and_one_of_another_ca_does_not() {
+    let peer = cyclone_peer();
+    let keystore = Keystore::create("cyclone");
+    let other = Keystore::create("cyclone-other-ca");
+    let mut nodes = Nodes::new();
+    let env = keystore.env("Enforce");
+    spawn_secured(
+        &mut nodes,
+        PLANT,
+        "/plant",
+        &env,
+        &["-p", "timing_mode:=realtime", "-p", "duration_s:=120"],
+    );
+    let (inside, inside_newest_s, inside_out) =
+        cyclone_reads_clock(&peer, &keystore.path().join("enclaves/operator"), nodes.domain_id, 6.0);
+    let (outside, _, outside_out) =
+        cyclone_reads_clock(&peer, &other.path().join("enclaves/operator"), nodes.domain_id, 6.0);
+    nodes.signal(PLANT, 0, "INT");
+    let (plant_out, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(30));
+    let logs = format!("inside: {inside_out}outside: {outside_out}plant:\n{plant_out}{plant_log}");
+    println!("same CA: {}\nother CA: {}", inside_out.trim(), outside_out.trim());
+    // /clock at 100 Hz: 6 s of reading, less the secured start-up.
+    assert!(
+        inside >= 100,
+        "the enrolled Cyclone DDS peer decrypted {inside} /clock samples:\n{logs}"
+    );
+    assert!(inside_newest_s > 1.0, "{logs}");
+    assert_eq!(outside, 0, "the peer of another CA read /clock:\n{logs}");
+}

@@ -51,7 +51,7 @@ pub enum WhenRefused {
 }
 
 /// How long a lossless stream's replacement writer waits for its matches
-/// ([`ResilientPublisher::replace_and_rematch`]); they take milliseconds.
+/// ([`ResilientPublisher::rematching`]); they take milliseconds.
 pub const REMATCH_WAIT: Duration = Duration::from_secs(2);
 
 /// Wall time between two "samples refused" warnings on /rosout.
@@ -65,6 +65,9 @@ pub struct ResilientPublisher<M: Serialize> {
     topic: Topic,
     qos: QosProfile,
     when_refused: WhenRefused,
+    /// How long a replacement writer waits for the old one's matches before
+    /// the next write (`None`: it does not wait); see [`Self::rematching`].
+    rematch_wait: Option<Duration>,
     publisher: Publisher<M>,
     /// Wall time of the first refusal since the last sample that went through.
     refused_since: Option<Instant>,
@@ -78,6 +81,9 @@ pub struct ResilientPublisher<M: Serialize> {
 impl<M: Serialize> ResilientPublisher<M> {
     /// `qos` must be reliable; with [`WhenRefused::Drop`] its `WhenFull` is
     /// replaced by `Fail`, so that a full window never holds up the caller.
+    /// With [`WhenRefused::Wait`] (a lossless stream) a replacement writer
+    /// waits for its matches ([`Self::rematching`] with [`REMATCH_WAIT`]);
+    /// with `Drop` it does not, unless [`Self::rematching`] says so.
     pub fn new(
         node: &mut Node,
         what: &'static str,
@@ -97,6 +103,10 @@ impl<M: Serialize> ResilientPublisher<M> {
             topic,
             qos,
             when_refused,
+            rematch_wait: match when_refused {
+                WhenRefused::Wait { .. } => Some(REMATCH_WAIT),
+                WhenRefused::Drop { .. } => None,
+            },
             publisher,
             refused_since: None,
             last_warning: None,
@@ -128,13 +138,7 @@ impl<M: Serialize> ResilientPublisher<M> {
             }
             self.warn_refused(node, dropping);
             if since.elapsed() >= replace_after {
-                if dropping {
-                    // Real time: the loop must not wait for the new writer's
-                    // matches; what it writes before them is lost to those readers.
-                    self.replace(node, since.elapsed())?;
-                } else {
-                    self.replace_and_rematch(node, since.elapsed(), REMATCH_WAIT)?;
-                }
+                self.replace(node, since.elapsed())?;
             }
             if dropping {
                 return Ok(());
@@ -194,34 +198,39 @@ impl<M: Serialize> ResilientPublisher<M> {
         crate::log!(node, LogLevel::Warn, &message);
     }
 
-    /// [`Self::replace`], then waits, at most `max_wait`, until the new writer
-    /// is matched with as many readers as the old one was: `true` if it is.
+    /// Makes every replacement writer wait, at most `max_wait`, until it is
+    /// matched with as many readers as the old one was, before the next write.
+    /// For a stream whose readers must not lose a sample, also when it is
+    /// written with [`Self::try_publish`] (the reference node). Not for a
+    /// real-time loop, which cannot wait: what its new writer writes before
+    /// the matches is lost to those readers.
     ///
     /// Why: rustdds's volatile writer GAPs to a reader everything it wrote
     /// before it matched that reader (`set_pending_gap_up_to` in
     /// `Writer::matched_reader_update`), and the match of a new writer with the
     /// readers its participant already knows is an event of the DDS thread, a
     /// moment after the writer exists. A sample written in that moment is lost
-    /// to every reader, the live ones too, so a lossless stream (lock-step
-    /// references and odometry) waits for the matches before writing again.
-    /// Seen as a lock-step controller missing the references written right
-    /// after the reference node replaced its writer (3 of 10 runs of
+    /// to every reader, the live ones too. Seen as a lock-step controller
+    /// missing the references written right after the reference node replaced
+    /// its writer (3 of 10 runs of
     /// `a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law`).
     /// The stopped reader is matched too (its participant still knows it), so
     /// the count is reached without it acknowledging anything.
-    pub fn replace_and_rematch(
-        &mut self,
-        node: &mut Node,
-        refused_for: Duration,
-        max_wait: Duration,
-    ) -> anyhow::Result<bool> {
-        let matched_before = self.publisher.get_subscription_count(node);
-        self.replace(node, refused_for)?;
+    pub fn rematching(mut self, max_wait: Duration) -> Self {
+        self.rematch_wait = Some(max_wait);
+        self
+    }
+
+    /// Blocks the calling thread (polling every millisecond; the matches are
+    /// made by rustdds's own thread, not by the caller's runtime) until the
+    /// writer is matched with `matched_before` readers or `max_wait` has
+    /// passed; then warns and writes on.
+    fn await_rematch(&self, node: &Node, matched_before: usize, max_wait: Duration) {
         let started = Instant::now();
         loop {
             let matched = self.publisher.get_subscription_count(node);
             if matched >= matched_before {
-                return Ok(true);
+                return;
             }
             if started.elapsed() >= max_wait {
                 let what = self.what;
@@ -234,7 +243,7 @@ impl<M: Serialize> ResilientPublisher<M> {
                         max_wait.as_secs_f64()
                     ),
                 );
-                return Ok(false);
+                return;
             }
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -244,9 +253,10 @@ impl<M: Serialize> ResilientPublisher<M> {
     /// QoS: its window is empty, and only a reader that stays silent fills it
     /// again. What the old writer held unacknowledged is lost to the silent
     /// reader (the live ones had it). The new writer's first samples are lost
-    /// to readers it is not matched with yet: [`Self::replace_and_rematch`]
-    /// waits for them.
+    /// to readers it is not matched with yet, unless it was made
+    /// [`Self::rematching`]: then this waits for them.
     pub fn replace(&mut self, node: &mut Node, refused_for: Duration) -> anyhow::Result<()> {
+        let matched_before = self.publisher.get_subscription_count(node);
         let fresh = node
             .create_publisher::<M>(&self.topic, Some(self.qos.clone()))
             .map_err(|e| anyhow!("{} publisher (replacement): {e:?}", self.what))?;
@@ -269,6 +279,9 @@ impl<M: Serialize> ResilientPublisher<M> {
                 self.dropped
             ),
         );
+        if let Some(max_wait) = self.rematch_wait {
+            self.await_rematch(node, matched_before, max_wait);
+        }
         Ok(())
     }
 }

@@ -85,7 +85,9 @@ async fn run() -> anyhow::Result<()> {
         WhenRefused::Drop {
             replace_after: LOCKSTEP_DEAD_READER,
         },
-    )?;
+    )?
+    // Lock-step needs every reference, and real time the next ones.
+    .rematching(REMATCH_WAIT);
     let clock_sub = setup.subscription::<Clock>(node, "/clock", qos::reliable())?;
     let node = &mut session.node;
     log!(
@@ -274,8 +276,8 @@ impl HeldBack {
                         // Held back (a new writer refusing too waits for the next try).
                         return Ok(());
                     }
-                    // Lock-step needs every reference: wait for the new writer's matches.
-                    writer.replace_and_rematch(node, refused_for, REMATCH_WAIT)?;
+                    // The new writer waits for its matches (`rematching`).
+                    writer.replace(node, refused_for)?;
                     replaced = true;
                 }
             }

@@ -455,32 +455,20 @@ fn cyclone_peer() -> PathBuf {
 }
 
 /// Cyclone DDS's `<Security>` configuration for one enclave of an SROS2
-/// keystore, with the plugins of Debian 12's `libddsc0debian`.
+/// keystore (tests/interop/cyclone/security-config.sh).
 #[cfg(feature = "security")]
 fn cyclone_security_config(enclave: &Path) -> String {
-    let plugins = "/usr/lib/x86_64-linux-gnu/libddsc0debian";
-    let file = |name: &str| format!("file:{}", enclave.join(name).display());
-    format!(
-        r#"<CycloneDDS xmlns="https://cdds.io/config"><Domain id="any"><Security>
-  <Authentication>
-    <Library path="{plugins}/libdds_security_auth.so" initFunction="init_authentication" finalizeFunction="finalize_authentication"/>
-    <IdentityCA>{}</IdentityCA><IdentityCertificate>{}</IdentityCertificate><PrivateKey>{}</PrivateKey>
-  </Authentication>
-  <AccessControl>
-    <Library path="{plugins}/libdds_security_ac.so" initFunction="init_access_control" finalizeFunction="finalize_access_control"/>
-    <PermissionsCA>{}</PermissionsCA><Governance>{}</Governance><Permissions>{}</Permissions>
-  </AccessControl>
-  <Cryptographic>
-    <Library path="{plugins}/libdds_security_crypto.so" initFunction="init_crypto" finalizeFunction="finalize_crypto"/>
-  </Cryptographic>
-</Security></Domain></CycloneDDS>"#,
-        file("identity_ca.cert.pem"),
-        file("cert.pem"),
-        file("key.pem"),
-        file("permissions_ca.cert.pem"),
-        file("governance.p7s"),
-        file("permissions.p7s"),
-    )
+    let made = Command::new("bash")
+        .arg(repo_root().join("tests/interop/cyclone/security-config.sh"))
+        .arg(enclave)
+        .output()
+        .expect("bash");
+    assert!(
+        made.status.success(),
+        "tests/interop/cyclone/security-config.sh failed:\n{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    String::from_utf8(made.stdout).expect("the configuration is UTF-8")
 }
 
 /// Runs the Cyclone DDS peer's `read-clock` for `seconds` with the security
@@ -498,19 +486,16 @@ fn cyclone_reads_clock(peer: &Path, enclave: &Path, domain_id: u16, seconds: f64
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
     let output = format!("{stdout}{}", String::from_utf8_lossy(&run.stderr));
     assert!(run.status.success(), "the Cyclone DDS peer failed: {output}");
-    let samples = stdout
-        .split("received ")
-        .nth(1)
-        .and_then(|rest| rest.split_whitespace().next())
-        .and_then(|n| n.parse::<u64>().ok())
-        .unwrap_or_else(|| panic!("no sample count in: {output}"));
-    let newest_s = stdout
-        .split("newest t = ")
-        .nth(1)
-        .and_then(|rest| rest.split_whitespace().next())
-        .and_then(|t| t.parse::<f64>().ok())
-        .unwrap_or_else(|| panic!("no newest clock time in: {output}"));
+    let samples: u64 = number_after(&stdout, "received ").unwrap_or_else(|| panic!("no sample count in: {output}"));
+    let newest_s: f64 =
+        number_after(&stdout, "newest t = ").unwrap_or_else(|| panic!("no newest clock time in: {output}"));
     (samples, newest_s, output)
+}
+
+/// The number that follows the first `label` in the peer's `text`.
+#[cfg(feature = "security")]
+fn number_after<T: std::str::FromStr>(text: &str, label: &str) -> Option<T> {
+    text.split(label).nth(1)?.split_whitespace().next()?.parse().ok()
 }
 
 /// Interoperability with another DDS Security implementation: Cyclone DDS

@@ -5,10 +5,12 @@
 
 pub mod rtps;
 
+use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU16, Ordering};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 pub const PLANT: &str = env!("CARGO_BIN_EXE_plant");
@@ -28,18 +30,45 @@ pub fn fresh_domain_id() -> u16 {
     10 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 90
 }
 
-/// Child processes that are killed when this guard drops.
+/// Child processes that are killed when this guard drops. Their stdout and
+/// stderr are read all along (a node that logs more than a pipe holds, as with
+/// `QUAD_DDS_LOG=info`, would otherwise block on a write), and when a test
+/// fails the end of each one's stderr is printed.
 pub struct Nodes {
     pub children: Vec<(String, Child)>,
     pub domain_id: u16,
+    /// The readers of each child's stdout and stderr, by process id.
+    outputs: HashMap<u32, (JoinHandle<String>, JoinHandle<String>)>,
 }
+
+/// Reads `pipe` to its end on a thread of its own.
+fn drain(pipe: Option<impl Read + Send + 'static>) -> JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut text = String::new();
+        if let Some(mut pipe) = pipe {
+            let mut bytes = Vec::new();
+            let _ = pipe.read_to_end(&mut bytes);
+            text = String::from_utf8_lossy(&bytes).into_owned();
+        }
+        text
+    })
+}
+
+/// The last `max_bytes` (or so, on a character boundary) of `text`.
+fn tail(text: &str, max_bytes: usize) -> &str {
+    let mut start = text.len().saturating_sub(max_bytes);
+    while !text.is_char_boundary(start) {
+        start += 1;
+    }
+    &text[start..]
+}
+
+/// How much of a node's stderr a failure shows.
+const FAILURE_TAIL_BYTES: usize = 6000;
 
 impl Nodes {
     pub fn new() -> Self {
-        Self {
-            children: Vec::new(),
-            domain_id: fresh_domain_id(),
-        }
+        Self::on_domain(fresh_domain_id())
     }
 
     /// Nodes on `domain_id` instead of a fresh one from 10..=99.
@@ -47,10 +76,10 @@ impl Nodes {
         Self {
             children: Vec::new(),
             domain_id,
+            outputs: HashMap::new(),
         }
     }
 
-    /// Sends `signal` (a `kill -s` name) to the `index`-th child started from `binary`.
     /// The process id of the `index`-th child started from `binary`.
     pub fn pid(&self, binary: &str, index: usize) -> u32 {
         self.children
@@ -61,6 +90,7 @@ impl Nodes {
             .expect("started")
     }
 
+    /// Sends `signal` (a `kill -s` name) to the `index`-th child started from `binary`.
     pub fn signal(&self, binary: &str, index: usize, signal: &str) {
         let (_, child) = self
             .children
@@ -81,7 +111,7 @@ impl Nodes {
 
     /// [`Nodes::spawn`] with more environment variables.
     pub fn spawn_with_env(&mut self, binary: &str, args: &[&str], env: &[(&str, &str)]) {
-        let child = Command::new(binary)
+        let mut child = Command::new(binary)
             .args(args)
             .current_dir(repo_root())
             .env("ROS_DOMAIN_ID", self.domain_id.to_string())
@@ -90,6 +120,8 @@ impl Nodes {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {binary}: {e}"));
+        let readers = (drain(child.stdout.take()), drain(child.stderr.take()));
+        self.outputs.insert(child.id(), readers);
         self.children.push((binary.to_owned(), child));
     }
 
@@ -102,38 +134,54 @@ impl Nodes {
     }
 
     /// Waits for the child started from `binary` to exit, returning its exit
-    /// status, stdout and stderr; panics after `timeout`.
+    /// status, stdout and stderr; panics after `timeout`, with the end of its
+    /// stderr.
     pub fn wait_for_exit(&mut self, binary: &str, timeout: Duration) -> (std::process::ExitStatus, String, String) {
         let index = self.children.iter().position(|(b, _)| b == binary).expect("started");
         let (_, mut child) = self.children.remove(index);
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(status) = child.try_wait().expect("wait") {
-                let mut out = String::new();
-                let mut err = String::new();
-                if let Some(mut s) = child.stdout.take() {
-                    let _ = s.read_to_string(&mut out);
-                }
-                if let Some(mut s) = child.stderr.take() {
-                    let _ = s.read_to_string(&mut err);
-                }
+                let (out, err) = self.output_of(child.id());
                 return (status, out, err);
             }
             if Instant::now() > deadline {
                 let _ = child.kill();
                 let _ = child.wait();
-                panic!("{binary} did not finish within {timeout:?}");
+                let (out, err) = self.output_of(child.id());
+                panic!(
+                    "{binary} did not finish within {timeout:?}; the end of its stdout:\n{}\nthe end of its stderr:\n{}",
+                    tail(&out, FAILURE_TAIL_BYTES),
+                    tail(&err, FAILURE_TAIL_BYTES)
+                );
             }
             std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// The whole stdout and stderr of the exited child `pid`.
+    fn output_of(&mut self, pid: u32) -> (String, String) {
+        match self.outputs.remove(&pid) {
+            Some((out, err)) => (out.join().unwrap_or_default(), err.join().unwrap_or_default()),
+            None => (String::new(), String::new()),
         }
     }
 }
 
 impl Drop for Nodes {
     fn drop(&mut self) {
-        for (_, child) in &mut self.children {
+        let failing = std::thread::panicking();
+        for (binary, mut child) in std::mem::take(&mut self.children) {
             let _ = child.kill();
             let _ = child.wait();
+            let (_, err) = self.output_of(child.id());
+            if failing {
+                eprintln!(
+                    "--- the end of the stderr of {binary} (pid {}), stopped by the failing test:\n{}",
+                    child.id(),
+                    tail(&err, FAILURE_TAIL_BYTES)
+                );
+            }
         }
     }
 }

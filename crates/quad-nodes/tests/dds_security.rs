@@ -471,21 +471,29 @@ fn cyclone_security_config(enclave: &Path) -> String {
     String::from_utf8(made.stdout).expect("the configuration is UTF-8")
 }
 
-/// Runs the Cyclone DDS peer's `read-clock` for `seconds` with the security
-/// configuration of `enclave`, and returns the /clock samples it decrypted and
-/// the newest clock time, with its output.
+/// Runs the Cyclone DDS peer (`mode`: `read-clock` or `drive-reference`) for
+/// `seconds` with the security configuration of `enclave`; returns its stdout
+/// and all it printed.
 #[cfg(feature = "security")]
-fn cyclone_reads_clock(peer: &Path, enclave: &Path, domain_id: u16, seconds: f64) -> (u64, f64, String) {
+fn cyclone_run(peer: &Path, enclave: &Path, mode: &str, domain_id: u16, seconds: f64) -> (String, String) {
     let config = enclave.join("cyclonedds-security.xml");
     std::fs::write(&config, cyclone_security_config(enclave)).expect("write the Cyclone DDS configuration");
     let run = Command::new(peer)
-        .args(["read-clock", &domain_id.to_string(), &seconds.to_string()])
+        .args([mode, &domain_id.to_string(), &seconds.to_string()])
         .env("CYCLONEDDS_URI", format!("file://{}", config.display()))
         .output()
         .expect("run the Cyclone DDS peer");
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
     let output = format!("{stdout}{}", String::from_utf8_lossy(&run.stderr));
     assert!(run.status.success(), "the Cyclone DDS peer failed: {output}");
+    (stdout, output)
+}
+
+/// The peer's `read-clock`: the /clock samples it decrypted and the newest
+/// clock time, with its output.
+#[cfg(feature = "security")]
+fn cyclone_reads_clock(peer: &Path, enclave: &Path, domain_id: u16, seconds: f64) -> (u64, f64, String) {
+    let (stdout, output) = cyclone_run(peer, enclave, "read-clock", domain_id, seconds);
     let samples: u64 = number_after(&stdout, "received ").unwrap_or_else(|| panic!("no sample count in: {output}"));
     let newest_s: f64 =
         number_after(&stdout, "newest t = ").unwrap_or_else(|| panic!("no newest clock time in: {output}"));
@@ -536,4 +544,54 @@ fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_cloc
     );
     assert!(inside_newest_s > 1.0, "{logs}");
     assert_eq!(outside, 0, "the peer of another CA read /clock:\n{logs}");
+}
+
+/// The other direction: Cyclone DDS, in the `/plant` enclave, stands in for
+/// the plant towards the secured reference node (`clock_peer
+/// drive-reference`): it publishes /clock every 10 ms of simulated time for 6 s
+/// and reads the references the node publishes ahead of it, both encrypted
+/// under the full governance. Before the sixteenth change to the rustdds
+/// patch (README, "directed HEARTBEATs of the key-exchange writer"), 2 of 8
+/// hand runs got references: the node's crypto tokens reached the peer before
+/// its side of the handshake was over, were dropped, and were never asked for
+/// again.
+#[cfg(feature = "security")]
+#[test]
+fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference_node() {
+    let peer = cyclone_peer();
+    let keystore = Keystore::create("cyclone-drive");
+    let mut nodes = Nodes::new();
+    let env = keystore.env("Enforce");
+    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
+    // The peer joins a node that is up and announcing itself, as a plant joins
+    // a running system (and as in the hand runs: started together, the two
+    // meet in another order, which did not show the fault).
+    std::thread::sleep(Duration::from_millis(700));
+    let (stdout, output) = cyclone_run(
+        &peer,
+        &keystore.path().join("enclaves/plant"),
+        "drive-reference",
+        nodes.domain_id,
+        6.0,
+    );
+    nodes.signal(REFERENCE, 0, "INT");
+    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(30));
+    let logs = format!("peer: {output}reference node:\n{reference_out}{reference_log}");
+    println!("{}", output.trim());
+    let ticks: u64 = number_after(&stdout, "sent ").unwrap_or_else(|| panic!("no tick count in: {logs}"));
+    let references: u64 = number_after(&stdout, "received ").unwrap_or_else(|| panic!("no reference count in: {logs}"));
+    let newest_stamp_s: f64 =
+        number_after(&stdout, "newest stamp ").unwrap_or_else(|| panic!("no newest stamp in: {logs}"));
+    assert!(ticks >= 500, "the peer sent {ticks} /clock ticks:\n{logs}");
+    // One reference per 1 ms step ahead of the ticks: 6,000 steps in 6 s, less
+    // the secured start-up (4,351 to 5,887 in the hand runs that got them).
+    assert!(
+        references >= 2000,
+        "the Cyclone DDS peer got {references} references from the secured reference node:\n{logs}"
+    );
+    // The last tick is at 6 s; the node publishes up to its lookahead beyond it.
+    assert!(
+        newest_stamp_s >= 5.9,
+        "newest reference stamp {newest_stamp_s} s:\n{logs}"
+    );
 }

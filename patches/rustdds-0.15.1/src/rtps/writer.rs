@@ -1105,7 +1105,7 @@ impl Writer {
       );
 
       // In the volatile key exchange topic we cannot send to multiple readers by any
-      // means, so we handle that separately.
+      // means, so we handle that separately, with a HEARTBEAT addressed to each.
       if self.entity_id() == EntityId::P2P_BUILTIN_PARTICIPANT_VOLATILE_SECURE_WRITER {
         for rp in self.readers.values() {
           if last_change < rp.all_acked_before {
@@ -1113,7 +1113,7 @@ impl Writer {
           } else {
             self.send_control_to_readers(
               DeliveryMode::Unicast,
-              hb_message.clone(),
+              self.key_exchange_heartbeat_to(rp, liveliness_flag),
               &mut std::iter::once(rp),
             );
           }
@@ -1940,6 +1940,35 @@ impl Writer {
 
   // Kept for readability at call sites that fire a single control message and
   // do not care about back-pressure (heartbeats, GAPs, repair control).
+  /// A HEARTBEAT of the volatile key-exchange writer
+  /// (DCPSParticipantVolatileMessageSecure) addressed to one reader in full:
+  /// INFO_DST with its participant and its reader id.
+  ///
+  /// Why: that writer's readers filter by destination, and Cyclone DDS (0.10)
+  /// trusts a HEARTBEAT of it for the samples a reader should still ask for
+  /// only when it names that reader (`handle_Heartbeat`: `pwr->filtered`
+  /// with a non-null destination; otherwise the reader asks for nothing up to
+  /// the newest sequence number it was told of in such a HEARTBEAT). With
+  /// the reader id UNKNOWN, the crypto tokens that a Cyclone peer dropped
+  /// because they came before its side of the handshake was complete were
+  /// never asked for again, so it never had our keys.
+  fn key_exchange_heartbeat_to(&self, reader: &RtpsReaderProxy, liveliness_flag: bool) -> Message {
+    MessageBuilder::new()
+      .dst_submessage(self.endianness, reader.remote_reader_guid.prefix)
+      .ts_msg(self.endianness, Some(Timestamp::now()))
+      .heartbeat_msg(
+        self.entity_id(),
+        self.send_buffer.first_change_sequence_number(),
+        self.send_buffer.last_change_sequence_number(),
+        self.next_heartbeat_count(),
+        self.endianness,
+        reader.remote_reader_guid.entity_id,
+        false, // final_flag: ask the reader to acknowledge
+        liveliness_flag,
+      )
+      .add_header_and_build(self.my_guid.prefix)
+  }
+
   fn send_control_to_readers(
     &self,
     preferred_mode: DeliveryMode,
@@ -2046,6 +2075,12 @@ impl Writer {
               )
               .add_header_and_build(self.my_guid.prefix);
             if let Some(rp) = self.readers.get(&new_reader_guid) {
+              let hb_message =
+                if self.entity_id() == EntityId::P2P_BUILTIN_PARTICIPANT_VOLATILE_SECURE_WRITER {
+                  self.key_exchange_heartbeat_to(rp, false)
+                } else {
+                  hb_message
+                };
               self.send_control_to_readers(
                 DeliveryMode::Unicast,
                 hb_message,

@@ -37,6 +37,12 @@ MAX_HOLD_DRIFT_M = 0.25
 BACK_IN_BAND_WITHIN_S = 10.0
 #: Failsafes shorter than this are listed as a count in the report.
 SHORT_FAILSAFE_S = 0.2
+#: The secured lock-step flight against the unsecured one: the same figures (a
+#: lock-step flight does not depend on its transport; the DDS test of the secured
+#: trio holds it to the same bound).
+SECURED_FIGURES_TOLERANCE = 1e-9
+#: Keys of metrics.json that are not figures of the flight.
+NOT_FIGURES = {"wall_time_s"}
 
 FLIGHT_ORDER = ["lockstep", "realtime", "restart", "partition", "kill", "lockstep-restart"]
 
@@ -50,6 +56,7 @@ class FlightRecord:
     logs: dict[str, str]  # service -> its container's log
     plant_exit: str  # docker's exit code, or "timeout"
     harness_exit: str
+    directory: Optional[Path] = None  # out/docker/<flight>, where the plant's metrics.json is
 
     @staticmethod
     def load(name: str, directory: Path, plant_exit: str, harness_exit: str) -> "FlightRecord":
@@ -64,7 +71,7 @@ class FlightRecord:
                 logs[service] = (directory / f"{service}.log").read_text(encoding="utf-8", errors="replace")
             except OSError:
                 logs[service] = ""
-        return FlightRecord(name, figures, logs, plant_exit, harness_exit)
+        return FlightRecord(name, figures, logs, plant_exit, harness_exit, directory)
 
     def fault_failsafes(self) -> list[dict[str, Any]]:
         """The plant failsafes long enough to be the fault's."""
@@ -130,6 +137,45 @@ def log_has(service: str, description: str, pattern: str) -> Check:
     return Check(description, lambda f: regex.search(f.logs[service]) is not None)
 
 
+def plant_metrics(directory: Path) -> Any:
+    """The plant's metrics.json of a flight (raises when it is missing or unreadable)."""
+    return json.loads((directory / "metrics.json").read_text(encoding="utf-8"))
+
+
+def figure_differences(ours: Any, theirs: Any, tolerance: float, where: str = "") -> list[str]:
+    """Where two metrics.json documents differ: numbers by more than `tolerance`,
+    anything else at all; keys in NOT_FIGURES are left out."""
+    if isinstance(ours, dict) and isinstance(theirs, dict):
+        found = []
+        for key in sorted(set(ours) | set(theirs)):
+            if key in NOT_FIGURES:
+                continue
+            if key not in ours or key not in theirs:
+                found.append(f"{where}/{key}: only in one")
+                continue
+            found += figure_differences(ours[key], theirs[key], tolerance, f"{where}/{key}")
+        return found
+    numbers = (int, float)
+    if isinstance(ours, numbers) and isinstance(theirs, numbers) and not isinstance(ours, bool) \
+            and not isinstance(theirs, bool):
+        return [] if abs(ours - theirs) <= tolerance else [f"{where}: {ours!r} against {theirs!r}"]
+    return [] if ours == theirs else [f"{where}: {ours!r} against {theirs!r}"]
+
+
+def plant_figures_equal_to(other_flight: str, tolerance: float) -> Check:
+    def passed(f: FlightRecord) -> bool:
+        if f.directory is None:
+            raise ValueError("no flight directory")
+        ours = plant_metrics(f.directory)
+        theirs = plant_metrics(f.directory.parent / other_flight)
+        differences = figure_differences(ours, theirs, tolerance)
+        if differences:
+            raise ValueError("; ".join(differences[:5]))
+        return bool(ours.get("controllers"))
+
+    return Check(f"the plant's figures (metrics.json) equal the {other_flight} flight's to {tolerance:g}", passed)
+
+
 REALTIME_FAULT = [
     plant_exited_cleanly(),
     failsafe_engaged_and_handed_back(),
@@ -139,6 +185,9 @@ REALTIME_FAULT = [
 
 CHECKS: dict[str, list[Check]] = {
     "lockstep": [plant_exited_cleanly(), harness_passed(), figures_passed()],
+    "secured": [plant_exited_cleanly(),
+                log_has("plant", "the plant flew in its enclave (no unsecured fallback)", r"DDS Security: enclave /plant"),
+                plant_figures_equal_to("lockstep", SECURED_FIGURES_TOLERANCE)],
     "realtime": [plant_exited_cleanly(), finished_within(MAX_ERROR_REALTIME_M)],
     "restart": REALTIME_FAULT + [hold_drifted_less_than(MAX_HOLD_DRIFT_M)],
     # Finding 2 of docs/docker.md: only a re-created participant hears the plant's multicast again.
@@ -163,7 +212,7 @@ def run_checks(flight: FlightRecord) -> list[tuple[Check, bool, str]]:
     for check in CHECKS[flight.name]:
         try:
             results.append((check, bool(check.passed(flight)), ""))
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, OSError) as e:
             results.append((check, False, f" ({type(e).__name__}: {e})"))
     return results
 

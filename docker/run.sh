@@ -6,8 +6,8 @@
 # there, in Python) on what the harness container computed (docker/check_flight.py)
 # and the node logs. docs/docker.md describes the phases, flights and timings.
 #
-#   bash docker/run.sh            # everything (lint, images, six flights)
-#   bash docker/run.sh --quick    # lint, images, the lock-step flight and its check
+#   bash docker/run.sh            # everything (lint, images, seven flights)
+#   bash docker/run.sh --quick    # lint, images, the lock-step flight and the secured one
 #
 # Options:
 #   --quick      no fault flights
@@ -15,9 +15,11 @@
 #                no-op when target/release is fresh) and copy the binaries in
 #   --keep       leave the last flight's containers and network up (for a look around)
 #   --no-lint    skip hadolint
-#   --only P,..  only these flights (lockstep, realtime, restart, partition, kill,
-#                lockstep-restart); lint, base images, inputs and images are skipped
-#                when both images exist
+#   --only P,..  only these flights (lockstep, secured, realtime, restart, partition,
+#                kill, lockstep-restart); lint, base images, inputs and images are
+#                skipped when the images exist. `secured` compares its figures with
+#                the `lockstep` flight's: run both
+#   --no-secured no secured flight and no secured image
 # Environment: CONTROLLER (default integral_backstepping), DOMAIN_BASE (first DDS
 # domain id, default 110; flight n gets base+n), QUAD_DOCKER_CACHE (Debian root file
 # system cache, default /var/tmp/quadrotor-docker), CARGO_TARGET_DIR (for --prebuilt),
@@ -33,6 +35,7 @@ QUICK=0
 PREBUILT=0
 KEEP=0
 LINT=1
+SECURED=1
 ONLY=""
 while [[ $# -gt 0 ]]; do
     arg="$1"
@@ -46,6 +49,7 @@ while [[ $# -gt 0 ]]; do
     --prebuilt) PREBUILT=1 ;;
     --keep) KEEP=1 ;;
     --no-lint) LINT=0 ;;
+    --no-secured) SECURED=0 ;;
     -h | --help)
         sed -n '2,/^set -euo/p' "${BASH_SOURCE[0]}" | sed '$d; s/^# \{0,1\}//'
         exit 0
@@ -56,9 +60,13 @@ while [[ $# -gt 0 ]]; do
         ;;
     esac
 done
-wanted() { [[ -z "$ONLY" || "$ONLY" == *",$1,"* ]]; }
+wanted() { [[ -z "$ONLY" || "$ONLY" == *",$1,"* ]] && { [[ "$1" != secured ]] || [[ "$SECURED" == 1 ]]; }; }
 SETUP=1
-if [[ -n "$ONLY" ]] && docker image inspect quadrotor-nodes:latest quadrotor-harness:latest >/dev/null 2>&1; then
+IMAGES=(quadrotor-nodes:latest quadrotor-harness:latest)
+if wanted secured; then
+    IMAGES+=(quadrotor-nodes-secured:latest)
+fi
+if [[ -n "$ONLY" ]] && docker image inspect "${IMAGES[@]}" >/dev/null 2>&1; then
     SETUP=0
 fi
 OUTAGE_S="${OUTAGE_S:-3}"
@@ -230,6 +238,22 @@ wait "$harness_pid" || build_failed+=" harness (log: $OUT/build-harness.log)"
     tail -n 30 "$OUT/build-nodes.log" "$OUT/build-harness.log" >&2
     die "image build failed:$build_failed"
 }
+if wanted secured; then
+    # The same Dockerfile with the nodes built with `--features security`
+    # (docker/compose.secured.yaml names this image). Prebuilt: the binaries of
+    # scripts/build-secured.sh take the place of the plain ones in the inputs.
+    if [[ "$PREBUILT" == 1 ]]; then
+        secured_dir="$(bash scripts/build-secured.sh)"
+        for b in plant controller reference; do
+            objcopy --strip-debug "$secured_dir/$b" "$OFFLINE/cargo/bin/$b"
+        done
+    fi
+    docker build -f docker/nodes.Dockerfile --build-arg BUILD_IMAGE="$build_image" --build-arg CARGO_FEATURES=security \
+        -t quadrotor-nodes-secured:latest . >"$OUT/build-nodes-secured.log" 2>&1 || {
+        tail -n 30 "$OUT/build-nodes-secured.log" >&2
+        die "image build failed: nodes-secured (log: $OUT/build-nodes-secured.log)"
+    }
+fi
 docker image ls --format '  {{.Repository}}:{{.Tag}} {{.Size}}' | grep -E 'quadrotor|debian|rust' >&2 || true
 end ok
 fi
@@ -240,7 +264,8 @@ flight_index=0
 FLIGHTS_RUN=()
 FAILED=()
 PROJECT=""
-compose() { "${COMPOSE[@]}" -f "$COMPOSE_FILE" -p "$PROJECT" --profile harness "$@"; }
+EXTRA_COMPOSE=() # (-f docker/compose.secured.yaml for the secured flight)
+compose() { "${COMPOSE[@]}" -f "$COMPOSE_FILE" "${EXTRA_COMPOSE[@]}" -p "$PROJECT" --profile harness "$@"; }
 container_of() { compose ps -q "$1"; }
 
 # start_flight NAME MODE: brings the project down (leftovers) and sets its environment.
@@ -369,7 +394,47 @@ flight() {
     [[ "$KEEP" == 1 ]] || compose down -v --remove-orphans -t 1 >/dev/null 2>&1 || true
 }
 
+# The secured flight: the three nodes of the lock-step flight, each in its
+# enclave of a fresh keystore (docker/compose.secured.yaml: Enforce, keystore
+# mounted read-only), no harness (an unsecured rclpy participant sees nothing of
+# it). Judged on the plant: its exit, its log, and its metrics.json against the
+# unsecured lock-step flight's (lock-step figures do not depend on the
+# transport: equal to 1e-9).
+secured_flight() {
+    wanted secured || return 0
+    begin secured
+    start_flight secured lockstep
+    local keystore="$FLIGHT_OUT/keystore" plant
+    bash scripts/sros2-keystore.sh create "$keystore" >"$FLIGHT_OUT/keystore.log" 2>&1 ||
+        die "scripts/sros2-keystore.sh create failed (log: $FLIGHT_OUT/keystore.log)"
+    # The nodes run as the image's user 10001; the private keys are theirs to read.
+    chown -R 10001:10001 "$keystore/enclaves" 2>/dev/null ||
+        docker run --rm -v "$keystore/enclaves:/enclaves" --user 0 --entrypoint chown quadrotor-nodes-secured:latest \
+            -R 10001:10001 /enclaves
+    export QUAD_KEYSTORE="$keystore"
+    EXTRA_COMPOSE=(-f "$REPO/docker/compose.secured.yaml")
+    # As the lock-step flight: the plant waits at step 0 until a controller answers.
+    compose up -d --no-build reference plant >/dev/null 2>&1
+    compose up -d --no-build controller >/dev/null 2>&1
+    plant="$(container_of plant)"
+    FLIGHT_RC_PLANT="$(wait_exit "$plant" 240)"
+    collect_logs
+    docker cp "$plant:/out/." "$FLIGHT_OUT/" >/dev/null 2>&1 || true
+    grep '^plant: ' "$FLIGHT_OUT/plant.log" | sed 's/^/    /' >&2 || true
+    log "$PROJECT: plant exit code $FLIGHT_RC_PLANT"
+    if python3 docker/flight_checks.py check secured "$FLIGHT_OUT" --plant-exit "$FLIGHT_RC_PLANT" --harness-exit none; then
+        end ok
+    else
+        FAILED+=("secured")
+        end FAILED
+    fi
+    [[ "$KEEP" == 1 ]] || compose down -v --remove-orphans -t 1 >/dev/null 2>&1 || true
+    EXTRA_COMPOSE=()
+    unset QUAD_KEYSTORE
+}
+
 flight lockstep lockstep
+secured_flight
 if [[ "$QUICK" == 0 ]]; then
     flight realtime realtime
     flight restart realtime restart_controller

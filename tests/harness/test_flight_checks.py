@@ -104,3 +104,51 @@ def test_the_command_line_exits_1_on_a_failed_check_and_reports(tmp_path, capsys
     assert "restart           rmse 0.4200 m" in text and "plant failsafe 15.000 s -> 18.700 s" in text
     assert "1 plant failsafes shorter than 0.2 s" in text
     assert math.isclose(GOOD_FAULT_FLIGHT["plant_failsafes"][1]["length_s"], 3.7)
+
+
+# --- the secured flight: judged on the plant's metrics.json against the lock-step flight's
+
+METRICS = {"scenario": "paper", "controllers": {"integral_backstepping": {
+    "rmse_m": 0.0213, "rmse_before_disturbance_m": 0.0291, "recovery_time_s": None, "diverged": False,
+    "steps": 60_000, "wall_time_s": 14.2}}}
+SECURED_LOGS = dict(LOGS, plant="DDS Security: enclave /plant (/keystore/enclaves/plant), Enforce: ...\n")
+
+
+def secured_flight(tmp_path: Path, ours: dict, theirs: dict | None, logs=None, plant_exit="0") -> fc.FlightRecord:
+    for name, metrics in (("secured", ours), ("lockstep", theirs)):
+        (tmp_path / name).mkdir()
+        if metrics is not None:
+            (tmp_path / name / "metrics.json").write_text(json.dumps(metrics), encoding="utf-8")
+    return fc.FlightRecord("secured", {}, dict(SECURED_LOGS if logs is None else logs), plant_exit, "none",
+                           tmp_path / "secured")
+
+
+def test_a_secured_flight_with_the_lockstep_figures_passes(tmp_path):
+    ours = copy.deepcopy(METRICS)
+    ours["controllers"]["integral_backstepping"]["wall_time_s"] = 31.0  # not a figure: may differ
+    ours["controllers"]["integral_backstepping"]["rmse_m"] += 1e-12
+    assert failed(secured_flight(tmp_path, ours, METRICS)) == []
+
+
+@pytest.mark.parametrize("change", [
+    lambda m: m["controllers"]["integral_backstepping"].update(rmse_m=0.0213 + 1e-6),
+    lambda m: m["controllers"]["integral_backstepping"].update(diverged=True),
+    lambda m: m["controllers"]["integral_backstepping"].update(recovery_time_s=3.0),
+    lambda m: m["controllers"]["integral_backstepping"].pop("steps"),
+    lambda m: m.update(controllers={}),
+])
+def test_a_secured_flight_whose_figures_differ_fails(tmp_path, change):
+    ours = copy.deepcopy(METRICS)
+    change(ours)
+    theirs = METRICS if ours["controllers"] else dict(METRICS, controllers={})
+    assert failed(secured_flight(tmp_path, ours, theirs)) == [
+        "the plant's figures (metrics.json) equal the lockstep flight's to 1e-09"]
+
+
+def test_a_secured_flight_without_the_lockstep_figures_or_its_enclave_fails(tmp_path):
+    flight = secured_flight(tmp_path, METRICS, None, logs=LOGS, plant_exit="timeout")
+    results = {c.description: (ok, why) for c, ok, why in fc.run_checks(flight)}
+    assert results["the plant exited with 0"][0] is False
+    assert results["the plant flew in its enclave (no unsecured fallback)"][0] is False
+    ok, why = results["the plant's figures (metrics.json) equal the lockstep flight's to 1e-09"]
+    assert ok is False and "FileNotFoundError" in why and "lockstep" in why

@@ -104,10 +104,15 @@ fn enclave_options(
     options: ContextOptions,
     name: &str,
     dir: &std::path::Path,
-    _strategy: crate::security::Strategy,
+    strategy: crate::security::Strategy,
 ) -> anyhow::Result<ContextOptions> {
+    // Said on every (re-)creation of the participant, as the warnings are: what
+    // a secured node runs with is on record in its log.
+    eprintln!(
+        "DDS Security: enclave {name} ({}), {strategy:?}: authenticated, access-controlled and protected as its governance says",
+        dir.display()
+    );
     // SROS2 keys are not encrypted: no password.
-    let _ = name;
     Ok(options.enable_security(dir, String::new()))
 }
 

@@ -441,34 +441,31 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
 #[cfg(feature = "security")]
 fn cyclone_peer() -> PathBuf {
     let out = std::env::temp_dir().join(format!("quad-cyclone-peer-{}", std::process::id()));
-    let built = Command::new("bash")
-        .arg(repo_root().join("tests/interop/cyclone/build.sh"))
-        .arg(&out)
+    PathBuf::from(cyclone_script("build.sh", &out).trim())
+}
+
+/// What `tests/interop/cyclone/<script> <arg>` printed on stdout; panics with
+/// its stderr when it fails.
+#[cfg(feature = "security")]
+fn cyclone_script(script: &str, arg: &Path) -> String {
+    let ran = Command::new("bash")
+        .arg(repo_root().join("tests/interop/cyclone").join(script))
+        .arg(arg)
         .output()
         .expect("bash");
     assert!(
-        built.status.success(),
-        "tests/interop/cyclone/build.sh failed:\n{}",
-        String::from_utf8_lossy(&built.stderr)
+        ran.status.success(),
+        "tests/interop/cyclone/{script} failed:\n{}",
+        String::from_utf8_lossy(&ran.stderr)
     );
-    PathBuf::from(String::from_utf8_lossy(&built.stdout).trim())
+    String::from_utf8_lossy(&ran.stdout).into_owned()
 }
 
 /// Cyclone DDS's `<Security>` configuration for one enclave of an SROS2
 /// keystore (tests/interop/cyclone/security-config.sh).
 #[cfg(feature = "security")]
 fn cyclone_security_config(enclave: &Path) -> String {
-    let made = Command::new("bash")
-        .arg(repo_root().join("tests/interop/cyclone/security-config.sh"))
-        .arg(enclave)
-        .output()
-        .expect("bash");
-    assert!(
-        made.status.success(),
-        "tests/interop/cyclone/security-config.sh failed:\n{}",
-        String::from_utf8_lossy(&made.stderr)
-    );
-    String::from_utf8(made.stdout).expect("the configuration is UTF-8")
+    cyclone_script("security-config.sh", enclave)
 }
 
 /// Runs the Cyclone DDS peer (`mode`: `read-clock` or `drive-reference`) for

@@ -37,7 +37,12 @@ x-node: &node
   # an engine whose own limits are lower refuses to start the container at all
   # ("error setting rlimit type 14", seen on the project's CI machine); where the
   # host allows it, add `ulimits: {rtprio: 99, memlock: {soft: -1, hard: -1}}` in
-  # an override file.
+  # an override file. These capabilities are effective only for a process run
+  # as root in the container (the image's user is 10001), and SCHED_FIFO also
+  # needs a real-time budget for the container's cgroup (cgroup v1 with RT group
+  # scheduling: `cpu_rt_runtime`, and the engine's own budget): the override
+  # that granted it on the project's machine is in docs/docker.md ("Real-time
+  # priority in a container").
   cap_add:
     - SYS_NICE
     - IPC_LOCK

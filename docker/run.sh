@@ -377,21 +377,27 @@ partition_controller() { # cut off from the network, reconnected with the same a
     docker network connect --ip "$ip" "$net" "$c"
 }
 
-# flight NAME MODE [FAULT]: flies it and judges it (docker/flight_checks.py check NAME).
+# judge NAME: docker/flight_checks.py check NAME on the flight just flown, the
+# phase's verdict, and the project brought down (unless --keep).
+judge() {
+    if python3 docker/flight_checks.py check "$1" "$FLIGHT_OUT" \
+        --plant-exit "$FLIGHT_RC_PLANT" --harness-exit "$FLIGHT_RC_HARNESS"; then
+        end ok
+    else
+        FAILED+=("$1")
+        end FAILED
+    fi
+    [[ "$KEEP" == 1 ]] || compose down -v --remove-orphans -t 1 >/dev/null 2>&1 || true
+}
+
+# flight NAME MODE [FAULT]: flies it and judges it.
 flight() {
     local name="$1" mode="$2" fault="${3:-}"
     wanted "$name" || return 0
     begin "$name"
     start_flight "$name" "$mode"
     fly "$fault"
-    if python3 docker/flight_checks.py check "$name" "$FLIGHT_OUT" \
-        --plant-exit "$FLIGHT_RC_PLANT" --harness-exit "$FLIGHT_RC_HARNESS"; then
-        end ok
-    else
-        FAILED+=("$name")
-        end FAILED
-    fi
-    [[ "$KEEP" == 1 ]] || compose down -v --remove-orphans -t 1 >/dev/null 2>&1 || true
+    judge "$name"
 }
 
 # The secured flight: the three nodes of the lock-step flight, each in its
@@ -422,13 +428,8 @@ secured_flight() {
     docker cp "$plant:/out/." "$FLIGHT_OUT/" >/dev/null 2>&1 || true
     grep '^plant: ' "$FLIGHT_OUT/plant.log" | sed 's/^/    /' >&2 || true
     log "$PROJECT: plant exit code $FLIGHT_RC_PLANT"
-    if python3 docker/flight_checks.py check secured "$FLIGHT_OUT" --plant-exit "$FLIGHT_RC_PLANT" --harness-exit none; then
-        end ok
-    else
-        FAILED+=("secured")
-        end FAILED
-    fi
-    [[ "$KEEP" == 1 ]] || compose down -v --remove-orphans -t 1 >/dev/null 2>&1 || true
+    FLIGHT_RC_HARNESS=none # (no harness in this flight)
+    judge secured
     EXTRA_COMPOSE=()
     unset QUAD_KEYSTORE
 }

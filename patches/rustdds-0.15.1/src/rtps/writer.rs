@@ -1080,22 +1080,6 @@ impl Writer {
       trace!("heartbeat tick: all readers have all available data.");
       false
     } else {
-      // the interface to .heartbeat_msg is silly: we give ref to ourself
-      // and that function then queries us.
-      let hb_message = MessageBuilder::new()
-        .ts_msg(self.endianness, Some(Timestamp::now()))
-        .heartbeat_msg(
-          self.entity_id(), // from Writer
-          self.send_buffer.first_change_sequence_number(),
-          self.send_buffer.last_change_sequence_number(),
-          self.next_heartbeat_count(),
-          self.endianness,
-          EntityId::UNKNOWN, // to Reader
-          final_flag,
-          liveliness_flag,
-        )
-        .add_header_and_build(self.my_guid.prefix);
-
       debug!(
         "Writer {:?} topic={:} HEARTBEAT {:?} to {:?}",
         self.guid().entity_id,
@@ -1119,7 +1103,22 @@ impl Writer {
           }
         }
       } else {
-        // Normal case
+        // Normal case: one HEARTBEAT to every reader.
+        // the interface to .heartbeat_msg is silly: we give ref to ourself
+        // and that function then queries us.
+        let hb_message = MessageBuilder::new()
+          .ts_msg(self.endianness, Some(Timestamp::now()))
+          .heartbeat_msg(
+            self.entity_id(), // from Writer
+            self.send_buffer.first_change_sequence_number(),
+            self.send_buffer.last_change_sequence_number(),
+            self.next_heartbeat_count(),
+            self.endianness,
+            EntityId::UNKNOWN, // to Reader
+            final_flag,
+            liveliness_flag,
+          )
+          .add_header_and_build(self.my_guid.prefix);
         self.send_control_to_readers(
           DeliveryMode::Multicast,
           hb_message,
@@ -2059,27 +2058,24 @@ impl Writer {
           // and the endpoints stay unmatched. Unicast to just the new reader.
           if self.is_reliable() && !self.like_stateless {
             let new_reader_guid = reader_proxy.remote_reader_guid;
-            let first = self.send_buffer.first_change_sequence_number();
-            let last = self.send_buffer.last_change_sequence_number();
-            let hb_message = MessageBuilder::new()
-              .ts_msg(self.endianness, Some(Timestamp::now()))
-              .heartbeat_msg(
-                self.entity_id(),
-                first,
-                last,
-                self.next_heartbeat_count(),
-                self.endianness,
-                EntityId::UNKNOWN,
-                false, // final_flag: require the reader to respond with ACKNACK
-                false, // liveliness_flag
-              )
-              .add_header_and_build(self.my_guid.prefix);
             if let Some(rp) = self.readers.get(&new_reader_guid) {
               let hb_message =
                 if self.entity_id() == EntityId::P2P_BUILTIN_PARTICIPANT_VOLATILE_SECURE_WRITER {
                   self.key_exchange_heartbeat_to(rp, false)
                 } else {
-                  hb_message
+                  MessageBuilder::new()
+                    .ts_msg(self.endianness, Some(Timestamp::now()))
+                    .heartbeat_msg(
+                      self.entity_id(),
+                      self.send_buffer.first_change_sequence_number(),
+                      self.send_buffer.last_change_sequence_number(),
+                      self.next_heartbeat_count(),
+                      self.endianness,
+                      EntityId::UNKNOWN,
+                      false, // final_flag: require the reader to respond with ACKNACK
+                      false, // liveliness_flag
+                    )
+                    .add_header_and_build(self.my_guid.prefix)
                 };
               self.send_control_to_readers(
                 DeliveryMode::Unicast,

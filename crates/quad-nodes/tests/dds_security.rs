@@ -436,21 +436,109 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
     assert_in_process_figures(flight_s, &stdout, &stderr);
 }
 
+/// One secured participant whose entities are made from two threads at once,
+/// as a node does: its main thread creates topics and writers while
+/// ros2-client's spinner creates the `/clock` subscription. rustdds 0.15.1
+/// locked the security plugins and then the participant to create a reader
+/// or a writer, but the participant and then the plugins to create a topic:
+/// the two threads deadlocked, and the node hung before it published anything
+/// (seen as a secured plant that never flew, and as the Cyclone DDS peer that
+/// read no `/clock`). Fixed in the rustdds patch (README, "Entities of a secured
+/// participant created from two threads").
+#[cfg(feature = "security")]
+#[test]
+fn security_topics_and_readers_made_from_two_threads_at_once_do_not_deadlock() {
+    use ros2_edge::ros2_client::builtin_interfaces::Time;
+    use ros2_edge::ros2_client::dds::rustdds::{
+        no_key::SimpleDataReader, CDRDeserializerAdapter, DomainParticipantBuilder,
+        DomainParticipantSecurityConfigFiles, QosPolicyBuilder, TopicKind,
+    };
+    const READERS: usize = 200;
+    let keystore = Keystore::create("two-threads");
+    let enclave = keystore.path().join("enclaves/plant");
+    let participant = DomainParticipantBuilder::new(fresh_domain_id())
+        .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(
+            &enclave,
+            String::new(),
+        ))
+        .build()
+        .expect("a secured participant in the /plant enclave");
+    let qos = QosPolicyBuilder::new().build();
+    let command_topic = participant
+        .create_topic(
+            "rt/command".to_owned(),
+            "quadrotor_msgs::msg::dds_::RotorCommand_".to_owned(),
+            &qos,
+            TopicKind::NoKey,
+        )
+        .expect("the plant may create rt/command");
+    let subscriber = participant.create_subscriber(&qos).expect("a subscriber");
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let readers_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let topics = {
+        let (participant, qos, done_tx, readers_done) =
+            (participant.clone(), qos.clone(), done_tx.clone(), readers_done.clone());
+        std::thread::spawn(move || {
+            let mut made = 0_usize;
+            while !readers_done.load(std::sync::atomic::Ordering::Relaxed) {
+                participant
+                    .create_topic(
+                        "rt/odom".to_owned(),
+                        "nav_msgs::msg::dds_::Odometry_".to_owned(),
+                        &qos,
+                        TopicKind::NoKey,
+                    )
+                    .expect("the plant may create rt/odom");
+                made += 1;
+            }
+            let _ = done_tx.send(("topics", made));
+        })
+    };
+    let readers = {
+        let readers_done = readers_done.clone();
+        std::thread::spawn(move || {
+            for _ in 0..READERS {
+                let reader: SimpleDataReader<Time, CDRDeserializerAdapter<Time>> = subscriber
+                    .create_simple_datareader_no_key(&command_topic, None)
+                    .expect("the plant may read rt/command");
+                drop(reader);
+            }
+            readers_done.store(true, std::sync::atomic::Ordering::Relaxed);
+            let _ = done_tx.send(("readers", READERS));
+        })
+    };
+    // Each thread says when it is done; a deadlock says nothing.
+    let mut finished = Vec::new();
+    for _ in 0..2 {
+        match done_rx.recv_timeout(Duration::from_secs(120)) {
+            Ok(done) => finished.push(done),
+            Err(_) => panic!("deadlock: of the topic and reader threads only {finished:?} finished within 120 s"),
+        }
+    }
+    topics.join().expect("the topic thread");
+    readers.join().expect("the reader thread");
+    let topics_made = finished
+        .iter()
+        .find(|(what, _)| *what == "topics")
+        .map_or(0, |(_, n)| *n);
+    assert!(topics_made > 0, "{finished:?}");
+}
+
 /// The Cyclone DDS peer of `tests/interop/cyclone` (built here with the
 /// system's Cyclone DDS, which `build.sh` installs as root on Debian 12).
 #[cfg(feature = "security")]
 fn cyclone_peer() -> PathBuf {
     let out = std::env::temp_dir().join(format!("quad-cyclone-peer-{}", std::process::id()));
-    PathBuf::from(cyclone_script("build.sh", &out).trim())
+    PathBuf::from(cyclone_script("build.sh", &[&out]).trim())
 }
 
-/// What `tests/interop/cyclone/<script> <arg>` printed on stdout; panics with
+/// What `tests/interop/cyclone/<script> <args>` printed on stdout; panics with
 /// its stderr when it fails.
 #[cfg(feature = "security")]
-fn cyclone_script(script: &str, arg: &Path) -> String {
+fn cyclone_script(script: &str, args: &[&Path]) -> String {
     let ran = Command::new("bash")
         .arg(repo_root().join("tests/interop/cyclone").join(script))
-        .arg(arg)
+        .args(args)
         .output()
         .expect("bash");
     assert!(
@@ -462,10 +550,24 @@ fn cyclone_script(script: &str, arg: &Path) -> String {
 }
 
 /// Cyclone DDS's `<Security>` configuration for one enclave of an SROS2
-/// keystore (tests/interop/cyclone/security-config.sh).
+/// keystore (tests/interop/cyclone/security-config.sh). With
+/// `QUAD_CYCLONE_TRACE_DIR` set, the peer also traces at its finest verbosity
+/// into a file there named after the enclave, the test process and the time,
+/// for a failure that a plain run does not explain.
 #[cfg(feature = "security")]
 fn cyclone_security_config(enclave: &Path) -> String {
-    cyclone_script("security-config.sh", enclave)
+    let Some(trace_dir) = std::env::var_os("QUAD_CYCLONE_TRACE_DIR") else {
+        return cyclone_script("security-config.sh", &[enclave]);
+    };
+    let stamp_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |since| since.as_millis());
+    let enclave_name = enclave
+        .file_name()
+        .map_or("enclave".into(), |name| name.to_string_lossy());
+    let trace = Path::new(&trace_dir).join(format!("cyclone-{}-{enclave_name}-{stamp_ms}.log", std::process::id()));
+    eprintln!("Cyclone DDS trace: {}", trace.display());
+    cyclone_script("security-config.sh", &[Path::new("--trace"), &trace, enclave])
 }
 
 /// Runs the Cyclone DDS peer (`mode`: `read-clock` or `drive-reference`) for

@@ -562,10 +562,15 @@ impl InnerPublisher {
     #[cfg(feature = "security")]
     if let Some(sec_handle) = self.security_plugins_handle.as_ref() {
       // Security is enabled.
-      // Check are we allowed to create the DataWriter from Access control
+      // Check are we allowed to create the DataWriter from Access control.
+      // The domain id is read before the plugins are locked: `dp.domain_id()`
+      // locks the participant, and `create_topic` holds the participant while
+      // it waits for the plugins, so reading it under the plugins' lock
+      // deadlocked a topic and a writer created at once from two threads.
+      let domain_id = dp.domain_id();
       let check_res = sec_handle.get_plugins().check_create_datawriter(
         guid.prefix,
-        dp.domain_id(),
+        domain_id,
         topic.name(),
         &writer_qos,
       );
@@ -1177,10 +1182,13 @@ impl InnerSubscriber {
     #[cfg(feature = "security")]
     if let Some(sec_handle) = self.security_plugins_handle.as_ref() {
       // Security is enabled.
-      // Check are we allowed to create the DataReader from Access control
+      // Check are we allowed to create the DataReader from Access control.
+      // The domain id is read before the plugins are locked (see
+      // `create_datawriter`: the participant, then the plugins, is the order).
+      let domain_id = dp.domain_id();
       let check_res = sec_handle.get_plugins().check_create_datareader(
         reader_guid.prefix,
-        dp.domain_id(),
+        domain_id,
         topic.name(),
         &qos,
       );

@@ -595,7 +595,7 @@ impl Discovery {
       builtin_topic_type_names::DCPS_PARTICIPANT_STATELESS_MESSAGE,
       ParticipantStatelessMessage,
       Some(Self::create_participant_stateless_message_qos()),
-      None, // Reader QoS: as above
+      Some(Self::create_participant_stateless_message_reader_qos()),
       true, // Important: STATELESS RTPS Reader & Writer (see Security spec. section 7.4.3)
       EntityId::P2P_BUILTIN_PARTICIPANT_STATELESS_READER,
       P2P_PARTICIPANT_STATELESS_MESSAGE_TOKEN,
@@ -2205,6 +2205,23 @@ impl Discovery {
     QosPolicyBuilder::new()
       .reliability(Reliability::BestEffort) // Important!
       .history(History::KeepLast { depth: 1 })
+      .build()
+  }
+
+  /// The stateless reader keeps every handshake message until Discovery takes
+  /// it. With the writer's `KeepLast { depth: 1 }` (as upstream had it for
+  /// both), the reader's sample cache keeps one sample: a handshake message
+  /// followed, before Discovery ran, by any other on the topic (another peer's,
+  /// or this participant's own reply coming back over multicast) was replaced
+  /// unread. A lost final message ends a handshake for good when the peer does
+  /// not resend it (Cyclone DDS forgets a handshake once it has sent its final
+  /// message). Bounded: 64 messages, far more than arrive between two passes of
+  /// the Discovery loop.
+  #[cfg(feature = "security")]
+  pub const fn create_participant_stateless_message_reader_qos() -> QosPolicies {
+    QosPolicyBuilder::new()
+      .reliability(Reliability::BestEffort)
+      .history(History::KeepLast { depth: 64 })
       .build()
   }
 

@@ -618,6 +618,42 @@ pub(crate) fn result_ok_as_ref_err_clone<T, E: Clone>(r: &Sample<T, E>) -> Sampl
 
 #[cfg(test)]
 mod tests {
+  /// Discovery's reader of handshake messages (DCPSParticipantStatelessMessage)
+  /// keeps every message until Discovery takes it. With the writer's history of
+  /// one, which that reader had too, a message followed by another before
+  /// Discovery read them was replaced unread: seen as a Cyclone DDS peer's
+  /// final handshake message lost under the plant's own reply coming back over
+  /// multicast, which ended the handshake for good (patch README).
+  #[cfg(feature = "security")]
+  #[test]
+  fn stateless_message_reader_keeps_each_message_received_before_a_take() {
+    use super::DataSampleCache;
+    use crate::{
+      dds::with_key::datasample::Sample, discovery::discovery::Discovery, structure::guid::GUID,
+      structure::sequence_number::SequenceNumber, structure::time::Timestamp,
+      test::random_data::RandomData, with_key::WriteOptions,
+    };
+    let kept = |qos| {
+      let mut cache = DataSampleCache::<RandomData>::new(qos);
+      // One instance, as on a keyless topic; three messages before any take.
+      for n in 1..=3 {
+        cache.add_sample(
+          Sample::Value(RandomData {
+            a: 1,
+            b: format!("handshake message {n}"),
+          }),
+          GUID::GUID_UNKNOWN,
+          SequenceNumber::new(n),
+          Timestamp::now(),
+          WriteOptions::default(),
+        );
+      }
+      cache.datasamples.len()
+    };
+    assert_eq!(kept(Discovery::create_participant_stateless_message_qos()), 1);
+    assert_eq!(kept(Discovery::create_participant_stateless_message_reader_qos()), 3);
+  }
+
   // use super::*;
   // use crate::{
   //   structure::{time::Timestamp},

@@ -1359,7 +1359,14 @@ impl SecurityPluginsHandle {
   }
 
   pub(crate) fn get_plugins(&self) -> MutexGuard<'_, SecurityPlugins> {
-    let mut count = 0;
+    // Upstream slept 100 ms after each failed try: every encode or decode that
+    // met the lock held by another thread (Discovery during a handshake, a
+    // DataWriter being created) waited 100 ms, which showed as 80 to 260 ms p99
+    // latencies in secured real-time flights. The wait now backs off from 20 us
+    // to 1 ms, and a wait of over a second is still reported, once a second.
+    let started = std::time::Instant::now();
+    let mut backoff = std::time::Duration::from_micros(20);
+    let mut reported_s = 0;
     loop {
       match self.try_lock() {
         Ok(guard) => {
@@ -1367,15 +1374,16 @@ impl SecurityPluginsHandle {
           return guard;
         }
         Err(std::sync::TryLockError::WouldBlock) => {
-          if count > 10 {
+          let waited_s = started.elapsed().as_secs();
+          if waited_s > reported_s {
+            reported_s = waited_s;
             error!(
-              "I need my lock!! {:?} Looks like {:?} has it.",
-              count,
+              "I need my lock!! Waited {waited_s} s. Looks like {:?} has it.",
               self.who_has_it.lock().unwrap()
             );
           }
-          count += 1;
-          std::thread::sleep(std::time::Duration::from_millis(100));
+          std::thread::sleep(backoff);
+          backoff = (backoff * 2).min(std::time::Duration::from_millis(1));
         }
         Err(poisoned) => {
           create_security_error_and_log!("Security plugins are poisoned! {poisoned:?}");

@@ -143,7 +143,8 @@ class Listener:
         node.create_subscription(Odometry, "odom", self.on_odom, qos, raw=True)
         node.create_subscription(TrajectoryReference, "reference", self.on_reference, qos, raw=True)
         node.create_subscription(ControllerStatus, "status", self.on_status, qos)
-        node.create_subscription(Log, "/rosout", self.on_rosout, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        rosout_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(Log, "/rosout", self.on_rosout, rosout_qos)
         if commands:
             node.create_subscription(RotorCommand, "command", self.on_command, qos, raw=True)
 
@@ -313,7 +314,9 @@ def main() -> int:
     # `docker kill -s USR1 <harness>` prints where every thread is.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="config/scenarios/paper.yaml", help="scenario YAML (or a name under config/scenarios)")
+    ap.add_argument(
+        "--scenario", default="config/scenarios/paper.yaml", help="scenario YAML (or a name under config/scenarios)"
+    )
     ap.add_argument("--controller", default="integral_backstepping")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     ap.add_argument("--commands", action="store_true", help="also subscribe to `command` (on in real time)")

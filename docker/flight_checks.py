@@ -186,7 +186,8 @@ REALTIME_FAULT = [
 CHECKS: dict[str, list[Check]] = {
     "lockstep": [plant_exited_cleanly(), harness_passed(), figures_passed()],
     "secured": [plant_exited_cleanly(),
-                log_has("plant", "the plant flew in its enclave (no unsecured fallback)", r"DDS Security: enclave /plant"),
+                log_has("plant", "the plant flew in its enclave (no unsecured fallback)",
+                        r"DDS Security: enclave /plant"),
                 plant_figures_equal_to("lockstep", SECURED_FIGURES_TOLERANCE)],
     "realtime": [plant_exited_cleanly(), finished_within(MAX_ERROR_REALTIME_M)],
     "restart": REALTIME_FAULT + [hold_drifted_less_than(MAX_HOLD_DRIFT_M)],
@@ -227,13 +228,16 @@ def fmt(value: Optional[float], places: int = 4) -> str:
 def describe(name: str, d: dict[str, Any]) -> list[str]:
     """The lines of one flight in the report."""
     lines = [
-        f"  {name:17s} rmse {fmt(d['rmse_m'])} m, max error after wind {fmt(d['max_error_after_disturbance_m'])} m, "
+        f"  {name:17s} rmse {fmt(d['rmse_m'])} m, "
+        f"max error after wind {fmt(d['max_error_after_disturbance_m'])} m, "
         f"steps seen {d['steps_paired']}/{d['steps_expected']}, plant rmse {fmt(d.get('plant_rmse_m'))} m",
-        f"      rmse before the wind {fmt(d['rmse_before_disturbance_m'])} m, after {fmt(d['rmse_after_disturbance_m'])} m, "
+        f"      rmse before the wind {fmt(d['rmse_before_disturbance_m'])} m, "
+        f"after {fmt(d['rmse_after_disturbance_m'])} m, "
         f"largest error {fmt(d['max_error_m'])} m, flight finished: {d['flight_finished']}",
     ]
     if d.get("largest_odometry_gap_after_start_wall_s") is not None and d["mode"] == "lockstep":
-        lines.append(f"      longest wait of the plant after the start: {d['largest_odometry_gap_after_start_wall_s']:.3f} s "
+        lines.append(f"      longest wait of the plant after the start: "
+                     f"{d['largest_odometry_gap_after_start_wall_s']:.3f} s "
                      f"(wall) at t = {d['largest_odometry_gap_after_start_at_s']:.3f} s")
     short = [w for w in d["plant_failsafes"] if w["length_s"] is not None and w["length_s"] < SHORT_FAILSAFE_S]
     if short:

@@ -589,7 +589,7 @@ def parse_plant_report(stdout: str) -> PlantReport:
     m = PLANT_FIGURES_RE.search(stdout)
     assert steps is not None and m, f"the plant printed no report:\n{stdout[-2000:]}"
     return PlantReport(steps, planned, wall, interrupted, json.loads(m.group(1)),
-                       "\n".join(l for l in stdout.splitlines() if l.startswith("plant:")))
+                       "\n".join(line for line in stdout.splitlines() if line.startswith("plant:")))
 
 
 @dataclass

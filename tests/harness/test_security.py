@@ -224,7 +224,9 @@ def test_security_the_secured_flight_has_no_plaintext_on_the_wire(
     report, payloads = fly_and_capture(plain)
     assert report.steps == 1000, report.text
     seen = {m.decode(): sum(m in p for p in payloads) for m in markers}
-    assert all(seen.values()), f"the capture missed the unsecured flight's plaintext: {seen} in {len(payloads)} datagrams"
+    assert all(seen.values()), (
+        f"the capture missed the unsecured flight's plaintext: {seen} in {len(payloads)} datagrams"
+    )
 
     # A domain of its own: the unsecured flight's participants are gone, but a
     # secured reference node started on their domain at once was seen (once)

@@ -114,7 +114,10 @@ def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, te
 
     ros.wait_for_nodes(["plant", "fc", "reference"], namespace="/uav1")
     endpoints = ros.wait_for_endpoints("fc", "/uav1", {
-        "pub": {"/uav1/command": "quadrotor_msgs/msg/RotorCommand", "/uav1/status": "quadrotor_msgs/msg/ControllerStatus"},
+        "pub": {
+            "/uav1/command": "quadrotor_msgs/msg/RotorCommand",
+            "/uav1/status": "quadrotor_msgs/msg/ControllerStatus",
+        },
         "sub": {"/uav1/odom": "nav_msgs/msg/Odometry", "/uav1/reference": "quadrotor_msgs/msg/TrajectoryReference"},
         "srv": {"/uav1/fc/set_parameters": "rcl_interfaces/srv/SetParameters"},
     })

@@ -58,13 +58,13 @@ for controller in "${list[@]}"; do
   recorder=""
   if [[ $mcap -eq 1 ]]; then
     "$bin/recorder" --ros-args -p "output:=$dir/flight.mcap" >"$dir/recorder.log" 2>&1 & recorder=$!
-    pids+=($recorder)
+    pids+=("$recorder")
   fi
   "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & pids+=($!)
   "$bin/plant" --ros-args -p "scenario_file:=$scenario" -p "timing_mode:=$timing" \
       -p "output_dir:=$dir" -p "run_label:=$controller" >"$dir/plant.out" 2>"$dir/plant.log" &
   plant=$!
-  pids+=($plant)
+  pids+=("$plant")
   if [[ -n "$recorder" ]]; then
     # The recorder and the plant find each other before the first step: a
     # lock-step plant does not step before its controller answers.

@@ -29,9 +29,9 @@ trap 'stop_nodes' EXIT
 
 log="$(mktemp -d)"
 "$bin/recorder" --ros-args -p "output:=$out" >"$log/recorder.log" 2>&1 & recorder=$!
-pids+=($recorder)
+pids+=("$recorder")
 "$bin/plant" --ros-args -p duration_s:=0.2 -p linger_s:=1.0 >"$log/plant.log" 2>&1 & plant=$!
-pids+=($plant)
+pids+=("$plant")
 # The recorder and the plant find each other before the first step (the
 # lock-step plant waits for its controller).
 sleep 3

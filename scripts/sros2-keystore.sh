@@ -228,8 +228,10 @@ case "$cmd" in
       case "$1" in
         --days) days="$2"; shift 2 ;;
         --domains)
-          [[ "${2:-}" =~ ^([0-9]+)-([0-9]+)$ ]] && (( BASH_REMATCH[1] <= BASH_REMATCH[2] && BASH_REMATCH[2] <= 232 )) \
-            || die "--domains ${2:-}: MIN-MAX, 0 <= MIN <= MAX <= 232 (e.g. 0-230)"
+          if ! { [[ "${2:-}" =~ ^([0-9]+)-([0-9]+)$ ]] &&
+                 (( BASH_REMATCH[1] <= BASH_REMATCH[2] && BASH_REMATCH[2] <= 232 )); }; then
+            die "--domains ${2:-}: MIN-MAX, 0 <= MIN <= MAX <= 232 (e.g. 0-230)"
+          fi
           domains="$2"; shift 2 ;;
         --protection)
           [[ "${2:-}" == full || "${2:-}" == discovery ]] || die "--protection ${2:-}: full or discovery"

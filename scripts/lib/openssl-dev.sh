@@ -1,3 +1,4 @@
+# shellcheck shell=bash
 # Sourced (not run) by scripts/test-all.sh and scripts/build-secured.sh.
 #
 #   ensure_openssl_dev

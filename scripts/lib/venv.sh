@@ -1,3 +1,4 @@
+# shellcheck shell=bash
 # Sourced (not run) by the scripts that keep a pinned virtual environment in the
 # work tree: tests/crosscheck/run.sh and tests/harness/setup_env.sh.
 #

@@ -158,7 +158,12 @@ def _cells(line: str) -> list[str]:
 
 def entries(cell: str) -> list[str]:
     """The comma-separated entries of a cell, without backticks, emphasis and (remarks)."""
-    text = re.sub(r"\([^()]*\)", "", cell).replace("`", "").replace("*", "").replace("\u2019", "'")
+    text = cell
+    while True:  # innermost remarks first: "(a (b), c)"
+        text, found = re.subn(r"\([^()]*\)", "", text)
+        if not found:
+            break
+    text = text.replace("`", "").replace("*", "").replace("\u2019", "'")
     return [e.strip() for e in text.split(",") if e.strip()]
 
 
@@ -472,6 +477,7 @@ def self_test() -> int:
             self.assertEqual([r.crate for r in rows], WS)
             self.assertEqual(rows[1].may, ["core", "helper"])
             self.assertEqual(rows[0].must_not, ["ROS", "async"])
+            self.assertEqual(entries("`a` (one (two), three), b (four)"), ["a", "b"])
 
         def test_the_clean_graph_passes_dev_and_build_dependencies_are_ignored(self) -> None:
             self.assertEqual(checked(CLEAN).violations, [])

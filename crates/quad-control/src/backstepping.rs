@@ -27,7 +27,7 @@
 //!   from hover it keeps `V' <= 0` along the true dynamics, not only along (7)-(9).
 //! - **Position** (x, y: not in the paper): the same two-step law as altitude gives
 //!   a desired horizontal acceleration, turned into desired roll and pitch by
-//!   [`desired_roll_pitch`]. The attitude laws need the first and second derivatives
+//!   [`desired_roll_pitch`](crate::common::desired_roll_pitch). The attitude laws need the first and second derivatives
 //!   of those desired angles; differentiating the outer loop analytically needs the
 //!   vehicle's jerk, so they come from a critically damped second-order command
 //!   filter instead (command-filtered backstepping, Farrell et al., IEEE TAC 2009):

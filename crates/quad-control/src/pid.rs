@@ -6,7 +6,7 @@
 //!   that is what makes it a traditional PID, and the main structural difference to
 //!   backstepping, whose law contains `x''_r`.
 //! - Thrust `u1 = m (a_des_z + g) / (c(phi) c(theta))` and desired roll and pitch from
-//!   `a_des` exactly as for backstepping ([`desired_roll_pitch`]), so the two
+//!   `a_des` exactly as for backstepping ([`desired_roll_pitch`](crate::common::desired_roll_pitch)), so the two
 //!   controllers differ in their laws, not in their plumbing.
 //! - Inner loop, per axis roll, pitch, yaw, on Euler angles:
 //!   `M_i = I_i (kp e + ki integral(e) + kd (eta'_d - eta'))`, with `eta'_d` zero for

@@ -177,7 +177,7 @@ pub fn plant_waited_for_commands(last_answered_s: Option<f64>, t_s: f64, dt_s: f
 /// multicast odometry again (docs/docker.md, finding 2). A new participant joins
 /// them again. Only after having flown (a controller started before the plant
 /// waits as long as it takes), and with a delay that doubles at each attempt that
-/// brings no odometry, up to [`RECONNECT_DELAY_CAP_S`], so a controller whose
+/// brings no odometry, up to 60 s (`RECONNECT_DELAY_CAP_S`), so a controller whose
 /// plant has simply ended does not churn.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reconnection {

@@ -9,7 +9,7 @@
 //! - lock-step: the plant advances one step only when the command answering its
 //!   latest odometry (same `header.stamp`) arrives; simulated time stands still
 //!   while it waits. Deterministic.
-//! - real time: the node calls [`PlantCore::on_period`] at `1/dt` on the wall
+//! - real time: the node calls [`PlantCore::on_periods`] at `1/dt` on the wall
 //!   clock and the step flies the latest valid command, if it is fresh: it came
 //!   within `command_timeout_s` of simulated time, *and* the odometry it answers
 //!   (its stamp) is at most `max_command_age_s` old. A command that answers a

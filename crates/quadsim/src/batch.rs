@@ -116,7 +116,7 @@ pub struct BatchArgs {
     /// `quadsim batch merge` joins the slices.
     #[arg(long, value_name = "I/N", value_parser = parse_shard)]
     shard: Option<Shard>,
-    /// Also write each flight's time series, series/<flight>.csv, one sample
+    /// Also write each flight's time series, series/FLIGHT.csv, one sample
     /// every 0.01 s (large: about 3.5 MB per 60 s flight).
     #[arg(long)]
     keep_series: bool,

@@ -244,7 +244,7 @@ quadsim report --scenario config/scenarios/paper.yaml --out out/dds"
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// Directory holding one subdirectory per controller, each with metrics.json
-        /// and <controller>.csv [default: the --out directory].
+        /// and CONTROLLER.csv [default: the --out directory].
         #[arg(long, value_name = "DIR")]
         flights: Option<PathBuf>,
         /// Comma-separated controllers to report, in this order; each must have its

@@ -104,21 +104,18 @@ impl BacksteppingGains {
 
 /// Gains of integral backstepping: the backstepping gains plus integral gains
 /// (`lambda`) and integrator limits.
+///
+/// In a parameter file and as node parameters the backstepping gains stand
+/// beside the integral ones, not in a group of their own
+/// (`gains.integral_backstepping.position`, `gains.integral_backstepping.integral_position`):
+/// serde reads and writes the struct as that one flat map (through a private
+/// mirror with every field, whose conversions keep the two in step).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "IntegralBacksteppingFields", into = "IntegralBacksteppingFields")]
 pub struct IntegralBacksteppingGains {
-    /// As [`BacksteppingGains::position`].
-    pub position: [f64; 3],
-    /// As [`BacksteppingGains::velocity`].
-    pub velocity: [f64; 3],
-    /// As [`BacksteppingGains::attitude`].
-    pub attitude: [f64; 3],
-    /// As [`BacksteppingGains::rate`].
-    pub rate: [f64; 3],
-    /// As [`BacksteppingGains::max_tilt_rad`].
-    pub max_tilt_rad: f64,
-    /// As [`BacksteppingGains::command_filter_radps`].
-    pub command_filter_radps: f64,
+    /// The plain backstepping gains (`position`, `velocity`, `attitude`, `rate`,
+    /// `max_tilt_rad`, `command_filter_radps`). Default [`BacksteppingGains::default`].
+    pub backstepping: BacksteppingGains,
     /// `lambda` on the integrated position errors x, y, z, 1/s^2. Default [2.0, 2.0, 3.0].
     pub integral_position: [f64; 3],
     /// `lambda` on the integrated roll, pitch, yaw errors, 1/s^2. Default [0, 0, 4]:
@@ -132,16 +129,104 @@ pub struct IntegralBacksteppingGains {
     pub integral_limit_attitude_rad_s: f64,
 }
 
+/// The serde form of [`IntegralBacksteppingGains`]: all its gains at one level,
+/// the backstepping ones first, as the parameter files and the node parameters
+/// have them.
+///
+/// Not `#[serde(flatten)]`: serde reads a flattened struct through a buffer, so
+/// an unknown key or a value of the wrong type inside `integral_backstepping`
+/// would be reported at the section's first line, without the key's own line
+/// and column, the field's path (`position[2]`) or the list of expected keys.
+/// The conversions destructure both sides, so a field added to
+/// [`BacksteppingGains`] does not compile until it is mapped here.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct IntegralBacksteppingFields {
+    position: [f64; 3],
+    velocity: [f64; 3],
+    attitude: [f64; 3],
+    rate: [f64; 3],
+    max_tilt_rad: f64,
+    command_filter_radps: f64,
+    integral_position: [f64; 3],
+    integral_attitude: [f64; 3],
+    integral_limit_position_m_s: f64,
+    integral_limit_attitude_rad_s: f64,
+}
+
+impl Default for IntegralBacksteppingFields {
+    fn default() -> Self {
+        IntegralBacksteppingGains::default().into()
+    }
+}
+
+impl From<IntegralBacksteppingFields> for IntegralBacksteppingGains {
+    fn from(f: IntegralBacksteppingFields) -> Self {
+        let IntegralBacksteppingFields {
+            position,
+            velocity,
+            attitude,
+            rate,
+            max_tilt_rad,
+            command_filter_radps,
+            integral_position,
+            integral_attitude,
+            integral_limit_position_m_s,
+            integral_limit_attitude_rad_s,
+        } = f;
+        Self {
+            backstepping: BacksteppingGains {
+                position,
+                velocity,
+                attitude,
+                rate,
+                max_tilt_rad,
+                command_filter_radps,
+            },
+            integral_position,
+            integral_attitude,
+            integral_limit_position_m_s,
+            integral_limit_attitude_rad_s,
+        }
+    }
+}
+
+impl From<IntegralBacksteppingGains> for IntegralBacksteppingFields {
+    fn from(g: IntegralBacksteppingGains) -> Self {
+        let IntegralBacksteppingGains {
+            backstepping:
+                BacksteppingGains {
+                    position,
+                    velocity,
+                    attitude,
+                    rate,
+                    max_tilt_rad,
+                    command_filter_radps,
+                },
+            integral_position,
+            integral_attitude,
+            integral_limit_position_m_s,
+            integral_limit_attitude_rad_s,
+        } = g;
+        Self {
+            position,
+            velocity,
+            attitude,
+            rate,
+            max_tilt_rad,
+            command_filter_radps,
+            integral_position,
+            integral_attitude,
+            integral_limit_position_m_s,
+            integral_limit_attitude_rad_s,
+        }
+    }
+}
+
 impl Default for IntegralBacksteppingGains {
     fn default() -> Self {
-        let b = BacksteppingGains::default();
         Self {
-            position: b.position,
-            velocity: b.velocity,
-            attitude: b.attitude,
-            rate: b.rate,
-            max_tilt_rad: b.max_tilt_rad,
-            command_filter_radps: b.command_filter_radps,
+            backstepping: BacksteppingGains::default(),
             integral_position: [2.0, 2.0, 3.0],
             integral_attitude: [0.0, 0.0, 4.0],
             integral_limit_position_m_s: 2.0,
@@ -151,21 +236,9 @@ impl Default for IntegralBacksteppingGains {
 }
 
 impl IntegralBacksteppingGains {
-    /// The backstepping part.
-    pub fn backstepping(&self) -> BacksteppingGains {
-        BacksteppingGains {
-            position: self.position,
-            velocity: self.velocity,
-            attitude: self.attitude,
-            rate: self.rate,
-            max_tilt_rad: self.max_tilt_rad,
-            command_filter_radps: self.command_filter_radps,
-        }
-    }
-
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
-        self.backstepping().validate()?;
+        self.backstepping.validate()?;
         all_in_range("integral_position", &self.integral_position, 0.0, 1000.0)?;
         all_in_range("integral_attitude", &self.integral_attitude, 0.0, 1000.0)?;
         Integrators::validate_limits(self.integral_limit_position_m_s, self.integral_limit_attitude_rad_s)
@@ -254,7 +327,7 @@ impl BacksteppingController {
         let integrators = Integrators::new(gains.integral_limit_position_m_s, gains.integral_limit_attitude_rad_s);
         Ok(Self::build(
             ControllerKind::IntegralBackstepping,
-            gains.backstepping(),
+            gains.backstepping,
             lambda,
             integrators,
             vehicle,

@@ -82,14 +82,15 @@ impl PidGains {
             ]
         };
         let ki = |cn: [f64; 3], l: [f64; 3]| [cn[0] * l[0], cn[1] * l[1], cn[2] * l[2]];
+        let b = &ib.backstepping;
         Self {
-            position_kp: kp(ib.position, ib.velocity, ib.integral_position),
-            position_ki: ki(ib.velocity, ib.integral_position),
-            position_kd: kd(ib.position, ib.velocity),
-            attitude_kp: kp(ib.attitude, ib.rate, ib.integral_attitude),
-            attitude_ki: ki(ib.rate, ib.integral_attitude),
-            attitude_kd: kd(ib.attitude, ib.rate),
-            max_tilt_rad: ib.max_tilt_rad,
+            position_kp: kp(b.position, b.velocity, ib.integral_position),
+            position_ki: ki(b.velocity, ib.integral_position),
+            position_kd: kd(b.position, b.velocity),
+            attitude_kp: kp(b.attitude, b.rate, ib.integral_attitude),
+            attitude_ki: ki(b.rate, ib.integral_attitude),
+            attitude_kd: kd(b.attitude, b.rate),
+            max_tilt_rad: b.max_tilt_rad,
             integral_limit_position_m_s: ib.integral_limit_position_m_s,
             integral_limit_attitude_rad_s: ib.integral_limit_attitude_rad_s,
         }

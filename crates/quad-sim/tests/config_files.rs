@@ -47,6 +47,31 @@ fn unknown_key_is_an_error_with_line_and_column() {
 }
 
 #[test]
+fn an_unknown_integral_backstepping_gain_is_an_error_at_its_own_line() {
+    // The backstepping gains stand beside the integral ones in the file, while
+    // the struct holds them in a field of their own: a typo must still be found
+    // at its line, with the keys that were expected.
+    let text = std::fs::read_to_string(config("controllers/gains.yaml")).expect("gains.yaml reads");
+    let text = text.replacen("integral_position:", "integral_positon:", 1);
+    let line = 1 + text
+        .lines()
+        .position(|l| l.contains("integral_positon"))
+        .expect("the typo");
+    let path = write_temp("gains_typo.yaml", &text);
+    match load_gains(&path) {
+        Err(ConfigError::Parse { location, message, .. }) => {
+            assert!(message.contains("integral_positon"), "{message}");
+            assert!(
+                message.contains("`command_filter_radps`, `integral_position`"),
+                "{message}"
+            );
+            assert_eq!(location.map(|l| l.0), Some(line), "{message}");
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+}
+
+#[test]
 fn out_of_range_value_names_field_value_and_range() {
     let path = write_temp(
         "heavy.yaml",

@@ -109,7 +109,7 @@ fn dimensions(kind: ControllerKind) -> usize {
 fn start(kind: ControllerKind, gains: &ControllerGains) -> Vec<f64> {
     let ib = &gains.integral_backstepping;
     let b = match kind {
-        ControllerKind::Pid | ControllerKind::IntegralBackstepping => ib.backstepping(),
+        ControllerKind::Pid | ControllerKind::IntegralBackstepping => ib.backstepping.clone(),
         ControllerKind::Backstepping | ControllerKind::Se3 => gains.backstepping.clone(),
     };
     let mut p = vec![
@@ -144,7 +144,7 @@ fn clamp(p: &[f64]) -> (Vec<f64>, f64) {
 /// The gains of `kind` at point `p` (in the box), the other laws' as in `base`.
 fn gains_at(kind: ControllerKind, p: &[f64], base: &ControllerGains) -> ControllerGains {
     let mut b = match kind {
-        ControllerKind::Pid | ControllerKind::IntegralBackstepping => base.integral_backstepping.backstepping(),
+        ControllerKind::Pid | ControllerKind::IntegralBackstepping => base.integral_backstepping.backstepping.clone(),
         ControllerKind::Backstepping | ControllerKind::Se3 => base.backstepping.clone(),
     };
     b.position = [p[0], p[0], p[2]];
@@ -152,12 +152,7 @@ fn gains_at(kind: ControllerKind, p: &[f64], base: &ControllerGains) -> Controll
     b.attitude = [p[4], p[4], b.attitude[2]];
     b.rate = [p[5], p[5], b.rate[2]];
     let ib = |b: &BacksteppingGains| IntegralBacksteppingGains {
-        position: b.position,
-        velocity: b.velocity,
-        attitude: b.attitude,
-        rate: b.rate,
-        max_tilt_rad: b.max_tilt_rad,
-        command_filter_radps: b.command_filter_radps,
+        backstepping: b.clone(),
         integral_position: [p[6], p[6], p[7]],
         ..base.integral_backstepping.clone()
     };

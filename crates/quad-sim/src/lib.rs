@@ -20,3 +20,6 @@ pub use sim::{
     LostTrackMonitor, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult, StepView, StreamError,
 };
 pub use sweep::{load_sweep, Sweep};
+
+/// The error of the one parameter-file reader, inside [`ConfigError::File`].
+pub use ros2_common::ParamFileError;

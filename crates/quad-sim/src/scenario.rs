@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use quad_control::{ControllerGains, TrajectoryParams};
 use quad_model::validate::{all_in_range, in_range, in_range_open_min, ParamError};
 use quad_model::{VehicleParams, WindParams};
+use ros2_common::ParamFileError;
 
 /// Why a resolved scenario could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -375,36 +376,17 @@ struct ScenarioFile {
 /// Why a configuration file could not be used.
 ///
 /// Each variant says its cause in its message and carries no `source()`, so that
-/// a chain printed with anyhow's `{:#}` says it once.
+/// a chain printed with anyhow's `{:#}` says it once (`File` is transparent: its
+/// message is the reader's, whose error has no source either).
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read (missing, a directory, not a regular file, unreadable).
-    #[error("cannot read {path}: {reason}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// What went wrong.
-        reason: String,
-    },
-    /// The YAML does not parse, or does not have the expected shape (unknown key,
-    /// wrong type); line and column when the parser knows them.
-    #[error("{path}{}: {message}", location.map(|(l, c)| format!(":{l}:{c}")).unwrap_or_default())]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// 1-based line and column.
-        location: Option<(usize, usize)>,
-        /// What the parser said.
-        message: String,
-    },
-    /// The file parses but has no parameters for us.
-    #[error("{path}: {message}")]
-    Layout {
-        /// The file.
-        path: PathBuf,
-        /// What is missing.
-        message: String,
-    },
+    /// The file could not be read (missing, a directory, not a regular file,
+    /// unreadable), its YAML does not parse or does not have the expected shape
+    /// (unknown key, wrong type; line and column when the parser knows them), or a
+    /// parameter file has no parameters for us: the one reader's error, for the
+    /// scenario and sweep files as for the parameter files.
+    #[error(transparent)]
+    File(#[from] ParamFileError),
     /// A value is out of range.
     #[error("{path}: {error}")]
     Invalid {
@@ -419,9 +401,11 @@ pub enum ConfigError {
 /// block or never end), of at most `ros2_common::MAX_FILE_BYTES`, as the
 /// parameter files are read.
 pub(crate) fn read(path: &Path) -> Result<String, ConfigError> {
-    ros2_common::read_text_file(path).map_err(|reason| ConfigError::Io {
-        path: path.to_owned(),
-        reason,
+    ros2_common::read_text_file(path).map_err(|reason| {
+        ConfigError::File(ParamFileError::Io {
+            path: path.to_owned(),
+            reason,
+        })
     })
 }
 
@@ -449,11 +433,11 @@ pub(crate) fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, C
                 }
             }
         }
-        ConfigError::Parse {
+        ConfigError::File(ParamFileError::Parse {
             path: path.to_owned(),
             location,
             message,
-        }
+        })
     })
 }
 
@@ -559,25 +543,6 @@ fn locate_nested_key(text: &str, section: &str, key: &str) -> Option<(usize, usi
 pub fn load_ros_parameters<S: DeserializeOwned>(path: &Path, node: &str) -> Result<S, ConfigError> {
     let file = ros2_common::ParamFile::read(path)?;
     Ok(file.typed_for(&ros2_common::fully_qualified_name("/", node))?)
-}
-
-impl From<ros2_common::ParamFileError> for ConfigError {
-    fn from(e: ros2_common::ParamFileError) -> Self {
-        use ros2_common::ParamFileError as E;
-        match e {
-            E::Io { path, reason } => ConfigError::Io { path, reason },
-            E::Parse {
-                path,
-                location,
-                message,
-            } => ConfigError::Parse {
-                path,
-                location,
-                message,
-            },
-            E::Layout { path, message } => ConfigError::Layout { path, message },
-        }
-    }
 }
 
 #[derive(Debug, Deserialize)]

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use quad_control::{IntegralBacksteppingGains, PidGains};
-use quad_sim::{load_gains, load_scenario, load_vehicle, ConfigError, Scenario};
+use quad_sim::{load_gains, load_scenario, load_vehicle, ConfigError, ParamFileError, Scenario};
 
 fn config(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(rel)
@@ -38,7 +38,7 @@ fn unknown_key_is_an_error_with_line_and_column() {
         "/**:\n  ros__parameters:\n    vehicle:\n      mass_kg: 2.0\n      mas_kg: 3.0\n",
     );
     match load_vehicle(&path) {
-        Err(ConfigError::Parse { location, message, .. }) => {
+        Err(ConfigError::File(ParamFileError::Parse { location, message, .. })) => {
             assert!(message.contains("mas_kg"), "{message}");
             assert_eq!(location.map(|l| l.0), Some(5), "{message}");
         }
@@ -59,7 +59,7 @@ fn an_unknown_integral_backstepping_gain_is_an_error_at_its_own_line() {
         .expect("the typo");
     let path = write_temp("gains_typo.yaml", &text);
     match load_gains(&path) {
-        Err(ConfigError::Parse { location, message, .. }) => {
+        Err(ConfigError::File(ParamFileError::Parse { location, message, .. })) => {
             assert!(message.contains("integral_positon"), "{message}");
             assert!(
                 message.contains("`command_filter_radps`, `integral_position`"),
@@ -85,7 +85,7 @@ fn out_of_range_value_names_field_value_and_range() {
 #[test]
 fn missing_file_is_an_io_error_naming_the_path() {
     let err = load_vehicle(Path::new("/nonexistent/vehicle.yaml")).expect_err("missing");
-    assert!(matches!(err, ConfigError::Io { .. }));
+    assert!(matches!(err, ConfigError::File(ParamFileError::Io { .. })));
     assert!(err.to_string().contains("/nonexistent/vehicle.yaml"));
 }
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use quad_control::{ControllerKind, TrajectoryParams};
 use quad_model::WindParams;
-use quad_sim::{load_scenario, simulate, ConfigError, RecordOptions, Scenario};
+use quad_sim::{load_scenario, simulate, ConfigError, ParamFileError, RecordOptions, Scenario};
 
 fn config(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(rel)
@@ -31,7 +31,7 @@ const HOVER: &str = "duration_s: 2.0\ndt_s: 0.001\ntrajectory:\n  type: hover\n 
 
 fn refused(test: &str, body: &str) -> String {
     match load_scenario(&scenario_file(test, body)) {
-        Err(e @ (ConfigError::Invalid { .. } | ConfigError::Parse { .. })) => e.to_string(),
+        Err(e @ (ConfigError::Invalid { .. } | ConfigError::File(ParamFileError::Parse { .. }))) => e.to_string(),
         other => panic!("expected a refusal, got {other:?}"),
     }
 }

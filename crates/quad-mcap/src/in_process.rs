@@ -10,11 +10,11 @@
 use std::path::Path;
 
 use quad_control::{ControllerKind, FlightState};
+use quad_msgs::step_stamp;
 use quad_msgs::{
     odometry_from_state, reference_to_msg, rotor_command_from_output, status_to_msg, Odometry, StatusCounters,
     StringMessage, TFMessage,
 };
-use quad_node_core::step_stamp;
 use quad_sim::{FlightOutcome, Scenario, StreamError};
 
 use crate::write::{Recorder, RecordingSummary, WriteError};

@@ -29,7 +29,7 @@ use quad_msgs::{
     flight_state_from_odometry, odometry_from_state, rotor_command_from_output, ControllerStatus, Odometry,
     RotorCommand, StateLimits, StringMessage, Time,
 };
-use quad_node_core::{stamp_key, step_stamp};
+use quad_msgs::{stamp_key, step_stamp};
 use quad_sim::Scenario;
 
 use crate::read::{ReadError, Recording};

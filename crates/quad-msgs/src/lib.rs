@@ -15,6 +15,8 @@
 //!   uses) and the vehicle's markers for RViz and Foxglove;
 //! - [`tf`]: the vehicle's tf2 frames (`odom -> base_link`, the rotors) and
 //!   their `frame_prefix`;
+//! - [`stamp`]: the stamps of the step grid ([`step_stamp`], [`stamp_key`]), the
+//!   same in every node, the recorder and the replay;
 //! - [`convert`]: the conversions at the node boundary, which reject non-finite
 //!   values, absurd magnitudes and wrong frames ([`InputError`] names the field).
 //!
@@ -31,6 +33,7 @@
 pub mod convert;
 pub mod definitions;
 pub mod quadrotor;
+pub mod stamp;
 pub mod std_types;
 pub mod tf;
 pub mod visualization;
@@ -42,6 +45,7 @@ pub use convert::{
     SETPOINT_QUATERNION_TOLERANCE,
 };
 pub use quadrotor::{ControllerStatus, RotorCommand, TrajectoryReference};
+pub use stamp::{stamp_key, step_stamp};
 pub use std_types::{
     Clock, Header, Odometry, Path, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, StringMessage, TFMessage,
     Time, Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,

@@ -51,12 +51,12 @@ use nalgebra::Vector3;
 use quad_control::{build_controller, Controller, ControllerGains, ControllerKind, FlightState, Reference};
 use quad_model::{Mixer, VehicleParams, Wrench};
 use quad_msgs::{
-    flight_state_from_odometry, reference_from_msg, reference_from_pose, rotor_command_from_output, status_to_msg,
-    ControllerStatus, Header, Odometry, PoseStamped, ReferenceLimits, RotorCommand, StateLimits, StatusCounters, Time,
-    TrajectoryReference,
+    flight_state_from_odometry, reference_from_msg, reference_from_pose, rotor_command_from_output, stamp_key,
+    status_to_msg, ControllerStatus, Header, Odometry, PoseStamped, ReferenceLimits, RotorCommand, StateLimits,
+    StatusCounters, Time, TrajectoryReference,
 };
 
-use crate::{notice, stamp_key, Notice, Throttle};
+use crate::{notice, Notice, Throttle};
 
 /// What the controller sends.
 #[derive(Debug, Clone, PartialEq)]
@@ -847,12 +847,15 @@ mod tests {
 
     fn odometry(scenario: &Scenario, k: usize) -> Odometry {
         let state = quad_sim::initial_state(scenario);
-        odometry_from_state(crate::step_stamp(k, scenario.dt_s), &FlightState::from(&state))
+        odometry_from_state(quad_msgs::step_stamp(k, scenario.dt_s), &FlightState::from(&state))
     }
 
     fn reference(scenario: &Scenario, k: usize) -> TrajectoryReference {
         let t = k as f64 * scenario.dt_s;
-        reference_to_msg(crate::step_stamp(k, scenario.dt_s), &scenario.trajectory.reference(t))
+        reference_to_msg(
+            quad_msgs::step_stamp(k, scenario.dt_s),
+            &scenario.trajectory.reference(t),
+        )
     }
 
     fn commands(out: &[Output]) -> Vec<&RotorCommand> {
@@ -912,7 +915,7 @@ mod tests {
         let out = core.on_reference(&reference(&scenario, 0), t0);
         let answer = commands(&out);
         assert_eq!(answer.len(), 1);
-        assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        assert_eq!(answer[0].header.stamp, quad_msgs::step_stamp(0, scenario.dt_s));
         let first = answer[0].clone();
         let again = core.on_odometry(&odometry(&scenario, 0), t0 + Duration::from_millis(200));
         assert_eq!(
@@ -1005,7 +1008,7 @@ mod tests {
             }
         }
         assert_eq!(notices, 1, "said once");
-        assert!(core.status(crate::step_stamp(lost_at, scenario.dt_s)).lost_track);
+        assert!(core.status(quad_msgs::step_stamp(lost_at, scenario.dt_s)).lost_track);
     }
 
     #[test]
@@ -1020,11 +1023,11 @@ mod tests {
             let out = core.on_odometry(&odometry(&scenario, k), t0 + Duration::from_millis(k as u64));
             let answer = commands(&out);
             assert_eq!(answer.len(), 1, "step {k} answered at once");
-            assert_eq!(answer[0].header.stamp, crate::step_stamp(k, scenario.dt_s));
+            assert_eq!(answer[0].header.stamp, quad_msgs::step_stamp(k, scenario.dt_s));
         }
         // The law flies to the set-point: its error is set-point minus position.
         let start = quad_sim::initial_state(&scenario).position_m;
-        let e = core.status(crate::step_stamp(199, scenario.dt_s)).position_error;
+        let e = core.status(quad_msgs::step_stamp(199, scenario.dt_s)).position_error;
         for (got, want) in [(e.x, 1.0 - start.x), (e.y, 1.0 - start.y), (e.z, 2.0 - start.z)] {
             assert!((got - want).abs() < 1e-12, "error {e:?}, start {start:?}");
         }
@@ -1239,7 +1242,7 @@ mod tests {
         assert!(!core.failsafe_active());
         let answer = commands(&out);
         assert_eq!(answer.len(), 1, "step 0 of the new flight is answered: {out:?}");
-        assert_eq!(answer[0].header.stamp, crate::step_stamp(0, scenario.dt_s));
+        assert_eq!(answer[0].header.stamp, quad_msgs::step_stamp(0, scenario.dt_s));
         // With its own reference (which came before the odometry showing the
         // restart), exactly as a fresh controller answers step 0.
         let (mut fresh, _) = core_with(ControllerKind::Pid, 0.5);
@@ -1277,7 +1280,7 @@ mod tests {
                 let mut state = quad_sim::initial_state(&scenario);
                 // A state that moves, so that the integrators hold something.
                 state.position_m.x += 1e-3 * k as f64;
-                let odom = odometry_from_state(crate::step_stamp(k, scenario.dt_s), &FlightState::from(&state));
+                let odom = odometry_from_state(quad_msgs::step_stamp(k, scenario.dt_s), &FlightState::from(&state));
                 for c in commands(&core.on_odometry(&odom, t0)) {
                     thrusts.push(c.rotor_thrusts_n);
                 }

@@ -15,7 +15,6 @@ pub mod plant;
 
 use std::time::{Duration, Instant};
 
-use quad_msgs::Time;
 use ros2_common::LogSite;
 
 /// How loud a notice is (the binaries log it to `/rosout` and stderr).
@@ -101,17 +100,4 @@ pub fn bounded(text: &str) -> String {
         None => text.to_owned(),
         Some((cut, _)) => format!("{}... ({} bytes in all)", &text[..cut], text.len()),
     }
-}
-
-/// A stamp as an ordered key (`Time` is `sec` + `nanosec`).
-pub fn stamp_key(t: &Time) -> (i32, u32) {
-    (t.sec, t.nanosec)
-}
-
-/// The stamp of step `k`: `k * dt`, rounded to the nanosecond the same way in
-/// every node, so the lock-step match of odometry, reference and command is exact.
-pub fn step_stamp(k: usize, dt_s: f64) -> Time {
-    // Only a flight of more than 2^31 s would fail, and Scenario::validate bounds
-    // a flight far below that.
-    Time::from_seconds(k as f64 * dt_s).unwrap_or_default()
 }

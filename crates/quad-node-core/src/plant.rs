@@ -34,12 +34,12 @@ use quad_control::{build_controller, BindingLimits, Controller, ControllerKind, 
 use quad_model::attitude::tilt_rad;
 use quad_model::{EulerAngles, ParamError, Quadrotor, VehicleState, Wind};
 use quad_msgs::{
-    limits_from_command, odometry_from_state, reference_from_msg, rotor_thrusts_from_command, Odometry,
-    ReferenceLimits, RotorCommand, Time, TrajectoryReference,
+    limits_from_command, odometry_from_state, reference_from_msg, rotor_thrusts_from_command, stamp_key, step_stamp,
+    Odometry, ReferenceLimits, RotorCommand, Time, TrajectoryReference,
 };
 use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
 
-use crate::{bounded, notice, stamp_key, step_stamp, Notice, Throttle};
+use crate::{bounded, notice, Notice, Throttle};
 
 /// How the plant paces itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -895,7 +895,7 @@ mod tests {
             for i in 0..hold {
                 let t_i = (k + i) as f64 * scenario.dt_s;
                 plant.on_reference(&reference_to_msg(
-                    crate::step_stamp(k + i, scenario.dt_s),
+                    quad_msgs::step_stamp(k + i, scenario.dt_s),
                     &scenario.trajectory.reference(t_i),
                 ));
             }

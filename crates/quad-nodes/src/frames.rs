@@ -86,9 +86,9 @@ pub struct Trail {
 }
 
 /// `steps` steps of `dt_s` in nanoseconds, rounded as the stamps are
-/// ([`quad_node_core::step_stamp`]).
+/// ([`quad_msgs::step_stamp`]).
 pub fn steps_ns(steps: usize, dt_s: f64) -> i64 {
-    stamp_ns(&quad_node_core::step_stamp(steps, dt_s))
+    stamp_ns(&quad_msgs::step_stamp(steps, dt_s))
 }
 
 fn stamp_ns(t: &Time) -> i64 {

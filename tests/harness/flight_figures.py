@@ -18,7 +18,8 @@ is quad_sim's (crates/quad-sim/src/sim.rs):
   objects, as `deserialize_message` returns them) on the step grid of their
   stamps; `build_track` insists on every step, `Pairing.track` takes what came.
 - `read_quadsim_csv` reads the CSV time series of `quadsim` and of the plant
-  (columns by name, crates/quadsim/src/report.rs `CSV_COLUMNS`).
+  (columns by name: `CSV_COLUMNS` in crates/quad-sim/src/record/samples.rs;
+  both write through `quad_sim::record::CsvSink`).
 
 No DDS and no rclpy here (tests/harness/test_flight_figures.py checks it against
 hand-computed series and against `quadsim`'s metrics.json).

@@ -148,7 +148,7 @@ real-time flight differs, as does one whose law or gains were changed live or on
 command line (the recording holds the scenario, not the controller's parameters).\n\n\
 Exit codes: 0 replayed (within --max-difference if given); 3 an unusable --scenario; 5 a file that \
 is not MCAP, or a recording without odometry, scenario or status; 6 further than --max-difference.",
-        after_help = "Example:\n  quadsim replay tests/golden/paper-0.3s-lockstep.mcap --max-difference 0"
+        after_help = "Example:\n  quadsim replay tests/golden/paper-0.2s-lockstep.mcap --max-difference 0"
     )]
     Replay {
         /// The recording (MCAP).

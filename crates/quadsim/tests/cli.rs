@@ -949,6 +949,20 @@ fn replay_of_a_file_that_is_not_a_recording_is_exit_5_and_a_bad_tolerance_a_usag
     );
 }
 
+/// The example of `quadsim replay --help` replays a recording that is there
+/// (it named a `paper-0.3s` file after the golden one had become `paper-0.2s`).
+#[test]
+fn the_replay_help_example_names_the_golden_recording() {
+    let out = quadsim(&["replay", "--help"]);
+    assert_succeeds(&out);
+    let text = stdout(&out);
+    let file = text
+        .split_whitespace()
+        .find(|w| w.ends_with(".mcap") && w.starts_with("tests/golden/"))
+        .expect("an example recording");
+    assert!(workspace().join(file).is_file(), "{file} is not there: {text}");
+}
+
 /// The golden recording (scripts/record-golden.sh: the three nodes over DDS,
 /// lock-step, 0.2 s of the paper with integral_backstepping, written by the
 /// `recorder` node) still replays to exactly the in-process flight: a change to

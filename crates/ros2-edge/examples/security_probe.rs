@@ -34,7 +34,13 @@ impl log::Log for Stderr {
 async fn main() -> anyhow::Result<()> {
     log::set_logger(&Stderr).map_err(|e| anyhow::anyhow!("{e}"))?;
     log::set_max_level(log::LevelFilter::Debug);
-    let setup = ros2_edge::NodeSetup::from_command_line("security_probe", String::new)?;
+    let setup = match ros2_edge::NodeSetup::from_command_line("security_probe", String::new)? {
+        ros2_edge::CommandLine::Run(setup) => setup,
+        ros2_edge::CommandLine::HelpRequested(help) => {
+            println!("{help}");
+            std::process::exit(0);
+        }
+    };
     let parameters = Arc::new(Mutex::new(ros2_edge::ParameterSet::new()));
     let mut session = ros2_edge::session::Session::open(&setup, &parameters, None)?;
     // Data as well as discovery: a probe named `plant` publishes `/clock` ten

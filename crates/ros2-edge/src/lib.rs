@@ -126,15 +126,35 @@ pub struct NodeSetup {
     pub security: security::Security,
 }
 
+/// What a node's command line asks for ([`NodeSetup::from_command_line`]).
+#[derive(Debug)]
+pub enum CommandLine {
+    /// Run the node with this setup.
+    Run(NodeSetup),
+    /// `--help` was given: the binary prints this text on stdout and exits with
+    /// status 0 (a library does not end the process).
+    HelpRequested(String),
+}
+
 impl NodeSetup {
-    /// Parses the process's command line; on `--help`, prints `usage` and exits.
-    pub fn from_command_line(default_name: &str, usage: impl FnOnce() -> String) -> anyhow::Result<Self> {
-        let args = RosArgs::parse(std::env::args().skip(1)).context("bad command line")?;
+    /// Parses the process's command line: the node's setup, or on `--help` the
+    /// text `usage` gives, for the binary to print before it exits.
+    pub fn from_command_line(default_name: &str, usage: impl FnOnce() -> String) -> anyhow::Result<CommandLine> {
+        Self::from_arguments(default_name, std::env::args().skip(1), usage)
+    }
+
+    /// As [`NodeSetup::from_command_line`], from the arguments `args` (the
+    /// program's name left out).
+    pub fn from_arguments<I: IntoIterator<Item = String>>(
+        default_name: &str,
+        args: I,
+        usage: impl FnOnce() -> String,
+    ) -> anyhow::Result<CommandLine> {
+        let args = RosArgs::parse(args).context("bad command line")?;
         if args.help {
-            println!("{}", usage());
-            std::process::exit(0);
+            return Ok(CommandLine::HelpRequested(usage()));
         }
-        Self::from_args(default_name, args)
+        Self::from_args(default_name, args).map(CommandLine::Run)
     }
 
     /// Resolves names and collects overrides from parsed arguments.
@@ -339,6 +359,23 @@ mod tests {
             expand_topic_name("/uav1", "silent/odom").expect("valid").to_string(),
             "/uav1/silent/odom"
         );
+    }
+
+    #[test]
+    fn help_is_handed_back_to_the_binary_and_anything_else_is_a_setup() {
+        let arguments = |text: &str| text.split_whitespace().map(str::to_owned).collect::<Vec<_>>();
+        for help in ["--help", "-h", "--help --ros-args -p x:=1"] {
+            match NodeSetup::from_arguments("plant", arguments(help), || "usage: plant".to_owned()) {
+                Ok(CommandLine::HelpRequested(text)) => assert_eq!(text, "usage: plant"),
+                other => panic!("{help}: expected the help, got {other:?}"),
+            }
+        }
+        let usage_unused = || -> String { panic!("usage asked for without --help") };
+        match NodeSetup::from_arguments("plant", arguments("--ros-args -r __ns:=/uav1"), usage_unused) {
+            Ok(CommandLine::Run(setup)) => assert_eq!(setup.fully_qualified_name(), "/uav1/plant"),
+            other => panic!("expected a setup, got {other:?}"),
+        }
+        assert!(NodeSetup::from_arguments("plant", arguments("--bogus"), String::new).is_err());
     }
 
     fn setup(args: &str) -> NodeSetup {

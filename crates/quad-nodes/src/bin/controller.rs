@@ -22,7 +22,7 @@ use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{ParameterValue, Subscription};
 use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, NodeSetup, ParameterSet, ShutdownSignal};
+use ros2_edge::{log, qos, CommandLine, NodeSetup, ParameterSet, ShutdownSignal};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
 const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
@@ -93,13 +93,19 @@ impl Delivery {
 
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = NodeSetup::from_command_line("controller", || {
+    let setup = match NodeSetup::from_command_line("controller", || {
         usage(
             ABOUT,
             &declarations::controller(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         )
-    })?;
+    })? {
+        CommandLine::Run(setup) => setup,
+        CommandLine::HelpRequested(help) => {
+            println!("{help}");
+            std::process::exit(0);
+        }
+    };
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::controller(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;

@@ -26,7 +26,7 @@ use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, NodeSetup, ShutdownSignal};
+use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
@@ -80,14 +80,20 @@ enum Flight {
 
 async fn run() -> anyhow::Result<Flight> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = NodeSetup::from_command_line("plant", || {
+    let setup = match NodeSetup::from_command_line("plant", || {
         let help = usage(
             ABOUT,
             &declarations::plant(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         );
         format!("{help}\n{EXIT_STATUS}")
-    })?;
+    })? {
+        CommandLine::Run(setup) => setup,
+        CommandLine::HelpRequested(help) => {
+            println!("{help}");
+            std::process::exit(0);
+        }
+    };
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;

@@ -32,6 +32,7 @@
 
 pub mod convert;
 pub mod definitions;
+mod error;
 pub mod quadrotor;
 pub mod stamp;
 pub mod std_types;

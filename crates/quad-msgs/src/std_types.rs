@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
-use crate::convert::InputError;
+use crate::error::InputError;
 
 /// `builtin_interfaces/msg/Time`: a point in time (ROS time or simulated time).
 ///

@@ -5,7 +5,8 @@
 use quad_model::mixer::rotor_positions_m;
 use quad_model::VehicleParams;
 
-use crate::convert::{InputError, BASE_LINK_FRAME};
+use crate::convert::BASE_LINK_FRAME;
+use crate::error::InputError;
 use crate::std_types::{Header, Odometry, Quaternion, TFMessage, Time, Transform, TransformStamped, Vector3};
 
 /// The longest `frame_prefix` accepted, bytes.

@@ -9,12 +9,12 @@
 //! process, or a `command` message).
 
 use nalgebra::Vector3;
+use serde::Serialize;
 
 use quad_control::{BindingLimits, ControlOutput, Trajectory};
 use quad_model::{EulerAngles, Quadrotor, VehicleState, WindModel};
 
 use crate::scenario::Scenario;
-use crate::sim::Sample;
 
 /// The state a scenario starts from: hovering at the trajectory's start plus the
 /// scenario's offset, facing the scenario's `initial_yaw_rad`, or the
@@ -158,6 +158,41 @@ impl<W: WindModel> Flight<W> {
         self.wind_mps = self.wind.velocity_mps(self.t_s(), self.dt_s);
         sample
     }
+}
+
+/// One recorded step (all world ENU / body FLU, SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    /// Time at the start of the step, s.
+    pub t_s: f64,
+    /// Reference position, m.
+    pub reference_position_m: [f64; 3],
+    /// Vehicle position, m.
+    pub position_m: [f64; 3],
+    /// Vehicle velocity, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Roll, pitch, yaw, rad.
+    pub attitude_rad: [f64; 3],
+    /// Body rates p, q, r, rad/s.
+    pub body_rates_radps: [f64; 3],
+    /// Collective thrust the rotors were commanded to give (after allocation), N.
+    pub thrust_n: f64,
+    /// Body moments commanded (after allocation), N m.
+    pub moment_nm: [f64; 3],
+    /// Per-rotor thrust commands, N.
+    pub rotor_thrusts_n: [f64; 4],
+    /// Wind velocity, m/s.
+    pub wind_mps: [f64; 3],
+    /// Norm of the position error, m.
+    pub error_m: f64,
+    /// Whether a limit cut the command: in-process `limits.any()`; from a
+    /// `command` message, the sender's flag.
+    pub saturated: bool,
+    /// Which limits cut the command (rotor floor and ceiling, tilt limit, thrust
+    /// boost cap).
+    pub limits: BindingLimits,
+    /// Lyapunov values x, y, z, roll, pitch, yaw (backstepping only).
+    pub lyapunov: Option<[f64; 6]>,
 }
 
 impl Sample {

@@ -11,13 +11,13 @@ pub mod scenario;
 pub mod sim;
 pub mod sweep;
 
-pub use flight::{initial_state, Actuation, Flight};
+pub use flight::{initial_state, Actuation, Flight, Sample};
 pub use scenario::{
     load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, ResolvedScenarioError, Scenario,
 };
 pub use sim::{
     run_loop, run_loop_into, run_loop_observed, simulate, simulate_into, simulate_observed, FlightOutcome,
-    LostTrackMonitor, Metrics, MetricsRecorder, RecordOptions, Sample, SimError, SimResult, StepView, StreamError,
+    LostTrackMonitor, Metrics, MetricsRecorder, RecordOptions, SimError, SimResult, StepView, StreamError,
 };
 pub use sweep::{load_sweep, Sweep};
 

@@ -10,43 +10,11 @@ use quad_control::{
 use quad_model::attitude::tilt_rad;
 use quad_model::{ParamError, Quadrotor, VehicleState, Wind, WindModel};
 
+// Sample lives with Flight::step, which makes it; re-exported here for the
+// path `quad_sim::sim::Sample`.
+pub use crate::flight::Sample;
 use crate::flight::{Actuation, Flight};
 use crate::scenario::Scenario;
-
-/// One recorded step (all world ENU / body FLU, SI units).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Sample {
-    /// Time at the start of the step, s.
-    pub t_s: f64,
-    /// Reference position, m.
-    pub reference_position_m: [f64; 3],
-    /// Vehicle position, m.
-    pub position_m: [f64; 3],
-    /// Vehicle velocity, m/s.
-    pub velocity_mps: [f64; 3],
-    /// Roll, pitch, yaw, rad.
-    pub attitude_rad: [f64; 3],
-    /// Body rates p, q, r, rad/s.
-    pub body_rates_radps: [f64; 3],
-    /// Collective thrust the rotors were commanded to give (after allocation), N.
-    pub thrust_n: f64,
-    /// Body moments commanded (after allocation), N m.
-    pub moment_nm: [f64; 3],
-    /// Per-rotor thrust commands, N.
-    pub rotor_thrusts_n: [f64; 4],
-    /// Wind velocity, m/s.
-    pub wind_mps: [f64; 3],
-    /// Norm of the position error, m.
-    pub error_m: f64,
-    /// Whether a limit cut the command: in-process `limits.any()`; from a
-    /// `command` message, the sender's flag.
-    pub saturated: bool,
-    /// Which limits cut the command (rotor floor and ceiling, tilt limit, thrust
-    /// boost cap).
-    pub limits: BindingLimits,
-    /// Lyapunov values x, y, z, roll, pitch, yaw (backstepping only).
-    pub lyapunov: Option<[f64; 6]>,
-}
 
 /// The tracking figures of one run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use quad_control::{IntegralBacksteppingGains, PidGains};
-use quad_sim::{load_gains, load_scenario, load_vehicle, ConfigError, Scenario};
+use quad_sim::{load_gains, load_scenario, load_vehicle, ConfigError, ParamFileError, Scenario};
 
 fn config(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(rel)
@@ -38,9 +38,34 @@ fn unknown_key_is_an_error_with_line_and_column() {
         "/**:\n  ros__parameters:\n    vehicle:\n      mass_kg: 2.0\n      mas_kg: 3.0\n",
     );
     match load_vehicle(&path) {
-        Err(ConfigError::Parse { location, message, .. }) => {
+        Err(ConfigError::File(ParamFileError::Parse { location, message, .. })) => {
             assert!(message.contains("mas_kg"), "{message}");
             assert_eq!(location.map(|l| l.0), Some(5), "{message}");
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+}
+
+#[test]
+fn an_unknown_integral_backstepping_gain_is_an_error_at_its_own_line() {
+    // The backstepping gains stand beside the integral ones in the file, while
+    // the struct holds them in a field of their own: a typo must still be found
+    // at its line, with the keys that were expected.
+    let text = std::fs::read_to_string(config("controllers/gains.yaml")).expect("gains.yaml reads");
+    let text = text.replacen("integral_position:", "integral_positon:", 1);
+    let line = 1 + text
+        .lines()
+        .position(|l| l.contains("integral_positon"))
+        .expect("the typo");
+    let path = write_temp("gains_typo.yaml", &text);
+    match load_gains(&path) {
+        Err(ConfigError::File(ParamFileError::Parse { location, message, .. })) => {
+            assert!(message.contains("integral_positon"), "{message}");
+            assert!(
+                message.contains("`command_filter_radps`, `integral_position`"),
+                "{message}"
+            );
+            assert_eq!(location.map(|l| l.0), Some(line), "{message}");
         }
         other => panic!("expected a parse error, got {other:?}"),
     }
@@ -60,7 +85,7 @@ fn out_of_range_value_names_field_value_and_range() {
 #[test]
 fn missing_file_is_an_io_error_naming_the_path() {
     let err = load_vehicle(Path::new("/nonexistent/vehicle.yaml")).expect_err("missing");
-    assert!(matches!(err, ConfigError::Io { .. }));
+    assert!(matches!(err, ConfigError::File(ParamFileError::Io { .. })));
     assert!(err.to_string().contains("/nonexistent/vehicle.yaml"));
 }
 

@@ -26,7 +26,7 @@ RUN set -eu; \
         echo "installing from the wheels of docker/offline/pip"; \
         export PIP_NO_INDEX=1 PIP_FIND_LINKS="$PWD/docker/offline/pip"; \
     fi; \
-    PYTHON=/usr/bin/python3 bash tests/harness/setup_env.sh; \
+    PYTHON=/usr/bin/python3 QUAD_HARNESS_VENV=/opt/quadrotor/.venv-harness bash tests/harness/setup_env.sh; \
     rm -rf .venv-harness/.build; \
     .venv-harness/bin/python -m pip uninstall --quiet --yes cmake
 

@@ -5,7 +5,9 @@
 #   tests/crosscheck/run.sh [extra pytest arguments]
 #
 # 1. Creates (or re-creates, when requirements.txt or the Python version changed)
-#    a virtual environment at $REPO/.venv-crosscheck with the exact pins of
+#    a virtual environment, outside the work tree so that every clone reuses it,
+#    at ${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-crosscheck
+#    (QUAD_CROSSCHECK_VENV to put it elsewhere) with the exact pins of
 #    tests/crosscheck/requirements.txt (wheels only, no dependency resolution: the
 #    file lists everything that is needed, and rotorpy's declared dependencies are
 #    not).
@@ -19,7 +21,8 @@ set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 REPO="$(cd "$HERE/../.." && pwd)"
-VENV="$REPO/.venv-crosscheck"
+VENV="${QUAD_CROSSCHECK_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-crosscheck}"
+mkdir -p "$(dirname "$VENV")"
 REQUIREMENTS="$HERE/requirements.txt"
 PYTHON="${PYTHON:-python3}"
 # shellcheck source=scripts/lib/venv.sh

@@ -2,7 +2,7 @@
 rclpy participant is already up (a measurement, not a test; docs/nodes.md,
 "Known issues", has the figures):
 
-    .venv-harness/bin/python tests/harness/graph_startup_race.py [--runs 20] [--hogs 2]
+    ~/.cache/quadrotor/venv-harness/bin/python tests/harness/graph_startup_race.py [--runs 20] [--hogs 2]
 
 Each run starts one rclpy participant, waits `--settle-s` (the harness's
 PARTICIPANT_SETTLE_S), starts the reference node, the controller and a

@@ -1,7 +1,7 @@
 """The latency and loss margins of each controller, across the relayed link of
 link_relay.py (a measurement, not a test; docs/nodes.md has the figures):
 
-    sudo .venv-harness/bin/python tests/harness/link_margins.py [--flight-s 30]
+    sudo ~/.cache/quadrotor/venv-harness/bin/python tests/harness/link_margins.py [--flight-s 30]
 
 Each real-time flight of the paper scenario (plant on one side, controller and
 reference node on the other) is flown with the plant's `max_command_age_s`

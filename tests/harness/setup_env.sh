@@ -6,7 +6,10 @@
 #   ROS_PYTHON_CHECK_FIELDS=1 "$VENV/bin/python" -m pytest tests/harness
 #
 # 1. Creates (or re-creates, when requirements.txt or the Python interpreter
-#    changed) a virtual environment at $REPO/.venv-harness with the exact pins of
+#    changed) a virtual environment, outside the work tree so that every clone on
+#    the machine (CI's clean clones too) reuses it, at
+#    ${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-harness (QUAD_HARNESS_VENV
+#    to put it elsewhere) with the exact pins of
 #    tests/harness/requirements.txt (no dependency resolution: the file lists the
 #    whole closure).
 # 2. Builds msgs/quadrotor_msgs and tests/harness/interfaces/tf2_msgs (TFMessage:
@@ -25,7 +28,8 @@ set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 REPO="$(cd "$HERE/../.." && pwd)"
-VENV="$REPO/.venv-harness"
+VENV="${QUAD_HARNESS_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-harness}"
+mkdir -p "$(dirname "$VENV")"
 REQUIREMENTS="$HERE/requirements.txt"
 MSGS="$REPO/msgs/quadrotor_msgs"
 PYTHON="${PYTHON:-python3}"

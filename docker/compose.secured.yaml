@@ -11,21 +11,15 @@
 # Each node runs in its own enclave of the keystore (/plant, /controller,
 # /reference) under ROS_SECURITY_STRATEGY=Enforce: a missing or unreadable
 # enclave stops the node with an error naming the file, never an open
-# participant. The keystore is mounted read-only. The image is
-# quadrotor-nodes-secured, the nodes built with `--features security`
-# (docker/nodes.Dockerfile, CARGO_FEATURES). The harness service (profile
+# participant. The keystore is mounted read-only. The image is compose.yaml's
+# quadrotor-nodes: DDS Security is compiled into the nodes and switched on here,
+# at run time, by the environment (as rcl does). The harness service (profile
 # `harness`) is an unsecured rclpy participant: it sees nothing of a secured
 # flight (docs/security.md), so it is not for use with this file.
 #
 #   QUAD_KEYSTORE   the keystore folder on the host (required)
 
-x-secured-image: &secured-image
-  image: quadrotor-nodes-secured:latest
-  build:
-    context: ..
-    dockerfile: docker/nodes.Dockerfile
-    args:
-      CARGO_FEATURES: security
+x-keystore: &keystore
   volumes:
     - ${QUAD_KEYSTORE:?set QUAD_KEYSTORE to an SROS2 keystore (scripts/sros2-keystore.sh create DIR)}:/keystore:ro
 
@@ -36,19 +30,19 @@ x-secured-env: &secured-env
 
 services:
   plant:
-    <<: *secured-image
+    <<: *keystore
     environment:
       <<: *secured-env
       ROS_SECURITY_ENCLAVE_OVERRIDE: /plant
 
   controller:
-    <<: *secured-image
+    <<: *keystore
     environment:
       <<: *secured-env
       ROS_SECURITY_ENCLAVE_OVERRIDE: /controller
 
   reference:
-    <<: *secured-image
+    <<: *keystore
     environment:
       <<: *secured-env
       ROS_SECURITY_ENCLAVE_OVERRIDE: /reference

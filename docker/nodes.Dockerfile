@@ -4,7 +4,10 @@
 #
 # Stage 1 builds the release binaries on the official Rust image; stage 2 is a
 # slim Debian with only the binaries and config/. The binaries need nothing but
-# glibc and libgcc_s (ros2-client + rustdds are pure Rust: no ROS installation).
+# glibc, libgcc_s and OpenSSL's libssl3 (ros2-client + rustdds are pure Rust: no
+# ROS installation; DDS Security, compiled in and off unless ROS_SECURITY_ENABLE
+# says otherwise, links the system's OpenSSL: libssl-dev in the build stage,
+# libssl3 in the image, both from Debian's mirror).
 #
 # Offline builds (what docker/run.sh does on machines with no container
 # registry and no crates.io inside `docker build`): put `cargo vendor` output in
@@ -14,14 +17,8 @@
 
 ARG BUILD_IMAGE=rust:1.95-slim-bookworm
 ARG RUNTIME_IMAGE=debian:bookworm-slim
-# Cargo features of the nodes: "" (the default) or "security" for DDS Security
-# (SROS2; docs/security.md), which links the system's OpenSSL: libssl-dev in the
-# build stage, libssl3 in the image (both from Debian's mirror, so this needs
-# it reachable). docker/compose.secured.yaml builds quadrotor-nodes-secured so.
-ARG CARGO_FEATURES=""
 
 FROM ${BUILD_IMAGE} AS build
-ARG CARGO_FEATURES
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY crates crates
@@ -35,13 +32,6 @@ COPY docker/offline/cargo docker/offline/cargo
 ENV CARGO_PROFILE_RELEASE_DEBUG=false \
     CARGO_PROFILE_RELEASE_STRIP=debuginfo
 RUN set -eu; \
-    set --; \
-    if [ -n "$CARGO_FEATURES" ]; then \
-        set -- --features "$CARGO_FEATURES"; \
-        apt-get update; \
-        apt-get install -y --no-install-recommends libssl-dev pkg-config; \
-        rm -rf /var/lib/apt/lists/*; \
-    fi; \
     if [ -d docker/offline/cargo/vendor ]; then \
         echo "using the vendored crates of docker/offline/cargo/vendor"; \
         mkdir -p .cargo; \
@@ -53,19 +43,19 @@ RUN set -eu; \
         mkdir -p target/release; \
         cp docker/offline/cargo/bin/plant docker/offline/cargo/bin/controller docker/offline/cargo/bin/reference target/release/; \
     else \
-        cargo build --release --locked -p quad-nodes "$@" --bin plant --bin controller --bin reference; \
+        apt-get update; \
+        apt-get install -y --no-install-recommends libssl-dev pkg-config; \
+        rm -rf /var/lib/apt/lists/*; \
+        cargo build --release --locked -p quad-nodes --bin plant --bin controller --bin reference; \
     fi; \
     mkdir -p /out; \
     cp target/release/plant target/release/controller target/release/reference /out/; \
     /out/plant --help >/dev/null
 
 FROM ${RUNTIME_IMAGE}
-ARG CARGO_FEATURES
-RUN if [ -n "$CARGO_FEATURES" ]; then \
-        apt-get update \
-        && apt-get install -y --no-install-recommends libssl3 \
-        && rm -rf /var/lib/apt/lists/*; \
-    fi
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libssl3 \
+    && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 10001 quad \
     && useradd --system --uid 10001 --gid 10001 --home-dir /app --shell /usr/sbin/nologin quad \
     && mkdir -p /out \

@@ -19,7 +19,7 @@
 #                kill, lockstep-restart); lint, base images, inputs and images are
 #                skipped when the images exist. `secured` compares its figures with
 #                the `lockstep` flight's: run both
-#   --no-secured no secured flight and no secured image
+#   --no-secured no secured flight
 # Environment: CONTROLLER (default integral_backstepping), DOMAIN_BASE (first DDS
 # domain id, default 110; flight n gets base+n), QUAD_DOCKER_CACHE (Debian root file
 # system cache, default /var/tmp/quadrotor-docker), CARGO_TARGET_DIR (for --prebuilt),
@@ -63,9 +63,6 @@ done
 wanted() { [[ -z "$ONLY" || "$ONLY" == *",$1,"* ]] && { [[ "$1" != secured ]] || [[ "$SECURED" == 1 ]]; }; }
 SETUP=1
 IMAGES=(quadrotor-nodes:latest quadrotor-harness:latest)
-if wanted secured; then
-    IMAGES+=(quadrotor-nodes-secured:latest)
-fi
 if [[ -n "$ONLY" ]] && docker image inspect "${IMAGES[@]}" >/dev/null 2>&1; then
     SETUP=0
 fi
@@ -186,7 +183,9 @@ rm -rf "$OFFLINE/cargo/bin"
 if [[ "$PREBUILT" == 1 ]]; then
     rm -rf "$OFFLINE/cargo/vendor" "$OFFLINE/cargo/.stamp"
     target_dir="${CARGO_TARGET_DIR:-$REPO/target}"
-    cargo build --release --locked -p quad-nodes --bin plant --bin controller --bin reference >&2
+    # shellcheck source=scripts/lib/release-build.sh
+    source "$REPO/scripts/lib/release-build.sh"
+    release_build >&2
     mkdir -p "$OFFLINE/cargo/bin"
     for b in plant controller reference; do
         objcopy --strip-debug "$target_dir/release/$b" "$OFFLINE/cargo/bin/$b"
@@ -238,22 +237,6 @@ wait "$harness_pid" || build_failed+=" harness (log: $OUT/build-harness.log)"
     tail -n 30 "$OUT/build-nodes.log" "$OUT/build-harness.log" >&2
     die "image build failed:$build_failed"
 }
-if wanted secured; then
-    # The same Dockerfile with the nodes built with `--features security`
-    # (docker/compose.secured.yaml names this image). Prebuilt: the binaries of
-    # scripts/build-secured.sh take the place of the plain ones in the inputs.
-    if [[ "$PREBUILT" == 1 ]]; then
-        secured_dir="$(bash scripts/build-secured.sh)"
-        for b in plant controller reference; do
-            objcopy --strip-debug "$secured_dir/$b" "$OFFLINE/cargo/bin/$b"
-        done
-    fi
-    docker build -f docker/nodes.Dockerfile --build-arg BUILD_IMAGE="$build_image" --build-arg CARGO_FEATURES=security \
-        -t quadrotor-nodes-secured:latest . >"$OUT/build-nodes-secured.log" 2>&1 || {
-        tail -n 30 "$OUT/build-nodes-secured.log" >&2
-        die "image build failed: nodes-secured (log: $OUT/build-nodes-secured.log)"
-    }
-fi
 docker image ls --format '  {{.Repository}}:{{.Tag}} {{.Size}}' | grep -E 'quadrotor|debian|rust' >&2 || true
 end ok
 fi
@@ -415,7 +398,7 @@ secured_flight() {
         die "scripts/sros2-keystore.sh create failed (log: $FLIGHT_OUT/keystore.log)"
     # The nodes run as the image's user 10001; the private keys are theirs to read.
     chown -R 10001:10001 "$keystore/enclaves" 2>/dev/null ||
-        docker run --rm -v "$keystore/enclaves:/enclaves" --user 0 --entrypoint chown quadrotor-nodes-secured:latest \
+        docker run --rm -v "$keystore/enclaves:/enclaves" --user 0 --entrypoint chown quadrotor-nodes:latest \
             -R 10001:10001 /enclaves
     export QUAD_KEYSTORE="$keystore"
     EXTRA_COMPOSE=(-f "$REPO/docker/compose.secured.yaml")

@@ -113,15 +113,10 @@ class Allowance:
     reason: str
 
 
-EXCEPTIONS: tuple[Allowance, ...] = (
-    Allowance(
-        "quad-nodes",
-        "clap",
-        "ros2-client",
-        "ros2-client 0.12.1 lists clap as a library dependency for its msggen binary; "
-        "the nodes take no clap of their own (they parse --ros-args through ros2-edge)",
-    ),
-)
+#: None today. (The nodes reached clap through ros2-client 0.12.1, which listed
+#: it as a library dependency for its msggen binary, until the ros2-client patch
+#: made it optional: patches/ros2-client-0.12.1/README.md, change 6.)
+EXCEPTIONS: tuple[Allowance, ...] = ()
 
 
 class ConfigError(Exception):

@@ -10,7 +10,8 @@
 #   defaults: config/scenarios/paper.yaml, pid,backstepping,integral_backstepping, out/dds
 #   --mcap: the recorder node also writes each flight to DIR/<controller>/flight.mcap
 #           (`quadsim replay` re-flies it; docs/nodes.md, Recording and replay)
-# Environment: ROS_DOMAIN_ID (default: a free-ish one from the process id, 1..100).
+# Environment: ROS_DOMAIN_ID (default: one of 1..9 from the process id, outside
+# the tests' domains).
 # Ctrl-C stops every node this script started.
 set -euo pipefail
 
@@ -29,15 +30,19 @@ while [[ $# -gt 0 ]]; do
     --out) out="$2"; shift 2 ;;
     --realtime) timing=realtime; shift ;;
     --mcap) mcap=1; shift ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "fly-dds.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 [[ -f "$scenario" ]] || { echo "fly-dds.sh: no scenario file $scenario" >&2; exit 2; }
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+# A domain of its own unless one is given: 1..9, outside every test's range
+# (docs/ci.md, "Domains"), so that a flight by hand never meets a test run.
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 9 + 1 ))}"
 
 echo "==> building the nodes and quadsim (release)"
-cargo build --release --locked -q -p quad-nodes -p quadsim
+# shellcheck source=scripts/lib/release-build.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/release-build.sh"
+release_build -q
 bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
 
 pids=()

@@ -16,7 +16,9 @@ cd "$repo"
 out="${1:-tests/golden/paper-0.2s-lockstep.mcap}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-149}"
 
-cargo build --release --locked -q -p quad-nodes -p quadsim
+# shellcheck source=scripts/lib/release-build.sh
+source "$repo/scripts/lib/release-build.sh"
+release_build -q
 bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
 
 pids=()

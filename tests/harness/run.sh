@@ -6,11 +6,11 @@
 #
 # 1. setup_env.sh: the virtual environment with the pinned ROS 2 Jazzy wheels
 #    (requirements.txt) and msgs/quadrotor_msgs built for Python.
-# 2. Builds the release binaries once: the nodes with DDS Security into
-#    target/release/secured (scripts/build-secured.sh, for test_security.py; it
-#    installs libssl-dev as root when missing), then cargo build --release -p
-#    quad-nodes -p quadsim (the target directory comes from `cargo metadata`, so
-#    CARGO_TARGET_DIR is honoured; cargo waits if another build holds the lock).
+# 2. Builds the release binaries (cargo build --release -p quad-nodes -p quadsim
+#    -p quad-bench, the set scripts/test-all.sh builds, so there it is already
+#    done; DDS Security is compiled in, and needs libssl-dev and pkg-config). The
+#    target directory comes from `cargo metadata`, so CARGO_TARGET_DIR is
+#    honoured; cargo waits if another build holds the lock.
 # 3. Runs pytest on tests/harness with ROS_PYTHON_CHECK_FIELDS=1; each test on its own
 #    ROS_DOMAIN_ID in 150..232, the nodes' logs in QUAD_HARNESS_LOG_DIR (default: a new
 #    directory under ${TMPDIR:-/tmp}, printed at the end).
@@ -37,9 +37,12 @@ command -v cargo >/dev/null 2>&1 || {
 VENV="$(bash "$HERE/setup_env.sh")"
 
 cd "$REPO"
-QUAD_SECURED_BIN_DIR="$(bash "$REPO/scripts/build-secured.sh")"
-export QUAD_SECURED_BIN_DIR
-cargo build --release -p quad-nodes -p quadsim
+# shellcheck source=scripts/lib/openssl-dev.sh
+source "$REPO/scripts/lib/openssl-dev.sh"
+ensure_openssl_dev || exit 1
+# shellcheck source=scripts/lib/release-build.sh
+source "$REPO/scripts/lib/release-build.sh"
+release_build
 TARGET_DIR="$(
     cargo metadata --format-version 1 --no-deps |
         "$VENV/bin/python" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])'

@@ -2,8 +2,8 @@
 from the PyPI wheels, whose Fast DDS has no security plugins, on the domain of a
 secured trio (docs/security.md).
 
-The secured nodes are the release binaries built with `--features security`
-(tests/harness/run.sh builds them into QUAD_SECURED_BIN_DIR), each in its own
+The secured nodes are the same release binaries as every other test's (DDS
+Security is compiled in and switched on at run time, as rcl does), each in its own
 enclave of a keystore made here by scripts/sros2-keystore.sh (the full
 governance: discovery, liveliness and data encrypted, RTPS messages signed, no
 unauthenticated participant).
@@ -34,16 +34,6 @@ FLIGHT_S = 5.0
 CONTROLLER = "integral_backstepping"
 
 
-@pytest.fixture(scope="module")
-def secured_bin_dir(bin_dir) -> Path:
-    path = Path(os.environ.get("QUAD_SECURED_BIN_DIR", bin_dir / "secured"))
-    for binary in ("plant", "controller", "reference"):
-        if not (path / binary).is_file():
-            pytest.fail(f"{path / binary} is missing: tests/harness/run.sh builds the nodes with "
-                        f"`--features security` into {path} (or set QUAD_SECURED_BIN_DIR)")
-    return path
-
-
 @pytest.fixture
 def keystore(tmp_path) -> Path:
     path = tmp_path / "keystore"
@@ -68,7 +58,7 @@ def in_process_figures(bin_dir: Path, out: Path) -> dict:
 
 
 def test_security_an_unsecured_rclpy_node_neither_sees_the_secured_flight_nor_commands_it(
-        ros, domain_id, test_log_dir, bin_dir, secured_bin_dir, keystore, tmp_path):
+        ros, domain_id, test_log_dir, bin_dir, keystore, tmp_path):
     # (No recorder of `command` here: it would hear this node's own rogue commands.)
     recorders = {
         "odom": ros.record(Odometry, "odom"),
@@ -77,10 +67,13 @@ def test_security_an_unsecured_rclpy_node_neither_sees_the_secured_flight_nor_co
         "/clock": ros.record(Clock, "/clock"),
     }
     rogue = ros.publisher(RotorCommand, "command")
-    launcher = qh.Launcher(secured_bin_dir, domain_id, test_log_dir, extra_env=security_env(keystore))
+    launcher = qh.Launcher(bin_dir, domain_id, test_log_dir, extra_env=security_env(keystore))
     try:
         launcher.start("reference", "--enclave", "/reference")
-        launcher.start("controller", "--enclave", "/controller", "-p", f"controller_type:={CONTROLLER}")
+        # A long reference wait: a late reference is waited for, not replaced by
+        # an older one, so that the flight stays the in-process one under load.
+        launcher.start("controller", "--enclave", "/controller", "-p", f"controller_type:={CONTROLLER}",
+                       "-p", "reference_wait_s:=10.0")
         plant = launcher.start("plant", "--enclave", "/plant", "-p", f"duration_s:={FLIGHT_S}")
         # Zero thrust with the stamp of every step in turn (a lock-step plant
         # takes the command that answers its odometry's stamp), for as long as
@@ -128,14 +121,28 @@ def test_security_an_unsecured_rclpy_node_neither_sees_the_secured_flight_nor_co
     assert compared >= 2, f"too few figures to compare: {report.figures} against {expected}"
 
 
-class LoopbackCapture:
-    """Every UDP datagram on the loopback interface while it runs (an AF_PACKET
-    socket: root only), as tcpdump -i lo would see them: the nodes of one host
-    talk over lo whatever address they use (127.0.0.1, or the host's own)."""
+#: The RTPS port mapping (DDSI-RTPS 2.5, 9.6.1.1, ROS 2's defaults): every port
+#: of domain d, multicast and unicast, discovery and user traffic, lies in
+#: PB + DG * d .. PB + DG * (d + 1) - 1.
+RTPS_PORT_BASE, RTPS_DOMAIN_GAIN = 7400, 250
 
-    def __init__(self):
+
+def domain_ports(domain_id: int) -> range:
+    first = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    return range(first, first + RTPS_DOMAIN_GAIN)
+
+
+class LoopbackCapture:
+    """The RTPS datagrams sent to one domain's ports on the loopback interface
+    while it runs (an AF_PACKET socket: root only), as `tcpdump -i lo udp
+    portrange ...` would see them: the nodes of one host talk over lo whatever
+    address they use (127.0.0.1, or the host's own). Traffic of every other
+    domain (other tests, other flights on the host) is left out."""
+
+    def __init__(self, domain_id: int):
         import socket
         import threading
+        self.ports = domain_ports(domain_id)
         self._socket = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(0x0003))
         self._socket.bind(("lo", 0))
         self._socket.settimeout(0.2)
@@ -155,8 +162,9 @@ class LoopbackCapture:
             if len(frame) < 42 or frame[12:14] != b"\x08\x00" or frame[23] != 17:
                 continue
             ihl = (frame[14] & 0x0F) * 4
+            destination_port = int.from_bytes(frame[14 + ihl + 2:14 + ihl + 4], "big")
             payload = frame[14 + ihl + 8:]
-            if payload.startswith(b"RTPS"):
+            if destination_port in self.ports and payload.startswith(b"RTPS"):
                 self.payloads.append(payload)
 
     def stop(self) -> list[bytes]:
@@ -168,8 +176,8 @@ class LoopbackCapture:
 
 def fly_and_capture(launcher: qh.Launcher, *enclaves: str) -> tuple[qh.PlantReport, list[bytes]]:
     """A short lock-step flight of the trio (each in its enclave when given),
-    with the loopback traffic captured meanwhile."""
-    capture = LoopbackCapture()
+    with its domain's loopback traffic captured meanwhile."""
+    capture = LoopbackCapture(launcher.domain_id)
     try:
         ref_args, ctl_args, plant_args = (["--enclave", e] for e in enclaves) if enclaves else ([], [], [])
         launcher.start("reference", *ref_args)
@@ -212,7 +220,7 @@ def writers_carrying(datagram: bytes, marker: bytes) -> set[bytes]:
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="capturing loopback traffic needs root (AF_PACKET)")
 def test_security_the_secured_flight_has_no_plaintext_on_the_wire(
-        domain_id, domain_ids, test_log_dir, bin_dir, secured_bin_dir, keystore):
+        domain_id, domain_ids, test_log_dir, bin_dir, keystore):
     # The odometry's frame names travel in every Odometry sample, and topic and
     # type names in every endpoint announcement: in the clear without security
     # (which shows the capture sees the flight). With it, no sample's data, and
@@ -233,7 +241,7 @@ def test_security_the_secured_flight_has_no_plaintext_on_the_wire(
     # never to start publishing (docs/security.md).
     secured_domain, lock = domain_ids.claim()
     try:
-        secured = qh.Launcher(secured_bin_dir, secured_domain, test_log_dir / "secured",
+        secured = qh.Launcher(bin_dir, secured_domain, test_log_dir / "secured",
                               extra_env=security_env(keystore))
         report, payloads = fly_and_capture(secured, "/reference", "/controller", "/plant")
     finally:
@@ -246,3 +254,14 @@ def test_security_the_secured_flight_has_no_plaintext_on_the_wire(
         writers = set().union(*(writers_carrying(p, marker) for p in payloads if marker in p))
         unexpected = {w.hex() for w in writers if w not in CLEAR_METADATA_WRITERS}
         assert not unexpected, f"{marker!r} in the clear from writers {unexpected} of the secured flight"
+
+
+def test_the_capture_keeps_exactly_its_own_domains_ports():
+    # Discovery multicast and unicast (participant 0 and 119) and user traffic of
+    # domain 7, against the neighbouring domains' first and last ports.
+    ours = domain_ports(7)
+    first = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * 7
+    for port in (first, first + 1, first + 10, first + 11, first + 10 + 2 * 119, first + 11 + 2 * 119):
+        assert port in ours, port
+    for port in (first - 1, first + RTPS_DOMAIN_GAIN, *domain_ports(6), *domain_ports(8)):
+        assert port not in ours, port

@@ -101,9 +101,15 @@ def test_a_pose_setpoint_flies_the_lockstep_vehicle_every_step(ros, launcher):
         publisher.publish(msg)
 
     timer = ros.node.create_timer(0.1, send)
-    launcher.start("controller")
-    ros.wait_matched(publisher, "controller")
+    # The plant first: until a command answers it, it re-sends its first
+    # odometry, so the recorder is matched before the flight starts (the whole
+    # 6 s flight takes under a second of wall time). The controller answers no
+    # odometry before it has a set-point, so the set-point is there from step 0.
     plant = launcher.start("plant", "-p", f"duration_s:={duration_s}", "-p", "record_reference:=false")
+    qh.wait_until(lambda: odom.matched() and odom.count(), 30.0, "the plant's first odometry in Python",
+                  context=launcher.tails)
+    assert qh.stamp_ns(odom.messages()[0][0].header) == 0, "the flight started before Python was matched"
+    launcher.start("controller")
     assert plant.wait(duration_s * 20 + 30) == 0, plant.tail()
     timer.cancel()
     report = qh.parse_plant_report(plant.stdout())

@@ -4,15 +4,17 @@
 //! dds_bench compare  [--round-trips N] [--duration-s S] [--repeats N] [--domain-base D]  # ping-pong vs lock-step loop
 //! dds_bench realtime [--duration-s S] [--domain-base D]                                  # real time at 1 kHz
 //! dds_bench spoof    [--datagrams N] [--rate HZ] [--duration-s S] [--domain-base D]      # lock-step under spoofed RTPS
-//! dds_bench security --keystore DIR [--secured-bin-dir DIR] [--repeats N] [--duration-s S] [--domain-base D]  # DDS Security on vs off
+//! dds_bench security --keystore DIR [--repeats N] [--duration-s S] [--domain-base D]  # DDS Security on vs off
 //! dds_bench --help
 //! ```
 //!
 //! The raw ping-pong sends the loop's own messages (an Odometry out, a
 //! RotorCommand back, same QoS), between two processes, so the ratio says how
 //! much of the stack's limit the lock-step loop reaches. Each part runs on its own
-//! ROS_DOMAIN_ID (default base 60, `--domain-base` to change it; `compare` uses
-//! three per repeat).
+//! ROS_DOMAIN_ID (default base 120, `--domain-base` to change it; `compare` uses
+//! three per repeat): above the Rust DDS tests' 10..=99 and the container
+//! flights' 110..=119, below the rclpy harness's 150..=232 (docs/ci.md), so a
+//! benchmark run beside the tests changes neither.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -88,10 +90,6 @@ enum Bench {
         /// /reference (`scripts/sros2-keystore.sh create DIR`).
         #[arg(long, value_name = "DIR")]
         keystore: PathBuf,
-        /// The nodes built with `--features security` (`scripts/build-secured.sh`
-        /// puts them in target/release/secured) [default: `secured/` beside this binary].
-        #[arg(long, value_name = "DIR")]
-        secured_bin_dir: Option<PathBuf>,
         /// How many times to interleave the four flights.
         #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=20))]
         repeats: u16,
@@ -122,7 +120,7 @@ struct FlightArgs {
     duration_s: f64,
     /// First ROS_DOMAIN_ID; each part runs on its own from there (`compare`
     /// takes three per repeat, `security` four).
-    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u16).range(0..=232))]
+    #[arg(long, default_value_t = 120, value_parser = clap::value_parser!(u16).range(0..=232))]
     domain_base: u16,
 }
 
@@ -154,17 +152,11 @@ impl NodeSet {
         })
     }
 
-    /// The binaries of `bin_dir`, secured with `keystore`: checked here, so that
-    /// a wrong path is said before any flight.
-    fn secured(bin_dir: &Path, keystore: &Path) -> anyhow::Result<Self> {
+    /// The same binaries, secured at run time with `keystore` (each node in the
+    /// enclave of its name, under Enforce): checked here, so that a wrong path
+    /// is said before any flight.
+    fn secured(&self, keystore: &Path) -> anyhow::Result<Self> {
         for name in ["plant", "controller", "reference"] {
-            let binary = bin_dir.join(name);
-            if !binary.is_file() {
-                bail!(
-                    "no {name} at {}: build the secured nodes with scripts/build-secured.sh, or give --secured-bin-dir",
-                    binary.display()
-                );
-            }
             let enclave = keystore.join("enclaves").join(name);
             if !enclave.is_dir() {
                 bail!(
@@ -175,7 +167,7 @@ impl NodeSet {
             }
         }
         Ok(Self {
-            bin_dir: bin_dir.to_owned(),
+            bin_dir: self.bin_dir.clone(),
             keystore: Some(keystore.to_owned()),
         })
     }
@@ -668,11 +660,9 @@ fn security(
     domain_base: u16,
     repeats: usize,
     keystore: &Path,
-    secured_bin_dir: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     let plain = NodeSet::plain()?;
-    let secured_bin_dir = secured_bin_dir.unwrap_or_else(|| plain.bin_dir.join("secured"));
-    let secured = NodeSet::secured(&secured_bin_dir, keystore)?;
+    let secured = plain.secured(keystore)?;
     println!(
         "| repeat | lock-step off (steps/s) | on | ratio | real-time latency p50 off / on (us) | p99 off / on (us) | max off / on (us) | start-up ends off / on (s) | p99 after it off / on (us) | max after it off / on (us) | missed periods off / on | plant's failsafe steps off / on | controller CPU off / on (% of a core) | plant CPU off / on |"
     );
@@ -732,11 +722,11 @@ fn security(
     }
     println!(
         "\n{duration_s} s of simulated flight per run; median ratio on/off: lock-step rate {:.2}, real-time p99 latency {:.2}, after the start-up {:.2}; \
-         secured: {} with the keystore {}; lock-step figures identical in every repeat",
+         the binaries of {}, secured with the keystore {}; lock-step figures identical in every repeat",
         median(&rate_ratios),
         median(&p99_ratios),
         median(&loop_p99_ratios),
-        secured_bin_dir.display(),
+        plain.bin_dir.display(),
         keystore.display()
     );
     Ok(())
@@ -921,7 +911,6 @@ async fn main() {
         Bench::Security {
             flight,
             keystore,
-            secured_bin_dir,
             repeats,
         } => {
             exit_unless_domains_fit(flight.domain_base, repeats, 4);
@@ -930,7 +919,6 @@ async fn main() {
                 flight.domain_base,
                 usize::from(repeats),
                 &keystore,
-                secured_bin_dir,
             )
         }
         Bench::Spoof {

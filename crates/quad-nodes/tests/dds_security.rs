@@ -1,7 +1,10 @@
 //! DDS Security (SROS2) for the nodes (issue 15), over DDS: every test's name
 //! contains `security`, so `cargo test --release -p quad-nodes security` runs
-//! them (with `--features security` for the secured flights; without it, a node
-//! asked for security under Enforce must refuse to start, and does).
+//! them. DDS Security is a default feature; built with `--no-default-features`,
+//! a node asked for security under Enforce must refuse to start, and does.
+//! The two Cyclone DDS interoperability tests are ignored by default (they
+//! install Cyclone DDS as root): `-- --include-ignored` runs them, as
+//! scripts/test-all.sh does.
 //!
 //! The keystores come from `scripts/sros2-keystore.sh` (the system's openssl),
 //! one per test, in a temporary directory.
@@ -170,6 +173,13 @@ fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
 
 /// The keystore's reference node and its controller (integral backstepping,
 /// the law of [`assert_in_process_figures`]), each in its enclave.
+///
+/// The controller waits up to 10 s (not the default 0.5 s) for the reference of
+/// each step: a secured start-up on a loaded machine can make the first
+/// references later than 0.5 s, and the default would then fly the newest
+/// earlier reference, which is the right thing for a live vehicle but no
+/// longer the in-process flight (the 5e-7 difference CI once saw came from
+/// there: the only wall-clock branch of a lock-step answer).
 #[cfg(feature = "security")]
 fn spawn_secured_reference_and_controller(nodes: &mut Nodes, env: &[(&'static str, String)]) {
     spawn_secured(nodes, REFERENCE, "/reference", env, &[]);
@@ -178,7 +188,12 @@ fn spawn_secured_reference_and_controller(nodes: &mut Nodes, env: &[(&'static st
         CONTROLLER,
         "/controller",
         env,
-        &["-p", "controller_type:=integral_backstepping"],
+        &[
+            "-p",
+            "controller_type:=integral_backstepping",
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
     );
 }
 
@@ -615,6 +630,7 @@ fn number_after<T: std::str::FromStr>(text: &str, label: &str) -> Option<T> {
 /// domain range) no handshake between the two completed.
 #[cfg(feature = "security")]
 #[test]
+#[ignore = "needs Cyclone DDS with its security plugins (tests/interop/cyclone/build.sh installs them as root on Debian 12); scripts/test-all.sh runs it with --include-ignored"]
 fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_clock_and_one_of_another_ca_does_not() {
     let peer = cyclone_peer();
     let keystore = Keystore::create("cyclone");
@@ -656,6 +672,7 @@ fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_cloc
 /// again.
 #[cfg(feature = "security")]
 #[test]
+#[ignore = "needs Cyclone DDS with its security plugins (tests/interop/cyclone/build.sh installs them as root on Debian 12); scripts/test-all.sh runs it with --include-ignored"]
 fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference_node() {
     let peer = cyclone_peer();
     let keystore = Keystore::create("cyclone-drive");

@@ -3,7 +3,7 @@
 //! to see why two secured participants do not match. Run two, in two enclaves:
 //!
 //! ```text
-//! cargo build --release -p ros2-edge --features security --example security_probe
+//! cargo build --release -p ros2-edge --example security_probe
 //! export ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce ROS_SECURITY_KEYSTORE=/tmp/ks
 //! target/release/examples/security_probe --ros-args --enclave /plant -r __node:=plant &
 //! target/release/examples/security_probe --ros-args --enclave /controller -r __node:=controller

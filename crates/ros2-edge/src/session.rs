@@ -124,8 +124,8 @@ fn enclave_options(
     strategy: crate::security::Strategy,
 ) -> anyhow::Result<ContextOptions> {
     let why = format!(
-        "enclave {name} ({}) is set up, but this build has no DDS Security: build the nodes with \
-         `--features security` (needs libssl-dev and pkg-config)",
+        "enclave {name} ({}) is set up, but this build has no DDS Security (built with \
+         --no-default-features): build the nodes with their default features (needs libssl-dev and pkg-config)",
         dir.display()
     );
     match strategy {

@@ -166,11 +166,10 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
 /// again) fills the plant's reliable odometry window after 8,192 steps. The
 /// real-time plant must neither stall nor stop: it drops the refused odometry,
 /// replaces its writer, and a second, live controller flies the rest.
-/// On its own domain in 100..=109 (the other DDS tests use 10..=99).
 #[test]
 fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
-    let domain_id = 100 + (std::process::id() % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
     // The first controller's status goes to its own topic, so the probe knows
@@ -329,14 +328,14 @@ fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
 /// controller, its outputs remapped out of the way, reads `odom` and then goes
 /// silent (SIGSTOP: still matched, never acknowledging): the lock-step plant
 /// fills its window, waits, and after 20 s replaces its writer and flies on,
-/// dropping nothing. Domain in 100..=109.
+/// dropping nothing.
 #[test]
 fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     let kind = ControllerKind::IntegralBackstepping;
-    let domain_id = 100 + ((std::process::id() + 3) % 10) as u16;
     let out = std::env::temp_dir().join(format!("quad-nodes-silent-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
@@ -403,14 +402,13 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
 /// 2026-12-21), deaf for good: the lock-step flight then waited for ever. The controller sees it (`ros2_edge::health`),
 /// re-creates its participant, and carries its law on: the flight ends, equal to
 /// the in-process one. (When the threads survive the pause, the same holds.)
-/// Domain in 100..=109.
 #[test]
 fn a_controller_stopped_and_continued_flies_on() {
     let kind = ControllerKind::IntegralBackstepping;
-    let domain_id = 100 + ((std::process::id() + 7) % 10) as u16;
     let out = std::env::temp_dir().join(format!("quad-nodes-sigstop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
@@ -453,11 +451,11 @@ fn a_controller_stopped_and_continued_flies_on() {
 /// comes back without its rustdds event loop (see `ros2_edge::health`), and
 /// then its lock-step flight waited for ever. Now it ends either way: the whole
 /// flight when its threads survived (or only discovery was lost), or the report
-/// of what was flown and exit code 1 with the reason. Domain in 100..=109.
+/// of what was flown and exit code 1 with the reason.
 #[test]
 fn a_plant_stopped_and_continued_never_hangs() {
-    let domain_id = 100 + ((std::process::id() + 9) % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,
@@ -492,11 +490,10 @@ fn a_plant_stopped_and_continued_never_hangs() {
 /// participant, backs off while nothing comes, and the re-created participant
 /// flies the next plant to the end. (What it is for, a network interface that
 /// went and came back, needs network namespaces: `docker/run.sh --only
-/// partition`.) Domain in 100..=109.
+/// partition`.)
 #[test]
 fn controller_recreates_its_participant_when_odometry_stays_away() {
-    let domain_id = 100 + ((std::process::id() + 5) % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,
@@ -570,10 +567,11 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
         ),
         (REFERENCE, vec!["--frobnicate"], "unknown argument"),
     ] {
+        let domain = DomainClaim::claim().expect("a free domain");
         let output = Command::new(binary)
             .args(&args)
             .current_dir(repo_root())
-            .env("ROS_DOMAIN_ID", fresh_domain_id().to_string())
+            .env("ROS_DOMAIN_ID", domain.domain_id().to_string())
             .output()
             .expect("runs");
         let stderr = String::from_utf8_lossy(&output.stderr);

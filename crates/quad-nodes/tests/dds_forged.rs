@@ -48,14 +48,13 @@ fn failsafe_time_after_s(stderr: &str, from_s: f64, end_s: f64) -> f64 {
 /// HEARTBEATs (samples up to 2^40; first sample 2^40, or 60,000; counts above
 /// the real ones) and GAPs (everything up to 2^40, or up to 60,000, irrelevant)
 /// with the command writer's GUID reach its command reader for six seconds: it
-/// neither dies nor falls back to its failsafe for the rest of the flight. On its own domain in
-/// 100..=109 (offset 1; dds_flight.rs uses 0, 3, 5, 7 and 9).
+/// neither dies nor falls back to its failsafe for the rest of the flight.
 #[test]
 fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
-    let domain_id = 100 + ((std::process::id() + 1) % 10) as u16;
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     // Before the nodes, so that it hears their discovery from the start.
     let participant = DomainParticipant::new(domain_id).expect("DDS participant");
-    let mut nodes = Nodes::on_domain(domain_id);
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,

@@ -142,8 +142,11 @@ mod tests {
 
     #[test]
     fn this_process_reads_as_healthy_while_its_participant_runs() {
-        let context = ros2_client::Context::with_options(ros2_client::ContextOptions::new().domain_id(99))
-            .expect("DDS participant");
+        // A domain no other test on this host flies on.
+        let domain = crate::domains::DomainClaim::claim().expect("a free domain");
+        let context =
+            ros2_client::Context::with_options(ros2_client::ContextOptions::new().domain_id(domain.domain_id()))
+                .expect("DDS participant");
         // rustdds starts its threads before the constructor returns.
         assert_eq!(check(), Ok(()));
         drop(context);

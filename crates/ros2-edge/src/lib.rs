@@ -16,13 +16,15 @@
 //!   services, that can be closed and opened again;
 //! - [`security`]: DDS Security (SROS2) from `ROS_SECURITY_*` and `--enclave`;
 //! - [`writer`]: a reliable writer that survives a dead reader;
-//! - [`health`]: whether rustdds's own threads still run.
+//! - [`health`]: whether rustdds's own threads still run;
+//! - [`domains`]: a `ROS_DOMAIN_ID` claimed on this host with a lock file (tests).
 //!
 //! Each workaround names the upstream version and the limit it works around, so
 //! it can go when upstream fixes it.
 
 pub mod args;
 pub mod dds_log;
+pub mod domains;
 pub mod health;
 pub mod params;
 pub mod qos;

@@ -9,9 +9,10 @@ use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU16, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+
+pub use ros2_edge::domains::DomainClaim;
 
 pub const PLANT: &str = env!("CARGO_BIN_EXE_plant");
 pub const CONTROLLER: &str = env!("CARGO_BIN_EXE_controller");
@@ -22,23 +23,32 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// A domain id no other test of this run uses: 10..=99, spread by process id so
-/// two test runs on one machine are unlikely to meet.
+/// A domain id of 10..=99 that no other test on this host uses, claimed with a
+/// lock file ([`ros2_edge::domains`]) until this test process exits. Prefer
+/// [`Nodes::new`] (or a [`DomainClaim`] of one's own), which releases it when
+/// the test ends.
 pub fn fresh_domain_id() -> u16 {
-    static NEXT: AtomicU16 = AtomicU16::new(0);
-    let base = (std::process::id() % 9) as u16 * 10;
-    10 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 90
+    static HELD: std::sync::Mutex<Vec<DomainClaim>> = std::sync::Mutex::new(Vec::new());
+    let claim = DomainClaim::claim().expect("a free ROS_DOMAIN_ID");
+    let domain_id = claim.domain_id();
+    HELD.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .push(claim);
+    domain_id
 }
 
 /// Child processes that are killed when this guard drops. Their stdout and
 /// stderr are read all along (a node that logs more than a pipe holds, as with
 /// `QUAD_DDS_LOG=info`, would otherwise block on a write), and when a test
-/// fails the end of each one's stderr is printed.
+/// fails the end of each one's stderr is printed. Its domain stays claimed
+/// until every child has been stopped.
 pub struct Nodes {
     pub children: Vec<(String, Child)>,
     pub domain_id: u16,
     /// The readers of each child's stdout and stderr, by process id.
     outputs: HashMap<u32, (JoinHandle<String>, JoinHandle<String>)>,
+    /// Dropped after the children are stopped (fields drop after `drop`).
+    claim: Option<DomainClaim>,
 }
 
 /// Reads `pipe` to its end on a thread of its own.
@@ -67,16 +77,22 @@ fn tail(text: &str, max_bytes: usize) -> &str {
 const FAILURE_TAIL_BYTES: usize = 6000;
 
 impl Nodes {
+    /// Nodes on a domain of 10..=99 claimed for them on this host, until they drop.
     pub fn new() -> Self {
-        Self::on_domain(fresh_domain_id())
+        let claim = DomainClaim::claim().expect("a free ROS_DOMAIN_ID");
+        let mut nodes = Self::on_domain(claim.domain_id());
+        nodes.claim = Some(claim);
+        nodes
     }
 
-    /// Nodes on `domain_id` instead of a fresh one from 10..=99.
+    /// Nodes on `domain_id`, not claimed (the caller sees to it that nobody
+    /// else flies there).
     pub fn on_domain(domain_id: u16) -> Self {
         Self {
             children: Vec::new(),
             domain_id,
             outputs: HashMap::new(),
+            claim: None,
         }
     }
 

@@ -632,18 +632,46 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
 }
 
 /// Flies the scenario file `path` in lock-step over DDS for `duration_s` with
-/// `kind`: the plant's RMSE and its output.
+/// `kind`: the plant's RMSE and its output (and the controller's log).
+///
+/// Deterministic, so that the figures can be compared at 1e-9: the controller
+/// answers each odometry with the reference of its own stamp and waits for it
+/// as long as a loaded machine may take (`reference_mode:=stamped`,
+/// `reference_wait_s:=10.0`; with the default 0.5 s of wall time it flew an
+/// older reference when the reference node was descheduled), and the plant
+/// and the controller must say that no step went without its reference.
 fn fly_scenario_file_over_dds(path: &Path, kind: ControllerKind, duration_s: f64) -> (f64, String) {
     let mut nodes = Nodes::new();
     let scenario_arg = format!("scenario_file:={}", path.display());
     let controller_arg = format!("controller_type:={kind}");
     let duration_arg = format!("duration_s:={duration_s}");
     nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", &scenario_arg, "-p", &controller_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &scenario_arg,
+            "-p",
+            &controller_arg,
+            "-p",
+            "reference_mode:=stamped",
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
+    );
     nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", &duration_arg]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+    assert!(stdout.contains("steps without a received reference 0"), "{logs}");
+    assert!(
+        !controller_log.contains("no reference for t ="),
+        "the controller flew without its step's reference:\n{logs}"
+    );
     let rmse_m = tracking_figures(&stdout)["rmse_m"].as_f64().expect("rmse_m");
-    (rmse_m, format!("{stdout}{stderr}"))
+    (rmse_m, logs)
 }
 
 /// A scenario whose controllers believe another vehicle (`controller_model`,

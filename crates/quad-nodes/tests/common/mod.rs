@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -39,29 +40,59 @@ pub fn fresh_domain_id() -> u16 {
 
 /// Child processes that are killed when this guard drops. Their stdout and
 /// stderr are read all along (a node that logs more than a pipe holds, as with
-/// `QUAD_DDS_LOG=info`, would otherwise block on a write), and when a test
+/// `QUAD_DDS_LOG=info`, would otherwise block on a write), so a test can wait
+/// on what a node has said so far ([`Nodes::stderr_so_far`]), and when a test
 /// fails the end of each one's stderr is printed. Its domain stays claimed
 /// until every child has been stopped.
 pub struct Nodes {
     pub children: Vec<(String, Child)>,
     pub domain_id: u16,
     /// The readers of each child's stdout and stderr, by process id.
-    outputs: HashMap<u32, (JoinHandle<String>, JoinHandle<String>)>,
+    outputs: HashMap<u32, (Drained, Drained)>,
     /// Dropped after the children are stopped (fields drop after `drop`).
     claim: Option<DomainClaim>,
 }
 
+/// A pipe read to its end on a thread of its own: what it has given so far,
+/// and the thread.
+struct Drained {
+    so_far: Arc<Mutex<Vec<u8>>>,
+    thread: JoinHandle<()>,
+}
+
+impl Drained {
+    fn so_far(&self) -> String {
+        String::from_utf8_lossy(&self.so_far.lock().unwrap_or_else(PoisonError::into_inner)).into_owned()
+    }
+
+    /// Everything, once the pipe has ended.
+    fn join(self) -> String {
+        let _ = self.thread.join();
+        let bytes = std::mem::take(&mut *self.so_far.lock().unwrap_or_else(PoisonError::into_inner));
+        String::from_utf8_lossy(&bytes).into_owned()
+    }
+}
+
 /// Reads `pipe` to its end on a thread of its own.
-fn drain(pipe: Option<impl Read + Send + 'static>) -> JoinHandle<String> {
-    std::thread::spawn(move || {
-        let mut text = String::new();
-        if let Some(mut pipe) = pipe {
-            let mut bytes = Vec::new();
-            let _ = pipe.read_to_end(&mut bytes);
-            text = String::from_utf8_lossy(&bytes).into_owned();
+fn drain(pipe: Option<impl Read + Send + 'static>) -> Drained {
+    let so_far = Arc::new(Mutex::new(Vec::new()));
+    let filled = Arc::clone(&so_far);
+    let thread = std::thread::spawn(move || {
+        let Some(mut pipe) = pipe else { return };
+        let mut buffer = [0_u8; 8192];
+        loop {
+            match pipe.read(&mut buffer) {
+                Ok(0) => break,
+                Ok(n) => filled
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .extend_from_slice(&buffer[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(_) => break,
+            }
         }
-        text
-    })
+    });
+    Drained { so_far, thread }
 }
 
 /// The last `max_bytes` (or so, on a character boundary) of `text`.
@@ -121,6 +152,57 @@ impl Nodes {
         assert!(status.success(), "kill -s {signal} {}", child.id());
     }
 
+    /// What the `index`-th running child started from `binary` has written to
+    /// stderr so far.
+    pub fn stderr_so_far_of(&self, binary: &str, index: usize) -> String {
+        let pid = self.pid(binary, index);
+        self.outputs.get(&pid).map(|(_, err)| err.so_far()).unwrap_or_default()
+    }
+
+    /// What the first running child started from `binary` has written to stdout so far.
+    pub fn stdout_so_far(&self, binary: &str) -> String {
+        let pid = self.pid(binary, 0);
+        self.outputs.get(&pid).map(|(out, _)| out.so_far()).unwrap_or_default()
+    }
+
+    /// What the first running child started from `binary` has written to stderr so far.
+    pub fn stderr_so_far(&self, binary: &str) -> String {
+        self.stderr_so_far_of(binary, 0)
+    }
+
+    /// Waits until the stderr of the `index`-th running child started from
+    /// `binary` contains `needle`, and returns it; panics after `timeout`, or
+    /// when the child has exited without saying it, with what it said.
+    pub fn wait_for_stderr(&mut self, binary: &str, index: usize, needle: &str, timeout: Duration) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let said = self.stderr_so_far_of(binary, index);
+            if said.contains(needle) {
+                return said;
+            }
+            let exited = self
+                .children
+                .iter_mut()
+                .filter(|(b, _)| b == binary)
+                .nth(index)
+                .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_some());
+            if exited || Instant::now() > deadline {
+                // Whatever came in before the exit.
+                std::thread::sleep(Duration::from_millis(100));
+                let said = self.stderr_so_far_of(binary, index);
+                if said.contains(needle) {
+                    return said;
+                }
+                let why = if exited { "exited" } else { "timed out" };
+                panic!(
+                    "{binary} ({why} after {timeout:?}) never said `{needle}`; the end of its stderr:\n{}",
+                    tail(&said, FAILURE_TAIL_BYTES)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     pub fn spawn(&mut self, binary: &str, args: &[&str]) {
         self.spawn_with_env(binary, args, &[]);
     }
@@ -178,7 +260,7 @@ impl Nodes {
     /// The whole stdout and stderr of the exited child `pid`.
     fn output_of(&mut self, pid: u32) -> (String, String) {
         match self.outputs.remove(&pid) {
-            Some((out, err)) => (out.join().unwrap_or_default(), err.join().unwrap_or_default()),
+            Some((out, err)) => (out.join(), err.join()),
             None => (String::new(), String::new()),
         }
     }

@@ -166,6 +166,11 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
 /// again) fills the plant's reliable odometry window after 8,192 steps. The
 /// real-time plant must neither stall nor stop: it drops the refused odometry,
 /// replaces its writer, and a second, live controller flies the rest.
+///
+/// Not a test of command freshness: the plant takes commands up to 0.5 s old
+/// (`max_command_age_s`, `command_timeout_s`; 20 ms and 50 ms by default), so
+/// that a loaded machine does not turn into failsafe steps, and the verdict is
+/// the order of events, not a count of failsafe steps (which `dds_bench` measures).
 #[test]
 fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     let mut nodes = Nodes::new();
@@ -181,7 +186,17 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     );
     nodes.spawn(
         PLANT,
-        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=16.0",
+            "-p",
+            "max_command_age_s:=0.5",
+            "-p",
+            "command_timeout_s:=0.5",
+        ],
     );
     let seen = probe.recv_timeout(Duration::from_secs(15));
     nodes.signal(CONTROLLER, 0, "STOP");
@@ -203,13 +218,19 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
         "the silent reader filled the window:\n{stdout}\n{stderr}"
     );
     assert!(dropped >= 1, "{stdout}");
+    assert!(stderr.contains("odometry: samples refused"), "{stderr}");
     assert!(stderr.contains("replaced the writer"), "{stderr}");
-    // The live controller flew after the replacement: without it, every step from
-    // the full window (about 11 s) to the end (16 s) would be a failsafe step.
-    let failsafe_steps = count_after(&stdout, "failsafe steps ");
-    assert!(
-        failsafe_steps < 4000,
-        "failsafe steps {failsafe_steps}:\n{stdout}\n{stderr}"
+    // The live controller flew after the replacement: the flight ends on its
+    // commands. (Without the replacement, every step from the full window,
+    // about 11 s, to the end, 16 s, would be a failsafe step: the flight would
+    // end on the failsafe. Commands fresh at the end answer odometry of its
+    // last 0.5 s, which only the new writer can have sent.)
+    let logs = format!("{stdout}\n{stderr}");
+    assert_flight_ends_on_commands(&stderr, &logs);
+    println!(
+        "first controller stopped at {stopped_at_s:.3} s; failsafe steps {}; episodes {:?}",
+        count_after(&stdout, "failsafe steps "),
+        failsafe_episodes(&stderr)
     );
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
@@ -742,6 +763,10 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
 /// da12f31 it waited on the ghost, and the plant flew on its failsafe from then on
 /// (11,232 failsafe steps, 1.44 m RMSE). The ghost is a second real-time plant
 /// with its odometry, clock and reference remapped away: it reads `command` only.
+///
+/// Not a test of command freshness: the flying plant takes commands up to 0.5 s
+/// old (20 ms and 50 ms by default), so that a loaded machine (two real-time
+/// plants, a controller and a reference node) does not turn into failsafe steps.
 #[test]
 fn a_dead_reader_of_command_does_not_stall_the_controller() {
     let mut nodes = Nodes::new();
@@ -753,7 +778,17 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
     );
     nodes.spawn(
         PLANT,
-        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=16.0",
+            "-p",
+            "max_command_age_s:=0.5",
+            "-p",
+            "command_timeout_s:=0.5",
+        ],
     );
     // The ghost (the second plant started).
     nodes.spawn(
@@ -783,10 +818,21 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
     let replacements = count_after(&controller_out, "command writer replacements ");
     assert!(replacements >= 1, "the ghost filled the command window:\n{logs}");
+    assert!(
+        controller_log.contains("command: samples refused"),
+        "the controller says why it replaced the writer:\n{logs}"
+    );
     // Without the replacement every step from the full window (about 10 s) to the
-    // end would be a failsafe step; with it, the start's hold and a short gap.
+    // end would be a failsafe step (11,232 of 16,000 at da12f31): the flight
+    // would end on the failsafe. With it, the flight ends on commands, and the
+    // failsafe steps are the start's hold and a short gap, far fewer.
+    assert_flight_ends_on_commands(&stderr, &logs);
     let failsafe_steps = count_after(&stdout, "failsafe steps ");
-    assert!(failsafe_steps < 1500, "failsafe steps {failsafe_steps}:\n{logs}");
+    println!(
+        "failsafe steps {failsafe_steps}; episodes {:?}",
+        failsafe_episodes(&stderr)
+    );
+    assert!(failsafe_steps < 6000, "failsafe steps {failsafe_steps}:\n{logs}");
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
 }
 

@@ -301,3 +301,45 @@ pub fn count_after(stdout: &str, label: &str) -> u64 {
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no `{label}` in {stdout}"))
 }
+
+/// The simulated time in `line` after ` at t = ` (`... at t = 3.250 s ...`).
+pub fn time_in(line: &str) -> Option<f64> {
+    let rest = line.split(" at t = ").nth(1)?;
+    rest.split(" s").next()?.trim().parse().ok()
+}
+
+/// The real-time plant's failsafe episodes, from its stderr, in order: when
+/// each began (the hold from step 0, `holds the vehicle until commands`, then
+/// `no valid command for ... at t = A s`) and when the commands were back
+/// (`commands are back at t = B s`), in simulated s; `None` for one still open
+/// when the flight ended.
+pub fn failsafe_episodes(plant_stderr: &str) -> Vec<(f64, Option<f64>)> {
+    let mut episodes: Vec<(f64, Option<f64>)> = Vec::new();
+    for line in plant_stderr.lines() {
+        if line.contains("holds the vehicle until commands") {
+            episodes.push((0.0, None));
+        } else if line.contains("no valid command for") {
+            episodes.extend(time_in(line).map(|t| (t, None)));
+        } else if line.contains("commands are back at t = ") {
+            if let (Some(last), Some(t)) = (episodes.last_mut(), time_in(line)) {
+                last.1.get_or_insert(t);
+            }
+        }
+    }
+    episodes
+}
+
+/// Panics unless the real-time plant whose stderr is `plant_stderr` ended its
+/// flight on commands: every failsafe episode, the hold from step 0 included,
+/// ended with the commands back.
+pub fn assert_flight_ends_on_commands(plant_stderr: &str, logs: &str) {
+    let episodes = failsafe_episodes(plant_stderr);
+    assert!(
+        !episodes.is_empty(),
+        "no failsafe notice at all (not even the hold from step 0):\n{logs}"
+    );
+    assert!(
+        episodes.iter().all(|(_, back)| back.is_some()),
+        "the flight ended on the failsafe (episodes {episodes:?}):\n{logs}"
+    );
+}

@@ -530,35 +530,66 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
     nodes.spawn(PLANT, &plant_args);
     let (first, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
-    // The controller's descriptors now (the plant lingers 2 s after its
-    // flight, so the first re-connection may have been made already) and after
-    // one or two more: a leak per re-connection shows as growth.
+    // Stale from the end of the first flight: attempts after 1 s and 3 s. The
+    // controller's descriptors after the first re-connection and after the
+    // second: a leak per re-connection shows as growth. (A new participant is
+    // made before the old one is closed, so for a moment there are both: the
+    // fewest of a few looks.)
     let controller_pid = nodes.pid(CONTROLLER, 0);
-    let fds_connected = open_descriptors(controller_pid);
-    // Stale from the end of the first flight: attempts after 1 s and 3 s.
-    std::thread::sleep(Duration::from_millis(3500));
-    // The replaced participants' sockets are gone (a new participant is made
-    // before the old one is closed, so for a moment there are both).
-    let fds_reconnected = open_descriptors(controller_pid);
+    let fewest_descriptors = || {
+        (0..5)
+            .map(|_| {
+                std::thread::sleep(Duration::from_millis(50));
+                open_descriptors(controller_pid)
+            })
+            .min()
+            .expect("looked")
+    };
+    nodes.wait_for_stderr(
+        CONTROLLER,
+        0,
+        "re-created the DDS participant (#1; next attempt after 2 s)",
+        Duration::from_secs(30),
+    );
+    let fds_connected = fewest_descriptors();
+    nodes.wait_for_stderr(
+        CONTROLLER,
+        0,
+        "re-created the DDS participant (#2; next attempt after 4 s)",
+        Duration::from_secs(30),
+    );
+    let fds_reconnected = fewest_descriptors();
     assert!(
         fds_reconnected <= fds_connected + 8,
-        "{fds_connected} descriptors before, {fds_reconnected} after the re-connections"
+        "{fds_connected} descriptors after the first re-connection, {fds_reconnected} after the second"
     );
+    // The next plant, now that the controller backs off by 4 s: its odometry
+    // normally comes before the third attempt, but on a loaded machine it may
+    // come after a later one.
     nodes.spawn(PLANT, &plant_args);
     let (second, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "TERM");
     let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     assert!(second.contains("plant: 3000 of 3000 steps"), "{second}");
+    let attempts: u64 = controller_log
+        .lines()
+        .find_map(|l| l.split("odometry is back after ").nth(1))
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no `odometry is back after N re-connection(s)` in:\n{controller_log}"));
+    assert!(
+        attempts >= 2,
+        "back after {attempts} re-connection(s):\n{controller_log}"
+    );
+    let next = attempts + 1;
     for expected in [
-        "re-created the DDS participant (#1; next attempt after 2 s)",
-        "re-created the DDS participant (#2; next attempt after 4 s)",
-        "odometry is back after 2 re-connection(s)",
+        format!("odometry is back after {attempts} re-connection(s)"),
         // The plant keeps its writers 2 s after its flight: the first attempt
         // after it, with the delay reset by the odometry that came back.
-        "re-created the DDS participant (#3; next attempt after 2 s)",
+        format!("re-created the DDS participant (#{next}; next attempt after 2 s)"),
     ] {
         assert!(
-            controller_log.contains(expected),
+            controller_log.contains(&expected),
             "no `{expected}` in:\n{controller_log}"
         );
     }

@@ -912,7 +912,10 @@ fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
 #[test]
 fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
     let mut nodes = Nodes::new();
-    nodes.spawn(REFERENCE, &[]);
+    // Sees the endpoints of the nodes, to start the flight once both command
+    // writers and the plant's reader are announced.
+    let participant =
+        ros2_edge::ros2_client::dds::rustdds::DomainParticipant::new(nodes.domain_id).expect("DDS participant");
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
     nodes.spawn(
         CONTROLLER,
@@ -925,21 +928,44 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
         ],
     );
     nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
-    // A 3 s lock-step flight takes about a second of wall time; with two
-    // controllers answering it must still be waiting after 8 s.
-    std::thread::sleep(Duration::from_secs(8));
+    // Without references neither controller answers, so the flight waits at
+    // step 0 until the reference node comes: by then the plant has normally
+    // matched both command writers (a 3 s flight takes about a second of wall
+    // time, so a second controller matched later would find it over).
+    common::rtps::wait_for_endpoints(&participant, "rt/command", 2, 1, Duration::from_secs(60));
+    nodes.spawn(REFERENCE, &[]);
+    nodes.wait_for_stderr(PLANT, 0, "2 publishers on `command`", Duration::from_secs(60));
+    // Both answer it for a while (it re-sends its odometry while it waits).
+    std::thread::sleep(Duration::from_secs(3));
     let still_flying = nodes
         .children
         .iter_mut()
         .find(|(b, _)| b == PLANT)
         .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
-    assert!(still_flying, "the plant finished with two controllers answering");
+    assert!(
+        still_flying,
+        "the plant finished with two controllers answering:\n{}",
+        nodes.stderr_so_far(PLANT)
+    );
     nodes.signal(CONTROLLER, 1, "KILL");
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
     let logs = format!("plant:\n{stdout}{stderr}");
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
-    assert!(stderr.contains("2 publishers on `command`"), "{logs}");
-    assert!(stderr.contains("one publisher on `command` again"), "{logs}");
+    let time_of = |what: &str| {
+        stderr
+            .lines()
+            .find(|l| l.contains(what))
+            .and_then(time_in)
+            .unwrap_or_else(|| panic!("no `{what}` at t = in:\n{logs}"))
+    };
+    let both_from_s = time_of("2 publishers on `command`");
+    let one_again_s = time_of("one publisher on `command` again");
+    // Not a step while both sent (seconds of wall time), and during the flight.
+    assert_eq!(
+        both_from_s, one_again_s,
+        "the plant stepped while two controllers answered:\n{logs}"
+    );
+    assert!(both_from_s < 3.0, "{logs}");
     assert!(
         count_after(&stdout, "commands while more than one publisher sent them ") >= 1,
         "{logs}"

@@ -31,6 +31,42 @@ pub fn discover_endpoints(participant: &DomainParticipant, topic: &str, timeout:
     panic!("discovery did not show a writer and a reader of {topic}: {writer:?} {reader:?}");
 }
 
+/// Waits until discovery has shown `participant` at least `writers` writers
+/// and `readers` readers of DDS topic `topic` (distinct GUIDs); panics after
+/// `timeout`.
+pub fn wait_for_endpoints(
+    participant: &DomainParticipant,
+    topic: &str,
+    writers: usize,
+    readers: usize,
+    timeout: Duration,
+) {
+    let status = participant.status_listener();
+    let deadline = Instant::now() + timeout;
+    let (mut seen_writers, mut seen_readers) = (std::collections::BTreeSet::new(), std::collections::BTreeSet::new());
+    while Instant::now() < deadline {
+        while let Some(event) = status.try_recv_status() {
+            match event {
+                DomainParticipantStatusEvent::WriterDetected { writer: w } if w.topic_name == topic => {
+                    seen_writers.insert(w.guid);
+                }
+                DomainParticipantStatusEvent::ReaderDetected { reader: r } if r.topic_name == topic => {
+                    seen_readers.insert(r.guid);
+                }
+                _ => {}
+            }
+        }
+        if seen_writers.len() >= writers && seen_readers.len() >= readers {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!(
+        "discovery did not show {writers} writer(s) and {readers} reader(s) of {topic} within {timeout:?}: \
+         {seen_writers:?} {seen_readers:?}"
+    );
+}
+
 // RTPS on the wire (RTPS v2.5 Section 9.4), little-endian submessages.
 pub fn put_sn(out: &mut Vec<u8>, sn: i64) {
     out.extend_from_slice(&((sn >> 32) as i32).to_le_bytes());

@@ -1020,10 +1020,11 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     let output = format!("output:={}", file.display());
     nodes.spawn(RECORDER, &["--ros-args", "-p", &output]);
     nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=0.5"]);
-    // The recorder and the plant find each other before the first step (the
-    // lock-step plant waits for its controller).
-    std::thread::sleep(Duration::from_secs(3));
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    // The flight starts with the first reference (the controller answers
+    // nothing before it has one): only once the recorder has matched the
+    // writers of every stream the replay needs.
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
     nodes.spawn(REFERENCE, &[]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
@@ -1063,6 +1064,19 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the recorder (the first started) says that its reader of each
+/// of `topics` is matched with a writer.
+fn wait_for_recorder_matches(nodes: &mut Nodes, topics: &[&str]) {
+    for topic in topics {
+        nodes.wait_for_stderr(
+            RECORDER,
+            0,
+            &format!("] {topic} matched 1 writer(s)"),
+            Duration::from_secs(60),
+        );
+    }
 }
 
 /// The simulated time of `/clock` on `domain_id`, watched by a best-effort
@@ -1126,14 +1140,21 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
     let file = dir.join("flight.mcap");
     let clock = watch_clock(nodes.domain_id);
     nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())]);
-    nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &format!("duration_s:={}", steps as f64 / 1000.0)],
     );
-    // All four matched with each other before the first step.
-    std::thread::sleep(Duration::from_secs(3));
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    // The recorder matched with the plant and the controller before the first
+    // step, which waits for the first reference (the controller answers
+    // nothing before it has one); the reference node's writer keeps its window
+    // for a reader that matches it late. The writers' side of the matches has
+    // no line to wait on, and a recorder stopped before the plant's odometry
+    // writer has matched it could not hold the plant up: the old settle time
+    // stays after the recorder's lines.
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
+    std::thread::sleep(Duration::from_secs(3));
+    nodes.spawn(REFERENCE, &[]);
     let started = std::time::Instant::now();
     while clock.lock().expect("clock lock").is_none_or(|(t, _)| t < 0.5) {
         assert!(

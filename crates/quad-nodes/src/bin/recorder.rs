@@ -11,8 +11,14 @@
 //! type and encoded again: for this project's messages the same bytes. Until the
 //! recorder stops (SIGINT or SIGTERM) the file is `.NAME.partial` beside the
 //! name asked for; then the summary is written and the file renamed.
+//!
+//! Whenever the number of writers a topic's reader is matched with changes, the
+//! recorder says so (`/odom matched 1 writer(s)`): a recording that misses a
+//! stream shows why, and a script (or a test) can start a flight once the
+//! streams it wants recorded are matched.
 
 use std::pin::Pin;
+use std::rc::Rc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -70,11 +76,19 @@ const DRAIN_IDLE: Duration = Duration::from_millis(200);
 /// (a second Ctrl-C ends it at once).
 const DRAIN_LIMIT: Duration = Duration::from_secs(10);
 
+/// How often the recorder looks at its readers' matches.
+const MATCH_CHECK_EVERY: Duration = Duration::from_millis(100);
+
+/// The number of writers a reader is matched with (asked of its node).
+type MatchCount = Box<dyn Fn(&Node) -> usize>;
+
 struct Topics<'a> {
     setup: &'a NodeSetup,
     recorder: &'a mut Recorder,
     channels: Vec<(ChannelId, String)>,
     streams: Vec<Pin<Box<dyn Stream<Item = Received>>>>,
+    /// Per channel: its reader's matched writers.
+    matches: Vec<MatchCount>,
 }
 
 impl Topics<'_> {
@@ -85,9 +99,12 @@ impl Topics<'_> {
     {
         let resolved = self.setup.topic_name(name)?.to_string();
         let channel = self.recorder.channel::<M>(&resolved)?;
-        let subscription = self.setup.subscription::<M>(node, name, qos)?;
+        let subscription = Rc::new(self.setup.subscription::<M>(node, name, qos)?);
         let index = self.channels.len();
         self.channels.push((channel, resolved));
+        let counted = Rc::clone(&subscription);
+        self.matches
+            .push(Box::new(move |node: &Node| counted.get_publisher_count(node)));
         // The subscription lives as long as its stream: moved into it.
         let stream = futures::stream::unfold(subscription, move |subscription| async move {
             let next = {
@@ -175,6 +192,7 @@ async fn run() -> anyhow::Result<()> {
         recorder: &mut recorder,
         channels: Vec::new(),
         streams: Vec::new(),
+        matches: Vec::new(),
     };
     // Transient-local readers for the latched topics, so a recorder started after
     // the plant still gets them; best effort for `setpoint`, so it matches every
@@ -196,7 +214,12 @@ async fn run() -> anyhow::Result<()> {
     topics.add::<MarkerArray>(node, "markers", qos::reliable())?;
     topics.add::<TFMessage>(node, "/tf", qos::reliable_with_depth(STREAM_DEPTH))?;
     topics.add::<Clock>(node, "/clock", qos::reliable_with_depth(STREAM_DEPTH))?;
-    let Topics { channels, streams, .. } = topics;
+    let Topics {
+        channels,
+        streams,
+        matches,
+        ..
+    } = topics;
     let names: Vec<&str> = channels.iter().map(|(_, t)| t.as_str()).collect();
     log!(
         node,
@@ -215,12 +238,26 @@ async fn run() -> anyhow::Result<()> {
     };
     let mut failed = None;
     let mut drained = 0u64;
+    let mut matched = vec![0_usize; matches.len()];
+    let mut match_check = tokio::time::interval(MATCH_CHECK_EVERY);
+    match_check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     {
         let mut all = select_all(streams);
         loop {
             tokio::select! {
                 biased;
                 () = shutdown.recv() => break,
+                // Before the samples, which may always be ready; at most every
+                // MATCH_CHECK_EVERY.
+                _ = match_check.tick() => {
+                    for ((count, before), (_, topic)) in matches.iter().zip(&mut matched).zip(&channels) {
+                        let now = count(node);
+                        if now != *before {
+                            *before = now;
+                            log!(node, LogLevel::Info, &format!("{topic} matched {now} writer(s)"));
+                        }
+                    }
+                }
                 Some((index, _, item)) = all.next() => {
                     if let Err(e) = taker.take(node, index, item) {
                         failed = Some(e);

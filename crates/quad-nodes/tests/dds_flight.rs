@@ -1228,9 +1228,10 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
 /// recorder, kept off the other streams by remaps, stopped with SIGSTOP) fills
 /// the reference node's window after 8,192 references without holding up the
 /// plant. The node holds the refused references back only until the flight
-/// needs them, then replaces its writer and sends them: the controller, with a
-/// reference wait of 2 s, never flies without its step's reference, and the
-/// flight equals the in-process one. (A node that waited 5 s for the stopped
+/// needs them, then replaces its writer and sends them (it says it was refused
+/// for less than `LOCKSTEP_DEAD_READER`: a reference was needed, the reader was
+/// not given up for dead): the controller never flies without its step's
+/// reference, and the flight equals the in-process one. (A node that waited 5 s for the stopped
 /// reader, as the plant does for a silent reader of odometry, left the
 /// controller without references: 1.28 m RMSE.)
 #[test]
@@ -1261,9 +1262,15 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
         PLANT,
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
     );
-    // All three matched with each other before the first step.
+    // The recorder reads the references before the first step (the flight
+    // waits for the controller): its reader has matched the writer. The
+    // writer's side of the match has no line to wait on (the reference node
+    // does not log its matches), so the old settle time stays after it.
+    wait_for_recorder_matches(&mut nodes, &["/reference"]);
     std::thread::sleep(Duration::from_secs(3));
     let probe = probe_status(nodes.domain_id, "status", 0.5);
+    // A reference wait as long as a loaded machine may need (the new writer's
+    // matches): the verdict on timing is why the writer was replaced.
     nodes.spawn(
         CONTROLLER,
         &[
@@ -1271,7 +1278,7 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
             "-p",
             &format!("controller_type:={kind}"),
             "-p",
-            "reference_wait_s:=2.0",
+            "reference_wait_s:=10.0",
         ],
     );
     let flying = probe.recv_timeout(Duration::from_secs(30));
@@ -1291,6 +1298,20 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     assert!(
         count_after(&reference_out, "reference writer replacements ") >= 1,
         "the stopped recorder filled the window and the writer was replaced:\n{logs}"
+    );
+    // Replaced because a held-back reference was about to be needed, not
+    // because the reader had been silent for LOCKSTEP_DEAD_READER.
+    let refused_for_s: Vec<f64> = reference_log
+        .lines()
+        .filter_map(|l| l.split("reference: samples refused for ").nth(1))
+        .filter_map(|rest| rest.split(" s: replaced the writer").next()?.trim().parse().ok())
+        .collect();
+    assert!(
+        !refused_for_s.is_empty()
+            && refused_for_s
+                .iter()
+                .all(|&s| s < quad_nodes::LOCKSTEP_DEAD_READER.as_secs_f64()),
+        "replaced after {refused_for_s:?} s of refusals:\n{logs}"
     );
     assert!(
         !controller_log.contains("no reference for t ="),

@@ -39,9 +39,41 @@ fn catches(pid: u32, binary: &str, signal: u32) -> bool {
 
 const SIGINT: u32 = 2;
 
+/// Whether process `pid` is stopped (`State:` T in /proc). A SIGSTOP takes
+/// effect when the kernel next schedules it: waits for that, a little.
+fn stopped(pid: u32) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let state = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let stopped = state
+            .lines()
+            .find_map(|l| l.strip_prefix("State:"))
+            .is_some_and(|s| s.trim_start().starts_with('T'));
+        if stopped || Instant::now() > deadline {
+            return stopped;
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+/// Sends `signal` (a `kill -s` name) to process `pid`.
+fn kill(signal: &str, pid: u32) {
+    let sent = Command::new("kill")
+        .args(["-s", signal, &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(sent.success(), "kill -s {signal} {pid}");
+}
+
 /// Starts `binary` with SIGINT ignored (as `&` in a script gives it), sends
 /// SIGINT as soon as the node has a handler for it, and returns the exit
 /// status, what the node had written to stderr by then, and all it wrote.
+///
+/// "By then" exactly: the node is looked at while it is stopped (SIGSTOP), so
+/// that what it has written and whether it has its handler are one moment's
+/// (a test thread descheduled between the two looks once let the recorder
+/// announce its topics in between); the SIGINT is sent while it is still
+/// stopped, and SIGCONT lets it take it.
 fn interrupted_at_start_up(binary: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
     let nodes = Nodes::new();
     let dir = std::env::temp_dir().join(format!("signals-{}-{}", std::process::id(), nodes.domain_id));
@@ -62,20 +94,22 @@ fn interrupted_at_start_up(binary: &str, args: &[&str]) -> (std::process::ExitSt
         .expect("start the node");
     let pid = child.id();
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !catches(pid, binary, SIGINT) {
+    loop {
         if Instant::now() > deadline || child.try_wait().expect("wait").is_some() {
             let _ = child.kill();
             let _ = child.wait();
             panic!("{binary} never caught SIGINT");
         }
+        kill("STOP", pid);
+        if stopped(pid) && catches(pid, binary, SIGINT) {
+            break;
+        }
+        kill("CONT", pid);
         std::thread::sleep(Duration::from_millis(1));
     }
     let said_before = std::fs::read_to_string(&stderr_path).unwrap_or_default();
-    let sent = Command::new("kill")
-        .args(["-s", "INT", &pid.to_string()])
-        .status()
-        .expect("kill");
-    assert!(sent.success());
+    kill("INT", pid);
+    kill("CONT", pid);
     let deadline = Instant::now() + Duration::from_secs(20);
     let status = loop {
         if let Some(status) = child.try_wait().expect("wait") {

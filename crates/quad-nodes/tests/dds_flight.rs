@@ -198,7 +198,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
             "command_timeout_s:=0.5",
         ],
     );
-    let seen = probe.recv_timeout(Duration::from_secs(15));
+    let seen = probe.recv_timeout(Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
         Ok(status) => status.header.stamp.as_seconds(),
@@ -208,8 +208,10 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     // replacement and the second controller's flight to fit in the 16 s.
     assert!(stopped_at_s < 6.0, "the first controller flew late ({stopped_at_s} s)");
     nodes.spawn(CONTROLLER, &controller_args);
-    // 16 s of flight in real time; the old plant gave up 18 s after the silence.
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    // 16 s of flight in real time, more on a loaded machine (the plant stretches
+    // its periods: over 40 s beside two CPU hogs); the old plant gave up 18 s after
+    // the silence.
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{stdout}");
     let dropped = count_after(&stdout, "dropped odometry samples ");
     let replacements = count_after(&stdout, "odometry writer replacements ");
@@ -838,11 +840,11 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
             "reference:=ghost/reference",
         ],
     );
-    let seen = probe.recv_timeout(Duration::from_secs(15));
+    let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the controller never flew: {seen:?}");
     // The ghost has long matched the command writer: it goes silent now.
     nodes.signal(PLANT, 1, "STOP");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     nodes.signal(CONTROLLER, 0, "TERM");
     let (controller_out, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");

@@ -116,7 +116,7 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
         "the attack ({attack_started_s:.1} to {attack_ended_s:.1} s of wall time) came after the flight:\n{plant_said}"
     );
 
-    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(60));
+    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(120));
     println!("sent {sent} forged datagrams from {attack_started_s:.1} s to {attack_ended_s:.1} s\n{stdout}{stderr}");
     assert!(status.success(), "the plant died ({status}):\n{stdout}\n{stderr}");
     let steps = (flight_s * 1000.0) as u64;

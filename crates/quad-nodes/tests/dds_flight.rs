@@ -166,11 +166,15 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
 /// again) fills the plant's reliable odometry window after 8,192 steps. The
 /// real-time plant must neither stall nor stop: it drops the refused odometry,
 /// replaces its writer, and a second, live controller flies the rest.
-/// On its own domain in 100..=109 (the other DDS tests use 10..=99).
+///
+/// Not a test of command freshness: the plant takes commands up to 0.5 s old
+/// (`max_command_age_s`, `command_timeout_s`; 20 ms and 50 ms by default), so
+/// that a loaded machine does not turn into failsafe steps, and the verdict is
+/// the order of events, not a count of failsafe steps (which `dds_bench` measures).
 #[test]
 fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
-    let domain_id = 100 + (std::process::id() % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
     // The first controller's status goes to its own topic, so the probe knows
@@ -182,9 +186,19 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     );
     nodes.spawn(
         PLANT,
-        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=16.0",
+            "-p",
+            "max_command_age_s:=0.5",
+            "-p",
+            "command_timeout_s:=0.5",
+        ],
     );
-    let seen = probe.recv_timeout(Duration::from_secs(15));
+    let seen = probe.recv_timeout(Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
         Ok(status) => status.header.stamp.as_seconds(),
@@ -194,8 +208,10 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     // replacement and the second controller's flight to fit in the 16 s.
     assert!(stopped_at_s < 6.0, "the first controller flew late ({stopped_at_s} s)");
     nodes.spawn(CONTROLLER, &controller_args);
-    // 16 s of flight in real time; the old plant gave up 18 s after the silence.
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    // 16 s of flight in real time, more on a loaded machine (the plant stretches
+    // its periods: over 40 s beside two CPU hogs); the old plant gave up 18 s after
+    // the silence.
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{stdout}");
     let dropped = count_after(&stdout, "dropped odometry samples ");
     let replacements = count_after(&stdout, "odometry writer replacements ");
@@ -204,13 +220,19 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
         "the silent reader filled the window:\n{stdout}\n{stderr}"
     );
     assert!(dropped >= 1, "{stdout}");
+    assert!(stderr.contains("odometry: samples refused"), "{stderr}");
     assert!(stderr.contains("replaced the writer"), "{stderr}");
-    // The live controller flew after the replacement: without it, every step from
-    // the full window (about 11 s) to the end (16 s) would be a failsafe step.
-    let failsafe_steps = count_after(&stdout, "failsafe steps ");
-    assert!(
-        failsafe_steps < 4000,
-        "failsafe steps {failsafe_steps}:\n{stdout}\n{stderr}"
+    // The live controller flew after the replacement: the flight ends on its
+    // commands. (Without the replacement, every step from the full window,
+    // about 11 s, to the end, 16 s, would be a failsafe step: the flight would
+    // end on the failsafe. Commands fresh at the end answer odometry of its
+    // last 0.5 s, which only the new writer can have sent.)
+    let logs = format!("{stdout}\n{stderr}");
+    assert_flight_ends_on_commands(&stderr, &logs);
+    println!(
+        "first controller stopped at {stopped_at_s:.3} s; failsafe steps {}; episodes {:?}",
+        count_after(&stdout, "failsafe steps "),
+        failsafe_episodes(&stderr)
     );
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
 }
@@ -329,14 +351,14 @@ fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
 /// controller, its outputs remapped out of the way, reads `odom` and then goes
 /// silent (SIGSTOP: still matched, never acknowledging): the lock-step plant
 /// fills its window, waits, and after 20 s replaces its writer and flies on,
-/// dropping nothing. Domain in 100..=109.
+/// dropping nothing.
 #[test]
 fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
     let kind = ControllerKind::IntegralBackstepping;
-    let domain_id = 100 + ((std::process::id() + 3) % 10) as u16;
     let out = std::env::temp_dir().join(format!("quad-nodes-silent-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
@@ -403,14 +425,13 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
 /// 2026-12-21), deaf for good: the lock-step flight then waited for ever. The controller sees it (`ros2_edge::health`),
 /// re-creates its participant, and carries its law on: the flight ends, equal to
 /// the in-process one. (When the threads survive the pause, the same holds.)
-/// Domain in 100..=109.
 #[test]
 fn a_controller_stopped_and_continued_flies_on() {
     let kind = ControllerKind::IntegralBackstepping;
-    let domain_id = 100 + ((std::process::id() + 7) % 10) as u16;
     let out = std::env::temp_dir().join(format!("quad-nodes-sigstop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
@@ -453,11 +474,11 @@ fn a_controller_stopped_and_continued_flies_on() {
 /// comes back without its rustdds event loop (see `ros2_edge::health`), and
 /// then its lock-step flight waited for ever. Now it ends either way: the whole
 /// flight when its threads survived (or only discovery was lost), or the report
-/// of what was flown and exit code 1 with the reason. Domain in 100..=109.
+/// of what was flown and exit code 1 with the reason.
 #[test]
 fn a_plant_stopped_and_continued_never_hangs() {
-    let domain_id = 100 + ((std::process::id() + 9) % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
+    let domain_id = nodes.domain_id;
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,
@@ -492,11 +513,10 @@ fn a_plant_stopped_and_continued_never_hangs() {
 /// participant, backs off while nothing comes, and the re-created participant
 /// flies the next plant to the end. (What it is for, a network interface that
 /// went and came back, needs network namespaces: `docker/run.sh --only
-/// partition`.) Domain in 100..=109.
+/// partition`.)
 #[test]
 fn controller_recreates_its_participant_when_odometry_stays_away() {
-    let domain_id = 100 + ((std::process::id() + 5) % 10) as u16;
-    let mut nodes = Nodes::on_domain(domain_id);
+    let mut nodes = Nodes::new();
     nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         CONTROLLER,
@@ -512,35 +532,66 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
     nodes.spawn(PLANT, &plant_args);
     let (first, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
-    // The controller's descriptors now (the plant lingers 2 s after its
-    // flight, so the first re-connection may have been made already) and after
-    // one or two more: a leak per re-connection shows as growth.
+    // Stale from the end of the first flight: attempts after 1 s and 3 s. The
+    // controller's descriptors after the first re-connection and after the
+    // second: a leak per re-connection shows as growth. (A new participant is
+    // made before the old one is closed, so for a moment there are both: the
+    // fewest of a few looks.)
     let controller_pid = nodes.pid(CONTROLLER, 0);
-    let fds_connected = open_descriptors(controller_pid);
-    // Stale from the end of the first flight: attempts after 1 s and 3 s.
-    std::thread::sleep(Duration::from_millis(3500));
-    // The replaced participants' sockets are gone (a new participant is made
-    // before the old one is closed, so for a moment there are both).
-    let fds_reconnected = open_descriptors(controller_pid);
+    let fewest_descriptors = || {
+        (0..5)
+            .map(|_| {
+                std::thread::sleep(Duration::from_millis(50));
+                open_descriptors(controller_pid)
+            })
+            .min()
+            .expect("looked")
+    };
+    nodes.wait_for_stderr(
+        CONTROLLER,
+        0,
+        "re-created the DDS participant (#1; next attempt after 2 s)",
+        Duration::from_secs(30),
+    );
+    let fds_connected = fewest_descriptors();
+    nodes.wait_for_stderr(
+        CONTROLLER,
+        0,
+        "re-created the DDS participant (#2; next attempt after 4 s)",
+        Duration::from_secs(30),
+    );
+    let fds_reconnected = fewest_descriptors();
     assert!(
         fds_reconnected <= fds_connected + 8,
-        "{fds_connected} descriptors before, {fds_reconnected} after the re-connections"
+        "{fds_connected} descriptors after the first re-connection, {fds_reconnected} after the second"
     );
+    // The next plant, now that the controller backs off by 4 s: its odometry
+    // normally comes before the third attempt, but on a loaded machine it may
+    // come after a later one.
     nodes.spawn(PLANT, &plant_args);
     let (second, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "TERM");
     let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     assert!(second.contains("plant: 3000 of 3000 steps"), "{second}");
+    let attempts: u64 = controller_log
+        .lines()
+        .find_map(|l| l.split("odometry is back after ").nth(1))
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no `odometry is back after N re-connection(s)` in:\n{controller_log}"));
+    assert!(
+        attempts >= 2,
+        "back after {attempts} re-connection(s):\n{controller_log}"
+    );
+    let next = attempts + 1;
     for expected in [
-        "re-created the DDS participant (#1; next attempt after 2 s)",
-        "re-created the DDS participant (#2; next attempt after 4 s)",
-        "odometry is back after 2 re-connection(s)",
+        format!("odometry is back after {attempts} re-connection(s)"),
         // The plant keeps its writers 2 s after its flight: the first attempt
         // after it, with the delay reset by the odometry that came back.
-        "re-created the DDS participant (#3; next attempt after 2 s)",
+        format!("re-created the DDS participant (#{next}; next attempt after 2 s)"),
     ] {
         assert!(
-            controller_log.contains(expected),
+            controller_log.contains(&expected),
             "no `{expected}` in:\n{controller_log}"
         );
     }
@@ -570,10 +621,11 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
         ),
         (REFERENCE, vec!["--frobnicate"], "unknown argument"),
     ] {
+        let domain = DomainClaim::claim().expect("a free domain");
         let output = Command::new(binary)
             .args(&args)
             .current_dir(repo_root())
-            .env("ROS_DOMAIN_ID", fresh_domain_id().to_string())
+            .env("ROS_DOMAIN_ID", domain.domain_id().to_string())
             .output()
             .expect("runs");
         let stderr = String::from_utf8_lossy(&output.stderr);
@@ -634,18 +686,46 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
 }
 
 /// Flies the scenario file `path` in lock-step over DDS for `duration_s` with
-/// `kind`: the plant's RMSE and its output.
+/// `kind`: the plant's RMSE and its output (and the controller's log).
+///
+/// Deterministic, so that the figures can be compared at 1e-9: the controller
+/// answers each odometry with the reference of its own stamp and waits for it
+/// as long as a loaded machine may take (`reference_mode:=stamped`,
+/// `reference_wait_s:=10.0`; with the default 0.5 s of wall time it flew an
+/// older reference when the reference node was descheduled), and the plant
+/// and the controller must say that no step went without its reference.
 fn fly_scenario_file_over_dds(path: &Path, kind: ControllerKind, duration_s: f64) -> (f64, String) {
     let mut nodes = Nodes::new();
     let scenario_arg = format!("scenario_file:={}", path.display());
     let controller_arg = format!("controller_type:={kind}");
     let duration_arg = format!("duration_s:={duration_s}");
     nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", &scenario_arg, "-p", &controller_arg]);
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            &scenario_arg,
+            "-p",
+            &controller_arg,
+            "-p",
+            "reference_mode:=stamped",
+            "-p",
+            "reference_wait_s:=10.0",
+        ],
+    );
     nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", &duration_arg]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.signal(CONTROLLER, 0, "TERM");
+    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+    assert!(stdout.contains("steps without a received reference 0"), "{logs}");
+    assert!(
+        !controller_log.contains("no reference for t ="),
+        "the controller flew without its step's reference:\n{logs}"
+    );
     let rmse_m = tracking_figures(&stdout)["rmse_m"].as_f64().expect("rmse_m");
-    (rmse_m, format!("{stdout}{stderr}"))
+    (rmse_m, logs)
 }
 
 /// A scenario whose controllers believe another vehicle (`controller_model`,
@@ -716,6 +796,10 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
 /// da12f31 it waited on the ghost, and the plant flew on its failsafe from then on
 /// (11,232 failsafe steps, 1.44 m RMSE). The ghost is a second real-time plant
 /// with its odometry, clock and reference remapped away: it reads `command` only.
+///
+/// Not a test of command freshness: the flying plant takes commands up to 0.5 s
+/// old (20 ms and 50 ms by default), so that a loaded machine (two real-time
+/// plants, a controller and a reference node) does not turn into failsafe steps.
 #[test]
 fn a_dead_reader_of_command_does_not_stall_the_controller() {
     let mut nodes = Nodes::new();
@@ -727,7 +811,17 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
     );
     nodes.spawn(
         PLANT,
-        &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=16.0"],
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            "duration_s:=16.0",
+            "-p",
+            "max_command_age_s:=0.5",
+            "-p",
+            "command_timeout_s:=0.5",
+        ],
     );
     // The ghost (the second plant started).
     nodes.spawn(
@@ -746,21 +840,32 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
             "reference:=ghost/reference",
         ],
     );
-    let seen = probe.recv_timeout(Duration::from_secs(15));
+    let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the controller never flew: {seen:?}");
     // The ghost has long matched the command writer: it goes silent now.
     nodes.signal(PLANT, 1, "STOP");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     nodes.signal(CONTROLLER, 0, "TERM");
     let (controller_out, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
     let replacements = count_after(&controller_out, "command writer replacements ");
     assert!(replacements >= 1, "the ghost filled the command window:\n{logs}");
+    assert!(
+        controller_log.contains("command: samples refused"),
+        "the controller says why it replaced the writer:\n{logs}"
+    );
     // Without the replacement every step from the full window (about 10 s) to the
-    // end would be a failsafe step; with it, the start's hold and a short gap.
+    // end would be a failsafe step (11,232 of 16,000 at da12f31): the flight
+    // would end on the failsafe. With it, the flight ends on commands, and the
+    // failsafe steps are the start's hold and a short gap, far fewer.
+    assert_flight_ends_on_commands(&stderr, &logs);
     let failsafe_steps = count_after(&stdout, "failsafe steps ");
-    assert!(failsafe_steps < 1500, "failsafe steps {failsafe_steps}:\n{logs}");
+    println!(
+        "failsafe steps {failsafe_steps}; episodes {:?}",
+        failsafe_episodes(&stderr)
+    );
+    assert!(failsafe_steps < 6000, "failsafe steps {failsafe_steps}:\n{logs}");
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
 }
 
@@ -809,7 +914,10 @@ fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
 #[test]
 fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
     let mut nodes = Nodes::new();
-    nodes.spawn(REFERENCE, &[]);
+    // Sees the endpoints of the nodes, to start the flight once both command
+    // writers and the plant's reader are announced.
+    let participant =
+        ros2_edge::ros2_client::dds::rustdds::DomainParticipant::new(nodes.domain_id).expect("DDS participant");
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
     nodes.spawn(
         CONTROLLER,
@@ -822,21 +930,44 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
         ],
     );
     nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
-    // A 3 s lock-step flight takes about a second of wall time; with two
-    // controllers answering it must still be waiting after 8 s.
-    std::thread::sleep(Duration::from_secs(8));
+    // Without references neither controller answers, so the flight waits at
+    // step 0 until the reference node comes: by then the plant has normally
+    // matched both command writers (a 3 s flight takes about a second of wall
+    // time, so a second controller matched later would find it over).
+    common::rtps::wait_for_endpoints(&participant, "rt/command", 2, 1, Duration::from_secs(60));
+    nodes.spawn(REFERENCE, &[]);
+    nodes.wait_for_stderr(PLANT, 0, "2 publishers on `command`", Duration::from_secs(60));
+    // Both answer it for a while (it re-sends its odometry while it waits).
+    std::thread::sleep(Duration::from_secs(3));
     let still_flying = nodes
         .children
         .iter_mut()
         .find(|(b, _)| b == PLANT)
         .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
-    assert!(still_flying, "the plant finished with two controllers answering");
+    assert!(
+        still_flying,
+        "the plant finished with two controllers answering:\n{}",
+        nodes.stderr_so_far(PLANT)
+    );
     nodes.signal(CONTROLLER, 1, "KILL");
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
     let logs = format!("plant:\n{stdout}{stderr}");
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
-    assert!(stderr.contains("2 publishers on `command`"), "{logs}");
-    assert!(stderr.contains("one publisher on `command` again"), "{logs}");
+    let time_of = |what: &str| {
+        stderr
+            .lines()
+            .find(|l| l.contains(what))
+            .and_then(time_in)
+            .unwrap_or_else(|| panic!("no `{what}` at t = in:\n{logs}"))
+    };
+    let both_from_s = time_of("2 publishers on `command`");
+    let one_again_s = time_of("one publisher on `command` again");
+    // Not a step while both sent (seconds of wall time), and during the flight.
+    assert_eq!(
+        both_from_s, one_again_s,
+        "the plant stepped while two controllers answered:\n{logs}"
+    );
+    assert!(both_from_s < 3.0, "{logs}");
     assert!(
         count_after(&stdout, "commands while more than one publisher sent them ") >= 1,
         "{logs}"
@@ -891,10 +1022,11 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     let output = format!("output:={}", file.display());
     nodes.spawn(RECORDER, &["--ros-args", "-p", &output]);
     nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=0.5"]);
-    // The recorder and the plant find each other before the first step (the
-    // lock-step plant waits for its controller).
-    std::thread::sleep(Duration::from_secs(3));
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    // The flight starts with the first reference (the controller answers
+    // nothing before it has one): only once the recorder has matched the
+    // writers of every stream the replay needs.
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
     nodes.spawn(REFERENCE, &[]);
     let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
@@ -934,6 +1066,19 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the recorder (the first started) says that its reader of each
+/// of `topics` is matched with a writer.
+fn wait_for_recorder_matches(nodes: &mut Nodes, topics: &[&str]) {
+    for topic in topics {
+        nodes.wait_for_stderr(
+            RECORDER,
+            0,
+            &format!("] {topic} matched 1 writer(s)"),
+            Duration::from_secs(60),
+        );
+    }
 }
 
 /// The simulated time of `/clock` on `domain_id`, watched by a best-effort
@@ -997,14 +1142,21 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
     let file = dir.join("flight.mcap");
     let clock = watch_clock(nodes.domain_id);
     nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())]);
-    nodes.spawn(REFERENCE, &[]);
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &format!("duration_s:={}", steps as f64 / 1000.0)],
     );
-    // All four matched with each other before the first step.
-    std::thread::sleep(Duration::from_secs(3));
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    // The recorder matched with the plant and the controller before the first
+    // step, which waits for the first reference (the controller answers
+    // nothing before it has one); the reference node's writer keeps its window
+    // for a reader that matches it late. The writers' side of the matches has
+    // no line to wait on, and a recorder stopped before the plant's odometry
+    // writer has matched it could not hold the plant up: the old settle time
+    // stays after the recorder's lines.
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
+    std::thread::sleep(Duration::from_secs(3));
+    nodes.spawn(REFERENCE, &[]);
     let started = std::time::Instant::now();
     while clock.lock().expect("clock lock").is_none_or(|(t, _)| t < 0.5) {
         assert!(
@@ -1078,9 +1230,10 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
 /// recorder, kept off the other streams by remaps, stopped with SIGSTOP) fills
 /// the reference node's window after 8,192 references without holding up the
 /// plant. The node holds the refused references back only until the flight
-/// needs them, then replaces its writer and sends them: the controller, with a
-/// reference wait of 2 s, never flies without its step's reference, and the
-/// flight equals the in-process one. (A node that waited 5 s for the stopped
+/// needs them, then replaces its writer and sends them (it says it was refused
+/// for less than `LOCKSTEP_DEAD_READER`: a reference was needed, the reader was
+/// not given up for dead): the controller never flies without its step's
+/// reference, and the flight equals the in-process one. (A node that waited 5 s for the stopped
 /// reader, as the plant does for a silent reader of odometry, left the
 /// controller without references: 1.28 m RMSE.)
 #[test]
@@ -1111,9 +1264,21 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
         PLANT,
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
     );
-    // All three matched with each other before the first step.
+    // The recorder reads the references before the first step (the flight
+    // waits for the controller): its reader has matched the writer. The
+    // writer's side of the match has no line to wait on (the reference node
+    // does not log its matches), so the old settle time stays after it.
+    wait_for_recorder_matches(&mut nodes, &["/reference"]);
     std::thread::sleep(Duration::from_secs(3));
-    let probe = probe_status(nodes.domain_id, "status", 0.5);
+    // The recorder stops before the flight can start (it waits for the
+    // controller), so it holds back every reference of the 60 s flight: the
+    // writer's window (32,768) fills after about 33 s of it, whatever the load.
+    // (Stopped once a probe saw the flight at 0.5 s, as before, a late probe
+    // on a loaded machine stopped it so late that the window never filled:
+    // `reference writer replacements 0`.)
+    nodes.signal(RECORDER, 0, "STOP");
+    // A reference wait as long as a loaded machine may need (the new writer's
+    // matches): the verdict on timing is why the writer was replaced.
     nodes.spawn(
         CONTROLLER,
         &[
@@ -1121,12 +1286,9 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
             "-p",
             &format!("controller_type:={kind}"),
             "-p",
-            "reference_wait_s:=2.0",
+            "reference_wait_s:=10.0",
         ],
     );
-    let flying = probe.recv_timeout(Duration::from_secs(30));
-    assert!(flying.is_ok(), "the flight never reached 0.5 s: {flying:?}");
-    nodes.signal(RECORDER, 0, "STOP");
     let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
     nodes.signal(RECORDER, 0, "CONT");
     nodes.signal(CONTROLLER, 0, "TERM");
@@ -1141,6 +1303,20 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     assert!(
         count_after(&reference_out, "reference writer replacements ") >= 1,
         "the stopped recorder filled the window and the writer was replaced:\n{logs}"
+    );
+    // Replaced because a held-back reference was about to be needed, not
+    // because the reader had been silent for LOCKSTEP_DEAD_READER.
+    let refused_for_s: Vec<f64> = reference_log
+        .lines()
+        .filter_map(|l| l.split("reference: samples refused for ").nth(1))
+        .filter_map(|rest| rest.split(" s: replaced the writer").next()?.trim().parse().ok())
+        .collect();
+    assert!(
+        !refused_for_s.is_empty()
+            && refused_for_s
+                .iter()
+                .all(|&s| s < quad_nodes::LOCKSTEP_DEAD_READER.as_secs_f64()),
+        "replaced after {refused_for_s:?} s of refusals:\n{logs}"
     );
     assert!(
         !controller_log.contains("no reference for t ="),

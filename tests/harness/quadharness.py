@@ -606,6 +606,7 @@ class Flight:
     references: Recorder
     status: Optional[Recorder]
     report: Optional[PlantReport] = None
+    deterministic: bool = False
 
     def sim_time_s(self) -> float:
         """The newest simulated time seen here: from the odometry, or from `status`
@@ -650,30 +651,93 @@ class Flight:
         assert rc == 0, f"plant exited with {rc}\n{self.launcher.tails()}"
         return self.report
 
+    def assert_deterministic(self):
+        """After `finish`: the controller answered every odometry with the reference
+        of its own stamp (it never said REFERENCE_FALLBACK), and the plant had a
+        reference for every step it flew (its figures cover them all)."""
+        assert self.report is not None, "finish() first"
+        assert self.controller is not None and self.deterministic, "a flight started with deterministic=True"
+        log = self.controller.stderr()
+        assert REFERENCE_FALLBACK not in log, \
+            "the controller flew a step without its stamped reference:\n" + self.controller.tail()
+        assert steps_without_reference(self.report) == 0, self.report.text
+
+
+#: The controller flags of a deterministic lock-step flight: the reference of each
+#: odometry's own stamp (`stamped`: never the newest one held, whatever the
+#: reference node's progress), waited for up to 10 s of wall time before the
+#: newest earlier one is flown instead. With the default `auto` and 0.5 s, a
+#: reference node stalled for half a second on a loaded machine makes the
+#: controller fly one step on a reference a step old (and, in `auto`, the
+#: following ones on the newest held), which moves the flight by about 1e-7 m:
+#: enough to fail a comparison with the in-process flight at 1e-9
+#: (crates/quad-node-core/src/controller.rs, the module docs and `on_tick`).
+#: `stamped` also waits out a failsafe before the first answer, which forgets the
+#: references received so far (the waiting plant's repeated /clock makes the
+#: reference node send its window again).
+DETERMINISTIC_CONTROLLER_ARGS = ("-p", "reference_mode:=stamped", "-p", "reference_wait_s:=10.0")
+#: What the controller says when it flies an odometry without its own stamped
+#: reference (its `reference_wait_s` ran out).
+REFERENCE_FALLBACK = "no reference for t ="
+#: The streams a waiting lock-step plant re-sends with its first odometry, every
+#: 0.2 s at most, until a command answers it (resolved names, root namespace).
+RESENT_WHILE_WAITING = frozenset({"/odom", "/tf", "/clock"})
+PLANT_COUNTERS_RE = re.compile(r"steps without a received reference (\d+)")
+
+
+def steps_without_reference(report: PlantReport) -> int:
+    """The plant's count of flown steps it had no reference for (left out of its figures)."""
+    m = PLANT_COUNTERS_RE.search(report.text)
+    assert m, f"the plant did not count the steps without a reference:\n{report.text}"
+    return int(m.group(1))
+
 
 def start_lockstep_flight(ros: RosSide, launcher: Launcher, *, plant_args: Iterable[str] = (),
                           controller_args: Iterable[str] | None = (), reference_args: Iterable[str] = (),
-                          status: bool = True, timeout: float = 30.0) -> Flight:
+                          status: bool = True, timeout: float = 30.0, also: Iterable["Recorder"] = (),
+                          deterministic: bool = False) -> Flight:
     """Starts reference and plant, waits (on the graph and the first messages) until
     Python is matched with both, then starts the controller (None: no controller).
     The lock-step plant does not step before a controller answers, and re-sends its
-    first odometry and /clock until then, so Python misses nothing of the flight."""
+    first odometry and /clock until then, so Python misses nothing of the flight.
+
+    `also`: further recorders (made by the caller, before this call) to have
+    matched before the controller starts: every one matched in Python's graph,
+    and the streams the waiting plant re-sends (/odom, /tf, /clock) with a first
+    message, which proves their writer sends to us. Without this, a recorder that
+    matches late misses the first steps.
+
+    `deterministic`: the controller with DETERMINISTIC_CONTROLLER_ARGS (before
+    `controller_args`, which may override them), for flights compared with the
+    in-process one to 1e-9; `Flight.assert_deterministic` then checks that no
+    step was flown on a fallback."""
+    also = list(also)
     odom = ros.record(Odometry, "odom")
     references = ros.record(TrajectoryReference, "reference")
     status_rec = ros.record(ControllerStatus, "status") if status else None
     reference = launcher.start("reference", *reference_args)
     plant = launcher.start("plant", "-p", f"linger_s:={PLANT_LINGER_S}", *plant_args)
 
-    def both_seen():
+    def waiting_for() -> list[str]:
         # Matched in the graph, and the re-sent first odometry and references arrived.
-        return odom.matched() and references.matched() and odom.count() and references.count()
+        missing = [r.topic for r in (odom, references) if not (r.matched() and r.count())]
+        for r in also:
+            resent = r.subscription.topic_name in RESENT_WHILE_WAITING
+            if not r.matched() or (resent and not r.count()):
+                missing.append(r.topic + (" (a first message)" if resent and r.matched() else " (matched)"))
+        return missing
 
-    wait_until(both_seen, timeout, "the plant's odometry and the reference node's references in Python",
-               context=launcher.tails)
+    wait_until(lambda: not waiting_for(), timeout,
+               "the plant's odometry, the reference node's references and the other recorders in Python",
+               context=lambda: f"still waiting for {waiting_for()}\n{launcher.tails()}")
     first = odom.messages()[0][0]
     assert stamp_ns(first.header) == 0, "the flight started before Python was matched"
-    controller = launcher.start("controller", *controller_args) if controller_args is not None else None
-    return Flight(ros, launcher, plant, reference, controller, odom, references, status_rec)
+    controller = None
+    if controller_args is not None:
+        extra = DETERMINISTIC_CONTROLLER_ARGS if deterministic else ()
+        controller = launcher.start("controller", *extra, *controller_args)
+    return Flight(ros, launcher, plant, reference, controller, odom, references, status_rec,
+                  deterministic=deterministic)
 
 
 def build_track(odom_records, ref_records, steps: int) -> ff.Track:

@@ -40,7 +40,11 @@ def tf_static_listener(ros):
 
 def test_tf_is_the_odometry_pose_and_tf_static_has_the_rotors(ros, launcher):
     tf = ros.record(TFMessage, "/tf")
-    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", "duration_s:=2.0", "-p", "frame_prefix:=uav1"])
+    # The /tf recorder too has the waiting plant's re-sent first transform before
+    # the flight starts, or it may miss the first steps (asserted below: one
+    # transform for every odometry).
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", "duration_s:=2.0", "-p", "frame_prefix:=uav1"],
+                                      also=[tf])
     # Joined after the plant sent its one /tf_static sample (when it opened its
     # writers): transient-local hands it over all the same.
     static = tf_static_listener(ros)
@@ -202,11 +206,14 @@ def test_markers_show_the_body_the_rotor_thrusts_and_the_wind_in_the_vehicle_fra
     scenario = "scenario_file:=config/scenarios/hover_constant_wind.yaml"
     every = 100
     markers = ros.record(MarkerArray, "markers")
+    # Markers are sent only for steps flown (not while the plant waits): the
+    # recorder must be matched before the controller starts, or it misses the
+    # first arrays (asserted below: one every `every` steps).
     flight = qh.start_lockstep_flight(
         ros, launcher,
         plant_args=["-p", scenario, "-p", "duration_s:=1.0", "-p", f"path_every_steps:={every}",
                     "-p", "frame_prefix:=uav1"],
-        reference_args=["-p", scenario], controller_args=["-p", scenario])
+        reference_args=["-p", scenario], controller_args=["-p", scenario], also=[markers])
     report = flight.finish()
     assert report.steps == report.planned_steps, report.text
     qh.wait_while_progressing(lambda: markers.count() >= report.steps // every, markers.count, 10.0, "the markers")

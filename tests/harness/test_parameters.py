@@ -61,7 +61,7 @@ def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher,
     flight = qh.start_lockstep_flight(
         ros, launcher,
         plant_args=["-p", f"duration_s:={SWAP_FLIGHT_S}"],
-        controller_args=["-p", "controller_type:=integral_backstepping"])
+        controller_args=["-p", "controller_type:=integral_backstepping"], deterministic=True)
     params = qh.ParameterClient(ros, "/controller")
     params.wait()
     assert params.get("controller_type") == {"controller_type": "integral_backstepping"}
@@ -83,6 +83,9 @@ def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher,
 
     report = flight.finish()
     assert report.steps == report.planned_steps, report.text
+    # Every step flown on its own stamped reference: the flight before the swap
+    # is the in-process one, bit for bit (asserted below).
+    flight.assert_deterministic()
     track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
     changes = status_changes(flight.status.messages())
     assert [c for _, c in changes] == ["integral_backstepping", "pid", "integral_backstepping"], changes
@@ -120,7 +123,8 @@ def test_controller_type_swaps_live_mid_flight_and_status_follows(ros, launcher,
 
 def test_invalid_values_are_refused_with_a_reason_and_change_nothing(ros, launcher, in_process):
     duration_s = 6.0
-    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"])
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"],
+                                      deterministic=True)
     params = qh.ParameterClient(ros, "/controller")
     params.wait()
     watched = ("controller_type", "gains.backstepping.position", "gains.pid.position_kp")
@@ -151,11 +155,13 @@ def test_invalid_values_are_refused_with_a_reason_and_change_nothing(ros, launch
     assert report.steps == report.planned_steps, report.text
     assert {m.active_controller for m, _ in flight.status.messages()} == {"backstepping"}
     # Nothing changed: the flight is the in-process backstepping flight, step for
-    # step (10 um: far below what any changed gain would do within 4 s).
+    # step. Deterministic (every step on its own stamped reference), so to 1e-9
+    # (it was 10 um, a margin for the reference fallbacks a loaded machine caused).
+    flight.assert_deterministic()
     track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
     deviation = ff.max_deviation(track, ff.read_quadsim_csv(in_process["dir"] / "backstepping.csv", qh.DT_S))
     print(f"max distance from the in-process backstepping flight: {deviation:.3g} m")
-    assert deviation <= 1e-5
+    assert deviation <= 1e-9
 
 
 #: The issue's parameter flood: requests sent at once on one client, none awaited
@@ -172,7 +178,10 @@ def test_a_thousand_pipelined_requests_are_all_answered_and_no_op_sets_leave_the
     1000): each is answered, accepted or refused as busy, and as each sets a gain
     to the value it has, the lock-step flight stays the in-process flight, bit for bit."""
     duration_s = 12.0
-    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"])
+    # Deterministic: the flood loads the single-threaded controller, which made a
+    # 0.5 s reference wait (the default) run out more often, not less.
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={duration_s}"],
+                                      deterministic=True)
     params = qh.ParameterClient(ros, "/controller")
     params.wait()
     name = "gains.backstepping.position"
@@ -203,6 +212,7 @@ def test_a_thousand_pipelined_requests_are_all_answered_and_no_op_sets_leave_the
 
     report = flight.finish()
     assert report.steps == report.planned_steps, report.text
+    flight.assert_deterministic()
     track = qh.build_track(flight.odom.messages(), flight.references.messages(), report.steps)
     t_ip, p_ip = in_process_positions(in_process, "backstepping")
     keep = t_ip <= track.t_s[-1]

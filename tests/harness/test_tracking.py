@@ -12,9 +12,11 @@ compare`, the same models without DDS) are the yardstick:
   in-process loop computes (docs/nodes.md: the positions agree to 1e-15 m), so
   the margin is not for noise: it says how far a change of the transport may move
   the results before this test calls it a regression;
-- the flight stays within 10 um of the in-process trajectory run now (quadsim's
-  100 Hz time series), which would catch a corrupted or stale message that the
-  10 % figures forgive;
+- the flight is the in-process trajectory run now (quadsim's 100 Hz time
+  series) to 1e-9 m, which would catch a corrupted or stale message that the
+  10 % figures forgive: the controller flies every step on the reference of its
+  own stamp (`deterministic=True`; asserted), so nothing of the machine's load
+  can move it;
 - the comparisons the paper makes, in the direction the in-process figures show
   (asserted on both the in-process and the DDS figures, see
   test_the_paper_comparison_holds_over_dds).
@@ -46,8 +48,10 @@ RELATIVE_MARGIN = 0.10
 ABSOLUTE_MARGIN_M = 0.001
 ABSOLUTE_MARGIN_RECOVERY_S = 0.05
 ABSOLUTE_MARGIN_TILT_RAD = 0.01
-#: Largest distance from the in-process trajectory (see the module docs).
-TRAJECTORY_TOLERANCE_M = 1e-5
+#: Largest distance from the in-process trajectory (see the module docs; it was
+#: 1e-5, a margin for the reference fallbacks of the controller's default 0.5 s
+#: wait, before the flights were deterministic).
+TRAJECTORY_TOLERANCE_M = 1e-9
 #: The recovery band of the scenario's metrics (config/scenarios/paper.yaml).
 RECOVERY_BAND_M = qh.PAPER.metrics.recovery_band_m
 
@@ -64,9 +68,10 @@ def fly_paper(module_sessions, controller: str) -> dict:
     with module_sessions(controller) as (launcher, ros):
         flight = qh.start_lockstep_flight(
             ros, launcher, status=False,
-            controller_args=["-p", f"controller_type:={controller}"])
+            controller_args=["-p", f"controller_type:={controller}"], deterministic=True)
         report = flight.finish(timeout=240)
         assert report.steps == report.planned_steps == qh.PAPER.steps, report.text
+        flight.assert_deterministic()
         odom, refs = flight.odom.messages(), flight.references.messages()
         track = qh.build_track(odom, refs, report.steps)
         figures = ff.tracking_figures(track, qh.PAPER).as_dict()

@@ -146,14 +146,21 @@ def test_one_plant_publishes_clock_for_two_vehicles_and_sim_time_never_goes_back
 
 def test_two_plants_on_clock_say_so_and_time_jumps_back(ros, launcher):
     watcher = SimTimeWatcher(ros)
-    start_realtime_vehicle(launcher, "/uav1")
+    # The first flies long enough to overlap the second by seconds even when
+    # the watcher matches the second's /clock late on a loaded machine.
+    start_realtime_vehicle(launcher, "/uav1", "-p", "duration_s:=15.0")
     time.sleep(3.0)
     start_realtime_vehicle(launcher, "/uav2")
     ros.wait_for_nodes(["plant"], namespace="/uav2")
     second = launcher.processes[-1]
     qh.wait_until(lambda: CLOCK_WARNING in second.stderr(), 30.0, "the second plant's warning",
                   context=second.tail)
-    time.sleep(1.0)
+    # Waited for, not slept for: the watcher may match the second /clock writer
+    # some time after the warning.
+    qh.wait_until(lambda: SimTimeWatcher.backward_jumps(watcher.clock_msgs) > 0, 30.0,
+                  "/clock going back in the use_sim_time node (two clocks 3 s apart)",
+                  context=lambda: f"{len(watcher.clock_msgs)} /clock messages; writers "
+                  f"{[(i.node_namespace, i.node_name) for i in ros.node.get_publishers_info_by_topic('/clock')]}")
     watcher.stop()
     assert SimTimeWatcher.backward_jumps(watcher.clock_msgs) > 0, "two clocks 3 s apart never jumped back"
 

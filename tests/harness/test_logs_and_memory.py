@@ -5,12 +5,14 @@
   /uav9/controller: two vehicles' logs stay apart) and the place in our source
   that said it (file, function, line), not the logging wrapper's;
 - a flood of bad messages is logged throttled per cause (the first at once,
-  then a count every period), and the controller's memory stays flat: 100,000
-  bad messages, oversized ones among them, leave its resident set within 5 MB
-  of what it was before the flood.
+  then a count every period), and the controller's memory stays flat: after a
+  warm-up flood, a further flood of 100,000 bad messages, oversized ones among
+  them, identical to it, leaves its resident set within 5 MB of what the one
+  before left (a leak grows with every flood; a high-water mark does not).
 """
 
 import math
+import os
 import re
 import threading
 import time
@@ -28,9 +30,9 @@ RSS_GROWTH_LIMIT_KB = 5 * 1024
 #: Bad messages with a 1 MB frame id, among the flood (the issue's finding had 35).
 OVERSIZED_MESSAGES = 35
 OVERSIZED_FRAME_BYTES = 1_000_000
-#: The warm-up before the baseline (see the test).
-WARM_UP_MESSAGES = 20_000
-WARM_UP_OVERSIZED = 6
+#: Identical floods in a row: a warm-up, then the two whose resident sets are
+#: compared (see the test).
+FLOODS = 3
 #: How long after the flood the resident set is read: rustdds keeps an
 #: incomplete reassembly of a fragmented sample (a 1 MB frame id whose fragments
 #: a loaded socket dropped, and that the rclpy keep-last-10 writer no longer
@@ -40,6 +42,12 @@ WARM_UP_OVERSIZED = 6
 SETTLE_AFTER_FLOOD_S = 13.0
 #: quad_node_core::NOTICE_PERIOD.
 NOTICE_PERIOD_S = 5.0
+#: The controller has worked through a flood when, over IDLE_WINDOW_S of wall
+#: time, it used less than IDLE_CPU_FRACTION of a core (idle, it only ticks
+#: every 10 ms; working through a backlog, it takes all the CPU it is given,
+#: about 2/3 of a core beside two CPU hogs on 2 cores), twice in a row.
+IDLE_WINDOW_S = 1.0
+IDLE_CPU_FRACTION = 0.2
 
 
 def rosout_recorder(ros):
@@ -68,6 +76,30 @@ def vm_rss_kb(pid: int) -> int:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
     raise AssertionError(f"no VmRSS for pid {pid}")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of the process (all its threads), s."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+
+def wait_until_idle(pid: int, limit: float = 120.0) -> float:
+    """Waits until the process has stopped working (see IDLE_CPU_FRACTION); returns
+    how long that took. A progress wait, not a sleep: it ends when the backlog is
+    gone, however long the loaded machine takes over it, and fails after `limit`."""
+    start = time.monotonic()
+    quiet = 0
+    last = cpu_seconds(pid)
+    while quiet < 2:
+        if time.monotonic() - start > limit:
+            raise qh.WaitTimeout(f"the controller was still busy after {limit:.0f} s")
+        time.sleep(IDLE_WINDOW_S)
+        now = cpu_seconds(pid)
+        quiet = quiet + 1 if now - last < IDLE_CPU_FRACTION * IDLE_WINDOW_S else 0
+        last = now
+    return time.monotonic() - start
 
 
 def source_line(file: str, line: int) -> str:
@@ -164,39 +196,59 @@ def test_a_flood_of_bad_input_is_logged_throttled_and_leaves_memory_flat(ros, la
     # A first refusal of each kind.
     qh.wait_until(lambda: odom_pub.publish(bad_odometry()) or reference_pub.publish(bad_reference())
                   or (counted("odometry") and counted("reference")), 30.0, "the first refusals")
-    # A warm-up flood first: the readers' histories fill once (the controller's
-    # `reference` reader keeps its last 2,000 samples, as its QoS asks) and the
-    # allocator takes its working set; that one-time growth is not the growth
-    # with the flood's length that is measured after it.
-    flood(odom_pub, reference_pub, WARM_UP_MESSAGES, WARM_UP_OVERSIZED)
-    time.sleep(2.0)
-    before_kb = vm_rss_kb(controller.pid)
-    flood_start = time.monotonic()
-    flood(odom_pub, reference_pub, FLOOD_MESSAGES, OVERSIZED_MESSAGES)
-    flood_s = time.monotonic() - flood_start
-    # Let the controller drain its queues and rustdds expire what it holds for
-    # a while (SETTLE_AFTER_FLOOD_S), then one more of each kind after a whole
-    # notice period, so its log line carries the count so far.
-    time.sleep(max(NOTICE_PERIOD_S + 1.0, SETTLE_AFTER_FLOOD_S))
-    logged = (counted("odometry"), counted("reference"))
-    odom_pub.publish(bad_odometry())
-    reference_pub.publish(bad_reference())
-    qh.wait_until(lambda: counted("odometry") > logged[0] and counted("reference") > logged[1], 30.0,
-                  "a log line with the count of each kind after the flood",
-                  context=lambda: [r.msg[:120] for r in records()[-6:]])
-    after_kb = vm_rss_kb(controller.pid)
-    received = counted("odometry") + counted("reference") - WARM_UP_MESSAGES
-    lines = [r for r in records() if r.name == "controller" and r.msg.startswith("rejected")]
-    print(f"\nflood of {FLOOD_MESSAGES} in {flood_s:.1f} s; refusals counted by the controller: {received}; "
-          f"VmRSS {before_kb} kB before, {after_kb} kB after ({after_kb - before_kb:+d} kB); "
-          f"{len(lines)} refusal lines on /rosout")
 
-    # Most of the flood reached the controller (a keep-last writer may drop
-    # some when the reader lags): it was tested, not skipped.
-    assert received >= FLOOD_MESSAGES // 2, f"only {received} of {FLOOD_MESSAGES} refusals counted"
-    assert controller.running(), controller.tail()
-    assert after_kb - before_kb <= RSS_GROWTH_LIMIT_KB, \
-        f"VmRSS grew by {after_kb - before_kb} kB over the flood (limit {RSS_GROWTH_LIMIT_KB} kB)"
+    def flood_and_settle():
+        """One flood; then, once the controller has worked through it and rustdds
+        has expired what it holds for a while, its resident set and its count of
+        refusals (from a log line written after all of it)."""
+        start = time.monotonic()
+        flood(odom_pub, reference_pub, FLOOD_MESSAGES, OVERSIZED_MESSAGES)
+        flood_s = time.monotonic() - start
+        busy_s = wait_until_idle(controller.pid)
+        # rustdds keeps an incomplete reassembly for FRAGMENT_ASSEMBLY_TIMEOUT and
+        # collects it at its next GC (SETTLE_AFTER_FLOOD_S says why): a timer of
+        # rustdds's, waited out the same way after every flood. It is also longer
+        # than a notice period, so the next refusal of each kind is logged at once.
+        time.sleep(max(NOTICE_PERIOD_S + 1.0, SETTLE_AFTER_FLOOD_S))
+        logged = (counted("odometry"), counted("reference"))
+        odom_pub.publish(bad_odometry())
+        reference_pub.publish(bad_reference())
+        qh.wait_until(lambda: counted("odometry") > logged[0] and counted("reference") > logged[1], 30.0,
+                      "a log line with the count of each kind after the flood",
+                      context=lambda: [r.msg[:120] for r in records()[-6:]])
+        return vm_rss_kb(controller.pid), counted("odometry") + counted("reference"), flood_s, busy_s
+
+    # Identical floods: the first is a warm-up (the readers' histories fill once,
+    # the controller's `reference` reader keeps its last 2,000 samples as its QoS
+    # asks, and the allocator takes its working set: a high-water mark that
+    # depends on how far the reader fell behind, so on the machine's load; a
+    # 20,000-message warm-up left +5.9 MB for the 100,000 after it on a loaded
+    # machine). The measured growth is between the floods after it: a leak grows
+    # with each flood, a high-water mark reached by an identical flood does not.
+    rss_kb, total, flood_s, busy_s = [], [], [], []
+    for _ in range(FLOODS):
+        rss, count, took, busy = flood_and_settle()
+        rss_kb.append(rss)
+        total.append(count)
+        flood_s.append(took)
+        busy_s.append(busy)
+        assert controller.running(), controller.tail()
+    # Refusals counted per flood (less the one of each kind sent after it).
+    received = [b - a - 2 for a, b in zip(total, total[1:])]
+    growth_kb = [b - a for a, b in zip(rss_kb, rss_kb[1:])]
+    lines = [r for r in records() if r.name == "controller" and r.msg.startswith("rejected")]
+    print(f"\n{FLOODS} floods of {FLOOD_MESSAGES} in {[round(t, 1) for t in flood_s]} s, worked through "
+          f"{[round(t, 1) for t in busy_s]} s later; refusals counted after the warm-up: {received}; "
+          f"VmRSS after each {rss_kb} kB (growth {growth_kb} kB); {len(lines)} refusal lines on /rosout")
+
+    # Most of each measured flood reached the controller (its keep-last readers
+    # drop the oldest when it lags): it was tested, not skipped.
+    assert all(n >= FLOOD_MESSAGES // 2 for n in received), f"refusals counted per flood: {received}"
+    # No growth with the flood: the last flood left the resident set within the
+    # limit of what the identical flood before it left.
+    assert growth_kb[-1] <= RSS_GROWTH_LIMIT_KB, \
+        f"VmRSS grew by {growth_kb[-1]} kB over a flood identical to the one before (limit " \
+        f"{RSS_GROWTH_LIMIT_KB} kB; after each flood: {rss_kb} kB)"
     # Throttled: per cause, the first, then at most one per period.
     elapsed_s = time.monotonic() - test_start
     per_cause_limit = 2 + int(elapsed_s / NOTICE_PERIOD_S)

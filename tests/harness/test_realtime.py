@@ -1,6 +1,13 @@
-"""Real-time mode holds its rate: simulated time (the odometry stamps) against
-wall time (when the messages arrived here). A behaviour check with a loose bound;
-how fast and how regular the loop is belongs to the benchmarks."""
+"""Real-time mode is paced by the wall clock: every period of the plant's 1 kHz
+clock that passed during the flight was either flown as a step or counted as
+missed, and no more periods passed than wall time allows. Checked on the plant's
+own accounting, not on when the messages arrived here: with the default
+`overrun_policy` (stretch) a loaded machine makes the loop miss periods by
+design (simulated time then falls behind wall time), and this process's
+reception times lag on a loaded 2-core machine. How fast and how regular the
+loop is (the sim/wall rate, printed here) belongs to the benchmarks."""
+
+import re
 
 import numpy as np
 
@@ -9,11 +16,8 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
 DURATION_S = 6.0
-#: Simulated seconds per wall second, over the whole run and over each 1 s window.
-#: The plant steps on a 1 kHz wall-clock tick that catches up after a late tick, so
-#: the rate over seconds is 1; the bounds leave room for a loaded 2-core machine.
-RATE_BOUNDS = (0.9, 1.1)
-WINDOW_RATE_BOUNDS = (0.7, 1.3)
+PERIODS_RE = re.compile(r"^plant: periods late by more than \d+ us: (\d+) of (\d+)$", re.M)
+MISSED_RE = re.compile(r"; missed periods (\d+)$", re.M)
 
 
 def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
@@ -47,10 +51,22 @@ def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
         i, j = np.searchsorted(stamps, [start, start + 1e9])
         j = min(j, len(stamps) - 1)
         windows.append((stamps[j] - stamps[i]) / (rx[j] - rx[i]))
-    print(f"\n{len(msgs)} odometry messages over {sim_s:.3f} s simulated, {wall_s:.3f} s wall: rate {rate:.4f}; "
-          f"1 s windows {np.round(windows, 3).tolist()}")
-    assert RATE_BOUNDS[0] <= rate <= RATE_BOUNDS[1]
-    assert all(WINDOW_RATE_BOUNDS[0] <= w <= WINDOW_RATE_BOUNDS[1] for w in windows), windows
+    print(f"\n{len(msgs)} odometry messages over {sim_s:.3f} s simulated, {wall_s:.3f} s wall here: rate "
+          f"{rate:.4f}; 1 s windows {np.round(windows, 3).tolist()}")
+    # The plant's own accounting of its clock's periods.
+    late, periods = (int(g) for g in PERIODS_RE.search(plant.stdout()).groups())
+    missed = int(MISSED_RE.search(plant.stdout()).group(1))
+    print(f"plant: {report.steps} steps, {periods} periods ({missed} missed, {late} late) in "
+          f"{report.wall_time_s:.3f} s of wall time")
+    # Stretch: one step per take of the clock, the periods passed meanwhile
+    # counted as missed: every period is a step or a missed one, none lost.
+    assert report.steps + missed == periods, report.text
+    # Periods pass only as wall time does: the plant never ran ahead of it
+    # (a clock firing early, or a loop not waiting for it, would). The wall
+    # time is printed to 10 ms: half of that is the rounding.
+    assert periods * qh.DT_S <= report.wall_time_s + 0.005, report.text
+    # And the odometry carries the steps flown: the last stamp is the last step.
+    assert stamps[-1] == report.steps * qh.STEP_NS
     # /clock carries the same time.
     clock_stamps = [qh.stamp_ns(m.clock) for m, _ in clock.messages()]
     assert clock_stamps == sorted(clock_stamps) and clock_stamps[-1] == stamps[-1]

@@ -70,8 +70,13 @@ def test_a_reference_publisher_at_50_hz_flies_the_realtime_vehicle(ros, launcher
     launcher.start("controller")
     ros.wait_for_endpoints("controller", "/", {"sub": {"/odom": "nav_msgs/msg/Odometry"}})
     ros.wait_matched(sender.publisher, "controller")
+    # Commands count as fresh for 0.5 s (not the 20 ms and 50 ms defaults): this
+    # test is about who sends the set-point, not how fresh the commands are, and
+    # on a loaded 2-core machine Python's 1 kHz recording beside the loop makes
+    # the controller's answers late, which the defaults fly as the failsafe.
     plant = launcher.start("plant", "-p", "timing_mode:=realtime", "-p", f"duration_s:={duration_s}",
-                           "-p", "record_reference:=false")
+                           "-p", "record_reference:=false", "-p", "max_command_age_s:=0.5",
+                           "-p", "command_timeout_s:=0.5")
     assert plant.wait(duration_s + 30) == 0, plant.tail()
     report = qh.parse_plant_report(plant.stdout())
     assert report.steps == report.planned_steps, report.text

@@ -49,11 +49,37 @@ def fly_short(ros, launcher, *, plant_args, controller_args, reference_args, nod
     return flight, values, report, clock
 
 
-def lookahead_seen(flight, clock) -> int:
-    """How many steps ahead of the last /clock the reference node published."""
-    last_clock = max(qh.stamp_ns(m.clock) for m, _ in clock.messages())
-    last_reference = max(qh.stamp_ns(m.header) for m, _ in flight.references.messages())
-    return (last_reference - last_clock) // qh.STEP_NS
+def lookahead_seen(flight, clock, expected: int) -> int:
+    """How many steps ahead of the last /clock the reference node published.
+
+    Both tails come from other streams than the odometry `Flight.finish` waited
+    for: the plant's last /clock (with clock_every_steps 1, the last step's),
+    and the reference node's answer to it, from another process, which can reach
+    Python well after the plant's last odometry on a loaded machine. So this
+    waits for both, as long as they still come in (for the references: until
+    `expected` steps ahead, or nothing new for 10 s), and returns what it saw;
+    the caller asserts equality, so a node that published further is caught too."""
+    last_step_ns = flight.report.steps * qh.STEP_NS
+
+    def newest(recorder, stamp) -> int:
+        return max((stamp(m) for m, _ in recorder.messages()), default=-1)
+
+    def clock_stamp(m):
+        return qh.stamp_ns(m.clock)
+
+    def reference_stamp(m):
+        return qh.stamp_ns(m.header)
+
+    qh.wait_while_progressing(lambda: newest(clock, clock_stamp) >= last_step_ns, clock.count, 10.0,
+                              "the last step's /clock")
+    last_clock = newest(clock, clock_stamp)
+    try:
+        qh.wait_while_progressing(
+            lambda: newest(flight.references, reference_stamp) >= last_clock + expected * qh.STEP_NS,
+            flight.references.count, 10.0, f"references {expected} steps ahead of the last /clock")
+    except qh.WaitTimeout:
+        pass  # the equality asserted by the caller says how far it got
+    return (newest(flight.references, reference_stamp) - last_clock) // qh.STEP_NS
 
 
 def test_a_params_file_configures_the_nodes(ros, launcher, test_log_dir):
@@ -71,7 +97,7 @@ def test_a_params_file_configures_the_nodes(ros, launcher, test_log_dir):
     assert {m.active_controller for m, _ in flight.status.messages()} == {"pid"}
     assert report.steps == report.planned_steps == 1500, report.text      # plant: duration_s 1.5
     assert flight.odom.latest_stamp_ns() == 1500 * qh.STEP_NS
-    assert lookahead_seen(flight, clock) == 30                              # reference: lookahead_steps 30
+    assert lookahead_seen(flight, clock, 30) == 30                              # reference: lookahead_steps 30
 
 
 def test_command_line_parameters_win_over_the_file(ros, launcher, test_log_dir):
@@ -91,7 +117,7 @@ def test_command_line_parameters_win_over_the_file(ros, launcher, test_log_dir):
     }
     assert {m.active_controller for m, _ in flight.status.messages()} == {"integral_backstepping"}
     assert report.steps == report.planned_steps == 1000, report.text
-    assert lookahead_seen(flight, clock) == 12
+    assert lookahead_seen(flight, clock, 12) == 12
 
 
 def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, test_log_dir):

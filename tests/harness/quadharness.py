@@ -617,13 +617,27 @@ class Flight:
             latest = max(latest, self.status.latest_stamp_ns())
         return latest / 1e9
 
-    def wait_sim_time(self, t_s: float, timeout: float = 60.0):
-        wait_until(lambda: self.sim_time_s() >= t_s or not self.plant.running(), timeout,
-                   f"simulated time {t_s} s", context=self.launcher.tails)
+    def wait_sim_time(self, t_s: float, stall: float = 20.0, limit: float = 600.0):
+        """Until Python has seen simulated time `t_s` (or the plant has ended). As
+        long as the flight still comes in: a lock-step flight goes at whatever
+        pace the slowest reader keeps (Python's, beside two CPU hogs: 350
+        steps/s, 27 s of flight in over a minute, once past a fixed 60 s wait);
+        given up after `stall` s without a new message, or `limit` s in all."""
+        def progress() -> int:
+            return self.odom.count() + (self.status.count() if self.status is not None else 0)
+
+        wait_while_progressing(lambda: self.sim_time_s() >= t_s or not self.plant.running(), progress, stall,
+                               f"simulated time {t_s} s", limit=limit, context=self.launcher.tails)
         assert self.sim_time_s() >= t_s, f"the plant ended at {self.sim_time_s()} s before {t_s} s\n" \
                                          + self.launcher.tails()
 
-    def finish(self, timeout: float = 120.0) -> PlantReport:
+    def finish(self, timeout: float = 900.0, stall: float = 30.0) -> PlantReport:
+        """Waits for the end of the flight and its tail in Python, stops the plant;
+        its report. Waits as long as the flight still moves here (the newest
+        odometry stamp grows: the waiting plant's re-sends do not count), for up
+        to `timeout` s in all: a 60 s lock-step flight took over 240 s beside two
+        CPU hogs on a loaded 2-core machine (200 steps/s), while a stalled one
+        is given up on after `stall` s."""
         if os.environ.get("QUAD_HARNESS_PROGRESS"):
             # Once a second: messages received in Python, and the newest odometry stamp.
             deadline = time.monotonic() + timeout
@@ -637,8 +651,9 @@ class Flight:
         # The report comes when the flight is over; the plant then keeps its
         # writers (linger_s) so the tail of the flight still reaches Python however
         # far behind the executor is, and is stopped here once Python has it.
-        wait_until(lambda: PLANT_LINGERING in self.plant.stdout() or not self.plant.running(), timeout,
-                   "the plant's report", context=self.launcher.tails)
+        wait_while_progressing(lambda: PLANT_LINGERING in self.plant.stdout() or not self.plant.running(),
+                               self.odom.latest_stamp_ns, stall, "the plant's report", limit=timeout, poll=0.05,
+                               context=self.launcher.tails)
         self.report = parse_plant_report(self.plant.stdout())
         last_ns = self.report.steps * STEP_NS
         # The last odometry is the state after the last step. Everything before it
@@ -646,10 +661,24 @@ class Flight:
         try:
             wait_while_progressing(lambda: self.odom.latest_stamp_ns() >= last_ns, self.odom.count, 10.0,
                                    f"the last odometry (stamp {last_ns} ns) in Python")
+            # The references of every step flown too (build_track pairs each step
+            # with its own): another writer, in another process, whose stream can
+            # reach Python well after the odometry on a loaded machine (seen: the
+            # last 4,210 steps' references still missing once the odometry was
+            # all in, beside two CPU hogs). One writer, reliable and in order: the
+            # last step's reference says the ones before it are in.
+            last_step_ns = (self.report.steps - 1) * STEP_NS
+            wait_while_progressing(lambda: self.newest_reference_ns() >= last_step_ns, self.references.count, 10.0,
+                                   f"the reference of the last step (stamp {last_step_ns} ns) in Python", poll=0.1)
         finally:
             rc = self.plant.stop()
         assert rc == 0, f"plant exited with {rc}\n{self.launcher.tails()}"
         return self.report
+
+    def newest_reference_ns(self) -> int:
+        """The largest reference stamp received (-1 before the first): the newest
+        in arrival order is not it when the reference node re-sends a window."""
+        return max((stamp_ns(m.header) for m, _ in self.references.messages()), default=-1)
 
     def assert_deterministic(self):
         """After `finish`: the controller answered every odometry with the reference

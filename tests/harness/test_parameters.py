@@ -196,9 +196,11 @@ def test_a_thousand_pipelined_requests_are_all_answered_and_no_op_sets_leave_the
     request = SetParameters.Request(parameters=[qh.parameter(name, current)])
     sent = time.monotonic()
     futures = [client.call_async(request) for _ in range(PIPELINED_REQUESTS)]
-    qh.wait_until(lambda: all(f.done() for f in futures), 120.0,
-                  f"answers to {PIPELINED_REQUESTS} pipelined requests",
-                  context=lambda: f"{sum(f.done() for f in futures)} answered")
+    # As long as answers still come in (beside two CPU hogs on a loaded 2-core
+    # machine, 1,000 took longer than a fixed 120 s wait).
+    qh.wait_while_progressing(lambda: all(f.done() for f in futures), lambda: sum(f.done() for f in futures), 30.0,
+                              f"answers to {PIPELINED_REQUESTS} pipelined requests", limit=900.0, poll=0.1,
+                              context=lambda: f"{sum(f.done() for f in futures)} answered")
     answered_s = time.monotonic() - sent
     results = [f.result().results for f in futures]
     assert all(len(r) == 1 for r in results)

@@ -69,7 +69,7 @@ def fly_paper(module_sessions, controller: str) -> dict:
         flight = qh.start_lockstep_flight(
             ros, launcher, status=False,
             controller_args=["-p", f"controller_type:={controller}"], deterministic=True)
-        report = flight.finish(timeout=240)
+        report = flight.finish()
         assert report.steps == report.planned_steps == qh.PAPER.steps, report.text
         flight.assert_deterministic()
         odom, refs = flight.odom.messages(), flight.references.messages()

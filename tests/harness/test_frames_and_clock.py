@@ -40,7 +40,11 @@ def tf_static_listener(ros):
 
 def test_tf_is_the_odometry_pose_and_tf_static_has_the_rotors(ros, launcher):
     tf = ros.record(TFMessage, "/tf")
-    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", "duration_s:=2.0", "-p", "frame_prefix:=uav1"])
+    # The /tf recorder too has the waiting plant's re-sent first transform before
+    # the flight starts, or it may miss the first steps (asserted below: one
+    # transform for every odometry).
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", "duration_s:=2.0", "-p", "frame_prefix:=uav1"],
+                                      also=[tf])
     # Joined after the plant sent its one /tf_static sample (when it opened its
     # writers): transient-local hands it over all the same.
     static = tf_static_listener(ros)
@@ -142,14 +146,21 @@ def test_one_plant_publishes_clock_for_two_vehicles_and_sim_time_never_goes_back
 
 def test_two_plants_on_clock_say_so_and_time_jumps_back(ros, launcher):
     watcher = SimTimeWatcher(ros)
-    start_realtime_vehicle(launcher, "/uav1")
+    # The first flies long enough to overlap the second by seconds even when
+    # the watcher matches the second's /clock late on a loaded machine.
+    start_realtime_vehicle(launcher, "/uav1", "-p", "duration_s:=15.0")
     time.sleep(3.0)
     start_realtime_vehicle(launcher, "/uav2")
     ros.wait_for_nodes(["plant"], namespace="/uav2")
     second = launcher.processes[-1]
     qh.wait_until(lambda: CLOCK_WARNING in second.stderr(), 30.0, "the second plant's warning",
                   context=second.tail)
-    time.sleep(1.0)
+    # Waited for, not slept for: the watcher may match the second /clock writer
+    # some time after the warning.
+    qh.wait_until(lambda: SimTimeWatcher.backward_jumps(watcher.clock_msgs) > 0, 30.0,
+                  "/clock going back in the use_sim_time node (two clocks 3 s apart)",
+                  context=lambda: f"{len(watcher.clock_msgs)} /clock messages; writers "
+                  f"{[(i.node_namespace, i.node_name) for i in ros.node.get_publishers_info_by_topic('/clock')]}")
     watcher.stop()
     assert SimTimeWatcher.backward_jumps(watcher.clock_msgs) > 0, "two clocks 3 s apart never jumped back"
 
@@ -202,11 +213,14 @@ def test_markers_show_the_body_the_rotor_thrusts_and_the_wind_in_the_vehicle_fra
     scenario = "scenario_file:=config/scenarios/hover_constant_wind.yaml"
     every = 100
     markers = ros.record(MarkerArray, "markers")
+    # Markers are sent only for steps flown (not while the plant waits): the
+    # recorder must be matched before the controller starts, or it misses the
+    # first arrays (asserted below: one every `every` steps).
     flight = qh.start_lockstep_flight(
         ros, launcher,
         plant_args=["-p", scenario, "-p", "duration_s:=1.0", "-p", f"path_every_steps:={every}",
                     "-p", "frame_prefix:=uav1"],
-        reference_args=["-p", scenario], controller_args=["-p", scenario])
+        reference_args=["-p", scenario], controller_args=["-p", scenario], also=[markers])
     report = flight.finish()
     assert report.steps == report.planned_steps, report.text
     qh.wait_while_progressing(lambda: markers.count() >= report.steps // every, markers.count, 10.0, "the markers")

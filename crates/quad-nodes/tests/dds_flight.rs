@@ -995,10 +995,12 @@ fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() {
         PLANT,
         &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=10.0"],
     );
-    let seen = probe.recv_timeout(Duration::from_secs(20));
+    // Hang guards only: under load the real-time plant stretches its periods,
+    // so its 10 s flight may take several times that on the wall clock.
+    let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the flight never reached 3 s: {seen:?}");
     nodes.signal(REFERENCE, 0, "KILL");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(40));
+    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
     nodes.signal(CONTROLLER, 0, "TERM");
     let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");

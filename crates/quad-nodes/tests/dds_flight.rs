@@ -184,20 +184,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
         CONTROLLER,
         &[&controller_args[..], &["-r", "status:=first/status"]].concat(),
     );
-    nodes.spawn(
-        PLANT,
-        &[
-            "--ros-args",
-            "-p",
-            "timing_mode:=realtime",
-            "-p",
-            "duration_s:=16.0",
-            "-p",
-            "max_command_age_s:=0.5",
-            "-p",
-            "command_timeout_s:=0.5",
-        ],
-    );
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0);
     let seen = probe.recv_timeout(Duration::from_secs(60));
     nodes.signal(CONTROLLER, 0, "STOP");
     let stopped_at_s = match seen {
@@ -809,20 +796,7 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
         CONTROLLER,
         &["--ros-args", "-p", "controller_type:=integral_backstepping"],
     );
-    nodes.spawn(
-        PLANT,
-        &[
-            "--ros-args",
-            "-p",
-            "timing_mode:=realtime",
-            "-p",
-            "duration_s:=16.0",
-            "-p",
-            "max_command_age_s:=0.5",
-            "-p",
-            "command_timeout_s:=0.5",
-        ],
-    );
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0);
     // The ghost (the second plant started).
     nodes.spawn(
         PLANT,

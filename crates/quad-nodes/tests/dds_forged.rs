@@ -56,21 +56,7 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
     // would fill the controller's window (8.2 s after the first forged GAP) and
     // end the commands long before the end.
     let flight_s = 20.0;
-    let duration_arg = format!("duration_s:={flight_s}");
-    nodes.spawn(
-        PLANT,
-        &[
-            "--ros-args",
-            "-p",
-            "timing_mode:=realtime",
-            "-p",
-            &duration_arg,
-            "-p",
-            "max_command_age_s:=0.5",
-            "-p",
-            "command_timeout_s:=0.5",
-        ],
-    );
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, flight_s);
     let plant_started = Instant::now();
     let (writer, reader) = discover_endpoints(&participant, "rt/command", Duration::from_secs(20));
     assert_ne!(writer.prefix, reader.prefix, "the controller writes, the plant reads");

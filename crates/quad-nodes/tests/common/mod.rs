@@ -284,6 +284,28 @@ impl Drop for Nodes {
     }
 }
 
+/// Starts a real-time plant flying `duration_s` for a test that is not about
+/// command freshness: it flies commands up to 0.5 s old (the defaults, 20 ms
+/// for `max_command_age_s` and 50 ms for `command_timeout_s`, turn a loaded
+/// machine's delays into failsafe steps that such a test must not count).
+pub fn spawn_realtime_plant_with_relaxed_freshness(nodes: &mut Nodes, duration_s: f64) {
+    let duration_arg = format!("duration_s:={duration_s}");
+    nodes.spawn(
+        PLANT,
+        &[
+            "--ros-args",
+            "-p",
+            "timing_mode:=realtime",
+            "-p",
+            &duration_arg,
+            "-p",
+            "max_command_age_s:=0.5",
+            "-p",
+            "command_timeout_s:=0.5",
+        ],
+    );
+}
+
 pub fn tracking_figures(stdout: &str) -> serde_json::Value {
     let line = stdout
         .lines()

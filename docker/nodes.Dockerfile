@@ -49,8 +49,7 @@ RUN set -eu; \
         cargo build --release --locked -p quad-nodes --bin plant --bin controller --bin reference; \
     fi; \
     mkdir -p /out; \
-    cp target/release/plant target/release/controller target/release/reference /out/; \
-    /out/plant --help >/dev/null
+    cp target/release/plant target/release/controller target/release/reference /out/
 
 FROM ${RUNTIME_IMAGE}
 RUN apt-get update \
@@ -61,6 +60,9 @@ RUN groupadd --system --gid 10001 quad \
     && mkdir -p /out \
     && chown 10001:10001 /out
 COPY --from=build /out/ /usr/local/bin/
+# The binaries run here, with the image's libraries (libssl3 among them): the
+# build stage of a --prebuilt image is a bare Debian without them.
+RUN plant --help >/dev/null && controller --help >/dev/null && reference --help >/dev/null
 WORKDIR /app
 COPY config config
 # ROS_DISTRO: the nodes warn when it is unset. ROS_DOMAIN_ID: override per run.

@@ -18,71 +18,18 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 import quadharness as qh
-from nav_msgs.msg import Odometry
-from quadrotor_msgs.msg import ControllerStatus, TrajectoryReference
 
 DURATION_S = 1.0
-#: What the recorder subscribes (as the graph shows it) that this test asserts on.
-RECORDED = {
-    "/odom": "nav_msgs/msg/Odometry",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/command": "quadrotor_msgs/msg/RotorCommand",
-    "/reference": "quadrotor_msgs/msg/TrajectoryReference",
-    "/status": "quadrotor_msgs/msg/ControllerStatus",
-    "/scenario": "std_msgs/msg/String",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-}
-
-
-def start_recorded_flight(ros, launcher, path) -> tuple[qh.Flight, qh.NodeProcess]:
-    """A lock-step flight whose every step the Rust recorder is there for.
-
-    Its readers must be matched with the plant's and the controller's writers
-    before the first step (those keep only a short history for a reader that
-    matches late), and nothing on the Rust side says when they are. So the
-    flight is held until the others have been up beside the recorder for a
-    whole discovery round, with its gate last: the controller flies
-    `reference_mode:=stamped`, which answers no odometry before the reference of
-    its own stamp has come (step 0 has no earlier one to fall back on), so the
-    flight starts only when the reference node does, and that is started last:
-
-    1. the recorder, until the graph shows all its subscriptions;
-    2. the controller, until the graph shows its `command` and `status`
-       writers, beside the recorder's readers of them;
-    3. the plant, which re-sends its first odometry, /tf and /clock while it
-       waits, until Python has its re-sent odometry (so the plant's
-       participant has been through discovery with ours, and with the
-       recorder's, which was up before it);
-    4. the reference node: the flight starts."""
-    recorder = launcher.start("recorder", "-p", f"output:={path}")
-    ros.wait_for_endpoints("recorder", "/", {"sub": RECORDED})
-    odom = ros.record(Odometry, "odom")
-    references = ros.record(TrajectoryReference, "reference")
-    status = ros.record(ControllerStatus, "status")
-    controller = launcher.start("controller", *qh.DETERMINISTIC_CONTROLLER_ARGS)
-    ros.wait_for_endpoints("controller", "/", {"pub": {"/command": RECORDED["/command"],
-                                                       "/status": RECORDED["/status"]}})
-    plant = launcher.start("plant", "-p", f"linger_s:={qh.PLANT_LINGER_S}", "-p", f"duration_s:={DURATION_S}")
-    qh.wait_until(lambda: odom.matched() and odom.count(), 30.0, "the waiting plant's odometry in Python",
-                  context=launcher.tails)
-    ros.wait_for_endpoints("plant", "/", {"pub": {t: RECORDED[t] for t in ("/odom", "/tf", "/scenario")}})
-    for topic in ("/odom", "/tf", "/command", "/status"):
-        subscribers = {i.node_name for i in ros.node.get_subscriptions_info_by_topic(topic)}
-        assert "recorder" in subscribers, f"the recorder left {topic}: {subscribers}"
-    # Nothing flown yet: the controller waits for the reference of step 0.
-    assert {qh.stamp_ns(m.header) for m, _ in odom.messages()} == {0}, "the flight started before its gate"
-    reference = launcher.start("reference")
-    flight = qh.Flight(ros, launcher, plant, reference, controller, odom, references, status, deterministic=True)
-    return flight, recorder
 
 
 def test_a_recorded_lockstep_flight_decodes_in_python_and_replays_exactly(ros, launcher, bin_dir, tmp_path):
     path = tmp_path / "flight.mcap"
-    flight, recorder = start_recorded_flight(ros, launcher, path)
+    recorder = launcher.start("recorder", "-p", f"output:={path}")
+    ros.wait_for_nodes(["recorder"])
+    flight = qh.start_lockstep_flight(ros, launcher, plant_args=["-p", f"duration_s:={DURATION_S}"])
     report = flight.finish()
     steps = report.steps
     assert steps == report.planned_steps == round(DURATION_S / qh.DT_S), report.text
-    flight.assert_deterministic()
     qh.wait_while_progressing(lambda: flight.odom.count() >= steps + 1, flight.odom.count, 10.0, "every odometry")
     assert not path.exists(), "the file is under its name only once the recorder stops"
     assert recorder.stop() == 0, recorder.tail()

@@ -194,7 +194,10 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
     # loaded 2-core machine): it is printed above, not asserted; that it engaged
     # at all is the wait above (10 s, a hang guard).
     assert float(said.group(2)) == timeout_s, said.group(0)
-    assert silent_s > timeout_s
+    # The controller engages once the silence exceeds the timeout and prints it
+    # to the millisecond, so a silence of 0.5004 s reads "0.500": not before the
+    # timeout, at the printed precision (a strict > failed on exactly that).
+    assert silent_s >= timeout_s, said.group(0)
     # (Python's reception times of two streams, `delay_s`, are not asserted: this
     # process lags on a loaded machine, by 1.23 s and 1.85 s on CI.) What is
     # asserted instead is what the controller computed: the failsafe came after

@@ -4,7 +4,7 @@
 //! These fly whole scenarios: run them in release (`cargo test --release -p
 //! quad-nodes`); a debug build flies about 7 times slower.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
@@ -39,102 +39,69 @@ fn largest_difference_from_in_process(csv: &Path, kind: ControllerKind) -> f64 {
 /// tracking figures within 1e-9. (Not bit for bit: the odometry carries the
 /// velocity in the body frame, so it is rotated there and back.)
 #[test]
-fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
+fn lockstep_paper_flight_over_dds_matches_the_in_process_run() -> Outcome {
     let kind = ControllerKind::IntegralBackstepping;
     let out = std::env::temp_dir().join(format!("quad-nodes-dds-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::new();
-    nodes.spawn(REFERENCE, &[]);
-    // A long reference wait: on a loaded machine a late reference must be waited
-    // for, never replaced by an older one, or the run is no longer deterministic.
-    nodes.spawn(
-        CONTROLLER,
+    // The controller's default reference mode; a long reference wait: on a
+    // loaded machine a late reference must be waited for, never replaced by an
+    // older one, or the run is no longer deterministic.
+    let flight = Lockstep {
+        scenario_file: scenario_file("paper.yaml"),
+        duration_s: None,
+        kind,
+        controller_params: &[],
+        output_dir: Some(&out),
+    };
+    let flown = fly_as_in_process(
+        &flight,
         &[
-            "--ros-args",
-            "-p",
-            &format!("controller_type:={kind}"),
-            "-p",
-            "reference_wait_s:=10.0",
+            "rmse_m",
+            "rmse_before_disturbance_m",
+            "rmse_after_disturbance_m",
+            "max_error_after_disturbance_m",
+            "recovery_time_s",
+            "steady_state_error_m",
+            "max_tilt_rad",
+            "steps",
+            "diverged",
         ],
-    );
-    let out_arg = format!("output_dir:={}", out.display());
-    nodes.spawn(
-        PLANT,
-        &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
-    );
-    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
-    assert!(stdout.contains("steps without a received reference 0"), "{stdout}");
-    let figures = tracking_figures(&stdout);
-    // Whatever the nodes had to say (a failsafe, a late reference, a re-created
-    // participant), so that a difference can be traced to its cause.
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
-    nodes.signal(REFERENCE, 0, "TERM");
-    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
-    let logs = format!(
-        "plant:\n{stdout}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
-    );
-    println!("{logs}");
-
-    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
-    let in_process = simulate(&scenario, kind, RecordOptions::default()).expect("valid");
-    let m = in_process.metrics;
-    for (name, ours) in [
-        ("rmse_m", Some(m.rmse_m)),
-        ("rmse_before_disturbance_m", m.rmse_before_disturbance_m),
-        ("rmse_after_disturbance_m", m.rmse_after_disturbance_m),
-        ("max_error_after_disturbance_m", m.max_error_after_disturbance_m),
-        ("recovery_time_s", m.recovery_time_s),
-        ("steady_state_error_m", Some(m.steady_state_error_m)),
-        ("max_tilt_rad", Some(m.max_tilt_rad)),
-    ] {
-        let dds = figures[name].as_f64();
-        match (dds, ours) {
-            (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{name}: DDS {a} vs in-process {b}\n{logs}"),
-            (a, b) => assert_eq!(a, b, "{name}\n{logs}"),
-        }
-    }
-    assert_eq!(figures["steps"].as_u64(), Some(60_000));
-    assert_eq!(figures["diverged"].as_bool(), Some(false));
-
-    let flown = read_csv(&out.join(format!("{kind}.csv")));
-    assert_eq!(flown.len(), in_process.samples.len(), "one CSV row per step");
-    let mut worst: f64 = 0.0;
-    for (row, sample) in flown.iter().zip(&in_process.samples) {
-        for (flown_m, in_process_m) in row.position_m.iter().zip(sample.position_m) {
-            worst = worst.max((flown_m - in_process_m).abs());
-        }
-    }
-    println!("largest position difference DDS vs in-process over 60,000 steps: {worst:.3e} m");
+    )?;
+    println!("{}", flown.logs);
+    assert_eq!(flown.over_dds["diverged"].as_bool(), Some(false));
+    let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
+    println!("largest position difference DDS vs in-process over every step: {worst:.3e} m");
     assert!(worst <= 1e-9, "positions differ by up to {worst} m");
     let _ = std::fs::remove_dir_all(&out);
+    Ok(())
 }
 
 /// `-r __ns:=/uav1` moves every topic of every node; a vehicle in another
 /// namespace on the same domain does not interfere.
 #[test]
-fn a_namespace_moves_the_whole_vehicle() {
-    let mut nodes = Nodes::new();
+fn a_namespace_moves_the_whole_vehicle() -> Outcome {
+    let mut nodes = launcher()?;
     let ns = ["--ros-args", "-r", "__ns:=/uav1"];
-    nodes.spawn(REFERENCE, &ns);
-    nodes.spawn(CONTROLLER, &ns);
+    nodes.spawn(REFERENCE, &ns)?;
+    nodes.spawn(CONTROLLER, &ns)?;
     // A second, lone controller at the root namespace must not answer /uav1's plant.
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
-    nodes.spawn(PLANT, &["--ros-args", "-r", "__ns:=/uav1", "-p", "duration_s:=6.0"]);
-    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"])?;
+    nodes.spawn(PLANT, &["--ros-args", "-r", "__ns:=/uav1", "-p", "duration_s:=6.0"])?;
+    let Finished { stdout, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     let figures = tracking_figures(&stdout);
     assert_eq!(figures["steps"].as_u64(), Some(6000));
     assert!(stdout.contains("rejected commands 0"), "{stdout}");
     let rmse = figures["rmse_m"].as_f64().expect("rmse after 5 s");
     assert!(rmse < 0.05, "rmse {rmse}");
+    Ok(())
 }
 
 /// In real time with no controller at all, the plant's failsafe holds the
 /// vehicle where it is instead of letting it fall.
 #[test]
-fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
-    let mut nodes = Nodes::new();
-    nodes.spawn(REFERENCE, &[]);
+fn realtime_plant_without_commands_holds_position_on_its_failsafe() -> Outcome {
+    let mut nodes = launcher()?;
+    nodes.spawn(REFERENCE, &[])?;
     nodes.spawn(
         PLANT,
         &[
@@ -146,8 +113,8 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
             "-p",
             "command_timeout_s:=0.05",
         ],
-    );
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    )?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
     assert!(stderr.contains("holds the vehicle until commands"), "{stderr}");
     let failsafe_steps: usize = stdout
         .lines()
@@ -159,6 +126,7 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
     let figures = tracking_figures(&stdout);
     assert_eq!(figures["diverged"].as_bool(), Some(false));
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.05, "{figures}");
+    Ok(())
 }
 
 /// A controller that goes silent without a goodbye (SIGSTOP: its reader stays
@@ -172,10 +140,10 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() {
 /// that a loaded machine does not turn into failsafe steps, and the verdict is
 /// the order of events, not a count of failsafe steps (which `dds_bench` measures).
 #[test]
-fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
-    let mut nodes = Nodes::new();
-    let domain_id = nodes.domain_id;
-    nodes.spawn(REFERENCE, &[]);
+fn realtime_plant_keeps_flying_when_a_reader_goes_silent() -> Outcome {
+    let mut nodes = launcher()?;
+    let domain_id = nodes.domain_id();
+    nodes.spawn(REFERENCE, &[])?;
     let controller_args = ["--ros-args", "-p", "controller_type:=integral_backstepping"];
     // The first controller's status goes to its own topic, so the probe knows
     // when it flies (a fixed wait once stopped a controller not matched yet).
@@ -183,10 +151,10 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     nodes.spawn(
         CONTROLLER,
         &[&controller_args[..], &["-r", "status:=first/status"]].concat(),
-    );
-    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0);
+    )?;
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0)?;
     let seen = probe.recv_timeout(Duration::from_secs(60));
-    nodes.signal(CONTROLLER, 0, "STOP");
+    nodes.signal(CONTROLLER, 0, "STOP")?;
     let stopped_at_s = match seen {
         Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the first controller never flew: {other:?}"),
@@ -194,11 +162,11 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
     // Its window fills 8.2 s after the stop: it must come early enough for the
     // replacement and the second controller's flight to fit in the 16 s.
     assert!(stopped_at_s < 6.0, "the first controller flew late ({stopped_at_s} s)");
-    nodes.spawn(CONTROLLER, &controller_args);
+    nodes.spawn(CONTROLLER, &controller_args)?;
     // 16 s of flight in real time, more on a loaded machine (the plant stretches
     // its periods: over 40 s beside two CPU hogs); the old plant gave up 18 s after
     // the silence.
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{stdout}");
     let dropped = count_after(&stdout, "dropped odometry samples ");
     let replacements = count_after(&stdout, "odometry writer replacements ");
@@ -222,6 +190,7 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() {
         failsafe_episodes(&stderr)
     );
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
+    Ok(())
 }
 
 /// A best-effort reader (it never holds a reliable writer back) of the
@@ -312,7 +281,7 @@ fn spawn_probe<M>(
 
 /// Starts a lock-step plant flying the paper scenario that writes its CSV of
 /// every step to `out` (`<kind>.csv`), without recording references.
-fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
+fn spawn_recording_plant(nodes: &mut Launcher, out: &Path, kind: ControllerKind) -> Outcome {
     let out_arg = format!("output_dir:={}", out.display());
     let label_arg = format!("run_label:={kind}");
     nodes.spawn(
@@ -326,7 +295,8 @@ fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
             "-p",
             "record_reference:=false",
         ],
-    );
+    )?;
+    Ok(())
 }
 
 /// When the plant's time stands still, the controller's odometry stops for
@@ -340,18 +310,18 @@ fn spawn_recording_plant(nodes: &mut Nodes, out: &Path, kind: ControllerKind) {
 /// fills its window, waits, and after 20 s replaces its writer and flies on,
 /// dropping nothing.
 #[test]
-fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
+fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Outcome {
     let kind = ControllerKind::IntegralBackstepping;
     let out = std::env::temp_dir().join(format!("quad-nodes-silent-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::new();
-    let domain_id = nodes.domain_id;
-    nodes.spawn(REFERENCE, &[]);
+    let mut nodes = launcher()?;
+    let domain_id = nodes.domain_id();
+    nodes.spawn(REFERENCE, &[])?;
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
         CONTROLLER,
         &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
-    );
+    )?;
     let silent = [
         "--ros-args",
         "-r",
@@ -361,16 +331,16 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
         "-r",
         "status:=silent/status",
     ];
-    nodes.spawn(CONTROLLER, &silent);
+    nodes.spawn(CONTROLLER, &silent)?;
     // In the wind (the gust starts at 25 s), where the integrators hold the
     // vehicle; the whole 60 s flight, so a probe that matches late still sees
     // the flight before its end.
     let silence_at_s = 27.0;
     let probe = probe_status(domain_id, "silent/status", silence_at_s);
-    spawn_recording_plant(&mut nodes, &out, kind);
+    spawn_recording_plant(&mut nodes, &out, kind)?;
     // The silent reader answered an odometry of this time: it is matched.
     let seen = probe.recv_timeout(Duration::from_secs(300));
-    nodes.signal(CONTROLLER, 1, "STOP");
+    nodes.signal(CONTROLLER, 1, "STOP")?;
     let silenced_at_s = match seen {
         Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
@@ -379,7 +349,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
         silenced_at_s < 55.0,
         "silenced at the end of the flight ({silenced_at_s} s)"
     );
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(300));
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
     assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
     assert!(stderr.contains("waiting"), "the plant never waited:\n{stderr}");
     assert!(
@@ -393,8 +363,9 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
         "silent reader from {silenced_at_s:.3} s; largest position difference from the in-process flight: {worst:.3e} m"
     );
     assert!(worst <= 1e-9, "positions differ by up to {worst} m");
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     assert!(
         controller_log.contains("failsafe (level, hover thrust)"),
         "{controller_log}"
@@ -404,6 +375,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
         "{controller_log}"
     );
     let _ = std::fs::remove_dir_all(&out);
+    Ok(())
 }
 
 /// A controller stopped and continued (SIGSTOP, 1.5 s, SIGCONT: Ctrl-Z and `fg`,
@@ -413,35 +385,36 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() {
 /// re-creates its participant, and carries its law on: the flight ends, equal to
 /// the in-process one. (When the threads survive the pause, the same holds.)
 #[test]
-fn a_controller_stopped_and_continued_flies_on() {
+fn a_controller_stopped_and_continued_flies_on() -> Outcome {
     let kind = ControllerKind::IntegralBackstepping;
     let out = std::env::temp_dir().join(format!("quad-nodes-sigstop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = Nodes::new();
-    let domain_id = nodes.domain_id;
-    nodes.spawn(REFERENCE, &[]);
+    let mut nodes = launcher()?;
+    let domain_id = nodes.domain_id();
+    nodes.spawn(REFERENCE, &[])?;
     let controller_type = format!("controller_type:={kind}");
     nodes.spawn(
         CONTROLLER,
         &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
-    );
+    )?;
     let pause_at_s = 27.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
-    spawn_recording_plant(&mut nodes, &out, kind);
+    spawn_recording_plant(&mut nodes, &out, kind)?;
     let seen = probe.recv_timeout(Duration::from_secs(300));
-    nodes.signal(CONTROLLER, 0, "STOP");
+    nodes.signal(CONTROLLER, 0, "STOP")?;
     std::thread::sleep(Duration::from_millis(1500));
-    nodes.signal(CONTROLLER, 0, "CONT");
+    nodes.signal(CONTROLLER, 0, "CONT")?;
     let paused_at_s = match seen {
         Ok(status) => status.header.stamp.as_seconds(),
         other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
     };
     assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
-    let (stdout, _) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let Finished { stdout, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
     let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let repaired = controller_log.contains("re-creating the participant");
     println!(
         "paused near {paused_at_s:.3} s; participant re-created: {repaired}; largest position difference \
@@ -455,6 +428,7 @@ fn a_controller_stopped_and_continued_flies_on() {
         );
     }
     let _ = std::fs::remove_dir_all(&out);
+    Ok(())
 }
 
 /// A plant stopped and continued (SIGSTOP 1.5 s mid-flight, SIGCONT) often
@@ -463,23 +437,25 @@ fn a_controller_stopped_and_continued_flies_on() {
 /// flight when its threads survived (or only discovery was lost), or the report
 /// of what was flown and exit code 1 with the reason.
 #[test]
-fn a_plant_stopped_and_continued_never_hangs() {
-    let mut nodes = Nodes::new();
-    let domain_id = nodes.domain_id;
-    nodes.spawn(REFERENCE, &[]);
+fn a_plant_stopped_and_continued_never_hangs() -> Outcome {
+    let mut nodes = launcher()?;
+    let domain_id = nodes.domain_id();
+    nodes.spawn(REFERENCE, &[])?;
     nodes.spawn(
         CONTROLLER,
         &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    );
+    )?;
     let pause_at_s = 20.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
-    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
+    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"])?;
     let seen = probe.recv_timeout(Duration::from_secs(300));
-    nodes.signal(PLANT, 0, "STOP");
+    nodes.signal(PLANT, 0, "STOP")?;
     std::thread::sleep(Duration::from_millis(1500));
-    nodes.signal(PLANT, 0, "CONT");
+    nodes.signal(PLANT, 0, "CONT")?;
     assert!(seen.is_ok(), "the flight never reached {pause_at_s} s: {seen:?}");
-    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(120));
+    let Finished {
+        status, stdout, stderr, ..
+    } = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
     let event_loop_lost = stderr.contains("event-loop thread has stopped");
     println!("plant exit {status}; event loop lost: {event_loop_lost}");
     if event_loop_lost {
@@ -493,6 +469,7 @@ fn a_plant_stopped_and_continued_never_hangs() {
         assert!(status.success(), "{stdout}\n{stderr}");
         assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
     }
+    Ok(())
 }
 
 /// A controller whose odometry has stopped for longer than `reconnect_after_s`
@@ -502,9 +479,9 @@ fn a_plant_stopped_and_continued_never_hangs() {
 /// went and came back, needs network namespaces: `docker/run.sh --only
 /// partition`.)
 #[test]
-fn controller_recreates_its_participant_when_odometry_stays_away() {
-    let mut nodes = Nodes::new();
-    nodes.spawn(REFERENCE, &[]);
+fn controller_recreates_its_participant_when_odometry_stays_away() -> Outcome {
+    let mut nodes = launcher()?;
+    nodes.spawn(REFERENCE, &[])?;
     nodes.spawn(
         CONTROLLER,
         &[
@@ -514,17 +491,17 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
             "-p",
             "reconnect_after_s:=1.0",
         ],
-    );
+    )?;
     let plant_args = ["--ros-args", "-p", "duration_s:=3.0", "-p", "record_reference:=false"];
-    nodes.spawn(PLANT, &plant_args);
-    let (first, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    nodes.spawn(PLANT, &plant_args)?;
+    let Finished { stdout: first, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
     assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
     // Stale from the end of the first flight: attempts after 1 s and 3 s. The
     // controller's descriptors after the first re-connection and after the
     // second: a leak per re-connection shows as growth. (A new participant is
     // made before the old one is closed, so for a moment there are both: the
     // fewest of a few looks.)
-    let controller_pid = nodes.pid(CONTROLLER, 0);
+    let controller_pid = nodes.pid(CONTROLLER, 0)?;
     let fewest_descriptors = || {
         (0..5)
             .map(|_| {
@@ -539,14 +516,14 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
         0,
         "re-created the DDS participant (#1; next attempt after 2 s)",
         Duration::from_secs(30),
-    );
+    )?;
     let fds_connected = fewest_descriptors();
     nodes.wait_for_stderr(
         CONTROLLER,
         0,
         "re-created the DDS participant (#2; next attempt after 4 s)",
         Duration::from_secs(30),
-    );
+    )?;
     let fds_reconnected = fewest_descriptors();
     assert!(
         fds_reconnected <= fds_connected + 8,
@@ -555,10 +532,11 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
     // The next plant, now that the controller backs off by 4 s: its odometry
     // normally comes before the third attempt, but on a loaded machine it may
     // come after a later one.
-    nodes.spawn(PLANT, &plant_args);
-    let (second, _) = nodes.wait_for(PLANT, Duration::from_secs(60));
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.spawn(PLANT, &plant_args)?;
+    let Finished { stdout: second, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     assert!(second.contains("plant: 3000 of 3000 steps"), "{second}");
     let attempts: u64 = controller_log
         .lines()
@@ -582,6 +560,7 @@ fn controller_recreates_its_participant_when_odometry_stays_away() {
             "no `{expected}` in:\n{controller_log}"
         );
     }
+    Ok(())
 }
 
 /// Bad start-up configuration is refused with a message, before anything flies.
@@ -609,7 +588,7 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
         (REFERENCE, vec!["--frobnicate"], "unknown argument"),
     ] {
         let domain = DomainClaim::claim().expect("a free domain");
-        let output = Command::new(binary)
+        let output = Command::new(common::binary(binary))
             .args(&args)
             .current_dir(repo_root())
             .env("ROS_DOMAIN_ID", domain.domain_id().to_string())
@@ -626,20 +605,19 @@ fn bad_startup_parameters_are_refused_with_a_reason() {
 /// give, over DDS: a lock-step PID flight of `fast_circle` (PID falls behind into
 /// an orbit; in-process it loses track without diverging).
 #[test]
-fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
-    let scenario_path = repo_root().join("config/scenarios/fast_circle.yaml");
+fn the_controller_status_says_lost_track_as_the_plants_figures_do() -> Outcome {
+    let scenario_path = scenario_file("fast_circle.yaml");
     let scenario = load_scenario(&scenario_path).expect("fast_circle.yaml");
-    let in_process = simulate(&scenario, ControllerKind::Pid, RecordOptions { record_every: 0 }).expect("valid");
+    let in_process = in_process_figures(&scenario, ControllerKind::Pid);
     assert!(
-        in_process.metrics.lost_track && !in_process.metrics.diverged,
-        "{:?}",
-        in_process.metrics
+        in_process["lost_track"] == true && in_process["diverged"] == false,
+        "{in_process}"
     );
 
-    let mut nodes = Nodes::new();
-    let probe = probe_status_where(nodes.domain_id, "status", |s| s.lost_track);
+    let mut nodes = launcher()?;
+    let probe = probe_status_where(nodes.domain_id(), "status", |s| s.lost_track);
     let scenario_arg = format!("scenario_file:={}", scenario_path.display());
-    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg])?;
     nodes.spawn(
         CONTROLLER,
         &[
@@ -651,12 +629,15 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
             "-p",
             "reference_wait_s:=10.0",
         ],
+    )?;
+    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg])?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    assert_figures_match(
+        &tracking_figures(&stdout),
+        &in_process,
+        &["lost_track", "diverged"],
+        &format!("{stdout}{stderr}"),
     );
-    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(300));
-    let figures = tracking_figures(&stdout);
-    assert_eq!(figures["lost_track"].as_bool(), Some(true), "{stdout}{stderr}");
-    assert_eq!(figures["diverged"].as_bool(), Some(false), "{stdout}{stderr}");
     let status = probe
         .recv_timeout(Duration::from_secs(10))
         .expect("a status with lost_track set");
@@ -667,53 +648,107 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() {
         lost_at_s >= m.transient_s + m.lost_track_time_s - 0.01,
         "lost at {lost_at_s} s"
     );
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     assert!(controller_log.contains("lost track at t = "), "{controller_log}");
+    Ok(())
 }
 
-/// Flies the scenario file `path` in lock-step over DDS for `duration_s` with
-/// `kind`: the plant's RMSE and its output (and the controller's log).
+/// A deterministic lock-step flight of the three nodes for [`fly_as_in_process`].
+struct Lockstep<'a> {
+    /// The scenario file the nodes read.
+    scenario_file: PathBuf,
+    /// Only its first `duration_s`, when given.
+    duration_s: Option<f64>,
+    kind: ControllerKind,
+    /// More `-p` assignments for the controller.
+    controller_params: &'a [&'a str],
+    /// Where the plant writes its outputs (`<kind>.csv`, one row per step).
+    output_dir: Option<&'a Path>,
+}
+
+/// What [`fly_as_in_process`] flew: the plant's figures, the in-process
+/// flight's, and what the nodes said.
+struct AsInProcess {
+    over_dds: serde_json::Value,
+    in_process: serde_json::Value,
+    logs: String,
+}
+
+/// Flies `flight` over DDS and its scenario in-process, and asserts that the
+/// figures `names` are the same ([`assert_figures_match`]), and that no step
+/// went without its reference: the plant had one for each, and the
+/// controller never flew one without its own.
 ///
 /// Deterministic, so that the figures can be compared at 1e-9: the controller
-/// answers each odometry with the reference of its own stamp and waits for it
-/// as long as a loaded machine may take (`reference_mode:=stamped`,
-/// `reference_wait_s:=10.0`; with the default 0.5 s of wall time it flew an
-/// older reference when the reference node was descheduled), and the plant
-/// and the controller must say that no step went without its reference.
-fn fly_scenario_file_over_dds(path: &Path, kind: ControllerKind, duration_s: f64) -> (f64, String) {
-    let mut nodes = Nodes::new();
-    let scenario_arg = format!("scenario_file:={}", path.display());
-    let controller_arg = format!("controller_type:={kind}");
-    let duration_arg = format!("duration_s:={duration_s}");
-    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg]);
-    nodes.spawn(
-        CONTROLLER,
-        &[
-            "--ros-args",
-            "-p",
-            &scenario_arg,
-            "-p",
-            &controller_arg,
-            "-p",
-            "reference_mode:=stamped",
-            "-p",
-            "reference_wait_s:=10.0",
-        ],
-    );
-    nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg, "-p", &duration_arg]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
-    let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
+/// waits for the reference of each odometry as long as a loaded machine may
+/// take (`reference_wait_s:=10.0`; with the default 0.5 s of wall time it flew
+/// an older reference when the reference node was descheduled);
+/// `reference_mode:=stamped` in `controller_params` makes it answer each
+/// odometry with the reference of its own stamp, never the newest one held.
+fn fly_as_in_process(flight: &Lockstep, names: &[&str]) -> Result<AsInProcess, LaunchError> {
+    let mut scenario = load_scenario(&flight.scenario_file).expect("the scenario file");
+    if let Some(duration_s) = flight.duration_s {
+        scenario.duration_s = duration_s;
+    }
+    let in_process = in_process_figures(&scenario, flight.kind);
+
+    let mut nodes = launcher()?;
+    let scenario_arg = format!("scenario_file:={}", flight.scenario_file.display());
+    let controller_arg = format!("controller_type:={}", flight.kind);
+    nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg])?;
+    let mut controller_args = vec!["--ros-args", "-p", &scenario_arg, "-p", &controller_arg];
+    controller_args.extend(["-p", "reference_wait_s:=10.0"]);
+    for param in flight.controller_params {
+        controller_args.extend(["-p", param]);
+    }
+    nodes.spawn(CONTROLLER, &controller_args)?;
+    let mut plant_args = vec!["--ros-args".to_owned(), "-p".to_owned(), scenario_arg.clone()];
+    if let Some(duration_s) = flight.duration_s {
+        plant_args.extend(["-p".to_owned(), format!("duration_s:={duration_s}")]);
+    }
+    if let Some(dir) = flight.output_dir {
+        plant_args.extend(["-p".to_owned(), format!("output_dir:={}", dir.display())]);
+        plant_args.extend(["-p".to_owned(), format!("run_label:={}", flight.kind)]);
+    }
+    let plant_args: Vec<&str> = plant_args.iter().map(String::as_str).collect();
+    nodes.spawn(PLANT, &plant_args)?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    // Whatever the nodes had to say (a failsafe, a late reference, a re-created
+    // participant), so that a difference can be traced to its cause.
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
+    let Finished {
+        stdout: reference_out,
+        stderr: reference_log,
+        ..
+    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
+    let logs =
+        format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}");
     assert!(stdout.contains("steps without a received reference 0"), "{logs}");
     assert!(
         !controller_log.contains("no reference for t ="),
         "the controller flew without its step's reference:\n{logs}"
     );
-    let rmse_m = tracking_figures(&stdout)["rmse_m"].as_f64().expect("rmse_m");
-    (rmse_m, logs)
+    let over_dds = tracking_figures(&stdout);
+    assert_figures_match(&over_dds, &in_process, names, &logs);
+    Ok(AsInProcess {
+        over_dds,
+        in_process,
+        logs,
+    })
 }
+
+/// The scenario file `name` of config/scenarios.
+fn scenario_file(name: &str) -> PathBuf {
+    repo_root().join("config/scenarios").join(name)
+}
+
+/// The deterministic controller of a flight compared with the in-process one
+/// at a scenario's own stamps (see [`fly_as_in_process`]).
+const STAMPED: &[&str] = &["reference_mode:=stamped"];
 
 /// A scenario whose controllers believe another vehicle (`controller_model`,
 /// config/scenarios/mass_mismatch.yaml: 20 % heavier than the laws think) flies
@@ -721,30 +756,27 @@ fn fly_scenario_file_over_dds(path: &Path, kind: ControllerKind, duration_s: f64
 /// scenario's controller model. (Until 2026-12-20 it took the plant's vehicle,
 /// so the mismatch was silently not flown over DDS.)
 #[test]
-fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
-    let scenario_path = repo_root().join("config/scenarios/mass_mismatch.yaml");
-    let mut scenario = load_scenario(&scenario_path).expect("mass_mismatch.yaml");
-    scenario.duration_s = 8.0;
-    assert!(
-        scenario.controller_model.is_some(),
-        "the scenario has a controller model"
-    );
-    let kind = ControllerKind::Backstepping;
-    let in_process = simulate(&scenario, kind, RecordOptions { record_every: 0 }).expect("valid");
-    let mut known = scenario.clone();
+fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() -> Outcome {
+    let flight = Lockstep {
+        scenario_file: scenario_file("mass_mismatch.yaml"),
+        duration_s: Some(8.0),
+        kind: ControllerKind::Backstepping,
+        controller_params: STAMPED,
+        output_dir: None,
+    };
+    let mut known = load_scenario(&flight.scenario_file).expect("mass_mismatch.yaml");
+    assert!(known.controller_model.is_some(), "the scenario has a controller model");
+    known.duration_s = 8.0;
     known.controller_model = None;
-    let without_mismatch = simulate(&known, kind, RecordOptions { record_every: 0 }).expect("valid");
-
-    let (rmse_m, logs) = fly_scenario_file_over_dds(&scenario_path, kind, 8.0);
-    let (expected, other) = (in_process.metrics.rmse_m, without_mismatch.metrics.rmse_m);
+    let without_mismatch = in_process_figures(&known, flight.kind);
+    let flown = fly_as_in_process(&flight, &["rmse_m", "max_tilt_rad", "steps"])?;
+    let (expected, other) = (&flown.in_process["rmse_m"], &without_mismatch["rmse_m"]);
     assert!(
-        (expected - other).abs() > 1e-3,
-        "the mismatch changes the flight: {expected} vs {other}"
+        (expected.as_f64().expect("rmse_m") - other.as_f64().expect("rmse_m")).abs() > 1e-3,
+        "the mismatch changes the flight: {expected} vs {other}\n{}",
+        flown.logs
     );
-    assert!(
-        (rmse_m - expected).abs() <= 1e-9,
-        "over DDS {rmse_m} m, in-process {expected} m (without the mismatch {other} m)\n{logs}"
-    );
+    Ok(())
 }
 
 /// A scenario with a control rate below the physics rate
@@ -753,28 +785,28 @@ fn a_scenario_with_a_controller_model_flies_over_dds_as_in_process() {
 /// step and holds each command over four steps, the controller steps its law by
 /// the control period. (Until 2026-12-20 the nodes ignored `control_rate_hz`.)
 #[test]
-fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
-    let scenario_path = repo_root().join("config/scenarios/yaw_turn.yaml");
-    let mut scenario = load_scenario(&scenario_path).expect("yaw_turn.yaml");
-    scenario.duration_s = 8.0;
-    assert_eq!(scenario.control_hold_steps(), 4);
-    let kind = ControllerKind::IntegralBackstepping;
-    let in_process = simulate(&scenario, kind, RecordOptions { record_every: 0 }).expect("valid");
-    let mut every_step = scenario.clone();
+fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() -> Outcome {
+    let flight = Lockstep {
+        scenario_file: scenario_file("yaw_turn.yaml"),
+        duration_s: Some(8.0),
+        kind: ControllerKind::IntegralBackstepping,
+        controller_params: STAMPED,
+        output_dir: None,
+    };
+    let mut every_step = load_scenario(&flight.scenario_file).expect("yaw_turn.yaml");
+    assert_eq!(every_step.control_hold_steps(), 4);
+    every_step.duration_s = 8.0;
     every_step.control_rate_hz = None;
-    let at_full_rate = simulate(&every_step, kind, RecordOptions { record_every: 0 }).expect("valid");
-
-    let (rmse_m, logs) = fly_scenario_file_over_dds(&scenario_path, kind, 8.0);
-    assert!(logs.contains("plant: 8000 of 8000 steps"), "{logs}");
-    let (expected, other) = (in_process.metrics.rmse_m, at_full_rate.metrics.rmse_m);
+    let at_full_rate = in_process_figures(&every_step, flight.kind);
+    let flown = fly_as_in_process(&flight, &["rmse_m", "max_tilt_rad", "steps"])?;
+    assert!(flown.logs.contains("plant: 8000 of 8000 steps"), "{}", flown.logs);
+    let (expected, other) = (&flown.in_process["rmse_m"], &at_full_rate["rmse_m"]);
     assert!(
-        (expected - other).abs() > 1e-9,
-        "the control rate changes the flight: {expected} vs {other}"
+        (expected.as_f64().expect("rmse_m") - other.as_f64().expect("rmse_m")).abs() > 1e-9,
+        "the control rate changes the flight: {expected} vs {other}\n{}",
+        flown.logs
     );
-    assert!(
-        (rmse_m - expected).abs() <= 1e-9,
-        "over DDS {rmse_m} m, in-process {expected} m (at the full rate {other} m)\n{logs}"
-    );
+    Ok(())
 }
 
 /// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
@@ -788,15 +820,15 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() {
 /// old (20 ms and 50 ms by default), so that a loaded machine (two real-time
 /// plants, a controller and a reference node) does not turn into failsafe steps.
 #[test]
-fn a_dead_reader_of_command_does_not_stall_the_controller() {
-    let mut nodes = Nodes::new();
-    let probe = probe_status(nodes.domain_id, "status", 1.0);
-    nodes.spawn(REFERENCE, &[]);
+fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
+    let mut nodes = launcher()?;
+    let probe = probe_status(nodes.domain_id(), "status", 1.0);
+    nodes.spawn(REFERENCE, &[])?;
     nodes.spawn(
         CONTROLLER,
         &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    );
-    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0);
+    )?;
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0)?;
     // The ghost (the second plant started).
     nodes.spawn(
         PLANT,
@@ -813,14 +845,17 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
             "-r",
             "reference:=ghost/reference",
         ],
-    );
+    )?;
     let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the controller never flew: {seen:?}");
     // The ghost has long matched the command writer: it goes silent now.
-    nodes.signal(PLANT, 1, "STOP");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (controller_out, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(PLANT, 1, "STOP")?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let Finished {
+        stdout: controller_out,
+        stderr: controller_log,
+        ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");
     assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
     let replacements = count_after(&controller_out, "command writer replacements ");
@@ -841,6 +876,7 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
     );
     assert!(failsafe_steps < 6000, "failsafe steps {failsafe_steps}:\n{logs}");
     assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
+    Ok(())
 }
 
 /// A plant killed and restarted within the controller's `odom_timeout_s` is a new
@@ -848,51 +884,44 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() {
 /// da12f31 it dropped every odometry stamped before its last answer, and the new
 /// lock-step flight waited at step 0 for ever.
 #[test]
-fn a_plant_restarted_at_once_is_answered_from_its_first_step() {
-    let mut nodes = Nodes::new();
-    let probe = probe_status(nodes.domain_id, "status", 2.0);
-    nodes.spawn(REFERENCE, &[]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "reference_wait_s:=10.0"]);
-    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"]);
+fn a_plant_restarted_at_once_is_answered_from_its_first_step() -> Outcome {
+    let mut nodes = launcher()?;
+    let probe = probe_status(nodes.domain_id(), "status", 2.0);
+    nodes.spawn(REFERENCE, &[])?;
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "reference_wait_s:=10.0"])?;
+    nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"])?;
     let seen = probe.recv_timeout(Duration::from_secs(120));
     assert!(seen.is_ok(), "the first flight never reached 2 s: {seen:?}");
-    nodes.signal(PLANT, 0, "KILL");
-    let _ = nodes.wait_for_exit(PLANT, Duration::from_secs(10));
-    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(PLANT, 0, "KILL")?;
+    nodes.wait_for_exit(PLANT, Duration::from_secs(10))?;
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"])?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
     assert!(controller_log.contains("a new flight"), "{logs}");
     // Lock-step is deterministic, a restart included: the new flight is the
     // in-process one.
-    let scenario = load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
-    let short = quad_sim::Scenario {
-        duration_s: 3.0,
-        ..scenario
-    };
-    let in_process = simulate(&short, ControllerKind::Backstepping, RecordOptions { record_every: 0 }).expect("valid");
-    let figures = tracking_figures(&stdout);
-    let dds = figures["max_tilt_rad"].as_f64().expect("max_tilt_rad");
-    assert!(
-        (dds - in_process.metrics.max_tilt_rad).abs() <= 1e-9,
-        "DDS {dds} vs in-process {}\n{logs}",
-        in_process.metrics.max_tilt_rad
-    );
+    let mut short = load_scenario(&scenario_file("paper.yaml")).expect("paper.yaml");
+    short.duration_s = 3.0;
+    let in_process = in_process_figures(&short, ControllerKind::Backstepping);
+    assert_figures_match(&tracking_figures(&stdout), &in_process, &["max_tilt_rad"], &logs);
+    Ok(())
 }
 
 /// Two controllers answering one lock-step plant: at da12f31 the plant stepped on
 /// whichever answer came first (two runs differed by 3.1 m). Now it says so and
 /// refuses to step while both send; once one is gone, the flight goes on.
 #[test]
-fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
-    let mut nodes = Nodes::new();
+fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() -> Outcome {
+    let mut nodes = launcher()?;
     // Sees the endpoints of the nodes, to start the flight once both command
     // writers and the plant's reader are announced.
     let participant =
-        ros2_edge::ros2_client::dds::rustdds::DomainParticipant::new(nodes.domain_id).expect("DDS participant");
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+        ros2_edge::ros2_client::dds::rustdds::DomainParticipant::new(nodes.domain_id()).expect("DDS participant");
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"])?;
     nodes.spawn(
         CONTROLLER,
         &[
@@ -902,29 +931,24 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
             "-r",
             "status:=second/status",
         ],
-    );
-    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"]);
+    )?;
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"])?;
     // Without references neither controller answers, so the flight waits at
     // step 0 until the reference node comes: by then the plant has normally
     // matched both command writers (a 3 s flight takes about a second of wall
     // time, so a second controller matched later would find it over).
     common::rtps::wait_for_endpoints(&participant, "rt/command", 2, 1, Duration::from_secs(60));
-    nodes.spawn(REFERENCE, &[]);
-    nodes.wait_for_stderr(PLANT, 0, "2 publishers on `command`", Duration::from_secs(60));
+    nodes.spawn(REFERENCE, &[])?;
+    nodes.wait_for_stderr(PLANT, 0, "2 publishers on `command`", Duration::from_secs(60))?;
     // Both answer it for a while (it re-sends its odometry while it waits).
     std::thread::sleep(Duration::from_secs(3));
-    let still_flying = nodes
-        .children
-        .iter_mut()
-        .find(|(b, _)| b == PLANT)
-        .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
     assert!(
-        still_flying,
+        nodes.is_running(PLANT, 0)?,
         "the plant finished with two controllers answering:\n{}",
-        nodes.stderr_so_far(PLANT)
+        nodes.stderr_so_far(PLANT, 0)?
     );
-    nodes.signal(CONTROLLER, 1, "KILL");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(60));
+    nodes.signal(CONTROLLER, 1, "KILL")?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
     let logs = format!("plant:\n{stdout}{stderr}");
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
     let time_of = |what: &str| {
@@ -947,12 +971,14 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
         "{logs}"
     );
     // The controller that stayed saw the other one's command writer, and said so.
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     assert!(
         controller_log.contains("1 other writer(s) of command: another controller"),
         "{logs}\ncontroller:\n{controller_log}"
     );
+    Ok(())
 }
 
 /// The reference node killed in a real-time flight: at da12f31 the controller
@@ -960,58 +986,64 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() {
 /// has stopped and that it holds the newest reference, and the vehicle stays
 /// near where the reference stopped instead of chasing stale stamps.
 #[test]
-fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() {
-    let mut nodes = Nodes::new();
-    let probe = probe_status(nodes.domain_id, "status", 3.0);
-    nodes.spawn(REFERENCE, &[]);
-    nodes.spawn(CONTROLLER, &[]);
+fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() -> Outcome {
+    let mut nodes = launcher()?;
+    let probe = probe_status(nodes.domain_id(), "status", 3.0);
+    nodes.spawn(REFERENCE, &[])?;
+    nodes.spawn(CONTROLLER, &[])?;
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", "timing_mode:=realtime", "-p", "duration_s:=10.0"],
-    );
+    )?;
     // Hang guards only: under load the real-time plant stretches its periods,
     // so its 10 s flight may take several times that on the wall clock.
     let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the flight never reached 3 s: {seen:?}");
-    nodes.signal(REFERENCE, 0, "KILL");
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(REFERENCE, 0, "KILL")?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
     assert!(controller_log.contains("stream has stopped"), "{logs}");
     assert!(stdout.contains("plant: 10000 of 10000 steps"), "{logs}");
     let figures = tracking_figures(&stdout);
     assert_eq!(figures["diverged"].as_bool(), Some(false), "{logs}");
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.5, "{logs}");
+    Ok(())
 }
 
 /// The recorder writes a lock-step flight of the nodes that replays in-process
 /// to a difference of exactly 0 (issue 13): every step's odometry, command and
 /// transform recorded, the scenario carried by the plant's latched `scenario`.
 #[test]
-fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
-    let mut nodes = Nodes::new();
-    let dir = std::env::temp_dir().join(format!("dds-recorder-{}-{}", std::process::id(), nodes.domain_id));
+fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() -> Outcome {
+    let mut nodes = launcher()?;
+    let dir = std::env::temp_dir().join(format!("dds-recorder-{}-{}", std::process::id(), nodes.domain_id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let file = dir.join("flight.mcap");
     let output = format!("output:={}", file.display());
-    nodes.spawn(RECORDER, &["--ros-args", "-p", &output]);
-    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=0.5"]);
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    nodes.spawn(RECORDER, &["--ros-args", "-p", &output])?;
+    nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=0.5"])?;
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"])?;
     // The flight starts with the first reference (the controller answers
     // nothing before it has one): only once the recorder has matched the
     // writers of every stream the replay needs.
-    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
-    nodes.spawn(REFERENCE, &[]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"])?;
+    nodes.spawn(REFERENCE, &[])?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
     assert!(
         !file.exists(),
         "the file is under its name only once the recorder stops"
     );
-    nodes.signal(RECORDER, 0, "INT");
-    let (recorder_out, recorder_err) = nodes.wait_for(RECORDER, Duration::from_secs(20));
+    nodes.signal(RECORDER, 0, "INT")?;
+    let Finished {
+        stdout: recorder_out,
+        stderr: recorder_err,
+        ..
+    } = nodes.wait_for(RECORDER, Duration::from_secs(20))?;
     assert!(recorder_out.contains("recorder: wrote"), "{recorder_out}{recorder_err}");
     let recording = quad_mcap::Recording::open(&file).expect("a recording");
     let topics = recording.topics().expect("readable");
@@ -1042,19 +1074,21 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() {
     assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     assert_eq!(report.rotor_thrust_n.value, 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
 }
 
 /// Waits until the recorder (the first started) says that its reader of each
 /// of `topics` is matched with a writer.
-fn wait_for_recorder_matches(nodes: &mut Nodes, topics: &[&str]) {
+fn wait_for_recorder_matches(nodes: &mut Launcher, topics: &[&str]) -> Outcome {
     for topic in topics {
         nodes.wait_for_stderr(
             RECORDER,
             0,
             &format!("] {topic} matched 1 writer(s)"),
             Duration::from_secs(60),
-        );
+        )?;
     }
+    Ok(())
 }
 
 /// The simulated time of `/clock` on `domain_id`, watched by a best-effort
@@ -1105,24 +1139,24 @@ fn reference_steps_missing(file: &Path, steps: usize) -> Vec<usize> {
 /// 1,000 it lost 725 odometry steps; with 8,192, 1,161 to 3,076, as the plant
 /// flies on at full speed while the recorder catches up).
 #[test]
-fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
+fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() -> Outcome {
     let steps = 20_000usize;
-    let mut nodes = Nodes::new();
+    let mut nodes = launcher()?;
     let dir = std::env::temp_dir().join(format!(
         "dds-paused-recorder-{}-{}",
         std::process::id(),
-        nodes.domain_id
+        nodes.domain_id()
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let file = dir.join("flight.mcap");
-    let clock = watch_clock(nodes.domain_id);
-    nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())]);
+    let clock = watch_clock(nodes.domain_id());
+    nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())])?;
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &format!("duration_s:={}", steps as f64 / 1000.0)],
-    );
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"]);
+    )?;
+    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"])?;
     // The recorder matched with the plant and the controller before the first
     // step, which waits for the first reference (the controller answers
     // nothing before it has one); the reference node's writer keeps its window
@@ -1130,9 +1164,9 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
     // no line to wait on, and a recorder stopped before the plant's odometry
     // writer has matched it could not hold the plant up: the old settle time
     // stays after the recorder's lines.
-    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"]);
+    wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"])?;
     std::thread::sleep(Duration::from_secs(3));
-    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(REFERENCE, &[])?;
     let started = std::time::Instant::now();
     while clock.lock().expect("clock lock").is_none_or(|(t, _)| t < 0.5) {
         assert!(
@@ -1141,7 +1175,7 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    nodes.signal(RECORDER, 0, "STOP");
+    nodes.signal(RECORDER, 0, "STOP")?;
     // Held up: the clock stands still for 2 s (the plant waits on the full
     // odometry window), well before the plant would take the recorder for dead
     // (20 s of waiting). Filling the window takes 8,192 steps: seconds in
@@ -1158,15 +1192,26 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
         );
         std::thread::sleep(Duration::from_millis(50));
     };
-    nodes.signal(RECORDER, 0, "CONT");
-    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(300));
-    nodes.signal(REFERENCE, 0, "TERM");
-    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
+    nodes.signal(RECORDER, 0, "CONT")?;
+    let Finished {
+        stdout,
+        stderr: plant_log,
+        ..
+    } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    let Finished {
+        stdout: reference_out,
+        stderr: reference_log,
+        ..
+    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
     // The recorder has had every sample once the plant ended (the lock-step
     // plant waits for it); give its writer thread a moment to catch up.
     std::thread::sleep(Duration::from_secs(2));
-    nodes.signal(RECORDER, 0, "INT");
-    let (recorder_out, recorder_log) = nodes.wait_for(RECORDER, Duration::from_secs(60));
+    nodes.signal(RECORDER, 0, "INT")?;
+    let Finished {
+        stdout: recorder_out,
+        stderr: recorder_log,
+        ..
+    } = nodes.wait_for(RECORDER, Duration::from_secs(60))?;
     let logs = format!(
         "held at {held_at_s} s\nplant:\n{stdout}{plant_log}\nreference:\n{reference_out}{reference_log}\n\
          recorder:\n{recorder_out}{recorder_log}"
@@ -1200,6 +1245,7 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
     );
     assert_eq!(report.largest_state_difference(), 0.0, "{report:?}");
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
 }
 
 /// A reader of `reference` that stops acknowledging in lock-step (here the
@@ -1213,10 +1259,14 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() {
 /// reader, as the plant does for a silent reader of odometry, left the
 /// controller without references: 1.28 m RMSE.)
 #[test]
-fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
+fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() -> Outcome {
     let kind = ControllerKind::IntegralBackstepping;
-    let mut nodes = Nodes::new();
-    let dir = std::env::temp_dir().join(format!("dds-stopped-reader-{}-{}", std::process::id(), nodes.domain_id));
+    let mut nodes = launcher()?;
+    let dir = std::env::temp_dir().join(format!(
+        "dds-stopped-reader-{}-{}",
+        std::process::id(),
+        nodes.domain_id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let output = format!("output:={}", dir.join("flight.mcap").display());
@@ -1233,18 +1283,18 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
             "-r",
             "status:=unread/status",
         ],
-    );
-    nodes.spawn(REFERENCE, &[]);
+    )?;
+    nodes.spawn(REFERENCE, &[])?;
     let out_arg = format!("output_dir:={}", dir.display());
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
-    );
+    )?;
     // The recorder reads the references before the first step (the flight
     // waits for the controller): its reader has matched the writer. The
     // writer's side of the match has no line to wait on (the reference node
     // does not log its matches), so the old settle time stays after it.
-    wait_for_recorder_matches(&mut nodes, &["/reference"]);
+    wait_for_recorder_matches(&mut nodes, &["/reference"])?;
     std::thread::sleep(Duration::from_secs(3));
     // The recorder stops before the flight can start (it waits for the
     // controller), so it holds back every reference of the 60 s flight: the
@@ -1252,7 +1302,7 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     // (Stopped once a probe saw the flight at 0.5 s, as before, a late probe
     // on a loaded machine stopped it so late that the window never filled:
     // `reference writer replacements 0`.)
-    nodes.signal(RECORDER, 0, "STOP");
+    nodes.signal(RECORDER, 0, "STOP")?;
     // A reference wait as long as a loaded machine may need (the new writer's
     // matches): the verdict on timing is why the writer was replaced.
     nodes.spawn(
@@ -1264,13 +1314,21 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
             "-p",
             "reference_wait_s:=10.0",
         ],
-    );
-    let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
-    nodes.signal(RECORDER, 0, "CONT");
-    nodes.signal(CONTROLLER, 0, "TERM");
-    let (_, controller_log) = nodes.wait_for(CONTROLLER, Duration::from_secs(20));
-    nodes.signal(REFERENCE, 0, "TERM");
-    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(20));
+    )?;
+    let Finished {
+        stdout,
+        stderr: plant_log,
+        ..
+    } = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    nodes.signal(RECORDER, 0, "CONT")?;
+    let Finished {
+        stderr: controller_log, ..
+    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
+    let Finished {
+        stdout: reference_out,
+        stderr: reference_log,
+        ..
+    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
     let logs = format!(
         "plant:\n{stdout}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
     );
@@ -1301,4 +1359,5 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() {
     let worst = largest_difference_from_in_process(&dir.join(format!("{kind}.csv")), kind);
     assert!(worst < 1e-9, "{worst:.3e} m from the in-process flight:\n{logs}");
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
 }

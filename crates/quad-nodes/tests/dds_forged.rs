@@ -41,22 +41,22 @@ fn failsafe_time_after_s(stderr: &str, from_s: f64, end_s: f64) -> f64 {
 /// ended by a forged datagram still ends the flight on the failsafe. How long
 /// the plant spends on its failsafe under attack is `dds_bench spoof`'s figure.
 #[test]
-fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
-    let mut nodes = Nodes::new();
-    let domain_id = nodes.domain_id;
+fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() -> Outcome {
+    let mut nodes = launcher()?;
+    let domain_id = nodes.domain_id();
     // Before the nodes, so that it hears their discovery from the start.
     let participant = DomainParticipant::new(domain_id).expect("DDS participant");
-    nodes.spawn(REFERENCE, &[]);
+    nodes.spawn(REFERENCE, &[])?;
     nodes.spawn(
         CONTROLLER,
         &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    );
+    )?;
     // Long enough that the attack (from 3 s for 6 s) ends well within it on a
     // loaded machine, and that a forged position acknowledged by the reader
     // would fill the controller's window (8.2 s after the first forged GAP) and
     // end the commands long before the end.
     let flight_s = 20.0;
-    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, flight_s);
+    spawn_realtime_plant_with_relaxed_freshness(&mut nodes, flight_s)?;
     let plant_started = Instant::now();
     let (writer, reader) = discover_endpoints(&participant, "rt/command", Duration::from_secs(20));
     assert_ne!(writer.prefix, reader.prefix, "the controller writes, the plant reads");
@@ -96,13 +96,15 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
     // flight's end yet (it does after its last step). Simulated time runs no
     // faster than the wall clock, so the attack began at most
     // `attack_started_s` of simulated time into the flight.
-    let plant_said = nodes.stdout_so_far(PLANT);
+    let plant_said = nodes.stdout_so_far(PLANT, 0)?;
     assert!(
         !plant_said.contains(" steps in "),
         "the attack ({attack_started_s:.1} to {attack_ended_s:.1} s of wall time) came after the flight:\n{plant_said}"
     );
 
-    let (status, stdout, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(120));
+    let Finished {
+        status, stdout, stderr, ..
+    } = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
     println!("sent {sent} forged datagrams from {attack_started_s:.1} s to {attack_ended_s:.1} s\n{stdout}{stderr}");
     assert!(status.success(), "the plant died ({status}):\n{stdout}\n{stderr}");
     let steps = (flight_s * 1000.0) as u64;
@@ -128,4 +130,5 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() {
         .and_then(|json| serde_json::from_str(json).ok())
         .unwrap_or_else(|| panic!("no tracking figures in:\n{stdout}"));
     assert_eq!(figures["diverged"].as_bool(), Some(false), "{figures}");
+    Ok(())
 }

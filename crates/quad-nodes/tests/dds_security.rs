@@ -87,71 +87,81 @@ impl Drop for Keystore {
     }
 }
 
-fn spawn_secured(nodes: &mut Nodes, binary: &str, enclave: &str, env: &[(&'static str, String)], args: &[&str]) {
+fn spawn_secured(
+    nodes: &mut Launcher,
+    binary: &str,
+    enclave: &str,
+    env: &[(&'static str, String)],
+    args: &[&str],
+) -> Outcome {
     let env: Vec<(&str, &str)> = env.iter().map(|(k, v)| (*k, v.as_str())).collect();
     let mut all = vec!["--ros-args", "--enclave", enclave];
     all.extend_from_slice(args);
-    nodes.spawn_with_env(binary, &all, &env);
+    nodes.spawn_with_env(binary, &all, &env)?;
+    Ok(())
 }
 
 #[test]
-fn security_enforce_with_a_missing_enclave_file_refuses_to_start_naming_it() {
+fn security_enforce_with_a_missing_enclave_file_refuses_to_start_naming_it() -> Outcome {
     let keystore = Keystore::create("missing");
     std::fs::remove_file(keystore.path().join("enclaves/plant/permissions.p7s")).expect("remove");
-    let mut nodes = Nodes::new();
-    spawn_secured(&mut nodes, PLANT, "/plant", &keystore.env("Enforce"), &[]);
-    let (status, _, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(20));
+    let mut nodes = launcher()?;
+    spawn_secured(&mut nodes, PLANT, "/plant", &keystore.env("Enforce"), &[])?;
+    let Finished { status, stderr, .. } = nodes.wait_for_exit(PLANT, Duration::from_secs(20))?;
     assert!(!status.success(), "{stderr}");
     assert!(
         stderr.contains("permissions.p7s") && stderr.contains("Enforce"),
         "{stderr}"
     );
     // An enclave that does not exist at all.
-    spawn_secured(&mut nodes, CONTROLLER, "/nobody", &keystore.env("Enforce"), &[]);
-    let (status, _, stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20));
+    spawn_secured(&mut nodes, CONTROLLER, "/nobody", &keystore.env("Enforce"), &[])?;
+    let Finished { status, stderr, .. } = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20))?;
     assert!(!status.success() && stderr.contains("enclave /nobody"), "{stderr}");
     // Enforce without a keystore.
     nodes.spawn_with_env(
         REFERENCE,
         &[],
         &[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")],
-    );
-    let (status, _, stderr) = nodes.wait_for_exit(REFERENCE, Duration::from_secs(20));
+    )?;
+    let Finished { status, stderr, .. } = nodes.wait_for_exit(REFERENCE, Duration::from_secs(20))?;
     assert!(
         !status.success() && stderr.contains("ROS_SECURITY_KEYSTORE is not set"),
         "{stderr}"
     );
+    Ok(())
 }
 
 #[test]
-fn security_permissive_without_an_enclave_flies_unsecured_and_says_so() {
-    let mut nodes = Nodes::new();
+fn security_permissive_without_an_enclave_flies_unsecured_and_says_so() -> Outcome {
+    let mut nodes = launcher()?;
     let permissive = [
         ("ROS_SECURITY_ENABLE", "true"),
         ("ROS_SECURITY_KEYSTORE", "/nonexistent/keystore"),
     ];
-    nodes.spawn_with_env(REFERENCE, &[], &permissive);
-    nodes.spawn_with_env(CONTROLLER, &[], &permissive);
-    nodes.spawn_with_env(PLANT, &["--ros-args", "-p", "duration_s:=0.5"], &permissive);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    nodes.spawn_with_env(REFERENCE, &[], &permissive)?;
+    nodes.spawn_with_env(CONTROLLER, &[], &permissive)?;
+    nodes.spawn_with_env(PLANT, &["--ros-args", "-p", "duration_s:=0.5"], &permissive)?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
     assert!(
         stderr.contains("warning: DDS Security: enclave / has no identity_ca.cert.pem"),
         "{stderr}"
     );
+    Ok(())
 }
 
 /// Without the `security` feature, a valid enclave under Enforce is refused:
 /// never an open participant in its place.
 #[cfg(not(feature = "security"))]
 #[test]
-fn security_enforce_in_a_build_without_security_refuses_to_start() {
+fn security_enforce_in_a_build_without_security_refuses_to_start() -> Outcome {
     let keystore = Keystore::create("nofeature");
-    let mut nodes = Nodes::new();
-    spawn_secured(&mut nodes, PLANT, "/plant", &keystore.env("Enforce"), &[]);
-    let (status, _, stderr) = nodes.wait_for_exit(PLANT, Duration::from_secs(20));
+    let mut nodes = launcher()?;
+    spawn_secured(&mut nodes, PLANT, "/plant", &keystore.env("Enforce"), &[])?;
+    let Finished { status, stderr, .. } = nodes.wait_for_exit(PLANT, Duration::from_secs(20))?;
     assert!(!status.success(), "{stderr}");
     assert!(stderr.contains("this build has no DDS Security"), "{stderr}");
+    Ok(())
 }
 
 /// The trio, each node in its own enclave, flies the paper's first 3 s in
@@ -160,15 +170,17 @@ fn security_enforce_in_a_build_without_security_refuses_to_start() {
 /// its signed permissions, discovery encrypted, data in the clear.
 #[cfg(feature = "security")]
 #[test]
-fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() {
-    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio", "discovery"));
+fn security_the_secured_trio_flies_lockstep_with_the_unsecured_figures() -> Outcome {
+    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio", "discovery"))?;
+    Ok(())
 }
 
 /// As above with data encrypted and RTPS messages signed (the full governance).
 #[cfg(feature = "security")]
 #[test]
-fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
-    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio-full", "full"));
+fn security_the_trio_flies_with_encrypted_data_and_signed_messages() -> Outcome {
+    secured_trio_flies_the_paper_figures(&Keystore::create_with("trio-full", "full"))?;
+    Ok(())
 }
 
 /// The keystore's reference node and its controller (integral backstepping,
@@ -181,8 +193,8 @@ fn security_the_trio_flies_with_encrypted_data_and_signed_messages() {
 /// longer the in-process flight (the 5e-7 difference CI once saw came from
 /// there: the only wall-clock branch of a lock-step answer).
 #[cfg(feature = "security")]
-fn spawn_secured_reference_and_controller(nodes: &mut Nodes, env: &[(&'static str, String)]) {
-    spawn_secured(nodes, REFERENCE, "/reference", env, &[]);
+fn spawn_secured_reference_and_controller(nodes: &mut Launcher, env: &[(&'static str, String)]) -> Outcome {
+    spawn_secured(nodes, REFERENCE, "/reference", env, &[])?;
     spawn_secured(
         nodes,
         CONTROLLER,
@@ -194,56 +206,45 @@ fn spawn_secured_reference_and_controller(nodes: &mut Nodes, env: &[(&'static st
             "-p",
             "reference_wait_s:=10.0",
         ],
-    );
+    )?;
+    Ok(())
 }
 
 #[cfg(feature = "security")]
-fn secured_trio_flies_the_paper_figures(keystore: &Keystore) {
+fn secured_trio_flies_the_paper_figures(keystore: &Keystore) -> Outcome {
     let env = keystore.env("Enforce");
-    let mut nodes = Nodes::new();
-    spawn_secured_reference_and_controller(&mut nodes, &env);
-    spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=3.0"]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(180));
+    let mut nodes = launcher()?;
+    spawn_secured_reference_and_controller(&mut nodes, &env)?;
+    spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=3.0"])?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(180))?;
     assert!(stdout.contains("plant: 3000 of 3000 steps"), "{stdout}{stderr}");
     // The controller's side of it, for a figure that differs.
-    nodes.signal(CONTROLLER, 0, "INT");
-    let (_, controller_stdout, controller_stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20));
+    nodes.signal(CONTROLLER, 0, "INT")?;
+    let Finished {
+        stdout: controller_stdout,
+        stderr: controller_stderr,
+        ..
+    } = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20))?;
     let stderr = format!("{stderr}\ncontroller:\n{controller_stdout}{controller_stderr}");
     assert_in_process_figures(3.0, &stdout, &stderr);
+    Ok(())
 }
 
 /// The plant's tracking figures (its `stdout`) are those of the in-process
 /// flight of the paper's first `duration_s` with integral backstepping, to 1e-9.
 #[cfg(feature = "security")]
 fn assert_in_process_figures(duration_s: f64, stdout: &str, stderr: &str) {
-    use quad_control::ControllerKind;
-    let scenario = quad_sim::load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
-    let short = quad_sim::Scenario { duration_s, ..scenario };
-    let in_process = quad_sim::simulate(
-        &short,
-        ControllerKind::IntegralBackstepping,
-        quad_sim::RecordOptions { record_every: 0 },
-    )
-    .expect("valid");
+    let mut short = quad_sim::load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
+    short.duration_s = duration_s;
+    let in_process = in_process_figures(&short, quad_control::ControllerKind::IntegralBackstepping);
     let figures = tracking_figures(stdout);
-    let mut compared = 0;
-    for (name, expected) in [
-        ("rmse_m", in_process.metrics.rmse_m),
-        ("max_tilt_rad", in_process.metrics.max_tilt_rad),
-        ("steady_state_error_m", in_process.metrics.steady_state_error_m),
-    ] {
-        // A figure with no value (too short a flight) is null in the plant's JSON.
-        match figures[name].as_f64() {
-            Some(got) => {
-                assert!(
-                    (got - expected).abs() <= 1e-9,
-                    "{name}: secured {got} vs in-process {expected}\n{stdout}\n{stderr}"
-                );
-                compared += 1;
-            }
-            None => assert!(!expected.is_finite(), "{name}: null, in-process {expected}\n{figures}"),
-        }
-    }
+    // A figure with no value (too short a flight) is null in both.
+    let compared = assert_figures_match(
+        &figures,
+        &in_process,
+        &["rmse_m", "max_tilt_rad", "steady_state_error_m"],
+        &format!("{stdout}\n{stderr}"),
+    );
     assert!(compared >= 2, "too few figures to compare: {figures}");
 }
 
@@ -254,60 +255,54 @@ fn assert_in_process_figures(duration_s: f64, stdout: &str, stderr: &str) {
 #[cfg(feature = "security")]
 fn an_intruder_is_not_obeyed(
     keystore: &Keystore,
-    intruder: impl FnOnce(&mut Nodes),
-) -> Option<(std::process::ExitStatus, String)> {
+    intruder: impl FnOnce(&mut Launcher) -> Outcome,
+) -> Result<Option<(std::process::ExitStatus, String)>, LaunchError> {
     let env = keystore.env("Enforce");
-    let mut nodes = Nodes::new();
-    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
-    spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=0.5"]);
-    intruder(&mut nodes);
+    let mut nodes = launcher()?;
+    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[])?;
+    spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=0.5"])?;
+    intruder(&mut nodes)?;
     std::thread::sleep(Duration::from_secs(8));
-    let waiting = nodes
-        .children
-        .iter_mut()
-        .find(|(b, _)| b == PLANT)
-        .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none());
     assert!(
-        waiting,
+        nodes.is_running(PLANT, 0)?,
         "the secured lock-step plant stepped on the intruder's commands"
     );
-    let intruder_stopped = nodes
-        .children
-        .iter_mut()
-        .find(|(b, _)| b == CONTROLLER)
-        .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_some());
-    let intruder_exit = intruder_stopped.then(|| {
-        let (status, _, stderr) = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(1));
-        (status, stderr)
-    });
-    spawn_secured(&mut nodes, CONTROLLER, "/controller", &env, &[]);
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(120));
+    let intruder_exit = if nodes.is_running(CONTROLLER, 0)? {
+        None
+    } else {
+        let Finished { status, stderr, .. } = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(1))?;
+        Some((status, stderr))
+    };
+    spawn_secured(&mut nodes, CONTROLLER, "/controller", &env, &[])?;
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
     assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
-    intruder_exit
+    Ok(intruder_exit)
 }
 
 /// An unsecured controller (a plain participant, as any ROS 2 node without
 /// SROS2) cannot fly a secured plant: it is not even matched.
 #[cfg(feature = "security")]
 #[test]
-fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() {
+fn security_an_unsecured_controller_is_neither_heard_nor_obeyed() -> Outcome {
     let keystore = Keystore::create("rogue");
-    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| nodes.spawn(CONTROLLER, &[]));
+    let exit = an_intruder_is_not_obeyed(&keystore, |nodes| nodes.spawn(CONTROLLER, &[]).map(drop))?;
     assert!(exit.is_none(), "the unsecured controller stopped: {exit:?}");
+    Ok(())
 }
 
 /// A controller whose certificate and permissions come from another keystore
 /// (another CA, the same enclave names) fails authentication.
 #[cfg(feature = "security")]
 #[test]
-fn security_a_controller_certified_by_another_ca_is_not_obeyed() {
+fn security_a_controller_certified_by_another_ca_is_not_obeyed() -> Outcome {
     let keystore = Keystore::create("ca");
     let other = Keystore::create("other-ca");
     let other_env = other.env("Enforce");
     let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
-        spawn_secured(nodes, CONTROLLER, "/controller", &other_env, &[]);
-    });
+        spawn_secured(nodes, CONTROLLER, "/controller", &other_env, &[])
+    })?;
     assert!(exit.is_none(), "the other CA's controller stopped: {exit:?}");
+    Ok(())
 }
 
 /// A controller enclave whose certificate expired (signed by the right CA, with
@@ -315,7 +310,7 @@ fn security_a_controller_certified_by_another_ca_is_not_obeyed() {
 /// never obeyed. rustdds 0.15.1 accepted it (patches/rustdds-0.15.1/README.md).
 #[cfg(feature = "security")]
 #[test]
-fn security_a_controller_with_an_expired_certificate_is_refused() {
+fn security_a_controller_with_an_expired_certificate_is_refused() -> Outcome {
     let keystore = Keystore::create("expired");
     let expired = keystore.copy("expired-copy");
     std::fs::remove_dir_all(expired.path().join("enclaves/controller")).expect("remove");
@@ -335,11 +330,12 @@ fn security_a_controller_with_an_expired_certificate_is_refused() {
     assert!(status.success(), "sros2-keystore.sh enclave with an expired validity");
     let expired_env = expired.env("Enforce");
     let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
-        spawn_secured(nodes, CONTROLLER, "/controller", &expired_env, &[]);
-    });
+        spawn_secured(nodes, CONTROLLER, "/controller", &expired_env, &[])
+    })?;
     let (status, stderr) = exit.expect("the controller with an expired certificate kept running");
     assert!(!status.success(), "{stderr}");
     assert!(stderr.contains("not valid now"), "{stderr}");
+    Ok(())
 }
 
 /// A controller with a valid identity of the keystore's CA but the recorder's
@@ -347,20 +343,21 @@ fn security_a_controller_with_an_expired_certificate_is_refused() {
 /// refused the `command` writer at start-up, and never obeyed.
 #[cfg(feature = "security")]
 #[test]
-fn security_a_controller_without_the_command_grant_cannot_publish_it() {
+fn security_a_controller_without_the_command_grant_cannot_publish_it() -> Outcome {
     let keystore = Keystore::create("grant");
     let env = keystore.env("Enforce");
     let exit = an_intruder_is_not_obeyed(&keystore, |nodes| {
         // Named `recorder`, so that its parameter services are the recorder's
         // (granted): only the topics it publishes are not.
-        spawn_secured(nodes, CONTROLLER, "/recorder", &env, &["-r", "__node:=recorder"]);
-    });
+        spawn_secured(nodes, CONTROLLER, "/recorder", &env, &["-r", "__node:=recorder"])
+    })?;
     let (status, stderr) = exit.expect("the controller without the command grant kept running");
     assert!(!status.success(), "{stderr}");
     assert!(
         stderr.contains("not allowed by security") && stderr.contains("rt/command"),
         "{stderr}"
     );
+    Ok(())
 }
 
 /// Forged HEARTBEATs and GAPs in the controller's name (its command writer's
@@ -378,13 +375,13 @@ fn security_a_controller_without_the_command_grant_cannot_publish_it() {
 /// the session's keys.
 #[cfg(feature = "security")]
 #[test]
-fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
+fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() -> Outcome {
     use common::rtps::{discover_endpoints, gap, heartbeat, user_unicast_ports};
     use ros2_edge::ros2_client::dds::rustdds::{DomainParticipantBuilder, DomainParticipantSecurityConfigFiles};
     let keystore = Keystore::create("forged");
-    let mut nodes = Nodes::new();
+    let mut nodes = launcher()?;
     // Before the nodes, so that it hears their discovery from the start.
-    let insider = DomainParticipantBuilder::new(nodes.domain_id)
+    let insider = DomainParticipantBuilder::new(nodes.domain_id())
         .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(
             keystore.path().join("enclaves/recorder"),
             String::new(),
@@ -395,26 +392,20 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
     let mut plant_env = env.clone();
     // rustdds's own records: where a refused message is said.
     plant_env.push(("QUAD_DDS_LOG", "error".to_owned()));
-    spawn_secured_reference_and_controller(&mut nodes, &env);
+    spawn_secured_reference_and_controller(&mut nodes, &env)?;
     let flight_s = 10.0;
     let duration_arg = format!("duration_s:={flight_s}");
-    spawn_secured(&mut nodes, PLANT, "/plant", &plant_env, &["-p", &duration_arg]);
+    spawn_secured(&mut nodes, PLANT, "/plant", &plant_env, &["-p", &duration_arg])?;
     let (writer, reader) = discover_endpoints(&insider, "rt/command", Duration::from_secs(60));
     assert_ne!(writer.prefix, reader.prefix, "the controller writes, the plant reads");
 
-    // Every 0.1 s while the plant runs, at most 20 rounds: few enough that the
-    // plant's stderr, read only at its exit, stays far below a pipe's 64 KiB
-    // (each refusal is a line of about 200 bytes, besides rustdds's start-up
-    // records of docs/security.md).
+    // Every 0.1 s while the plant runs, at most 20 rounds: 80 datagrams, each
+    // refused with a line of about 200 bytes on the plant's stderr (besides
+    // rustdds's start-up records of docs/security.md).
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").expect("UDP socket");
     let two_pow_40: i64 = 1 << 40;
     let mut rounds = 0;
-    while rounds < 20
-        && nodes
-            .children
-            .iter_mut()
-            .any(|(b, c)| b == PLANT && c.try_wait().ok().flatten().is_none())
-    {
+    while rounds < 20 && nodes.is_running(PLANT, 0)? {
         let count = 0x4000_0000 + 3 * rounds;
         for bytes in [
             heartbeat(writer, reader, 1, two_pow_40, count),
@@ -422,14 +413,14 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
             gap(writer, reader, 1, two_pow_40),
             gap(writer, reader, 1, 60_000),
         ] {
-            for port in user_unicast_ports(nodes.domain_id, 8) {
+            for port in user_unicast_ports(nodes.domain_id(), 8) {
                 socket.send_to(&bytes, ("127.0.0.1", port)).expect("send");
             }
         }
         rounds += 1;
         std::thread::sleep(Duration::from_millis(100));
     }
-    let (stdout, stderr) = nodes.wait_for(PLANT, Duration::from_secs(180));
+    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(180))?;
     let steps = (flight_s * 1000.0) as u64;
     assert!(
         stdout.contains(&format!("plant: {steps} of {steps} steps")),
@@ -449,6 +440,7 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() {
         "{refused} refusals naming {reader:?} of {sent} forged datagrams:\n{stderr}"
     );
     assert_in_process_figures(flight_s, &stdout, &stderr);
+    Ok(())
 }
 
 /// One secured participant whose entities are made from two threads at once,
@@ -631,11 +623,12 @@ fn number_after<T: std::str::FromStr>(text: &str, label: &str) -> Option<T> {
 #[cfg(feature = "security")]
 #[test]
 #[ignore = "needs Cyclone DDS with its security plugins (tests/interop/cyclone/build.sh installs them as root on Debian 12); scripts/test-all.sh runs it with --include-ignored"]
-fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_clock_and_one_of_another_ca_does_not() {
+fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_clock_and_one_of_another_ca_does_not(
+) -> Outcome {
     let peer = cyclone_peer();
     let keystore = Keystore::create("cyclone");
     let other = Keystore::create("cyclone-other-ca");
-    let mut nodes = Nodes::new();
+    let mut nodes = launcher()?;
     let env = keystore.env("Enforce");
     spawn_secured(
         &mut nodes,
@@ -643,13 +636,21 @@ fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_cloc
         "/plant",
         &env,
         &["-p", "timing_mode:=realtime", "-p", "duration_s:=120"],
+    )?;
+    let (inside, inside_newest_s, inside_out) = cyclone_reads_clock(
+        &peer,
+        &keystore.path().join("enclaves/operator"),
+        nodes.domain_id(),
+        6.0,
     );
-    let (inside, inside_newest_s, inside_out) =
-        cyclone_reads_clock(&peer, &keystore.path().join("enclaves/operator"), nodes.domain_id, 6.0);
     let (outside, _, outside_out) =
-        cyclone_reads_clock(&peer, &other.path().join("enclaves/operator"), nodes.domain_id, 6.0);
-    nodes.signal(PLANT, 0, "INT");
-    let (plant_out, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(30));
+        cyclone_reads_clock(&peer, &other.path().join("enclaves/operator"), nodes.domain_id(), 6.0);
+    nodes.signal(PLANT, 0, "INT")?;
+    let Finished {
+        stdout: plant_out,
+        stderr: plant_log,
+        ..
+    } = nodes.wait_for(PLANT, Duration::from_secs(30))?;
     let logs = format!("inside: {inside_out}outside: {outside_out}plant:\n{plant_out}{plant_log}");
     println!("same CA: {}\nother CA: {}", inside_out.trim(), outside_out.trim());
     // /clock at 100 Hz: 6 s of reading, less the secured start-up.
@@ -659,6 +660,7 @@ fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_cloc
     );
     assert!(inside_newest_s > 1.0, "{logs}");
     assert_eq!(outside, 0, "the peer of another CA read /clock:\n{logs}");
+    Ok(())
 }
 
 /// The other direction: Cyclone DDS, in the `/plant` enclave, stands in for
@@ -673,12 +675,12 @@ fn security_a_cyclone_dds_peer_with_an_enclave_of_the_keystore_decrypts_the_cloc
 #[cfg(feature = "security")]
 #[test]
 #[ignore = "needs Cyclone DDS with its security plugins (tests/interop/cyclone/build.sh installs them as root on Debian 12); scripts/test-all.sh runs it with --include-ignored"]
-fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference_node() {
+fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference_node() -> Outcome {
     let peer = cyclone_peer();
     let keystore = Keystore::create("cyclone-drive");
-    let mut nodes = Nodes::new();
+    let mut nodes = launcher()?;
     let env = keystore.env("Enforce");
-    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[]);
+    spawn_secured(&mut nodes, REFERENCE, "/reference", &env, &[])?;
     // The peer joins a node that is up and announcing itself, as a plant joins
     // a running system (and as in the hand runs: started together, the two
     // meet in another order, which did not show the fault).
@@ -687,11 +689,15 @@ fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference
         &peer,
         &keystore.path().join("enclaves/plant"),
         "drive-reference",
-        nodes.domain_id,
+        nodes.domain_id(),
         6.0,
     );
-    nodes.signal(REFERENCE, 0, "INT");
-    let (reference_out, reference_log) = nodes.wait_for(REFERENCE, Duration::from_secs(30));
+    nodes.signal(REFERENCE, 0, "INT")?;
+    let Finished {
+        stdout: reference_out,
+        stderr: reference_log,
+        ..
+    } = nodes.wait_for(REFERENCE, Duration::from_secs(30))?;
     let logs = format!("peer: {output}reference node:\n{reference_out}{reference_log}");
     println!("{}", output.trim());
     let ticks: u64 = number_after(&stdout, "sent ").unwrap_or_else(|| panic!("no tick count in: {logs}"));
@@ -710,4 +716,5 @@ fn security_a_cyclone_dds_peer_in_the_plant_enclave_drives_the_secured_reference
         newest_stamp_s >= 5.9,
         "newest reference stamp {newest_stamp_s} s:\n{logs}"
     );
+    Ok(())
 }

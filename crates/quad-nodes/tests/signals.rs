@@ -13,7 +13,7 @@ use std::fs::File;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{repo_root, Nodes, CONTROLLER, PLANT, RECORDER, REFERENCE};
+use common::{binary, repo_root, DomainClaim, CONTROLLER, PLANT, RECORDER, REFERENCE};
 
 /// Whether process `pid` runs `binary` (it has exec'd) and has a handler of
 /// its own for `signal` (its `SigCgt` mask in /proc). The process starts as the
@@ -65,7 +65,7 @@ fn kill(signal: &str, pid: u32) {
     assert!(sent.success(), "kill -s {signal} {pid}");
 }
 
-/// Starts `binary` with SIGINT ignored (as `&` in a script gives it), sends
+/// Starts the node binary `name` with SIGINT ignored (as `&` in a script gives it), sends
 /// SIGINT as soon as the node has a handler for it, and returns the exit
 /// status, what the node had written to stderr by then, and all it wrote.
 ///
@@ -74,9 +74,11 @@ fn kill(signal: &str, pid: u32) {
 /// (a test thread descheduled between the two looks once let the recorder
 /// announce its topics in between); the SIGINT is sent while it is still
 /// stopped, and SIGCONT lets it take it.
-fn interrupted_at_start_up(binary: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
-    let nodes = Nodes::new();
-    let dir = std::env::temp_dir().join(format!("signals-{}-{}", std::process::id(), nodes.domain_id));
+fn interrupted_at_start_up(name: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
+    let binary = binary(name).display().to_string();
+    let binary = binary.as_str();
+    let domain = DomainClaim::claim().expect("a free ROS_DOMAIN_ID");
+    let dir = std::env::temp_dir().join(format!("signals-{}-{}", std::process::id(), domain.domain_id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let stderr_path = dir.join("stderr");
     let stderr = File::create(&stderr_path).expect("stderr file");
@@ -87,7 +89,7 @@ fn interrupted_at_start_up(binary: &str, args: &[&str]) -> (std::process::ExitSt
         .arg(binary)
         .args(args)
         .current_dir(repo_root())
-        .env("ROS_DOMAIN_ID", nodes.domain_id.to_string())
+        .env("ROS_DOMAIN_ID", domain.domain_id().to_string())
         .stdout(Stdio::null())
         .stderr(stderr)
         .spawn()

@@ -43,14 +43,8 @@ echo "==> building the nodes and quadsim (release)"
 # shellcheck source=scripts/lib/release-build.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/release-build.sh"
 CARGO_TERM_QUIET=true release_build
-bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
+bin="$(release_bin_dir)"
 
-pids=()
-stop_nodes() {
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-  pids=()
-}
 trap 'stop_nodes' EXIT
 trap 'echo; echo "fly-dds.sh: interrupted, stopping the nodes"; stop_nodes; exit 130' INT TERM
 
@@ -63,19 +57,19 @@ for controller in "${list[@]}"; do
   recorder=""
   if [[ $mcap -eq 1 ]]; then
     "$bin/recorder" --ros-args -p "output:=$dir/flight.mcap" >"$dir/recorder.log" 2>&1 & recorder=$!
-    pids+=("$recorder")
+    node_pids+=("$recorder")
   fi
-  "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & pids+=($!)
+  "$bin/reference" --ros-args -p "scenario_file:=$scenario" >"$dir/reference.log" 2>&1 & node_pids+=($!)
   "$bin/plant" --ros-args -p "scenario_file:=$scenario" -p "timing_mode:=$timing" \
       -p "output_dir:=$dir" -p "run_label:=$controller" >"$dir/plant.out" 2>"$dir/plant.log" &
   plant=$!
-  pids+=("$plant")
+  node_pids+=("$plant")
   if [[ -n "$recorder" ]]; then
     # The recorder and the plant find each other before the first step: a
     # lock-step plant does not step before its controller answers.
     sleep 3
   fi
-  "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & pids+=($!)
+  "$bin/controller" --ros-args -p "scenario_file:=$scenario" -p "controller_type:=$controller" >"$dir/controller.log" 2>&1 & node_pids+=($!)
   status=0
   wait "$plant" || status=$?
   grep -E '^plant: (.* steps in|closed-loop|rejected|tracking)' "$dir/plant.out" || true

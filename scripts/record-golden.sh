@@ -19,26 +19,20 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-149}"
 # shellcheck source=scripts/lib/release-build.sh
 source "$repo/scripts/lib/release-build.sh"
 CARGO_TERM_QUIET=true release_build
-bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release"
+bin="$(release_bin_dir)"
 
-pids=()
-stop_nodes() {
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-  pids=()
-}
 trap 'stop_nodes' EXIT
 
 log="$(mktemp -d)"
 "$bin/recorder" --ros-args -p "output:=$out" >"$log/recorder.log" 2>&1 & recorder=$!
-pids+=("$recorder")
+node_pids+=("$recorder")
 "$bin/plant" --ros-args -p duration_s:=0.2 -p linger_s:=1.0 >"$log/plant.log" 2>&1 & plant=$!
-pids+=("$plant")
+node_pids+=("$plant")
 # The recorder and the plant find each other before the first step (the
 # lock-step plant waits for its controller).
 sleep 3
-"$bin/controller" --ros-args -p controller_type:=integral_backstepping >"$log/controller.log" 2>&1 & pids+=($!)
-"$bin/reference" >"$log/reference.log" 2>&1 & pids+=($!)
+"$bin/controller" --ros-args -p controller_type:=integral_backstepping >"$log/controller.log" 2>&1 & node_pids+=($!)
+"$bin/reference" >"$log/reference.log" 2>&1 & node_pids+=($!)
 wait "$plant" || { echo "record-golden.sh: the plant failed; logs in $log" >&2; exit 1; }
 kill -INT "$recorder"
 wait "$recorder" || { echo "record-golden.sh: the recorder failed; logs in $log" >&2; exit 1; }

@@ -14,6 +14,16 @@
 # script's name. Returns non-zero on any failure (each step is checked here, as a
 # caller's `set -e` does not reach into a function called from `if` or `||`).
 
+#   VENV="$(venv_dir NAME [OVERRIDE])"
+#
+# The environment's folder: OVERRIDE when given and not empty, else
+# ${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-NAME; its parent is created.
+venv_dir() {
+  local dir="${2:-${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-$1}"
+  mkdir -p "$(dirname "$dir")" || return 1
+  echo "$dir"
+}
+
 pinned_venv() {
     local venv="$1" requirements="$2" python="$3"
     shift 3

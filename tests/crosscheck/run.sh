@@ -21,12 +21,11 @@ set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 REPO="$(cd "$HERE/../.." && pwd)"
-VENV="${QUAD_CROSSCHECK_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-crosscheck}"
-mkdir -p "$(dirname "$VENV")"
 REQUIREMENTS="$HERE/requirements.txt"
 PYTHON="${PYTHON:-python3}"
 # shellcheck source=scripts/lib/venv.sh
 source "$REPO/scripts/lib/venv.sh"
+VENV="$(venv_dir crosscheck "${QUAD_CROSSCHECK_VENV:-}")"
 
 if ! command -v "$PYTHON" >/dev/null 2>&1; then
     echo "run.sh: $PYTHON not found" >&2

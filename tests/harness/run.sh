@@ -43,11 +43,8 @@ ensure_openssl_dev || exit 1
 # shellcheck source=scripts/lib/release-build.sh
 source "$REPO/scripts/lib/release-build.sh"
 release_build
-TARGET_DIR="$(
-    cargo metadata --format-version 1 --no-deps |
-        "$VENV/bin/python" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])'
-)"
-export QUAD_BIN_DIR="$TARGET_DIR/release"
+QUAD_BIN_DIR="$(release_bin_dir)"
+export QUAD_BIN_DIR
 for binary in plant controller reference recorder quadsim; do
     if [[ ! -x "$QUAD_BIN_DIR/$binary" ]]; then
         log "built binary not found at $QUAD_BIN_DIR/$binary"

@@ -28,13 +28,12 @@ set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 REPO="$(cd "$HERE/../.." && pwd)"
-VENV="${QUAD_HARNESS_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/quadrotor/venv-harness}"
-mkdir -p "$(dirname "$VENV")"
 REQUIREMENTS="$HERE/requirements.txt"
 MSGS="$REPO/msgs/quadrotor_msgs"
 PYTHON="${PYTHON:-python3}"
 # shellcheck source=scripts/lib/venv.sh
 source "$REPO/scripts/lib/venv.sh"
+VENV="$(venv_dir harness "${QUAD_HARNESS_VENV:-}")"
 
 log() { echo "setup_env.sh: $*" >&2; }
 die() {

@@ -25,7 +25,10 @@
 #   8. the rclpy system tests (their own Python venv with ROS 2 Jazzy wheels,
 #      pinned), with the release binaries of step 5
 # Usage: scripts/test-all.sh            (from anywhere; exits non-zero on the first failure)
-# Environment: CARGO_TARGET_DIR is honoured; SKIP_CROSSCHECK=1 skips step 7,
+# Environment: CARGO_TARGET_DIR is honoured; CI=true on a clean tree runs the
+# commit in a persistent checkout whose target directory is reused
+# (scripts/lib/ci-workspace.sh; QUAD_CI_REUSE=0 runs in place, QUAD_CI_WORKSPACE
+# moves it); SKIP_CROSSCHECK=1 skips step 7,
 # SKIP_HARNESS=1 step 8, SKIP_DOCKER=1 step 6, DOCKER_FROM_SOURCE=1 see 6;
 # QUAD_STAGE_TIMES=FILE is where the stage times go (default
 # TARGET/test-all-times.tsv).
@@ -37,6 +40,16 @@ set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
+
+# CI (CI=true, a clean clone): the same commit in a persistent checkout whose
+# target directory clean clones share, instead of compiling everything again
+# (scripts/lib/ci-workspace.sh; docs/ci.md).
+if [[ "${CI:-}" == "true" && -z "${CARGO_TARGET_DIR:-}" && "${QUAD_CI_REUSE:-1}" != "0" &&
+  -z "${QUAD_CI_WORKSPACE_ACTIVE:-}" ]]; then
+  # shellcheck source=scripts/lib/ci-workspace.sh
+  source "$repo/scripts/lib/ci-workspace.sh"
+  ci_workspace_exec "$repo" "$@"
+fi
 
 target_dir="${CARGO_TARGET_DIR:-$repo/target}"
 times_file="${QUAD_STAGE_TIMES:-$target_dir/test-all-times.tsv}"

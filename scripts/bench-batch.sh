@@ -10,8 +10,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out/bench-batch}"
 sweep=config/sweeps/paper_monte_carlo.yaml
-cargo build --release -p quadsim
-bin="${CARGO_TARGET_DIR:-target}/release/quadsim"
+# The same release build as every other script (one package selection, so
+# nothing is rebuilt with other features).
+# shellcheck source=scripts/lib/release-build.sh
+source scripts/lib/release-build.sh
+release_build
+bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/quadsim"
 mkdir -p "$out"
 measure() {
     local name="$1" file="$2"

@@ -1,5 +1,5 @@
 # shellcheck shell=bash
-# Sourced (not run) by scripts/test-all.sh and scripts/build-secured.sh.
+# Sourced (not run) by scripts/test-all.sh, scripts/patch-suite.sh and tests/harness/run.sh.
 #
 #   ensure_openssl_dev
 #

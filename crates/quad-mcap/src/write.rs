@@ -1,10 +1,10 @@
 //! Writing a recording.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use quad_sim::record::atomic::{AtomicError, AtomicFile};
 use serde::Serialize;
 
 use quad_msgs::definitions::{ros2msg_schema, DefinitionError};
@@ -55,6 +55,15 @@ pub enum WriteError {
     },
 }
 
+impl From<AtomicError> for WriteError {
+    fn from(e: AtomicError) -> Self {
+        Self::Io {
+            path: e.path,
+            source: e.error,
+        }
+    }
+}
+
 /// A channel of a [`Recorder`] (one topic, one type).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ChannelId(u16);
@@ -77,9 +86,9 @@ struct Channel {
 
 /// A recording being written: `path` is created when it finishes (until then
 /// the messages go to `.NAME.partial` beside it, an MCAP a streaming reader can
-/// already read if the writer dies).
+/// already read if the writer dies or fails: [`AtomicFile::keep_unfinished`]).
 pub struct Recorder {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<BufWriter<AtomicFile>>,
     path: PathBuf,
     partial: PathBuf,
     schemas: BTreeMap<String, u16>,
@@ -94,15 +103,8 @@ impl Recorder {
     /// A directory that does not exist or is not writable: said now, before a
     /// flight is recorded, not at its end.
     pub fn create(path: &Path, library: &str) -> Result<Self, WriteError> {
-        let file_name = path.file_name().ok_or_else(|| WriteError::Io {
-            path: path.to_owned(),
-            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
-        })?;
-        let partial = path.with_file_name(format!(".{}.partial", file_name.to_string_lossy()));
-        let file = File::create(&partial).map_err(|source| WriteError::Io {
-            path: partial.clone(),
-            source,
-        })?;
+        let file = AtomicFile::create(path)?.keep_unfinished();
+        let partial = file.staging_path().to_owned();
         let options = mcap::WriteOptions::new()
             .profile(PROFILE)
             .library(library)
@@ -262,14 +264,7 @@ impl Recorder {
             path: self.partial.clone(),
             source: e.into_error(),
         })?;
-        file.sync_all().map_err(|source| WriteError::Io {
-            path: self.partial.clone(),
-            source,
-        })?;
-        std::fs::rename(&self.partial, &self.path).map_err(|source| WriteError::Io {
-            path: self.path.clone(),
-            source,
-        })?;
+        file.commit()?;
         Ok(RecordingSummary {
             path: self.path,
             messages,

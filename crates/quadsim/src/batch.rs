@@ -32,6 +32,7 @@ use quad_model::rng::Rng;
 use quad_report::boxplot::quantile_sorted;
 use quad_report::plot::controller_color;
 use quad_report::{write_box_plot, BoxGroup, BoxPanel};
+use quad_sim::record::atomic::StagingDir;
 use quad_sim::record::CsvSink;
 use quad_sim::sweep::{stream_seed, Draw, FlightIndex};
 use quad_sim::{load_sweep, simulate, simulate_into, Metrics, RecordOptions, StreamError, Sweep};
@@ -287,7 +288,7 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
         .num_threads(threads)
         .build()
         .context("cannot start the thread pool")?;
-    let staging = Staging::new(out)?;
+    let staging = StagingDir::create(out, "quadsim-batch")?;
     let info = SweepInfo::of(&sweep);
     write_json(&staging.file("sweep.json"), &info)?;
     if keep_series {
@@ -336,9 +337,9 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
         )?;
         names.push("shard.json".to_owned());
     } else {
-        names.extend(summarise(&staging.dir, &info)?);
+        names.extend(summarise(staging.path(), &info)?);
     }
-    staging.commit(&names)?;
+    staging.commit(&names, "sweep.json")?;
     let _ = writeln!(
         std::io::stderr(),
         "quadsim: batch: {} flights in {:.1} s on {} thread{} ({:.1} ms of wall time per flight)",
@@ -557,7 +558,7 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<()> {
     if shards.len() != count {
         return Err(MergeError::Mismatch(format!("{} of {count} slices given", shards.len())).into());
     }
-    let staging = Staging::new(out)?;
+    let staging = StagingDir::create(out, "quadsim-batch")?;
     write_json(&staging.file("sweep.json"), &info)?;
     let runs_path = staging.file("runs.csv");
     let mut runs = BufWriter::new(File::create(&runs_path).map_err(output_error(&runs_path))?);
@@ -579,8 +580,8 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<()> {
     runs.flush().map_err(output_error(&runs_path))?;
     drop(runs);
     let mut names = vec!["sweep.json".to_owned(), "runs.csv".to_owned()];
-    names.extend(summarise(&staging.dir, &info)?);
-    staging.commit(&names)?;
+    names.extend(summarise(staging.path(), &info)?);
+    staging.commit(&names, "sweep.json")?;
     emit(&format!(
         "sweep `{}`: {} flights from {count} slices\nwrote to {}: {}\n",
         info.sweep,
@@ -1078,70 +1079,6 @@ fn report_markdown(info: &SweepInfo, summary: &Summary) -> String {
         md.push('\n');
     }
     md
-}
-
-/// Files written under a temporary name inside the output directory and moved
-/// into place by [`Staging::commit`]; removed if never committed.
-struct Staging {
-    out: PathBuf,
-    dir: PathBuf,
-    committed: bool,
-}
-
-impl Staging {
-    fn new(out: &Path) -> Result<Self> {
-        if out.exists() && !out.is_dir() {
-            return Err(BatchOutputError {
-                path: out.to_owned(),
-                error: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
-            }
-            .into());
-        }
-        std::fs::create_dir_all(out).map_err(output_error(out))?;
-        let dir = out.join(format!(".quadsim-batch-{}.partial", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir(&dir).map_err(output_error(&dir))?;
-        Ok(Self {
-            out: out.to_owned(),
-            dir,
-            committed: false,
-        })
-    }
-
-    fn file(&self, name: &str) -> PathBuf {
-        self.dir.join(name)
-    }
-
-    /// Moves `names` into the output directory, the earlier run's sweep.json
-    /// first removed so that no sweep.json vouches for a mix of two runs, the
-    /// new one moved last.
-    fn commit(mut self, names: &[String]) -> Result<()> {
-        let stale = self.out.join("sweep.json");
-        match std::fs::remove_file(&stale) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(output_error(&stale)(e).into()),
-            _ => {}
-        }
-        let mut ordered: Vec<&String> = names.iter().filter(|n| *n != "sweep.json").collect();
-        ordered.extend(names.iter().filter(|n| *n == "sweep.json"));
-        for name in ordered {
-            let to = self.out.join(name);
-            if to.is_dir() {
-                let _ = std::fs::remove_dir_all(&to);
-            }
-            std::fs::rename(self.dir.join(name), &to).map_err(output_error(&to))?;
-        }
-        self.committed = true;
-        let _ = std::fs::remove_dir_all(&self.dir);
-        Ok(())
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_dir_all(&self.dir);
-        }
-    }
 }
 
 #[cfg(test)]

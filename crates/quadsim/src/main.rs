@@ -30,6 +30,7 @@ use clap::{Args, Parser, Subcommand};
 use quad_control::{ControllerKind, TrajectoryParams};
 use quad_model::{ParamError, WindParams};
 use quad_report::{markdown_table, metrics_file, summary_table, write_figures, Disturbance, FlightRecord, ReportError};
+use quad_sim::record::atomic::{AtomicError, StagingDir};
 use quad_sim::record::{self, BoundedSeries, CsvSink, ReadError, WriteError};
 use quad_sim::{load_scenario, simulate_into, ConfigError, Metrics, RecordOptions, Scenario, SimError, StreamError};
 
@@ -335,6 +336,7 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         EXIT_FLIGHTS
     } else if chain().any(|e| {
         e.is::<OutputError>()
+            || e.is::<AtomicError>()
             || e.is::<quad_mcap::WriteError>()
             || e.is::<WriteError>()
             || e.is::<ReportError>()
@@ -666,7 +668,7 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
             );
         }
     }
-    let staging = Staging::new(&output.out)?;
+    let staging = StagingDir::create(&output.out, "quadsim")?;
     let mut runs: Vec<(ControllerKind, Metrics, BoundedSeries, f64)> = Vec::with_capacity(kinds.len());
     for &kind in kinds {
         let mut csv = if output.no_csv {
@@ -716,78 +718,6 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
         kinds.iter().map(|k| format!("{k}.csv")).collect()
     };
     write_report(staging, &scenario, &flights, csv_files, !output.no_plots)
-}
-
-/// Files written under a temporary name inside the output directory, moved into
-/// place by [`Staging::commit`]; removed again if the report is never committed.
-#[derive(Debug)]
-struct Staging {
-    out: PathBuf,
-    dir: PathBuf,
-    committed: bool,
-}
-
-impl Staging {
-    /// A fresh staging directory in `out` (on the same file system, so that the
-    /// files move into place by renaming).
-    fn new(out: &Path) -> Result<Self> {
-        let dir = out.join(format!(".quadsim-{}.partial", std::process::id()));
-        // A leftover of a killed run with our process id: not ours to keep.
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir(&dir)
-            .map_err(|error| OutputError {
-                path: dir.clone(),
-                error,
-            })
-            .context("cannot create the staging directory in the output directory")?;
-        Ok(Self {
-            out: out.to_owned(),
-            dir,
-            committed: false,
-        })
-    }
-
-    /// Where the file `name` is written before it is committed.
-    fn file(&self, name: &str) -> PathBuf {
-        self.dir.join(name)
-    }
-
-    /// Moves `names` (in `dir`) into the output directory in this order. The
-    /// earlier run's metrics.json goes first, so that while the files move, and
-    /// if a move fails, no metrics.json vouches for a mix of two runs; the new
-    /// one should be the last name.
-    fn commit(mut self, names: &[String]) -> Result<Vec<PathBuf>> {
-        let stale = self.out.join("metrics.json");
-        match std::fs::remove_file(&stale) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(OutputError { path: stale, error: e }).context("cannot replace the earlier metrics.json");
-            }
-            _ => {}
-        }
-        let mut moved = Vec::with_capacity(names.len());
-        for name in names {
-            let to = self.out.join(name);
-            std::fs::rename(self.dir.join(name), &to)
-                .map_err(|error| OutputError {
-                    path: to.clone(),
-                    error,
-                })
-                .context("cannot move a finished file into the output directory")?;
-            moved.push(to);
-        }
-        self.committed = true;
-        let _ = std::fs::remove_dir_all(&self.dir);
-        Ok(moved)
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            // Whatever was written is incomplete: none of it stays.
-            let _ = std::fs::remove_dir_all(&self.dir);
-        }
-    }
 }
 
 /// Reads the flights recorded under `flights_dir`, one directory per controller,
@@ -845,14 +775,20 @@ fn report(args: &ScenarioArgs, flights_dir: &Path, out: &Path, kinds: &[Controll
             wall_time_s: entry.wall_time_s,
         })
         .collect();
-    write_report(Staging::new(out)?, &scenario, &flights, Vec::new(), !no_plots)
+    write_report(
+        StagingDir::create(out, "quadsim")?,
+        &scenario,
+        &flights,
+        Vec::new(),
+        !no_plots,
+    )
 }
 
 /// Writes metrics.json, metrics.md and, if asked, the figures of `flights` into
 /// `staging` (beside the CSV files `csv_files` already there), commits them all
 /// (metrics.json last), then prints the summary table and what was written.
 fn write_report(
-    staging: Staging,
+    staging: StagingDir,
     scenario: &Scenario,
     flights: &[FlightRecord],
     csv_files: Vec<String>,
@@ -860,7 +796,7 @@ fn write_report(
 ) -> Result<()> {
     let mut names = csv_files;
     if plots {
-        for path in write_figures(&staging.dir, scenario, flights)? {
+        for path in write_figures(staging.path(), scenario, flights)? {
             names.push(file_name(&path));
         }
     }
@@ -872,8 +808,8 @@ fn write_report(
     names.push("metrics.md".to_owned());
     record::write_metrics(&staging.file("metrics.json"), &metrics_file(&scenario.name, flights))?;
     names.push("metrics.json".to_owned());
-    let out = staging.out.clone();
-    let written = staging.commit(&names)?;
+    let out = staging.out().to_owned();
+    let written = staging.commit(&names, "metrics.json")?;
     // Listed as a user reads them: metrics.json, metrics.md, then the series and
     // the figures (committed in the opposite order).
     let mut listed: Vec<String> = written.iter().rev().take(2).map(|p| file_name(p)).collect();

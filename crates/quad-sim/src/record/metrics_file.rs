@@ -103,11 +103,13 @@ impl MetricsFile {
     }
 }
 
-/// Writes `file` as `metrics.json` at `path`.
+/// Writes `file` as `metrics.json` at `path`, whole or not at all
+/// ([`write_atomically`](super::atomic::write_atomically)): a `metrics.json`
+/// vouches for its flight, so none is ever half written.
 pub fn write_metrics(path: &Path, file: &MetricsFile) -> Result<(), WriteError> {
-    std::fs::write(path, file.to_json()).map_err(|error| WriteError {
-        path: Some(path.to_owned()),
-        error,
+    super::atomic::write_atomically(path, file.to_json().as_bytes()).map_err(|e| WriteError {
+        path: Some(e.path),
+        error: e.error,
     })
 }
 

@@ -8,7 +8,10 @@
 //! shortest round-trip form, so a value read back is the value written, bit for
 //! bit (a NaN reads back as the canonical NaN). `metrics.json` writes non-finite
 //! numbers as `null`, which reads back as NaN (or `None` for the optional figures).
+//!
+//! Every file is put in place whole or not at all ([`atomic`]).
 
+pub mod atomic;
 mod metrics_file;
 mod samples;
 

@@ -12,6 +12,7 @@
 
 pub mod controller;
 pub mod plant;
+pub mod report;
 
 use std::time::{Duration, Instant};
 

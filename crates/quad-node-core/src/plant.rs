@@ -41,8 +41,10 @@ use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
 
 use crate::{bounded, notice, Notice, Throttle};
 
-/// How the plant paces itself.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the plant paces itself (in the report: `lockstep`, `realtime`, the
+/// values of the `timing_mode` parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Timing {
     /// One step per answered odometry; deterministic.
     LockStep,
@@ -223,7 +225,7 @@ impl Latency {
 }
 
 /// Odometry-to-command latency figures, microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LatencyFigures {
     /// Answers measured.
     pub answers: u64,
@@ -235,10 +237,12 @@ pub struct LatencyFigures {
     pub max_us: u64,
 }
 
-/// What a flight leaves behind.
-#[derive(Debug, Clone, PartialEq)]
+/// What a flight leaves behind (in the flight report, [`crate::report`], as
+/// these keys).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlightSummary {
-    /// The tracking figures.
+    /// The tracking figures (metrics.json's, without `wall_time_s`).
+    #[serde(deserialize_with = "crate::report::metrics_with_nulls")]
     pub metrics: Metrics,
     /// Steps flown.
     pub steps: usize,
@@ -277,6 +281,7 @@ pub struct FlightSummary {
     /// (the loop's own; later failsafe episodes included).
     pub latency_after_startup: Option<LatencyFigures>,
     /// The state at the end.
+    #[serde(with = "crate::report::final_state")]
     pub final_state: VehicleState,
 }
 

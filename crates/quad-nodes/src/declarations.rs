@@ -119,7 +119,15 @@ pub fn plant(scenario_path: &str, scenario: &Scenario) -> ParameterSet {
         Text(String::new()),
         Mutability::StartUp,
         Constraint::Any,
-        "write metrics.json, the CSV time series and plant.json here (plots: quadsim report; empty: none)",
+        "write metrics.json, the CSV time series and report.json here (plots: quadsim report; empty: none)",
+    )
+    .declare(
+        "report_file",
+        Text(String::new()),
+        Mutability::StartUp,
+        Constraint::Any,
+        "write the flight report (JSON, docs/nodes.md) to this file at the end of the flight, before lingering \
+         (written whole: a temporary file renamed; empty: none)",
     )
     .declare(
         "run_label",

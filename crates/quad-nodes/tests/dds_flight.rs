@@ -58,9 +58,19 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
         ],
     );
     let out_arg = format!("output_dir:={}", out.display());
+    let report_file = out.join("flight-report.json");
+    let report_arg = format!("report_file:={}", report_file.display());
     nodes.spawn(
         PLANT,
-        &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
+        &[
+            "--ros-args",
+            "-p",
+            &out_arg,
+            "-p",
+            &format!("run_label:={kind}"),
+            "-p",
+            &report_arg,
+        ],
     );
     let (stdout, plant_log) = nodes.wait_for(PLANT, Duration::from_secs(600));
     assert!(stdout.contains("steps without a received reference 0"), "{stdout}");
@@ -96,6 +106,11 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() {
     }
     assert_eq!(figures["steps"].as_u64(), Some(60_000));
     assert_eq!(figures["diverged"].as_bool(), Some(false));
+    // The flight report says what stdout says, in both places it is written.
+    let report_text = std::fs::read_to_string(&report_file).expect("the plant wrote report_file");
+    let report: serde_json::Value = serde_json::from_str(&report_text).expect("the report is JSON");
+    assert_eq!(report["metrics"], figures, "{report_text}");
+    assert_eq!(std::fs::read_to_string(out.join("report.json")).ok(), Some(report_text));
 
     let flown = read_csv(&out.join(format!("{kind}.csv")));
     assert_eq!(flown.len(), in_process.samples.len(), "one CSV row per step");

@@ -16,9 +16,10 @@ use futures::StreamExt;
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
+use quad_node_core::report::{Delivery, FlightReport, RunFigures};
 use quad_node_core::Notice;
 use quad_nodes::frames::{self, MarkerOutlet, PathOutlet, TfOutlet};
-use quad_nodes::output::FlightOutput;
+use quad_nodes::output::{write_atomically, FlightOutput};
 use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
@@ -40,6 +41,7 @@ struct NodeConfig {
     republish_period: Duration,
     clock_every_steps: usize,
     output_dir: Option<std::path::PathBuf>,
+    report_file: Option<std::path::PathBuf>,
     run_label: ControllerKind,
     linger_s: f64,
     publish_clock: bool,
@@ -120,6 +122,9 @@ async fn run() -> anyhow::Result<Flight> {
         republish_period: Duration::from_secs_f64(parameters.f64("republish_period_s")?),
         clock_every_steps: usize::try_from(parameters.i64("clock_every_steps")?)?,
         output_dir: Some(parameters.string("output_dir")?)
+            .filter(|s| !s.is_empty())
+            .map(Into::into),
+        report_file: Some(parameters.string("report_file")?)
             .filter(|s| !s.is_empty())
             .map(Into::into),
         run_label: parameters.string("run_label")?.parse()?,
@@ -250,7 +255,16 @@ async fn run() -> anyhow::Result<Flight> {
         Some(o) => o.write(&tail),
         None => Ok(()),
     }
-    .and_then(|()| report(&core, &flown, &summary, output, &outlets));
+    .and_then(|()| {
+        report(
+            &core,
+            &flown,
+            &summary,
+            output,
+            &outlets,
+            node_config.report_file.as_deref(),
+        )
+    });
     if reported.is_ok() && !flown.interrupted && node_config.linger_s > 0.0 {
         // A reliable reader that fell behind (a Python recorder on a busy
         // machine) may not have the tail of the flight yet, and dropping the
@@ -644,6 +658,7 @@ fn report(
     summary: &FlightSummary,
     output: Option<FlightOutput>,
     outlets: &Outlets,
+    report_file: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     println!(
         "plant: {} of {} steps in {:.2} s of wall time ({:.0} steps/s){}",
@@ -690,45 +705,44 @@ fn report(
             summary.periods
         );
     }
-    let (clock_dropped, clock_replacements) = outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
+    let (dropped_clock, clock_writer_replacements) =
+        outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
+    let delivery = Delivery {
+        dropped_odometry: outlets.odom.dropped,
+        odometry_writer_replacements: outlets.odom.replacements,
+        dropped_clock,
+        clock_writer_replacements,
+        dropped_tf: outlets.tf.as_ref().map_or(0, TfOutlet::dropped),
+    };
     println!(
         "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
          /clock writer replacements {}, dropped /tf samples {}",
-        outlets.odom.dropped,
-        outlets.odom.replacements,
-        clock_dropped,
-        clock_replacements,
-        outlets.tf.as_ref().map_or(0, TfOutlet::dropped)
+        delivery.dropped_odometry,
+        delivery.odometry_writer_replacements,
+        delivery.dropped_clock,
+        delivery.clock_writer_replacements,
+        delivery.dropped_tf
     );
     println!("plant: tracking figures: {}", serde_json::to_string(&summary.metrics)?);
+    let report = FlightReport::new(
+        &core.scenario().name,
+        core.timing(),
+        summary.clone(),
+        RunFigures {
+            interrupted: run.interrupted,
+            wall_time_s: run.wall_time_s,
+            flight_wall_time_s: run.flight_wall_time_s,
+        },
+        delivery,
+    );
     if let Some(output) = output {
-        // The plant's own counters, beside the figures (metrics.json has the
-        // format every flight of the project shares).
-        let counters = serde_json::json!({
-            "steps": summary.steps,
-            "planned_steps": summary.planned_steps,
-            "interrupted": run.interrupted,
-            "rejected_commands": summary.rejected_commands,
-            "failsafe_steps": summary.failsafe_steps,
-            "stale_command_steps": summary.stale_command_steps,
-            "duplicate_commands": summary.duplicate_commands,
-            "steps_without_reference": summary.steps_without_reference,
-            "missed_periods": summary.missed_periods,
-            "periods": summary.periods,
-            "periods_late_over_100us": summary.late_periods,
-            "wall_time_s": run.wall_time_s,
-            "latency_us": summary.latency,
-            "startup_end_s": summary.startup_end_s,
-            "latency_after_startup_us": summary.latency_after_startup,
-            "delivery": {
-                "dropped_odometry": outlets.odom.dropped,
-                "odometry_writer_replacements": outlets.odom.replacements,
-                "dropped_clock": clock_dropped,
-                "clock_writer_replacements": clock_replacements,
-            },
-        });
-        let dir = output.finish(&core.scenario().name, &summary.metrics, run.wall_time_s, &counters)?;
+        let dir = output.finish(&report)?;
         println!("plant: wrote {}", dir.display());
+    }
+    // Last: a reader that sees the report file finds the output directory whole.
+    if let Some(path) = report_file {
+        write_atomically(path, &report.to_json())?;
+        println!("plant: wrote the flight report {}", path.display());
     }
     Ok(())
 }

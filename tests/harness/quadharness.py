@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import threading
@@ -130,11 +129,14 @@ class NodeProcess:
     """One node binary in its own process group (its own session), with stdout
     and stderr captured to files in the test's log directory."""
 
-    def __init__(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path):
+    def __init__(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path,
+                 report_path: Path | None = None):
         self.name = name
         self.argv = argv
         self.out_path = log_dir / f"{name}.out.log"
         self.err_path = log_dir / f"{name}.err.log"
+        #: Where a plant writes its flight report (its `report_file`), None for the other nodes.
+        self.report_path = report_path
         with open(self.out_path, "wb") as out, open(self.err_path, "wb") as err:
             out.write(("$ " + " ".join(argv) + "\n").encode())
             out.flush()
@@ -192,6 +194,20 @@ class NodeProcess:
     def stdout(self) -> str:
         return self.out_path.read_text(errors="replace")
 
+    def has_report(self) -> bool:
+        """Whether the plant has written its flight report (at the end of its
+        flight, before it keeps its writers for `linger_s` or exits)."""
+        return self.report_path is not None and self.report_path.is_file()
+
+    def report(self, timeout: float = 30.0) -> "PlantReport":
+        """The plant's flight report: waits for the file to appear, for up to
+        `timeout` s, or until the plant has exited without writing it."""
+        assert self.report_path is not None, f"{self.name} writes no flight report"
+        wait_until(lambda: self.has_report() or not self.running(), timeout, f"the flight report of {self.name}",
+                   context=self.tail)
+        assert self.has_report(), f"{self.name} wrote no flight report to {self.report_path}\n{self.tail()}"
+        return PlantReport.from_json(json.loads(self.report_path.read_text()))
+
     def stderr(self) -> str:
         return self.err_path.read_text(errors="replace")
 
@@ -246,7 +262,8 @@ class Launcher:
               netns: str | None = None) -> NodeProcess:
         """`binary` (plant, controller, reference) with `--ros-args ros_args...`;
         in the network namespace `netns` when given (`ip netns exec`, which
-        execs the binary: the process is the node itself)."""
+        execs the binary: the process is the node itself). A plant writes its
+        flight report into the log directory (`NodeProcess.report`)."""
         path = self.bin_dir / binary
         assert path.is_file(), f"{path} not built (tests/harness/run.sh builds it)"
         label = label or binary
@@ -256,10 +273,14 @@ class Launcher:
         argv = [str(path)] + (["--ros-args", *ros_args] if ros_args else [])
         if netns is not None:
             argv = ["ip", "netns", "exec", netns] + argv
+        report_path = None
+        if binary == "plant":
+            report_path = self.log_dir / f"{name}.report.json"
+            argv += ([] if ros_args else ["--ros-args"]) + ["-p", f"report_file:={report_path}"]
         created = _participant_created.get(self.domain_id)
         if created is not None:
             time.sleep(max(0.0, created + PARTICIPANT_SETTLE_S - time.monotonic()))
-        process = NodeProcess(name, argv, self.env(), self.log_dir)
+        process = NodeProcess(name, argv, self.env(), self.log_dir, report_path)
         self.processes.append(process)
         return process
 
@@ -558,10 +579,6 @@ class ParameterClient:
 # --------------------------------------------------------------------------------
 
 
-PLANT_STEPS_RE = re.compile(r"^plant: (\d+) of (\d+) steps in ([0-9.]+) s of wall time")
-PLANT_FIGURES_RE = re.compile(r"^plant: tracking figures: (\{.*\})$", re.M)
-#: Printed after the report, while the plant keeps its writers (`linger_s`).
-PLANT_LINGERING = "plant: flight over; keeping the writers"
 #: The `linger_s` of the harness's lock-step plants: until Flight.finish has the
 #: last odometry and stops the plant (a cap, not a wait).
 PLANT_LINGER_S = 300.0
@@ -569,27 +586,32 @@ PLANT_LINGER_S = 300.0
 
 @dataclass
 class PlantReport:
+    """The plant's flight report (the JSON of its `report_file`:
+    quad_node_core's flight report, documented in docs/nodes.md)."""
+
     steps: int
     planned_steps: int
     wall_time_s: float
     interrupted: bool
+    #: The tracking figures (metrics.json's, for this flight).
     figures: dict
-    text: str
+    #: The whole report, every counter by its name.
+    fields: dict
 
+    @classmethod
+    def from_json(cls, report: dict) -> "PlantReport":
+        return cls(report["steps"], report["planned_steps"], report["wall_time_s"], report["interrupted"],
+                   report["metrics"], report)
 
-def parse_plant_report(stdout: str) -> PlantReport:
-    steps = planned = None
-    wall = math.nan
-    interrupted = False
-    for line in stdout.splitlines():
-        m = PLANT_STEPS_RE.match(line)
-        if m:
-            steps, planned, wall = int(m.group(1)), int(m.group(2)), float(m.group(3))
-            interrupted = "interrupted" in line
-    m = PLANT_FIGURES_RE.search(stdout)
-    assert steps is not None and m, f"the plant printed no report:\n{stdout[-2000:]}"
-    return PlantReport(steps, planned, wall, interrupted, json.loads(m.group(1)),
-                       "\n".join(line for line in stdout.splitlines() if line.startswith("plant:")))
+    def __getitem__(self, name: str):
+        """A counter or figure of the report by its name (`report["failsafe_steps"]`)."""
+        return self.fields[name]
+
+    @property
+    def text(self) -> str:
+        """The report, for an assertion's message: a line of what was flown, then all of it."""
+        return (f"plant: {self.steps} of {self.planned_steps} steps in {self.wall_time_s:.2f} s of wall time"
+                f"{', interrupted' if self.interrupted else ''}\n{json.dumps(self.fields, indent=1, sort_keys=True)}")
 
 
 @dataclass
@@ -641,8 +663,7 @@ class Flight:
         if os.environ.get("QUAD_HARNESS_PROGRESS"):
             # Once a second: messages received in Python, and the newest odometry stamp.
             deadline = time.monotonic() + timeout
-            while self.plant.running() and PLANT_LINGERING not in self.plant.stdout() \
-                    and time.monotonic() < deadline:
+            while self.plant.running() and not self.plant.has_report() and time.monotonic() < deadline:
                 try:
                     self.plant.popen.wait(1.0)
                 except subprocess.TimeoutExpired:
@@ -651,10 +672,10 @@ class Flight:
         # The report comes when the flight is over; the plant then keeps its
         # writers (linger_s) so the tail of the flight still reaches Python however
         # far behind the executor is, and is stopped here once Python has it.
-        wait_while_progressing(lambda: PLANT_LINGERING in self.plant.stdout() or not self.plant.running(),
+        wait_while_progressing(lambda: self.plant.has_report() or not self.plant.running(),
                                self.odom.latest_stamp_ns, stall, "the plant's report", limit=timeout, poll=0.05,
                                context=self.launcher.tails)
-        self.report = parse_plant_report(self.plant.stdout())
+        self.report = self.plant.report()
         last_ns = self.report.steps * STEP_NS
         # The last odometry is the state after the last step. Everything before it
         # was delivered first (reliable, in order), so this waits for the tail.
@@ -689,7 +710,7 @@ class Flight:
         log = self.controller.stderr()
         assert REFERENCE_FALLBACK not in log, \
             "the controller flew a step without its stamped reference:\n" + self.controller.tail()
-        assert steps_without_reference(self.report) == 0, self.report.text
+        assert self.report["steps_without_reference"] == 0, self.report.text
 
 
 #: The controller flags of a deterministic lock-step flight: the reference of each
@@ -711,16 +732,6 @@ REFERENCE_FALLBACK = "no reference for t ="
 #: The streams a waiting lock-step plant re-sends with its first odometry, every
 #: 0.2 s at most, until a command answers it (resolved names, root namespace).
 RESENT_WHILE_WAITING = frozenset({"/odom", "/tf", "/clock"})
-PLANT_COUNTERS_RE = re.compile(r"steps without a received reference (\d+)")
-
-
-def steps_without_reference(report: PlantReport) -> int:
-    """The plant's count of flown steps it had no reference for (left out of its figures)."""
-    m = PLANT_COUNTERS_RE.search(report.text)
-    assert m, f"the plant did not count the steps without a reference:\n{report.text}"
-    return int(m.group(1))
-
-
 def start_lockstep_flight(ros: RosSide, launcher: Launcher, *, plant_args: Iterable[str] = (),
                           controller_args: Iterable[str] | None = (), reference_args: Iterable[str] = (),
                           status: bool = True, timeout: float = 30.0, also: Iterable["Recorder"] = (),

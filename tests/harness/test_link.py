@@ -18,7 +18,6 @@ Needs root for the namespaces (the CI machines and the harness container run as
 root); elsewhere the tests are skipped and say why.
 """
 
-import re
 
 import pytest
 
@@ -38,12 +37,6 @@ AVAILABLE, WHY_NOT = link_relay.available()
 pytestmark = pytest.mark.skipif(not AVAILABLE, reason=f"no relayed link here: {WHY_NOT}")
 
 
-def counter(report: qh.PlantReport, label: str) -> int:
-    m = re.search(rf"{re.escape(label)} (\d+)", report.text)
-    assert m, f"no '{label}' in the report:\n{report.text}"
-    return int(m.group(1))
-
-
 def fly_across(launcher, link: link_relay.Link, *plant_args: str) -> qh.PlantReport:
     """A real-time flight of FLIGHT_S with the plant on side A and the
     controller and the reference node on side B; the plant's report."""
@@ -53,7 +46,7 @@ def fly_across(launcher, link: link_relay.Link, *plant_args: str) -> qh.PlantRep
                            *plant_args, netns=link.side_a)
     status = plant.wait(FLIGHT_S + 60)
     assert status == 0, f"plant exit status {status}\n{plant.tail()}"
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     print(f"\n{link.counts()}\n{report.text}")
     assert report.steps == STEPS, report.text
     return report
@@ -63,14 +56,14 @@ def test_commands_older_than_max_command_age_are_not_flown_the_plant_holds_the_v
     with link_relay.Link(delay_s=0.015) as link:  # a 30 ms round trip
         report = fly_across(launcher, link)
     # Held by the plant, not flown on the controller's commands, nearly throughout,
-    failsafe = counter(report, "failsafe steps")
+    failsafe = report["failsafe_steps"]
     assert failsafe >= 0.9 * STEPS, f"only {failsafe} of {STEPS} steps held by the plant"
     # and mostly because the commands came too old. Not all of them: on a loaded
     # machine the controller, too, can go 0.5 s without odometry; its own failsafe
     # commands answer no odometry, and the steps the plant holds meanwhile are not
     # counted as stale (CI 2026-12-21, the plant at 655 steps/s, the controller's
     # failsafe on: 11,966 steps held, 10,012 of them on stale commands).
-    stale = counter(report, "stale-command steps")
+    stale = report["stale_command_steps"]
     assert stale >= 0.5 * STEPS, f"only {stale} of {STEPS} steps held on stale commands"
     figures = report.figures
     assert figures["diverged"] is False
@@ -86,7 +79,7 @@ def test_a_round_trip_inside_the_margin_flies_the_reference(launcher):
     with link_relay.Link(delay_s=0.004) as link:
         report = fly_across(launcher, link)
         frames = link.forwarded
-    stale = counter(report, "stale-command steps")
+    stale = report["stale_command_steps"]
     assert stale <= 0.03 * STEPS, f"{stale} stale-command steps inside the margin"
     figures = report.figures
     # In-process, backstepping's RMSE before the wind is 0.0111 m; measured
@@ -108,7 +101,7 @@ def test_a_start_under_ten_percent_loss_is_held_then_flown(launcher):
     # 1.1 s in the repair of the command stream, the plant holding meanwhile.)
     assert figures["max_tilt_rad"] < 0.8, figures
     # Flown by the controller for most of the flight, not held throughout.
-    failsafe = counter(report, "failsafe steps")
+    failsafe = report["failsafe_steps"]
     assert failsafe <= 0.5 * STEPS, f"{failsafe} of {STEPS} steps on the plant's own hold"
     # Measured 2026-12-20: RMSE 0.08 to 0.20 m (0.011 m without loss): each lost
     # command stalls the reliable, ordered command stream until it is repaired,

@@ -7,8 +7,6 @@ design (simulated time then falls behind wall time), and this process's
 reception times lag on a loaded 2-core machine. How fast and how regular the
 loop is (the sim/wall rate, printed here) belongs to the benchmarks."""
 
-import re
-
 import numpy as np
 
 import quadharness as qh
@@ -16,8 +14,6 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
 DURATION_S = 6.0
-PERIODS_RE = re.compile(r"^plant: periods late by more than \d+ us: (\d+) of (\d+)$", re.M)
-MISSED_RE = re.compile(r"; missed periods (\d+)$", re.M)
 
 
 def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
@@ -32,7 +28,7 @@ def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
     ros.wait_for_endpoints("reference", "/", {"sub": {"/clock": "rosgraph_msgs/msg/Clock"}})
     plant = launcher.start("plant", "-p", "timing_mode:=realtime", "-p", f"duration_s:={DURATION_S}")
     assert plant.wait(DURATION_S + 30) == 0, plant.tail()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps, report.text
     qh.wait_while_progressing(lambda: odom.latest_stamp_ns() >= report.steps * qh.STEP_NS, odom.count, 10.0,
                               "the last odometry")
@@ -54,17 +50,17 @@ def test_realtime_mode_runs_simulated_time_at_wall_rate(ros, launcher):
     print(f"\n{len(msgs)} odometry messages over {sim_s:.3f} s simulated, {wall_s:.3f} s wall here: rate "
           f"{rate:.4f}; 1 s windows {np.round(windows, 3).tolist()}")
     # The plant's own accounting of its clock's periods.
-    late, periods = (int(g) for g in PERIODS_RE.search(plant.stdout()).groups())
-    missed = int(MISSED_RE.search(plant.stdout()).group(1))
+    late, periods, missed = report["late_periods"], report["periods"], report["missed_periods"]
     print(f"plant: {report.steps} steps, {periods} periods ({missed} missed, {late} late) in "
           f"{report.wall_time_s:.3f} s of wall time")
     # Stretch: one step per take of the clock, the periods passed meanwhile
     # counted as missed: every period is a step or a missed one, none lost.
     assert report.steps + missed == periods, report.text
     # Periods pass only as wall time does: the plant never ran ahead of it
-    # (a clock firing early, or a loop not waiting for it, would). The wall
-    # time is printed to 10 ms: half of that is the rounding.
-    assert periods * qh.DT_S <= report.wall_time_s + 0.005, report.text
+    # (a clock firing early, or a loop not waiting for it, would). The report's
+    # wall time is unrounded and starts before the plant's clock does; 1e-9 s is
+    # for the product's floating point.
+    assert periods * qh.DT_S <= report.wall_time_s + 1e-9, report.text
     # And the odometry carries the steps flown: the last stamp is the last step.
     assert stamps[-1] == report.steps * qh.STEP_NS
     # /clock carries the same time.

@@ -238,7 +238,7 @@ def test_stopping_the_odometry_triggers_the_failsafe_within_its_timeout(ros, lau
     qh.wait_until(lambda: any(not m.failsafe_active and rx > restarted_rx for m, rx in flight.status.messages()),
                   20.0, "status without failsafe after the odometry returned", context=launcher.tails)
     assert plant.wait(60) == 0, plant.tail()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps and not report.figures["diverged"], report.text
     assert "odometry is back" in flight.controller.stderr()
     # The new flight is flown to its end, with every reference in time (the

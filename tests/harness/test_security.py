@@ -83,15 +83,15 @@ def test_security_an_unsecured_rclpy_node_neither_sees_the_secured_flight_nor_co
         sent = 0
         steps = int(round(FLIGHT_S / qh.DT_S))
         deadline = time.monotonic() + 180.0
-        while plant.running() and qh.PLANT_LINGERING not in plant.stdout() and time.monotonic() < deadline:
+        while plant.running() and not plant.has_report() and time.monotonic() < deadline:
             k = sent % (steps + 1)
             command.header.stamp.sec, command.header.stamp.nanosec = divmod(k * qh.STEP_NS, 1_000_000_000)
             rogue.publish(command)
             sent += 1
             time.sleep(0.001)
-        assert qh.PLANT_LINGERING in plant.stdout() or not plant.running(), \
+        assert plant.has_report() or not plant.running(), \
             f"the secured flight did not end in 180 s\n{launcher.tails()}"
-        report = qh.parse_plant_report(plant.stdout())
+        report = plant.report()
         graph = ros.node.get_topic_names_and_types()
     finally:
         launcher.stop_all()
@@ -188,7 +188,7 @@ def fly_and_capture(launcher: qh.Launcher, *enclaves: str) -> tuple[qh.PlantRepo
     finally:
         payloads = capture.stop()
         launcher.stop_all()
-    return qh.parse_plant_report(plant.stdout()), payloads
+    return plant.report(), payloads
 
 
 #: Where discovery metadata still travels in the clear with DDS Security on, by

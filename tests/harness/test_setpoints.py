@@ -10,7 +10,6 @@ Both fly to the set-point and hold it; the lock-step plant flies every step.
 """
 
 import math
-import re
 import threading
 
 from geometry_msgs.msg import PoseStamped
@@ -23,12 +22,6 @@ import quadharness as qh
 TARGET = (1.0, 1.0, 2.0)
 #: Where the vehicle must end, m from the set-point (it starts about 1.7 m away).
 ARRIVED_M = 0.15
-
-
-def failsafe_steps(report: qh.PlantReport) -> int:
-    m = re.search(r"failsafe steps (\d+)", report.text)
-    assert m, report.text
-    return int(m.group(1))
 
 
 def distance_to_target(odom: Odometry) -> float:
@@ -78,18 +71,18 @@ def test_a_reference_publisher_at_50_hz_flies_the_realtime_vehicle(ros, launcher
                            "-p", "record_reference:=false", "-p", "max_command_age_s:=0.5",
                            "-p", "command_timeout_s:=0.5")
     assert plant.wait(duration_s + 30) == 0, plant.tail()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps, report.text
     qh.wait_while_progressing(lambda: odom.latest_stamp_ns() >= (report.steps - 1) * qh.STEP_NS, odom.count, 10.0,
                               "the last odometry")
     last, _ = odom.messages()[-1]
-    print(f"\nsent {sender.sent} references; failsafe steps {failsafe_steps(report)} of {report.steps}; "
+    print(f"\nsent {sender.sent} references; failsafe steps {report['failsafe_steps']} of {report.steps}; "
           f"ended {distance_to_target(last):.3f} m from the set-point")
     assert distance_to_target(last) < ARRIVED_M, last.pose.pose.position
     # The controller answered: the plant's own failsafe covered the start (until
     # discovery matched the new plant with the controller, 0.1 to 2 s) and no
     # more than that.
-    assert failsafe_steps(report) < 0.25 * report.steps, report.text
+    assert report["failsafe_steps"] < 0.25 * report.steps, report.text
 
 
 def test_a_pose_setpoint_flies_the_lockstep_vehicle_every_step(ros, launcher):
@@ -117,7 +110,7 @@ def test_a_pose_setpoint_flies_the_lockstep_vehicle_every_step(ros, launcher):
     launcher.start("controller")
     assert plant.wait(duration_s * 20 + 30) == 0, plant.tail()
     timer.cancel()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps, report.text
     qh.wait_while_progressing(lambda: odom.latest_stamp_ns() >= (report.steps - 1) * qh.STEP_NS, odom.count, 10.0,
                               "the last odometry")

@@ -153,7 +153,7 @@ def test_namespace_and_node_name_remaps_move_the_whole_vehicle(ros, launcher, te
     assert params.get("controller_type") == {"controller_type": "pid"}
 
     assert plant.wait(60) == 0, plant.tail()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps == 1000, report.text
     qh.wait_while_progressing(lambda: odom.latest_stamp_ns() == 1000 * qh.STEP_NS, odom.count, 10.0,
                               "the last /uav1/odom")
@@ -185,7 +185,7 @@ def test_topic_remaps_put_the_vehicle_on_the_users_topic_names(ros, launcher):
     })
     assert "/odom" not in endpoints["sub"] and "/command" not in endpoints["pub"], endpoints
     assert plant.wait(60) == 0, plant.tail()
-    report = qh.parse_plant_report(plant.stdout())
+    report = plant.report()
     assert report.steps == report.planned_steps == 1000, report.text
     qh.wait_while_progressing(lambda: state.latest_stamp_ns() == 1000 * qh.STEP_NS, state.count, 10.0,
                               "the last /vehicle/state")

@@ -6,35 +6,36 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail};
 
+use quad_launch::report::{FlightReport, LatencyFigures};
+
 use crate::median;
 use crate::nodes::{proc_usage, NodeSet};
-
-pub fn field_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
-    text.split(key).nth(1).map(|rest| {
-        rest.split(|c: char| c.is_whitespace() || c == ',' || c == ';')
-            .find(|s| !s.is_empty())
-            .unwrap_or("")
-    })
-}
 
 /// The lock-step flight: closed-loop steps per second (the plant's own figure,
 /// from its first applied command to its last step: discovery and the end-of-flight
 /// drain are left out). `plant_params` are extra `-p` assignments for the plant.
 pub fn lockstep(duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<f64> {
-    let out = lockstep_report(&NodeSet::plain()?, duration_s, domain, plant_params)?;
-    closed_loop_rate(&out)
+    let report = lockstep_report(&NodeSet::plain()?, duration_s, domain, plant_params)?;
+    closed_loop_rate(&report)
 }
 
 /// The plant's closed-loop rate, steps/s: from its first applied command to its
 /// last step, so discovery and the end-of-flight drain are left out.
-pub fn closed_loop_rate(plant_report: &str) -> anyhow::Result<f64> {
-    field_after(plant_report, "rate after the first step: ")
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| anyhow!("no closed-loop rate in {plant_report}"))
+pub fn closed_loop_rate(report: &FlightReport) -> anyhow::Result<f64> {
+    let steps = report.summary.steps;
+    if steps < 2 || report.flight_wall_time_s <= 0.0 {
+        bail!("no closed-loop rate: {steps} steps in {} s", report.flight_wall_time_s);
+    }
+    Ok((steps - 1) as f64 / report.flight_wall_time_s)
 }
 
-/// The plant's report (stdout) of a lock-step flight of the three nodes.
-pub fn lockstep_report(nodes: &NodeSet, duration_s: f64, domain: u16, plant_params: &[&str]) -> anyhow::Result<String> {
+/// The plant's flight report of a lock-step flight of the three nodes.
+pub fn lockstep_report(
+    nodes: &NodeSet,
+    duration_s: f64,
+    domain: u16,
+    plant_params: &[&str],
+) -> anyhow::Result<FlightReport> {
     let mut launcher = nodes.launcher(domain)?;
     let d = format!("duration_s:={duration_s}");
     nodes.spawn(&mut launcher, "reference", &[])?;
@@ -45,20 +46,19 @@ pub fn lockstep_report(nodes: &NodeSet, duration_s: f64, domain: u16, plant_para
     }
     nodes.spawn(&mut launcher, "plant", &args)?;
     let plant = launcher.wait_for("plant", Duration::from_secs_f64(duration_s * 10.0 + 120.0))?;
-    Ok(plant.stdout)
+    Ok(plant.report()?)
 }
 
-/// The plant's tracking figures, as it printed them (JSON).
-pub fn tracking_figures(plant_report: &str) -> Option<&str> {
-    plant_report
-        .lines()
-        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
+/// The plant's tracking figures, as JSON (a figure with no value is null, so
+/// that two flights without it compare equal).
+pub fn tracking_figures(report: &FlightReport) -> anyhow::Result<serde_json::Value> {
+    Ok(serde_json::to_value(report.summary.metrics)?)
 }
 
 /// What a real-time flight measured: the plant's report and each node's CPU
 /// and memory (in the order of [`RealtimeFlight::NODES`]).
 struct RealtimeFlight {
-    plant_report: String,
+    report: FlightReport,
     /// % of one core, from the first sample after discovery to the last.
     cpu_percent: [f64; 3],
     max_rss_kib: [u64; 3],
@@ -69,29 +69,54 @@ impl RealtimeFlight {
     const CONTROLLER: usize = 1;
     const PLANT: usize = 2;
 
-    /// A figure of the plant's report that follows `key` (e.g. `"p99 "`): its
-    /// first, or with `line` its first in the first line containing `line`.
-    fn figure_in(&self, line: Option<&str>, key: &str) -> anyhow::Result<f64> {
-        let text = match line {
-            Some(marker) => self.plant_report.lines().find(|l| l.contains(marker)),
-            None => Some(self.plant_report.as_str()),
+    /// The plant's odometry-to-command latency over the whole flight, or
+    /// (`after_startup`) after its start-up.
+    fn latency(&self, after_startup: bool) -> anyhow::Result<LatencyFigures> {
+        let summary = &self.report.summary;
+        let latency = if after_startup {
+            summary.latency_after_startup
+        } else {
+            summary.latency
         };
-        text.and_then(|t| field_after(t, key))
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| anyhow!("no '{key}' in the plant's report:\n{}", self.plant_report))
+        latency.ok_or_else(|| anyhow!("no latency in the plant's report: {:?}", self.report))
     }
+}
+
+/// The lines of `dds_bench realtime` from the plant's report.
+fn print_realtime_report(report: &FlightReport) {
+    let s = &report.summary;
+    println!(
+        "  plant: {} of {} steps in {:.2} s of wall time{}",
+        s.steps,
+        s.planned_steps,
+        report.wall_time_s,
+        if report.interrupted { ", interrupted" } else { "" }
+    );
+    for (what, latency) in [
+        ("odometry-to-command latency", s.latency),
+        ("after the start-up", s.latency_after_startup),
+    ] {
+        if let Some(l) = latency {
+            println!(
+                "  plant: {what} over {} answers: p50 {} us, p99 {} us, max {} us",
+                l.answers, l.p50_us, l.p99_us, l.max_us
+            );
+        }
+    }
+    if let Some(from_s) = s.startup_end_s {
+        println!("  plant: the start-up ended at t = {from_s:.3} s");
+    }
+    println!(
+        "  plant: missed periods {}, periods late by more than 100 us {} of {}, failsafe steps {} \
+         (stale-command steps {}), rejected commands {}",
+        s.missed_periods, s.late_periods, s.periods, s.failsafe_steps, s.stale_command_steps, s.rejected_commands
+    );
 }
 
 pub fn realtime(duration_s: f64, domain: u16, priority: u8) -> anyhow::Result<()> {
     let flight = realtime_flight(&NodeSet::plain()?, duration_s, domain, priority)?;
     println!("\nreal-time mode, {duration_s} s at 1 kHz:");
-    for line in flight
-        .plant_report
-        .lines()
-        .filter(|l| l.starts_with("plant:") && !l.contains("tracking figures"))
-    {
-        println!("  {line}");
-    }
+    print_realtime_report(&flight.report);
     println!("| node | CPU (% of one core) | max resident memory (MiB) |");
     println!("|---|---|---|");
     for (i, name) in RealtimeFlight::NODES.iter().enumerate() {
@@ -155,14 +180,14 @@ fn realtime_flight(nodes: &NodeSet, duration_s: f64, domain: u16, priority: u8) 
         }
     }
     let window = t_first.elapsed().as_secs_f64();
-    let plant_report = launcher.wait_for("plant", Duration::from_secs(30))?.stdout;
+    let report = launcher.wait_for("plant", Duration::from_secs(30))?.report()?;
     let cpu_percent = std::array::from_fn(|i| {
         first[i]
             .map(|f| (last[i].0 - f.0) / window.max(1e-9) * 100.0)
             .unwrap_or(f64::NAN)
     });
     Ok(RealtimeFlight {
-        plant_report,
+        report,
         cpu_percent,
         max_rss_kib: max_rss,
     })
@@ -183,23 +208,29 @@ pub fn security(duration_s: f64, domain_base: u16, repeats: usize, keystore: &Pa
         let lockstep_off = lockstep_report(&plain, duration_s, base, &[])?;
         let lockstep_on = lockstep_report(&secured, duration_s, base + 1, &[])?;
         // Security must not change a single figure: what is flown is the same.
-        if tracking_figures(&lockstep_off).is_none()
-            || tracking_figures(&lockstep_off) != tracking_figures(&lockstep_on)
-        {
-            bail!("the secured lock-step flight's figures differ:\noff: {lockstep_off}\non: {lockstep_on}");
+        if tracking_figures(&lockstep_off)? != tracking_figures(&lockstep_on)? {
+            bail!("the secured lock-step flight's figures differ:\noff: {lockstep_off:?}\non: {lockstep_on:?}");
         }
         let (rate_off, rate_on) = (closed_loop_rate(&lockstep_off)?, closed_loop_rate(&lockstep_on)?);
         let realtime_off = realtime_flight(&plain, duration_s, base + 2, 0)?;
         let realtime_on = realtime_flight(&secured, duration_s, base + 3, 0)?;
-        let figures = |line: Option<&str>, key: &str| -> anyhow::Result<(f64, f64)> {
-            Ok((realtime_off.figure_in(line, key)?, realtime_on.figure_in(line, key)?))
+        let both = |figure: &dyn Fn(&RealtimeFlight) -> anyhow::Result<f64>| -> anyhow::Result<(f64, f64)> {
+            Ok((figure(&realtime_off)?, figure(&realtime_on)?))
         };
-        let both = |key: &str| figures(None, key);
-        let (p50, p99, max, missed) = (both("p50 ")?, both("p99 ")?, both("max ")?, both("missed periods ")?);
-        let failsafe = both("failsafe steps ")?;
-        // The plant's line for the answers after the start-up (`from t = `: when it ended, s).
-        let after = |key: &str| figures(Some("latency after the start-up"), key);
-        let (startup_end, loop_p99, loop_max) = (after("from t = ")?, after("p99 ")?, after("max ")?);
+        let p50 = both(&|f| Ok(f.latency(false)?.p50_us as f64))?;
+        let p99 = both(&|f| Ok(f.latency(false)?.p99_us as f64))?;
+        let max = both(&|f| Ok(f.latency(false)?.max_us as f64))?;
+        let missed = both(&|f| Ok(f.report.summary.missed_periods as f64))?;
+        let failsafe = both(&|f| Ok(f.report.summary.failsafe_steps as f64))?;
+        // The answers after the start-up (when it ended, s).
+        let startup_end = both(&|f| {
+            f.report
+                .summary
+                .startup_end_s
+                .ok_or_else(|| anyhow!("no end of the start-up in {:?}", f.report))
+        })?;
+        let loop_p99 = both(&|f| Ok(f.latency(true)?.p99_us as f64))?;
+        let loop_max = both(&|f| Ok(f.latency(true)?.max_us as f64))?;
         rate_ratios.push(rate_on / rate_off);
         p99_ratios.push(p99.1 / p99.0);
         loop_p99_ratios.push(loop_p99.1 / loop_p99.0);

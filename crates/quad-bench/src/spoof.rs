@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
 
-use crate::flights::{field_after, lockstep_report, tracking_figures};
+use crate::flights::{lockstep_report, tracking_figures};
 use crate::nodes::NodeSet;
 
 /// The UDP ports RTPS uses on `domain` (DDSI-RTPS 2.5, 9.6.1.1: PB 7400, DG
@@ -86,11 +86,6 @@ fn spoof_domain(domain: u16, datagrams: u32, rate: u32, stop: &std::sync::atomic
 /// The quiet and the spoofed lock-step flight, side by side.
 pub fn spoof(duration_s: f64, domain_base: u16, datagrams: u32, rate: u32) -> anyhow::Result<()> {
     use std::sync::atomic::{AtomicBool, Ordering};
-    let wall_s = |out: &str| -> anyhow::Result<f64> {
-        field_after(out, " steps in ")
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| anyhow!("no wall time in {out}"))
-    };
     let plain = NodeSet::plain()?;
     let quiet = lockstep_report(&plain, duration_s, domain_base, &[])?;
     let spoofed_domain = domain_base + 1;
@@ -102,19 +97,19 @@ pub fn spoof(duration_s: f64, domain_base: u16, datagrams: u32, rate: u32) -> an
         let sent = spoofer.join().map_err(|_| anyhow!("the spoofing thread panicked"))?;
         anyhow::Ok((flight?, sent?))
     })?;
-    let (quiet_s, spoofed_s) = (wall_s(&quiet)?, wall_s(&spoofed)?);
+    let (quiet_s, spoofed_s) = (quiet.wall_time_s, spoofed.wall_time_s);
     println!("| flight | datagrams sent | wall time (s) | ratio to quiet |");
     println!("|---|---|---|---|");
     println!("| quiet | 0 | {quiet_s:.2} | 1.00 |");
     println!("| spoofed | {sent} | {spoofed_s:.2} | {:.2} |", spoofed_s / quiet_s);
-    let same = tracking_figures(&quiet).is_some() && tracking_figures(&quiet) == tracking_figures(&spoofed);
+    let same = tracking_figures(&quiet)? == tracking_figures(&spoofed)?;
     println!(
         "\n{duration_s} s of simulated lock-step flight each; {rate} spoofed datagrams/s to the domain's RTPS ports; \
          tracking figures identical: {}",
         if same { "yes" } else { "NO" }
     );
     if !same {
-        bail!("the spoofed flight's figures differ:\nquiet: {quiet}\nspoofed: {spoofed}");
+        bail!("the spoofed flight's figures differ:\nquiet: {quiet:?}\nspoofed: {spoofed:?}");
     }
     Ok(())
 }

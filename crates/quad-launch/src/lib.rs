@@ -18,6 +18,10 @@
 //! Nodes are named by their binary's file name (`"plant"`); the `index`-th of
 //! a name is counted among the ones started from it that have not been waited
 //! for yet ([`Launcher::wait_for_exit`] takes a node out of the count).
+//!
+//! A plant is given `-p report_file:=<log directory>/<n>-plant.report.json`:
+//! what it flew is read from that file ([`Finished::report`],
+//! [`quad_node_core::report::FlightReport`]), never parsed from its stdout.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -27,10 +31,22 @@ use std::time::{Duration, Instant};
 
 use ros2_edge::domains::DomainClaim;
 
+/// The plant's flight report, as [`Finished::report`] gives it: re-exported so
+/// that a user of this crate needs no dependency of its own on quad-node-core.
+pub mod report {
+    pub use quad_node_core::plant::{FlightSummary, LatencyFigures};
+    pub use quad_node_core::report::{Delivery, FlightReport};
+}
+
+use report::FlightReport;
+
 /// How long a node stopped by the launcher (on drop, or [`Launcher::stop`])
 /// has to end on SIGINT before it is killed. The nodes end within a second
 /// on it; a plant waits up to 2 s for its readers' acknowledgments first.
 pub const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// The name of the plant's binary: the node given a `report_file`.
+pub const PLANT: &str = "plant";
 
 /// How much of a node's output an error or a failure shows.
 const TAIL_BYTES: usize = 6000;
@@ -138,6 +154,35 @@ pub struct Finished {
     pub stdout: String,
     /// Its whole stderr.
     pub stderr: String,
+    /// Where a plant was told to write its flight report (None for the other nodes).
+    pub report_file: Option<PathBuf>,
+    /// The file of its stdout.
+    pub stdout_file: PathBuf,
+    /// The file of its stderr.
+    pub stderr_file: PathBuf,
+}
+
+impl Finished {
+    /// The plant's flight report; an error, with the end of its output, when
+    /// it wrote none or one that cannot be read.
+    pub fn report(&self) -> Result<FlightReport, LaunchError> {
+        let Some(path) = &self.report_file else {
+            return Err(self.failure(format!("is not a plant: it writes no flight report ({})", self.status)));
+        };
+        FlightReport::read(path)
+            .map_err(|e| self.failure(format!("ended with {} and no readable flight report: {e}", self.status)))
+    }
+
+    fn failure(&self, why: String) -> LaunchError {
+        LaunchError::Node(Box::new(NodeFailure {
+            name: self.name.clone(),
+            why,
+            stdout: self.stdout_file.clone(),
+            stdout_tail: tail(&self.stdout, TAIL_BYTES).to_owned(),
+            stderr: self.stderr_file.clone(),
+            stderr_tail: tail(&self.stderr, TAIL_BYTES).to_owned(),
+        }))
+    }
 }
 
 /// One node started by a [`Launcher`].
@@ -146,6 +191,8 @@ struct Node {
     child: Child,
     stdout: PathBuf,
     stderr: PathBuf,
+    /// A plant's `report_file`.
+    report: Option<PathBuf>,
 }
 
 impl Node {
@@ -172,6 +219,19 @@ impl Node {
                 signal: signal.to_owned(),
                 pgid,
             }),
+        }
+    }
+
+    /// What it wrote, once it has exited with `status`.
+    fn finished(self, status: ExitStatus) -> Finished {
+        Finished {
+            status,
+            stdout: read_lossy(&self.stdout),
+            stderr: read_lossy(&self.stderr),
+            report_file: self.report,
+            name: self.name,
+            stdout_file: self.stdout,
+            stderr_file: self.stderr,
         }
     }
 
@@ -286,8 +346,15 @@ impl Launcher {
         let (stdout, stderr) = (create(&out_path)?, create(&err_path)?);
         let program = self.program(name);
         let mut command = Command::new(&program);
+        let report = (name == PLANT).then(|| self.log_dir.join(format!("{}-{name}.report.json", self.started)));
+        command.args(args);
+        if let Some(path) = &report {
+            if !args.contains(&"--ros-args") {
+                command.arg("--ros-args");
+            }
+            command.arg("-p").arg(format!("report_file:={}", path.display()));
+        }
         command
-            .args(args)
             .env("ROS_DOMAIN_ID", self.domain_id.to_string())
             .stdin(Stdio::null())
             .stdout(stdout)
@@ -313,6 +380,7 @@ impl Launcher {
             child,
             stdout: out_path,
             stderr: err_path,
+            report,
         });
         Ok(pid)
     }
@@ -369,6 +437,13 @@ impl Launcher {
         sent.or_else(|e| self.fail(e))
     }
 
+    /// Whether the `index`-th node started from `name`, a plant, has written
+    /// its flight report (at the end of its flight, before it keeps its
+    /// writers for `linger_s` or exits).
+    pub fn has_report(&mut self, name: &str, index: usize) -> Result<bool, LaunchError> {
+        Ok(self.node(name, index)?.report.as_deref().is_some_and(Path::is_file))
+    }
+
     /// What the `index`-th node started from `name` has written to stdout so far.
     pub fn stdout_so_far(&mut self, name: &str, index: usize) -> Result<String, LaunchError> {
         Ok(read_lossy(&self.node(name, index)?.stdout))
@@ -420,15 +495,7 @@ impl Launcher {
         loop {
             let node = &mut self.nodes[i];
             match node.child.try_wait() {
-                Ok(Some(status)) => {
-                    let node = self.nodes.remove(i);
-                    return Ok(Finished {
-                        name: node.name,
-                        status,
-                        stdout: read_lossy(&node.stdout),
-                        stderr: read_lossy(&node.stderr),
-                    });
-                }
+                Ok(Some(status)) => return Ok(self.nodes.remove(i).finished(status)),
                 Ok(None) if Instant::now() <= deadline => std::thread::sleep(POLL),
                 outcome => {
                     let why = match outcome {
@@ -446,22 +513,11 @@ impl Launcher {
 
     /// As [`Launcher::wait_for_exit`], and an error unless the node succeeded.
     pub fn wait_for(&mut self, name: &str, timeout: Duration) -> Result<Finished, LaunchError> {
-        let (stdout, stderr) = {
-            let i = self.position(name, 0)?;
-            (self.nodes[i].stdout.clone(), self.nodes[i].stderr.clone())
-        };
         let finished = self.wait_for_exit(name, timeout)?;
         if finished.status.success() {
             return Ok(finished);
         }
-        let error = LaunchError::Node(Box::new(NodeFailure {
-            name: finished.name,
-            why: format!("ended with {}", finished.status),
-            stdout,
-            stdout_tail: tail(&finished.stdout, TAIL_BYTES).to_owned(),
-            stderr,
-            stderr_tail: tail(&finished.stderr, TAIL_BYTES).to_owned(),
-        }));
+        let error = finished.failure(format!("ended with {}", finished.status));
         self.fail(error)
     }
 
@@ -484,12 +540,7 @@ impl Launcher {
             path: node.stdout.clone(),
             source,
         })?;
-        Ok(Finished {
-            name: node.name,
-            status,
-            stdout: read_lossy(&node.stdout),
-            stderr: read_lossy(&node.stderr),
-        })
+        Ok(node.finished(status))
     }
 }
 

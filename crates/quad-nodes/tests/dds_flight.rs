@@ -53,20 +53,12 @@ fn lockstep_paper_flight_over_dds_matches_the_in_process_run() -> Outcome {
         controller_params: &[],
         output_dir: Some(&out),
     };
-    let flown = fly_as_in_process(
-        &flight,
-        &[
-            "rmse_m",
-            "rmse_before_disturbance_m",
-            "rmse_after_disturbance_m",
-            "max_error_after_disturbance_m",
-            "recovery_time_s",
-            "steady_state_error_m",
-            "max_tilt_rad",
-            "steps",
-            "diverged",
-        ],
-    )?;
+    // Every figure of metrics.json but the wall time.
+    let every_figure: Vec<&str> = quad_sim::record::METRICS_JSON_KEYS
+        .into_iter()
+        .filter(|&name| name != "wall_time_s")
+        .collect();
+    let flown = fly_as_in_process(&flight, &every_figure)?;
     println!("{}", flown.logs);
     assert_eq!(flown.over_dds["diverged"].as_bool(), Some(false));
     let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
@@ -87,10 +79,12 @@ fn a_namespace_moves_the_whole_vehicle() -> Outcome {
     // A second, lone controller at the root namespace must not answer /uav1's plant.
     nodes.spawn(CONTROLLER, &["--ros-args", "-p", "controller_type:=pid"])?;
     nodes.spawn(PLANT, &["--ros-args", "-r", "__ns:=/uav1", "-p", "duration_s:=6.0"])?;
-    let Finished { stdout, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    let figures = tracking_figures(&stdout);
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, .. } = plant;
+    let figures = figures(&report);
     assert_eq!(figures["steps"].as_u64(), Some(6000));
-    assert!(stdout.contains("rejected commands 0"), "{stdout}");
+    assert_eq!(report.summary.rejected_commands, 0, "{stdout}");
     let rmse = figures["rmse_m"].as_f64().expect("rmse after 5 s");
     assert!(rmse < 0.05, "rmse {rmse}");
     Ok(())
@@ -114,16 +108,13 @@ fn realtime_plant_without_commands_holds_position_on_its_failsafe() -> Outcome {
             "command_timeout_s:=0.05",
         ],
     )?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let report = plant.report()?;
+    let Finished { stderr, .. } = plant;
     assert!(stderr.contains("holds the vehicle until commands"), "{stderr}");
-    let failsafe_steps: usize = stdout
-        .lines()
-        .find_map(|l| l.split("failsafe steps ").nth(1))
-        .and_then(|rest| rest.split(',').next())
-        .and_then(|n| n.trim().parse().ok())
-        .unwrap_or_else(|| panic!("no failsafe count in {stdout}"));
-    assert_eq!(failsafe_steps, 3000, "every step flew on the failsafe");
-    let figures = tracking_figures(&stdout);
+    let failsafe_steps = report.summary.failsafe_steps;
+    assert_eq!(failsafe_steps, 3000, "every step flew on the failsafe: {report:?}");
+    let figures = figures(&report);
     assert_eq!(figures["diverged"].as_bool(), Some(false));
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.05, "{figures}");
     Ok(())
@@ -166,10 +157,12 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() -> Outcome {
     // 16 s of flight in real time, more on a loaded machine (the plant stretches
     // its periods: over 40 s beside two CPU hogs); the old plant gave up 18 s after
     // the silence.
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    assert!(stdout.contains("plant: 16000 of 16000 steps"), "{stdout}");
-    let dropped = count_after(&stdout, "dropped odometry samples ");
-    let replacements = count_after(&stdout, "odometry writer replacements ");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 16000, &stdout);
+    let dropped = report.delivery.dropped_odometry;
+    let replacements = report.delivery.odometry_writer_replacements;
     assert!(
         replacements >= 1,
         "the silent reader filled the window:\n{stdout}\n{stderr}"
@@ -186,10 +179,10 @@ fn realtime_plant_keeps_flying_when_a_reader_goes_silent() -> Outcome {
     assert_flight_ends_on_commands(&stderr, &logs);
     println!(
         "first controller stopped at {stopped_at_s:.3} s; failsafe steps {}; episodes {:?}",
-        count_after(&stdout, "failsafe steps "),
+        report.summary.failsafe_steps,
         failsafe_episodes(&stderr)
     );
-    assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false));
+    assert_eq!(figures(&report)["diverged"].as_bool(), Some(false));
     Ok(())
 }
 
@@ -317,11 +310,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
     let mut nodes = launcher()?;
     let domain_id = nodes.domain_id();
     nodes.spawn(REFERENCE, &[])?;
-    let controller_type = format!("controller_type:={kind}");
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
-    )?;
+    spawn_waiting_controller(&mut nodes, kind, &[])?;
     let silent = [
         "--ros-args",
         "-r",
@@ -349,14 +338,16 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
         silenced_at_s < 55.0,
         "silenced at the end of the flight ({silenced_at_s} s)"
     );
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
-    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 60000, &stdout);
     assert!(stderr.contains("waiting"), "the plant never waited:\n{stderr}");
     assert!(
-        count_after(&stdout, "odometry writer replacements ") >= 1,
+        report.delivery.odometry_writer_replacements >= 1,
         "the silent reader filled the window:\n{stdout}\n{stderr}"
     );
-    assert_eq!(count_after(&stdout, "dropped odometry samples "), 0, "{stdout}");
+    assert_eq!(report.delivery.dropped_odometry, 0, "{stdout}");
 
     let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
     println!(
@@ -392,11 +383,7 @@ fn a_controller_stopped_and_continued_flies_on() -> Outcome {
     let mut nodes = launcher()?;
     let domain_id = nodes.domain_id();
     nodes.spawn(REFERENCE, &[])?;
-    let controller_type = format!("controller_type:={kind}");
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"],
-    )?;
+    spawn_waiting_controller(&mut nodes, kind, &[])?;
     let pause_at_s = 27.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
     spawn_recording_plant(&mut nodes, &out, kind)?;
@@ -409,8 +396,10 @@ fn a_controller_stopped_and_continued_flies_on() -> Outcome {
         other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
     };
     assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
-    let Finished { stdout, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, .. } = plant;
+    assert_flew_all(&report, 60000, &stdout);
     let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
     let Finished {
         stderr: controller_log, ..
@@ -453,21 +442,20 @@ fn a_plant_stopped_and_continued_never_hangs() -> Outcome {
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(PLANT, 0, "CONT")?;
     assert!(seen.is_ok(), "the flight never reached {pause_at_s} s: {seen:?}");
+    let plant = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
+    // Either way, the report of what was flown.
+    let report = plant.report()?;
     let Finished {
         status, stdout, stderr, ..
-    } = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
+    } = plant;
     let event_loop_lost = stderr.contains("event-loop thread has stopped");
     println!("plant exit {status}; event loop lost: {event_loop_lost}");
     if event_loop_lost {
         assert_eq!(status.code(), Some(1), "{stdout}\n{stderr}");
-        assert!(stdout.contains("steps") && stdout.contains(", interrupted"), "{stdout}");
-        assert!(
-            stdout.contains("plant: tracking figures: "),
-            "the report of what was flown:\n{stdout}"
-        );
+        assert!(report.interrupted, "{report:?}\n{stdout}");
     } else {
         assert!(status.success(), "{stdout}\n{stderr}");
-        assert!(stdout.contains("plant: 60000 of 60000 steps"), "{stdout}");
+        assert_flew_all(&report, 60000, &stdout);
     }
     Ok(())
 }
@@ -494,8 +482,10 @@ fn controller_recreates_its_participant_when_odometry_stays_away() -> Outcome {
     )?;
     let plant_args = ["--ros-args", "-p", "duration_s:=3.0", "-p", "record_reference:=false"];
     nodes.spawn(PLANT, &plant_args)?;
-    let Finished { stdout: first, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
-    assert!(first.contains("plant: 3000 of 3000 steps"), "{first}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let report = plant.report()?;
+    let Finished { stdout: first, .. } = plant;
+    assert_flew_all(&report, 3000, &first);
     // Stale from the end of the first flight: attempts after 1 s and 3 s. The
     // controller's descriptors after the first re-connection and after the
     // second: a leak per re-connection shows as growth. (A new participant is
@@ -533,11 +523,13 @@ fn controller_recreates_its_participant_when_odometry_stays_away() -> Outcome {
     // normally comes before the third attempt, but on a loaded machine it may
     // come after a later one.
     nodes.spawn(PLANT, &plant_args)?;
-    let Finished { stdout: second, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let report = plant.report()?;
+    let Finished { stdout: second, .. } = plant;
     let Finished {
         stderr: controller_log, ..
     } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
-    assert!(second.contains("plant: 3000 of 3000 steps"), "{second}");
+    assert_flew_all(&report, 3000, &second);
     let attempts: u64 = controller_log
         .lines()
         .find_map(|l| l.split("odometry is back after ").nth(1))
@@ -631,9 +623,11 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() -> Outcome {
         ],
     )?;
     nodes.spawn(PLANT, &["--ros-args", "-p", &scenario_arg])?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
     assert_figures_match(
-        &tracking_figures(&stdout),
+        &figures(&report),
         &in_process,
         &["lost_track", "diverged"],
         &format!("{stdout}{stderr}"),
@@ -655,6 +649,47 @@ fn the_controller_status_says_lost_track_as_the_plants_figures_do() -> Outcome {
     Ok(())
 }
 
+/// Starts a controller flying `kind` that waits up to 10 s of wall time for the
+/// reference of each odometry (a loaded machine's late reference is waited
+/// for, never replaced by an older one, so that the lock-step flight stays the
+/// in-process one), with `args` after its own.
+fn spawn_waiting_controller(nodes: &mut Launcher, kind: ControllerKind, args: &[&str]) -> Outcome {
+    let controller_type = format!("controller_type:={kind}");
+    let mut all = vec!["--ros-args", "-p", &controller_type, "-p", "reference_wait_s:=10.0"];
+    all.extend_from_slice(args);
+    nodes.spawn(CONTROLLER, &all)?;
+    Ok(())
+}
+
+/// What the controller and the reference node said, ended after a flight.
+struct Ended {
+    controller_log: String,
+    reference_out: String,
+    reference_log: String,
+    /// All of it, the plant's too, for a failure's message.
+    logs: String,
+}
+
+/// Ends the controller and the reference node (SIGTERM) after the plant's
+/// flight, whose output was `plant_out` and `plant_log`.
+fn end_controller_and_reference(nodes: &mut Launcher, plant_out: &str, plant_log: &str) -> Result<Ended, LaunchError> {
+    let controller_log = nodes.end(CONTROLLER, Duration::from_secs(20))?.stderr;
+    let Finished {
+        stdout: reference_out,
+        stderr: reference_log,
+        ..
+    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
+    let logs = format!(
+        "plant:\n{plant_out}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
+    );
+    Ok(Ended {
+        controller_log,
+        reference_out,
+        reference_log,
+        logs,
+    })
+}
+
 /// A deterministic lock-step flight of the three nodes for [`fly_as_in_process`].
 struct Lockstep<'a> {
     /// The scenario file the nodes read.
@@ -671,6 +706,7 @@ struct Lockstep<'a> {
 /// What [`fly_as_in_process`] flew: the plant's figures, the in-process
 /// flight's, and what the nodes said.
 struct AsInProcess {
+    report: FlightReport,
     over_dds: serde_json::Value,
     in_process: serde_json::Value,
     logs: String,
@@ -696,14 +732,12 @@ fn fly_as_in_process(flight: &Lockstep, names: &[&str]) -> Result<AsInProcess, L
 
     let mut nodes = launcher()?;
     let scenario_arg = format!("scenario_file:={}", flight.scenario_file.display());
-    let controller_arg = format!("controller_type:={}", flight.kind);
     nodes.spawn(REFERENCE, &["--ros-args", "-p", &scenario_arg])?;
-    let mut controller_args = vec!["--ros-args", "-p", &scenario_arg, "-p", &controller_arg];
-    controller_args.extend(["-p", "reference_wait_s:=10.0"]);
+    let mut controller_args = vec!["-p", &scenario_arg];
     for param in flight.controller_params {
         controller_args.extend(["-p", param]);
     }
-    nodes.spawn(CONTROLLER, &controller_args)?;
+    spawn_waiting_controller(&mut nodes, flight.kind, &controller_args)?;
     let mut plant_args = vec!["--ros-args".to_owned(), "-p".to_owned(), scenario_arg.clone()];
     if let Some(duration_s) = flight.duration_s {
         plant_args.extend(["-p".to_owned(), format!("duration_s:={duration_s}")]);
@@ -714,27 +748,27 @@ fn fly_as_in_process(flight: &Lockstep, names: &[&str]) -> Result<AsInProcess, L
     }
     let plant_args: Vec<&str> = plant_args.iter().map(String::as_str).collect();
     nodes.spawn(PLANT, &plant_args)?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    let report = plant.report()?;
+    if let (Some(dir), Some(report_file)) = (flight.output_dir, &plant.report_file) {
+        // The same report in both places the plant writes it.
+        let in_output_dir = std::fs::read_to_string(dir.join("report.json")).ok();
+        assert_eq!(in_output_dir, std::fs::read_to_string(report_file).ok());
+    }
     // Whatever the nodes had to say (a failsafe, a late reference, a re-created
     // participant), so that a difference can be traced to its cause.
-    let Finished {
-        stderr: controller_log, ..
-    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
-    let Finished {
-        stdout: reference_out,
-        stderr: reference_log,
-        ..
-    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
-    let logs =
-        format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}");
-    assert!(stdout.contains("steps without a received reference 0"), "{logs}");
+    let Ended {
+        controller_log, logs, ..
+    } = end_controller_and_reference(&mut nodes, &plant.stdout, &plant.stderr)?;
+    assert_eq!(report.summary.steps_without_reference, 0, "{logs}");
     assert!(
         !controller_log.contains("no reference for t ="),
         "the controller flew without its step's reference:\n{logs}"
     );
-    let over_dds = tracking_figures(&stdout);
+    let over_dds = figures(&report);
     assert_figures_match(&over_dds, &in_process, names, &logs);
     Ok(AsInProcess {
+        report,
         over_dds,
         in_process,
         logs,
@@ -799,7 +833,7 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() -> Outcome {
     every_step.control_rate_hz = None;
     let at_full_rate = in_process_figures(&every_step, flight.kind);
     let flown = fly_as_in_process(&flight, &["rmse_m", "max_tilt_rad", "steps"])?;
-    assert!(flown.logs.contains("plant: 8000 of 8000 steps"), "{}", flown.logs);
+    assert_flew_all(&flown.report, 8000, &flown.logs);
     let (expected, other) = (&flown.in_process["rmse_m"], &at_full_rate["rmse_m"]);
     assert!(
         (expected.as_f64().expect("rmse_m") - other.as_f64().expect("rmse_m")).abs() > 1e-9,
@@ -850,14 +884,16 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
     assert!(seen.is_ok(), "the controller never flew: {seen:?}");
     // The ghost has long matched the command writer: it goes silent now.
     nodes.signal(PLANT, 1, "STOP")?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
     let Finished {
         stdout: controller_out,
         stderr: controller_log,
         ..
     } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_out}{controller_log}");
-    assert!(stdout.contains("plant: 16000 of 16000 steps"), "{logs}");
+    assert_flew_all(&report, 16000, &logs);
     let replacements = count_after(&controller_out, "command writer replacements ");
     assert!(replacements >= 1, "the ghost filled the command window:\n{logs}");
     assert!(
@@ -869,13 +905,13 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
     // would end on the failsafe. With it, the flight ends on commands, and the
     // failsafe steps are the start's hold and a short gap, far fewer.
     assert_flight_ends_on_commands(&stderr, &logs);
-    let failsafe_steps = count_after(&stdout, "failsafe steps ");
+    let failsafe_steps = report.summary.failsafe_steps;
     println!(
         "failsafe steps {failsafe_steps}; episodes {:?}",
         failsafe_episodes(&stderr)
     );
     assert!(failsafe_steps < 6000, "failsafe steps {failsafe_steps}:\n{logs}");
-    assert_eq!(tracking_figures(&stdout)["diverged"].as_bool(), Some(false), "{logs}");
+    assert_eq!(figures(&report)["diverged"].as_bool(), Some(false), "{logs}");
     Ok(())
 }
 
@@ -888,26 +924,41 @@ fn a_plant_restarted_at_once_is_answered_from_its_first_step() -> Outcome {
     let mut nodes = launcher()?;
     let probe = probe_status(nodes.domain_id(), "status", 2.0);
     nodes.spawn(REFERENCE, &[])?;
-    nodes.spawn(CONTROLLER, &["--ros-args", "-p", "reference_wait_s:=10.0"])?;
+    // An odometry timeout that a loaded machine's restart fits in (the default,
+    // 0.5 s, was once exceeded by the new plant's start-up beside two other
+    // test processes: the controller then rightly restarted its law on its
+    // failsafe instead, which is another test's case).
+    nodes.spawn(
+        CONTROLLER,
+        &[
+            "--ros-args",
+            "-p",
+            "reference_wait_s:=10.0",
+            "-p",
+            "odom_timeout_s:=5.0",
+        ],
+    )?;
     nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"])?;
     let seen = probe.recv_timeout(Duration::from_secs(120));
     assert!(seen.is_ok(), "the first flight never reached 2 s: {seen:?}");
     nodes.signal(PLANT, 0, "KILL")?;
     nodes.wait_for_exit(PLANT, Duration::from_secs(10))?;
     nodes.spawn(PLANT, &["--ros-args", "-p", "duration_s:=3.0"])?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
     let Finished {
         stderr: controller_log, ..
     } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
-    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
+    assert_flew_all(&report, 3000, &logs);
     assert!(controller_log.contains("a new flight"), "{logs}");
     // Lock-step is deterministic, a restart included: the new flight is the
     // in-process one.
     let mut short = load_scenario(&scenario_file("paper.yaml")).expect("paper.yaml");
     short.duration_s = 3.0;
     let in_process = in_process_figures(&short, ControllerKind::Backstepping);
-    assert_figures_match(&tracking_figures(&stdout), &in_process, &["max_tilt_rad"], &logs);
+    assert_figures_match(&figures(&report), &in_process, &["max_tilt_rad"], &logs);
     Ok(())
 }
 
@@ -948,9 +999,11 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() -> Outcome 
         nodes.stderr_so_far(PLANT, 0)?
     );
     nodes.signal(CONTROLLER, 1, "KILL")?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(60))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
     let logs = format!("plant:\n{stdout}{stderr}");
-    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{logs}");
+    assert_flew_all(&report, 3000, &logs);
     let time_of = |what: &str| {
         stderr
             .lines()
@@ -966,10 +1019,7 @@ fn two_controllers_on_one_lockstep_plant_stop_it_until_one_is_left() -> Outcome 
         "the plant stepped while two controllers answered:\n{logs}"
     );
     assert!(both_from_s < 3.0, "{logs}");
-    assert!(
-        count_after(&stdout, "commands while more than one publisher sent them ") >= 1,
-        "{logs}"
-    );
+    assert!(report.summary.duplicate_commands >= 1, "{logs}");
     // The controller that stayed saw the other one's command writer, and said so.
     let Finished {
         stderr: controller_log, ..
@@ -1000,14 +1050,16 @@ fn a_reference_node_killed_in_real_time_is_said_and_the_last_reference_held() ->
     let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the flight never reached 3 s: {seen:?}");
     nodes.signal(REFERENCE, 0, "KILL")?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
     let Finished {
         stderr: controller_log, ..
     } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
     let logs = format!("plant:\n{stdout}{stderr}\ncontroller:\n{controller_log}");
     assert!(controller_log.contains("stream has stopped"), "{logs}");
-    assert!(stdout.contains("plant: 10000 of 10000 steps"), "{logs}");
-    let figures = tracking_figures(&stdout);
+    assert_flew_all(&report, 10000, &logs);
+    let figures = figures(&report);
     assert_eq!(figures["diverged"].as_bool(), Some(false), "{logs}");
     assert!(figures["max_tilt_rad"].as_f64().expect("tilt") < 0.5, "{logs}");
     Ok(())
@@ -1032,8 +1084,10 @@ fn a_lockstep_flight_recorded_by_the_recorder_replays_in_process_exactly() -> Ou
     // writers of every stream the replay needs.
     wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"])?;
     nodes.spawn(REFERENCE, &[])?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 500, &format!("{stdout}{stderr}"));
     assert!(
         !file.exists(),
         "the file is under its name only once the recorder stops"
@@ -1193,11 +1247,13 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() -
         std::thread::sleep(Duration::from_millis(50));
     };
     nodes.signal(RECORDER, 0, "CONT")?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    let report = plant.report()?;
     let Finished {
         stdout,
         stderr: plant_log,
         ..
-    } = nodes.wait_for(PLANT, Duration::from_secs(300))?;
+    } = plant;
     let Finished {
         stdout: reference_out,
         stderr: reference_log,
@@ -1217,7 +1273,7 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() -
          recorder:\n{recorder_out}{recorder_log}"
     );
     println!("held at {held_at_s} s; {}", reference_out.trim());
-    assert!(stdout.contains(&format!("plant: {steps} of {steps} steps")), "{logs}");
+    assert_flew_all(&report, steps, &logs);
     assert!(
         held_at_s < steps as f64 / 1000.0,
         "held up before the end of the flight: {logs}"
@@ -1305,35 +1361,18 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() ->
     nodes.signal(RECORDER, 0, "STOP")?;
     // A reference wait as long as a loaded machine may need (the new writer's
     // matches): the verdict on timing is why the writer was replaced.
-    nodes.spawn(
-        CONTROLLER,
-        &[
-            "--ros-args",
-            "-p",
-            &format!("controller_type:={kind}"),
-            "-p",
-            "reference_wait_s:=10.0",
-        ],
-    )?;
-    let Finished {
-        stdout,
-        stderr: plant_log,
-        ..
-    } = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    spawn_waiting_controller(&mut nodes, kind, &[])?;
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(600))?;
+    let report = plant.report()?;
     nodes.signal(RECORDER, 0, "CONT")?;
-    let Finished {
-        stderr: controller_log, ..
-    } = nodes.end(CONTROLLER, Duration::from_secs(20))?;
-    let Finished {
-        stdout: reference_out,
-        stderr: reference_log,
-        ..
-    } = nodes.end(REFERENCE, Duration::from_secs(20))?;
-    let logs = format!(
-        "plant:\n{stdout}{plant_log}\ncontroller:\n{controller_log}\nreference:\n{reference_out}{reference_log}"
-    );
-    assert!(stdout.contains("plant: 60000 of 60000 steps"), "{logs}");
-    assert!(stdout.contains("steps without a received reference 0"), "{logs}");
+    let Ended {
+        controller_log,
+        reference_out,
+        reference_log,
+        logs,
+    } = end_controller_and_reference(&mut nodes, &plant.stdout, &plant.stderr)?;
+    assert_flew_all(&report, 60000, &logs);
+    assert_eq!(report.summary.steps_without_reference, 0, "{logs}");
     assert!(
         count_after(&reference_out, "reference writer replacements ") >= 1,
         "the stopped recorder filled the window and the writer was replaced:\n{logs}"

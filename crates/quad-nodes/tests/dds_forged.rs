@@ -92,23 +92,27 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() -> O
         std::thread::sleep(Duration::from_millis(250));
     }
     let attack_ended_s = plant_started.elapsed().as_secs_f64();
-    // The whole attack came while the plant flew: it has not reported its
-    // flight's end yet (it does after its last step). Simulated time runs no
+    // The whole attack came while the plant flew: it has not written its
+    // flight report yet (it does after its last step). Simulated time runs no
     // faster than the wall clock, so the attack began at most
     // `attack_started_s` of simulated time into the flight.
-    let plant_said = nodes.stdout_so_far(PLANT, 0)?;
     assert!(
-        !plant_said.contains(" steps in "),
-        "the attack ({attack_started_s:.1} to {attack_ended_s:.1} s of wall time) came after the flight:\n{plant_said}"
+        !nodes.has_report(PLANT, 0)?,
+        "the attack ({attack_started_s:.1} to {attack_ended_s:.1} s of wall time) came after the flight:\n{}",
+        nodes.stdout_so_far(PLANT, 0)?
     );
+
+    let plant = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
+
+    let report = plant.report()?;
 
     let Finished {
         status, stdout, stderr, ..
-    } = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
+    } = plant;
     println!("sent {sent} forged datagrams from {attack_started_s:.1} s to {attack_ended_s:.1} s\n{stdout}{stderr}");
     assert!(status.success(), "the plant died ({status}):\n{stdout}\n{stderr}");
     let steps = (flight_s * 1000.0) as u64;
-    assert!(stdout.contains(&format!("plant: {steps} of {steps} steps")), "{stdout}");
+    assert_flew_all(&report, steps as usize, &stdout);
     // A stream ended by the first GAP leaves every step from then (3 s) to the
     // end on the failsafe, and a reader that acknowledged a forged position made
     // the controller's writer window (8,192 samples) fill 8.2 s after the first
@@ -120,15 +124,11 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() -> O
     assert_flight_ends_on_commands(&stderr, &logs);
     println!(
         "failsafe steps {}; {:.3} s of simulated time on the failsafe from {attack_started_s:.1} s; episodes {:?}",
-        count_after(&stdout, "failsafe steps "),
+        report.summary.failsafe_steps,
         failsafe_time_after_s(&stderr, attack_started_s, flight_s),
         failsafe_episodes(&stderr)
     );
-    let figures: serde_json::Value = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
-        .and_then(|json| serde_json::from_str(json).ok())
-        .unwrap_or_else(|| panic!("no tracking figures in:\n{stdout}"));
+    let figures = figures(&report);
     assert_eq!(figures["diverged"].as_bool(), Some(false), "{figures}");
     Ok(())
 }

@@ -141,8 +141,10 @@ fn security_permissive_without_an_enclave_flies_unsecured_and_says_so() -> Outco
     nodes.spawn_with_env(REFERENCE, &[], &permissive)?;
     nodes.spawn_with_env(CONTROLLER, &[], &permissive)?;
     nodes.spawn_with_env(PLANT, &["--ros-args", "-p", "duration_s:=0.5"], &permissive)?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 500, &format!("{stdout}{stderr}"));
     assert!(
         stderr.contains("warning: DDS Security: enclave / has no identity_ca.cert.pem"),
         "{stderr}"
@@ -216,8 +218,10 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) -> Outcome {
     let mut nodes = launcher()?;
     spawn_secured_reference_and_controller(&mut nodes, &env)?;
     spawn_secured(&mut nodes, PLANT, "/plant", &env, &["-p", "duration_s:=3.0"])?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(180))?;
-    assert!(stdout.contains("plant: 3000 of 3000 steps"), "{stdout}{stderr}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(180))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 3000, &format!("{stdout}{stderr}"));
     // The controller's side of it, for a figure that differs.
     nodes.signal(CONTROLLER, 0, "INT")?;
     let Finished {
@@ -226,24 +230,25 @@ fn secured_trio_flies_the_paper_figures(keystore: &Keystore) -> Outcome {
         ..
     } = nodes.wait_for_exit(CONTROLLER, Duration::from_secs(20))?;
     let stderr = format!("{stderr}\ncontroller:\n{controller_stdout}{controller_stderr}");
-    assert_in_process_figures(3.0, &stdout, &stderr);
+    assert_in_process_figures(3.0, &report, &format!("{stdout}\n{stderr}"));
     Ok(())
 }
 
-/// The plant's tracking figures (its `stdout`) are those of the in-process
-/// flight of the paper's first `duration_s` with integral backstepping, to 1e-9.
+/// The plant's tracking figures (its flight report) are those of the in-process
+/// flight of the paper's first `duration_s` with integral backstepping, to 1e-9;
+/// `logs` are shown when not.
 #[cfg(feature = "security")]
-fn assert_in_process_figures(duration_s: f64, stdout: &str, stderr: &str) {
+fn assert_in_process_figures(duration_s: f64, report: &FlightReport, logs: &str) {
     let mut short = quad_sim::load_scenario(&repo_root().join("config/scenarios/paper.yaml")).expect("paper.yaml");
     short.duration_s = duration_s;
     let in_process = in_process_figures(&short, quad_control::ControllerKind::IntegralBackstepping);
-    let figures = tracking_figures(stdout);
+    let figures = figures(report);
     // A figure with no value (too short a flight) is null in both.
     let compared = assert_figures_match(
         &figures,
         &in_process,
         &["rmse_m", "max_tilt_rad", "steady_state_error_m"],
-        &format!("{stdout}\n{stderr}"),
+        logs,
     );
     assert!(compared >= 2, "too few figures to compare: {figures}");
 }
@@ -274,8 +279,10 @@ fn an_intruder_is_not_obeyed(
         Some((status, stderr))
     };
     spawn_secured(&mut nodes, CONTROLLER, "/controller", &env, &[])?;
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    assert!(stdout.contains("plant: 500 of 500 steps"), "{stdout}{stderr}");
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, 500, &format!("{stdout}{stderr}"));
     Ok(intruder_exit)
 }
 
@@ -420,12 +427,10 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() ->
         rounds += 1;
         std::thread::sleep(Duration::from_millis(100));
     }
-    let Finished { stdout, stderr, .. } = nodes.wait_for(PLANT, Duration::from_secs(180))?;
-    let steps = (flight_s * 1000.0) as u64;
-    assert!(
-        stdout.contains(&format!("plant: {steps} of {steps} steps")),
-        "{stdout}{stderr}"
-    );
+    let plant = nodes.wait_for(PLANT, Duration::from_secs(180))?;
+    let report = plant.report()?;
+    let Finished { stdout, stderr, .. } = plant;
+    assert_flew_all(&report, (flight_s * 1000.0) as usize, &format!("{stdout}{stderr}"));
     // rustdds's record of each refusal names the command reader (the GUID's
     // Debug form, as in the record).
     let refusal = format!("No reader with unprotected submessages found for the GUID {reader:?}");
@@ -439,7 +444,7 @@ fn security_forged_heartbeats_and_gaps_are_refused_under_message_protection() ->
         refused + 4 >= sent && refused <= sent,
         "{refused} refusals naming {reader:?} of {sent} forged datagrams:\n{stderr}"
     );
-    assert_in_process_figures(flight_s, &stdout, &stderr);
+    assert_in_process_figures(flight_s, &report, &format!("{stdout}\n{stderr}"));
     Ok(())
 }
 

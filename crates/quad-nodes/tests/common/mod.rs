@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 // Each test file uses a part of these.
 #[allow(unused_imports)]
 pub use quad_launch::{Finished, LaunchError, Launcher};
+#[allow(unused_imports)]
+pub use quad_node_core::report::FlightReport;
 pub use ros2_edge::domains::DomainClaim;
 
 pub const PLANT: &str = "plant";
@@ -82,15 +84,27 @@ pub fn spawn_realtime_plant_with_relaxed_freshness(nodes: &mut Launcher, duratio
     )
 }
 
-pub fn tracking_figures(stdout: &str) -> serde_json::Value {
-    let line = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("plant: tracking figures: "))
-        .unwrap_or_else(|| panic!("no tracking figures in:\n{stdout}"));
-    serde_json::from_str(line).expect("figures are JSON")
+/// The plant's tracking figures in its flight report, as JSON (metrics.json's
+/// layout: a figure with no value is null), to compare by name.
+pub fn figures(report: &FlightReport) -> serde_json::Value {
+    serde_json::to_value(report.summary.metrics).expect("figures are JSON")
 }
 
-/// The number after `label` in the plant's report (`label 12,` or `label 12`).
+/// Panics unless the plant's flight report says that it flew every one of
+/// the `steps` steps it planned, uninterrupted; `logs` are shown when not.
+pub fn assert_flew_all(report: &FlightReport, steps: usize, logs: &str) {
+    let summary = &report.summary;
+    assert!(
+        summary.steps == steps && summary.planned_steps == steps && !report.interrupted,
+        "flew {} of {} steps{} (expected all {steps}):\n{logs}",
+        summary.steps,
+        summary.planned_steps,
+        if report.interrupted { ", interrupted" } else { "" }
+    );
+}
+
+/// The number after `label` in a node's report on its stdout (`label 12,` or
+/// `label 12`): the controller's and the reference node's counters.
 pub fn count_after(stdout: &str, label: &str) -> u64 {
     stdout
         .lines()

@@ -16,8 +16,7 @@
 //! (`quad_sim::sweep`), and the rows are written in flight order whatever
 //! thread flew them, so the files do not depend on `--threads`.
 
-use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, IsTerminal, Write};
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
@@ -34,8 +33,12 @@ use quad_report::plot::controller_color;
 use quad_report::{write_box_plot, BoxGroup, BoxPanel};
 use quad_sim::record::atomic::StagingDir;
 use quad_sim::record::CsvSink;
-use quad_sim::sweep::{stream_seed, Draw, FlightIndex};
-use quad_sim::{load_sweep, simulate, simulate_into, Metrics, RecordOptions, StreamError, Sweep};
+use quad_sim::sweep::stream_seed;
+use quad_sim::{load_sweep, simulate, simulate_into, RecordOptions, StreamError, Sweep};
+
+mod runs;
+
+use runs::{for_each_run, RunRow, RunsWriter};
 
 /// Bootstrap resamples behind each 95 % interval.
 pub const BOOTSTRAP_RESAMPLES: usize = 2000;
@@ -66,37 +69,6 @@ pub const PAIRED_METRICS: [&str; 4] = [
     "steady_state_error_m",
     "max_tilt_rad",
 ];
-
-/// The columns of runs.csv.
-pub const RUNS_COLUMNS: [&str; 24] = [
-    "flight",
-    "case",
-    "draw",
-    "controller",
-    "wind_speed_mps",
-    "wind_azimuth_rad",
-    "wind_vertical_mps",
-    "wind_onset_s",
-    "gust_length_s",
-    "turbulence_intensity_mps",
-    "turbulence_seed",
-    "mass_error_fraction",
-    "inertia_error_fraction",
-    "rmse_m",
-    "rmse_before_disturbance_m",
-    "rmse_after_disturbance_m",
-    "max_error_after_disturbance_m",
-    "recovery_time_s",
-    "steady_state_error_m",
-    "max_tilt_rad",
-    "saturation_fraction",
-    "diverged",
-    "lost_track",
-    "steps",
-];
-
-/// Where the metric columns start in runs.csv.
-const FIRST_METRIC_COLUMN: usize = 13;
 
 /// `quadsim batch`.
 #[derive(Debug, Args)]
@@ -295,16 +267,14 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
         let dir = staging.file("series");
         std::fs::create_dir(&dir).map_err(output_error(&dir))?;
     }
-    let runs_path = staging.file("runs.csv");
-    let mut runs = BufWriter::new(File::create(&runs_path).map_err(output_error(&runs_path))?);
-    writeln!(runs, "{}", RUNS_COLUMNS.join(",")).map_err(output_error(&runs_path))?;
+    let mut runs = RunsWriter::create(&staging.file("runs.csv"))?;
     let progress = Progress::new(range.len(), pool.current_num_threads());
     let start = Instant::now();
     let mut next = range.start;
     while next < range.end {
         let chunk = next..(next + CHUNK_FLIGHTS).min(range.end);
         next = chunk.end;
-        let rows: Vec<Result<String>> = pool.install(|| {
+        let rows: Vec<Result<RunRow>> = pool.install(|| {
             chunk
                 .into_par_iter()
                 .map(|flight| {
@@ -315,11 +285,10 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
                 .collect()
         });
         for row in rows {
-            writeln!(runs, "{}", row?).map_err(output_error(&runs_path))?;
+            runs.write(&row?)?;
         }
     }
-    runs.flush().map_err(output_error(&runs_path))?;
-    drop(runs);
+    runs.finish()?;
     progress.finish();
     let wall_s = start.elapsed().as_secs_f64();
     let mut names = vec!["sweep.json".to_owned(), "runs.csv".to_owned()];
@@ -361,7 +330,7 @@ fn run(sweep_path: &Path, out: &Path, threads: usize, shard: Option<Shard>, keep
 }
 
 /// Flies flight `flight` and returns its runs.csv row.
-fn fly(sweep: &Sweep, flight: usize, series_dir: Option<PathBuf>) -> Result<String> {
+fn fly(sweep: &Sweep, flight: usize, series_dir: Option<PathBuf>) -> Result<RunRow> {
     let (index, draw, scenario) = sweep
         .flight(flight)
         .with_context(|| format!("flight {flight} of the sweep is invalid"))?;
@@ -390,47 +359,7 @@ fn fly(sweep: &Sweep, flight: usize, series_dir: Option<PathBuf>) -> Result<Stri
             outcome.metrics
         }
     };
-    Ok(row(sweep, &index, &draw, &metrics))
-}
-
-/// A number in its shortest round-trip form (Rust's `Display`), so that reading
-/// it back gives the same bits.
-fn num(v: f64) -> String {
-    format!("{v}")
-}
-
-fn opt(v: Option<f64>) -> String {
-    v.map(num).unwrap_or_default()
-}
-
-fn row(sweep: &Sweep, index: &FlightIndex, draw: &Draw, m: &Metrics) -> String {
-    [
-        index.flight.to_string(),
-        sweep.cases[index.case].name.clone(),
-        index.draw.to_string(),
-        index.controller.to_string(),
-        num(draw.wind_speed_mps),
-        num(draw.wind_azimuth_rad),
-        num(draw.wind_vertical_mps),
-        num(draw.wind_onset_s),
-        num(draw.gust_length_s),
-        num(draw.turbulence_intensity_mps),
-        draw.turbulence_seed.to_string(),
-        num(draw.mass_error_fraction),
-        num(draw.inertia_error_fraction),
-        num(m.rmse_m),
-        opt(m.rmse_before_disturbance_m),
-        opt(m.rmse_after_disturbance_m),
-        opt(m.max_error_after_disturbance_m),
-        opt(m.recovery_time_s),
-        num(m.steady_state_error_m),
-        num(m.max_tilt_rad),
-        num(m.saturation_fraction),
-        m.diverged.to_string(),
-        m.lost_track.to_string(),
-        m.steps.to_string(),
-    ]
-    .join(",")
+    Ok(RunRow::new(sweep, &index, &draw, &metrics))
 }
 
 /// Progress on stderr: a bar with an ETA on a terminal, a plain line every
@@ -560,25 +489,25 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<()> {
     }
     let staging = StagingDir::create(out, "quadsim-batch")?;
     write_json(&staging.file("sweep.json"), &info)?;
-    let runs_path = staging.file("runs.csv");
-    let mut runs = BufWriter::new(File::create(&runs_path).map_err(output_error(&runs_path))?);
-    writeln!(runs, "{}", RUNS_COLUMNS.join(",")).map_err(output_error(&runs_path))?;
+    let mut runs = RunsWriter::create(&staging.file("runs.csv"))?;
     let mut expected = 0usize;
     for (_, _, dir) in &shards {
-        let path = dir.join("runs.csv");
-        for_each_row(&path, |fields, line| {
-            if fields[0] != expected.to_string() {
-                return Err(format!("flight {} where flight {expected} was expected", fields[0]));
+        let mut written = Ok(());
+        for_each_run(&dir.join("runs.csv"), |row| {
+            if row.flight != expected {
+                return Err(format!("flight {} where flight {expected} was expected", row.flight));
             }
             expected += 1;
-            writeln!(runs, "{line}").map_err(|e| format!("cannot write {}: {e}", runs_path.display()))
+            // A write error is an output error (exit 4), not the shard's.
+            written = runs.write(&row);
+            written.as_ref().map_err(ToString::to_string).copied()
         })?;
+        written?;
     }
     if expected != info.flights {
         return Err(MergeError::Mismatch(format!("the slices hold {expected} of {} flights", info.flights)).into());
     }
-    runs.flush().map_err(output_error(&runs_path))?;
-    drop(runs);
+    runs.finish()?;
     let mut names = vec!["sweep.json".to_owned(), "runs.csv".to_owned()];
     names.extend(summarise(staging.path(), &info)?);
     staging.commit(&names, "sweep.json")?;
@@ -589,39 +518,6 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<()> {
         out.display(),
         names.join(", ")
     ))
-}
-
-/// Calls `each` with the fields and the text of every data row of a runs.csv
-/// (after checking its header).
-fn for_each_row(path: &Path, mut each: impl FnMut(&[&str], &str) -> Result<(), String>) -> Result<(), MergeError> {
-    let unreadable = |reason: String| MergeError::Unreadable {
-        path: path.to_owned(),
-        reason,
-    };
-    let file = File::open(path).map_err(|e| unreadable(e.to_string()))?;
-    let mut lines = BufReader::new(file).lines();
-    let header = lines
-        .next()
-        .transpose()
-        .map_err(|e| unreadable(e.to_string()))?
-        .unwrap_or_default();
-    if header != RUNS_COLUMNS.join(",") {
-        return Err(unreadable("not a runs.csv of this version (its header differs)".into()));
-    }
-    for (n, line) in lines.enumerate() {
-        let line = line.map_err(|e| unreadable(e.to_string()))?;
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != RUNS_COLUMNS.len() {
-            return Err(unreadable(format!(
-                "line {}: {} fields, expected {}",
-                n + 2,
-                fields.len(),
-                RUNS_COLUMNS.len()
-            )));
-        }
-        each(&fields, &line).map_err(|reason| unreadable(format!("line {}: {reason}", n + 2)))?;
-    }
-    Ok(())
 }
 
 /// One flight's figures, as read back from runs.csv.
@@ -745,42 +641,29 @@ fn read_figures(path: &Path, info: &SweepInfo) -> Result<Vec<Vec<Vec<Option<Figu
         .map(|c| vec![vec![None; c.draws]; info.controllers.len()])
         .collect();
     let mut rows = 0usize;
-    for_each_row(path, |f, _| {
+    for_each_run(path, |row| {
         let case = info
             .cases
             .iter()
-            .position(|c| c.name == f[1])
-            .ok_or_else(|| format!("unknown case `{}`", f[1]))?;
-        let draw: usize = f[2].parse().map_err(|e| format!("draw `{}`: {e}", f[2]))?;
-        let kind: ControllerKind = f[3].parse().map_err(|e| format!("{e}"))?;
+            .position(|c| c.name == row.case)
+            .ok_or_else(|| format!("unknown case `{}`", row.case))?;
+        let kind = row.controller;
         let controller = info
             .controllers
             .iter()
             .position(|k| *k == kind)
             .ok_or_else(|| format!("controller `{kind}` is not in the sweep"))?;
-        let mut values = [None; SUMMARY_METRICS.len()];
-        for (i, v) in values.iter_mut().enumerate() {
-            let text = f[FIRST_METRIC_COLUMN + i];
-            *v = if text.is_empty() {
-                None
-            } else {
-                Some(
-                    text.parse::<f64>()
-                        .map_err(|e| format!("{} `{text}`: {e}", SUMMARY_METRICS[i]))?,
-                )
-            };
-        }
-        let flag = |text: &str| text.parse::<bool>().map_err(|e| format!("`{text}`: {e}"));
+        let draw = row.draw;
         let slot = table[case][controller]
             .get_mut(draw)
             .ok_or_else(|| format!("draw {draw} past the case's {}", info.cases[case].draws))?;
         if slot.is_some() {
-            return Err(format!("case `{}` draw {draw} {kind} twice", f[1]));
+            return Err(format!("case `{}` draw {draw} {kind} twice", row.case));
         }
         *slot = Some(Figures {
-            values,
-            diverged: flag(f[FIRST_METRIC_COLUMN + SUMMARY_METRICS.len()])?,
-            lost_track: flag(f[FIRST_METRIC_COLUMN + SUMMARY_METRICS.len() + 1])?,
+            values: row.figures(),
+            diverged: row.diverged,
+            lost_track: row.lost_track,
         });
         rows += 1;
         Ok(())
@@ -1128,13 +1011,5 @@ mod tests {
         // The same stream gives the same interval.
         let again = bootstrap_mean(&small, &mut Rng::from_seed(5));
         assert_eq!(again, bootstrap_mean(&small, &mut Rng::from_seed(5)));
-    }
-
-    #[test]
-    fn a_number_reads_back_to_the_same_bits() {
-        for v in [0.1, 1.0 / 3.0, 1e-300, 6.02e23, -0.0, 123456.789e-10] {
-            let back: f64 = num(v).parse().expect("parses");
-            assert_eq!(back.to_bits(), v.to_bits(), "{v}");
-        }
     }
 }

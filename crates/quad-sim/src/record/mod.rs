@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 pub use metrics_file::{read_metrics, write_metrics, ControllerMetrics, MetricsFile, METRICS_JSON_KEYS};
 pub use samples::{
-    read_samples, read_samples_from, read_samples_with, write_samples, BoundedSeries, CsvSink, CSV_COLUMNS,
+    read_samples, read_samples_from, read_samples_with, write_samples, BoundedSeries, CsvSink, Num, CSV_COLUMNS,
 };
 
 /// A record file (or stream) could not be written.

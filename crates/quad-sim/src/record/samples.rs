@@ -71,12 +71,13 @@ const FLAG_COLUMNS: [&str; 5] = [
     "thrust_boost_cap",
 ];
 
-/// A number as the CSV holds it. Written with `Display`, Rust's shortest form that
-/// parses back to the same `f64` (the csv crate's own `f64` output, ryu, would
-/// also round-trip, but would change every file's bytes: `1` becomes `1.0`).
+/// A number as the project's CSV files hold it (the time series here, a batch's
+/// `runs.csv`). Written with `Display`, Rust's shortest form that parses back to
+/// the same `f64` (the csv crate's own `f64` output, ryu, would also round-trip,
+/// but would change every file's bytes: `1` becomes `1.0`).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(transparent)]
-struct Num(f64);
+pub struct Num(pub f64);
 
 impl Serialize for Num {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {

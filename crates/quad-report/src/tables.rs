@@ -1,6 +1,7 @@
 //! The summary tables of a set of flights: plain text for stdout, Markdown for docs.
 
 use quad_sim::record::ControllerMetrics;
+use quad_sim::{Metric, MetricValue, Metrics};
 
 use crate::FlightRecord;
 
@@ -86,12 +87,23 @@ pub fn summary_table(flights: &[FlightRecord<'_>]) -> String {
     out
 }
 
-fn fraction4(v: f64) -> String {
-    opt(Some(v), 4)
+/// A figure's cell in the Markdown table.
+fn markdown_cell(metric: Metric, m: &Metrics) -> String {
+    match (metric, metric.of(m)) {
+        (Metric::RecoveryTimeS, MetricValue::Optional(t)) => {
+            t.map_or_else(|| "never (null)".to_owned(), |t| format!("{t:.3}"))
+        }
+        (Metric::MaxTiltRad, MetricValue::Number(t)) if t.is_finite() => format!("{t:.4} ({:.1} deg)", t.to_degrees()),
+        (_, MetricValue::Number(v)) => opt(Some(v), 4),
+        (_, MetricValue::Optional(v)) => opt(v, 4),
+        (_, MetricValue::Flag(v)) => v.to_string(),
+        (_, MetricValue::Count(n)) => n.to_string(),
+    }
 }
 
 /// The metrics as a Markdown table, one column per controller and one row per
-/// `metrics.json` key (the doc pages embed it).
+/// `metrics.json` key (the doc pages embed it): the figures of [`Metric::ALL`],
+/// then the wall time.
 pub fn markdown_table(flights: &[FlightRecord<'_>]) -> String {
     let entries: Vec<ControllerMetrics> = flights.iter().map(FlightRecord::entry).collect();
     let mut out = String::from("| metric |");
@@ -101,50 +113,18 @@ pub fn markdown_table(flights: &[FlightRecord<'_>]) -> String {
     out.push_str("\n|---|");
     out.push_str(&"---:|".repeat(flights.len()));
     out.push('\n');
-    type Row = (&'static str, fn(&ControllerMetrics) -> String);
-    let rows: [Row; 16] = [
-        ("`rmse_m`", |m| opt(Some(m.metrics.rmse_m), 4)),
-        ("`rmse_before_disturbance_m`", |m| {
-            opt(m.metrics.rmse_before_disturbance_m, 4)
-        }),
-        ("`rmse_after_disturbance_m`", |m| {
-            opt(m.metrics.rmse_after_disturbance_m, 4)
-        }),
-        ("`max_error_after_disturbance_m`", |m| {
-            opt(m.metrics.max_error_after_disturbance_m, 4)
-        }),
-        ("`recovery_time_s`", |m| match m.metrics.recovery_time_s {
-            Some(t) => format!("{t:.3}"),
-            None => "never (null)".to_owned(),
-        }),
-        ("`steady_state_error_m`", |m| {
-            opt(Some(m.metrics.steady_state_error_m), 4)
-        }),
-        ("`max_tilt_rad`", |m| match m.metrics.max_tilt_rad {
-            t if t.is_finite() => format!("{t:.4} ({:.1} deg)", t.to_degrees()),
-            _ => "-".to_owned(),
-        }),
-        ("`saturation_fraction`", |m| fraction4(m.metrics.saturation_fraction)),
-        ("`rotor_floor_fraction`", |m| fraction4(m.metrics.rotor_floor_fraction)),
-        ("`rotor_ceiling_fraction`", |m| {
-            fraction4(m.metrics.rotor_ceiling_fraction)
-        }),
-        ("`tilt_limit_fraction`", |m| fraction4(m.metrics.tilt_limit_fraction)),
-        ("`thrust_boost_cap_fraction`", |m| {
-            fraction4(m.metrics.thrust_boost_cap_fraction)
-        }),
-        ("`diverged`", |m| m.metrics.diverged.to_string()),
-        ("`lost_track`", |m| m.metrics.lost_track.to_string()),
-        ("`steps`", |m| m.metrics.steps.to_string()),
-        ("`wall_time_s`", |m| opt(Some(m.wall_time_s), 3)),
-    ];
-    for (name, cell) in rows {
-        out.push_str(&format!("| {name} |"));
+    for metric in Metric::ALL {
+        out.push_str(&format!("| `{metric}` |"));
         for e in &entries {
-            out.push_str(&format!(" {} |", cell(e)));
+            out.push_str(&format!(" {} |", markdown_cell(metric, &e.metrics)));
         }
         out.push('\n');
     }
+    out.push_str("| `wall_time_s` |");
+    for e in &entries {
+        out.push_str(&format!(" {} |", opt(Some(e.wall_time_s), 3)));
+    }
+    out.push('\n');
     out
 }
 

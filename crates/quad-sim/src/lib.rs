@@ -6,12 +6,14 @@
 //! and the tracking metrics; [`record`] writes and reads them (CSV, `metrics.json`).
 
 pub mod flight;
+pub mod metric;
 pub mod record;
 pub mod scenario;
 pub mod sim;
 pub mod sweep;
 
 pub use flight::{initial_state, Actuation, Flight, Sample};
+pub use metric::{Metric, MetricValue};
 pub use scenario::{
     load_gains, load_scenario, load_vehicle, ConfigError, MetricsParams, ModelErrors, ResolvedScenarioError, Scenario,
 };

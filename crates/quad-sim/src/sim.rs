@@ -16,34 +16,48 @@ pub use crate::flight::Sample;
 use crate::flight::{Actuation, Flight};
 use crate::scenario::Scenario;
 
-/// The tracking figures of one run.
+/// The tracking figures of one run. [`Metric`](crate::Metric) names them one
+/// by one. Read from JSON, every field is required and `null` (what serde_json
+/// writes for a NaN) reads back as NaN, or `None` for the optional figures.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// RMS position error after the initial transient, m.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub rmse_m: f64,
     /// RMS position error from the transient to the disturbance onset, m
     /// (the whole run after the transient if there is no onset).
+    #[serde(deserialize_with = "crate::metric::optional")]
     pub rmse_before_disturbance_m: Option<f64>,
     /// RMS position error after the onset, m (`None` without a disturbance).
+    #[serde(deserialize_with = "crate::metric::optional")]
     pub rmse_after_disturbance_m: Option<f64>,
     /// Largest position error after the onset, m.
+    #[serde(deserialize_with = "crate::metric::optional")]
     pub max_error_after_disturbance_m: Option<f64>,
     /// Time from the onset until the error stays inside the recovery band, s
     /// (`None` if it never does, or there is no onset).
+    #[serde(deserialize_with = "crate::metric::optional")]
     pub recovery_time_s: Option<f64>,
     /// Mean position error over the last steady-state window, m.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub steady_state_error_m: f64,
     /// Largest tilt of the body z axis from vertical, rad.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub max_tilt_rad: f64,
     /// Fraction of steps on which a limit cut the command (any of the four below).
+    #[serde(deserialize_with = "crate::metric::number")]
     pub saturation_fraction: f64,
     /// Fraction of steps on which a rotor was asked for less than 0 N.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub rotor_floor_fraction: f64,
     /// Fraction of steps on which a rotor was asked for more than its maximum.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub rotor_ceiling_fraction: f64,
     /// Fraction of steps on which the tilt limit cut the position loop's demand.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub tilt_limit_fraction: f64,
     /// Fraction of steps on which the thrust law's tilt compensation was capped.
+    #[serde(deserialize_with = "crate::metric::number")]
     pub thrust_boost_cap_fraction: f64,
     /// True when the state went non-finite, tilted past 90 degrees, or the error
     /// passed the divergence bound (the run stops there).

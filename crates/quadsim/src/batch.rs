@@ -34,7 +34,7 @@ use quad_report::{write_box_plot, BoxGroup, BoxPanel};
 use quad_sim::record::atomic::StagingDir;
 use quad_sim::record::CsvSink;
 use quad_sim::sweep::stream_seed;
-use quad_sim::{load_sweep, simulate, simulate_into, RecordOptions, StreamError, Sweep};
+use quad_sim::{load_sweep, simulate, simulate_into, Metric, RecordOptions, StreamError, Sweep};
 
 mod runs;
 
@@ -50,24 +50,24 @@ const CHUNK_FLIGHTS: usize = 512;
 /// `--keep-series`: one sample every this many seconds.
 const SERIES_PERIOD_S: f64 = 0.01;
 
-/// The figures summarised for every controller, with their units.
-pub const SUMMARY_METRICS: [&str; 8] = [
-    "rmse_m",
-    "rmse_before_disturbance_m",
-    "rmse_after_disturbance_m",
-    "max_error_after_disturbance_m",
-    "recovery_time_s",
-    "steady_state_error_m",
-    "max_tilt_rad",
-    "saturation_fraction",
+/// The figures summarised for every controller (the numbers of runs.csv).
+pub const SUMMARY_METRICS: [Metric; 8] = [
+    Metric::RmseM,
+    Metric::RmseBeforeDisturbanceM,
+    Metric::RmseAfterDisturbanceM,
+    Metric::MaxErrorAfterDisturbanceM,
+    Metric::RecoveryTimeS,
+    Metric::SteadyStateErrorM,
+    Metric::MaxTiltRad,
+    Metric::SaturationFraction,
 ];
 
 /// The figures compared pair by pair, and drawn as box plots.
-pub const PAIRED_METRICS: [&str; 4] = [
-    "rmse_m",
-    "max_error_after_disturbance_m",
-    "steady_state_error_m",
-    "max_tilt_rad",
+pub const PAIRED_METRICS: [Metric; 4] = [
+    Metric::RmseM,
+    Metric::MaxErrorAfterDisturbanceM,
+    Metric::SteadyStateErrorM,
+    Metric::MaxTiltRad,
 ];
 
 /// `quadsim batch`.
@@ -528,6 +528,15 @@ struct Figures {
     lost_track: bool,
 }
 
+impl Figures {
+    /// The figure `metric` (`None` where it is not defined, or not one of
+    /// [`SUMMARY_METRICS`]).
+    fn get(&self, metric: Metric) -> Option<f64> {
+        let i = SUMMARY_METRICS.iter().position(|m| *m == metric)?;
+        self.values[i]
+    }
+}
+
 /// Statistics of one figure over some flights (the flights where it is defined).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Stats {
@@ -584,7 +593,7 @@ struct ControllerSummary {
 /// Statistics by figure name, serialised as a JSON object in the order of
 /// [`SUMMARY_METRICS`].
 #[derive(Debug, Clone, PartialEq)]
-struct OrderedMetrics(Vec<(String, Option<Stats>)>);
+struct OrderedMetrics(Vec<(Metric, Option<Stats>)>);
 
 impl Serialize for OrderedMetrics {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
@@ -605,7 +614,7 @@ pub struct PairedDifference {
     /// Second controller.
     pub b: ControllerKind,
     /// The figure.
-    pub metric: String,
+    pub metric: Metric,
     /// Draws where both have it.
     pub n: usize,
     /// Mean of `a - b` (negative: `a` has the smaller figure).
@@ -661,7 +670,7 @@ fn read_figures(path: &Path, info: &SweepInfo) -> Result<Vec<Vec<Vec<Option<Figu
             return Err(format!("case `{}` draw {draw} {kind} twice", row.case));
         }
         *slot = Some(Figures {
-            values: row.figures(),
+            values: SUMMARY_METRICS.map(|m| row.figure(m)),
             diverged: row.diverged,
             lost_track: row.lost_track,
         });
@@ -676,10 +685,6 @@ fn read_figures(path: &Path, info: &SweepInfo) -> Result<Vec<Vec<Vec<Option<Figu
         )));
     }
     Ok(table)
-}
-
-fn metric_index(name: &str) -> usize {
-    SUMMARY_METRICS.iter().position(|m| *m == name).unwrap_or(0)
 }
 
 /// The mean of `d` and its bootstrap 95 % interval (resamples from `rng`).
@@ -734,14 +739,13 @@ fn summarise_group(
                 metrics: OrderedMetrics(
                     SUMMARY_METRICS
                         .iter()
-                        .enumerate()
-                        .map(|(i, m)| {
+                        .map(|&m| {
                             let values: Vec<f64> = flights
                                 .iter()
-                                .filter_map(|f| f.values[i])
+                                .filter_map(|f| f.get(m))
                                 .filter(|v| v.is_finite())
                                 .collect();
-                            ((*m).to_owned(), Stats::of(&values))
+                            (m, Stats::of(&values))
                         })
                         .collect(),
                 ),
@@ -753,12 +757,11 @@ fn summarise_group(
     for a in 0..info.controllers.len() {
         for b in (a + 1)..info.controllers.len() {
             for metric in PAIRED_METRICS {
-                let i = metric_index(metric);
                 let d: Vec<f64> = cases
                     .iter()
                     .flat_map(|&case| table[case][a].iter().zip(&table[case][b]))
                     .filter_map(
-                        |(x, y)| match (x.and_then(|x| x.values[i]), y.and_then(|y| y.values[i])) {
+                        |(x, y)| match (x.and_then(|x| x.get(metric)), y.and_then(|y| y.get(metric))) {
                             (Some(x), Some(y)) if x.is_finite() && y.is_finite() => Some(x - y),
                             _ => None,
                         },
@@ -772,7 +775,7 @@ fn summarise_group(
                 paired.push(PairedDifference {
                     a: info.controllers[a],
                     b: info.controllers[b],
-                    metric: metric.to_owned(),
+                    metric,
                     n: d.len(),
                     mean_difference: result.map(|r| r.0),
                     ci95: result.map(|r| r.1),
@@ -812,7 +815,6 @@ fn summarise(dir: &Path, info: &SweepInfo) -> Result<Vec<String>> {
     let mut names = Vec::new();
     for metric in PAIRED_METRICS {
         let name = format!("box_{metric}.png");
-        let i = metric_index(metric);
         let panels: Vec<BoxPanel> = info
             .cases
             .iter()
@@ -828,7 +830,7 @@ fn summarise(dir: &Path, info: &SweepInfo) -> Result<Vec<String>> {
                         BoxGroup {
                             label: short_name(*kind).to_owned(),
                             color: (color.0, color.1, color.2),
-                            values: table[case][k].iter().flatten().filter_map(|f| f.values[i]).collect(),
+                            values: table[case][k].iter().flatten().filter_map(|f| f.get(metric)).collect(),
                         }
                     })
                     .collect(),
@@ -840,7 +842,7 @@ fn summarise(dir: &Path, info: &SweepInfo) -> Result<Vec<String>> {
                 "{}: {metric}, per case and controller ({} flights)",
                 info.sweep, info.flights
             ),
-            metric,
+            metric.name(),
             &panels,
         )?;
         names.push(name);
@@ -910,11 +912,11 @@ fn report_markdown(info: &SweepInfo, summary: &Summary) -> String {
         );
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
         for c in &case.controllers {
-            let get = |m: &str| c.metrics.0.iter().find(|(n, _)| n == m).and_then(|(_, s)| *s);
-            let rmse = get("rmse_m");
-            let after = get("max_error_after_disturbance_m");
-            let steady = get("steady_state_error_m");
-            let tilt = get("max_tilt_rad");
+            let get = |m: Metric| c.metrics.0.iter().find(|(n, _)| *n == m).and_then(|(_, s)| *s);
+            let rmse = get(Metric::RmseM);
+            let after = get(Metric::MaxErrorAfterDisturbanceM);
+            let steady = get(Metric::SteadyStateErrorM);
+            let tilt = get(Metric::MaxTiltRad);
             let _ = writeln!(
                 md,
                 "| {} | {} | {} ({}) | {} [{}, {}] | {} [{}] | {} [{}] | {} | {:.1} % | {:.1} % |",

@@ -10,41 +10,44 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use quad_control::ControllerKind;
 
 use super::{ReadError, WriteError};
+use crate::metric::{self, Metric};
 use crate::Metrics;
 
-/// The keys of one controller's entry in `metrics.json`, in the order written: the
-/// contract the `quadsim` README documents, which the tests hold the serialised
-/// [`ControllerMetrics`] to (a field added to [`Metrics`] must be added here, and
-/// to the README, on purpose).
-pub const METRICS_JSON_KEYS: [&str; 16] = [
-    "rmse_m",
-    "rmse_before_disturbance_m",
-    "rmse_after_disturbance_m",
-    "max_error_after_disturbance_m",
-    "recovery_time_s",
-    "steady_state_error_m",
-    "max_tilt_rad",
-    "saturation_fraction",
-    "rotor_floor_fraction",
-    "rotor_ceiling_fraction",
-    "tilt_limit_fraction",
-    "thrust_boost_cap_fraction",
-    "diverged",
-    "lost_track",
-    "steps",
-    "wall_time_s",
-];
+/// The keys of one controller's entry in `metrics.json`, in the order written:
+/// the names of [`Metric::ALL`] then `wall_time_s`. The contract the `quadsim`
+/// README documents, which the tests hold the serialised [`ControllerMetrics`]
+/// to (a field added to [`Metrics`] must be added to [`Metric`], and to the
+/// README, on purpose).
+pub const METRICS_JSON_KEYS: [&str; Metric::ALL.len() + 1] = json_keys();
+
+const fn json_keys() -> [&'static str; Metric::ALL.len() + 1] {
+    let names = metric::names(Metric::ALL);
+    let mut keys = [WALL_TIME_KEY; Metric::ALL.len() + 1];
+    let mut i = 0;
+    while i < names.len() {
+        keys[i] = names[i];
+        i += 1;
+    }
+    keys
+}
+
+/// The key of [`ControllerMetrics::wall_time_s`].
+const WALL_TIME_KEY: &str = "wall_time_s";
 
 /// One controller's entry in `metrics.json`: the core's [`Metrics`] (its keys, in
 /// its order) followed by `wall_time_s`. Non-finite numbers (e.g. an RMSE with no
 /// sample after the transient) are written as `null`, as are the `Option`s that
 /// are `None`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+///
+/// Read, every key is required (keys it does not know are ignored) and `null`
+/// reads back as NaN, or `None` for the optional figures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerMetrics {
     /// The tracking figures, as the core computed them.
     #[serde(flatten)]
     pub metrics: Metrics,
     /// Wall time of the flight, s (measured by the caller: the core reads no clock).
+    #[serde(deserialize_with = "metric::number")]
     pub wall_time_s: f64,
 }
 
@@ -177,82 +180,12 @@ impl<'de> Deserialize<'de> for OrderedControllers {
                     if out.iter().any(|(k, _)| *k == kind) {
                         return Err(serde::de::Error::custom(format!("controller `{kind}` twice")));
                     }
-                    let entry: Entry = map.next_value()?;
-                    out.push((kind, entry.into()));
+                    out.push((kind, map.next_value()?));
                 }
                 Ok(OrderedControllers(out))
             }
         }
         deserializer.deserialize_map(OrderedVisitor)
-    }
-}
-
-/// One entry as read: every key required (`deserialize_with` keeps serde from
-/// taking a missing optional figure for `None`), `null` accepted for the numbers.
-#[derive(Deserialize)]
-struct Entry {
-    #[serde(deserialize_with = "number")]
-    rmse_m: f64,
-    #[serde(deserialize_with = "optional")]
-    rmse_before_disturbance_m: Option<f64>,
-    #[serde(deserialize_with = "optional")]
-    rmse_after_disturbance_m: Option<f64>,
-    #[serde(deserialize_with = "optional")]
-    max_error_after_disturbance_m: Option<f64>,
-    #[serde(deserialize_with = "optional")]
-    recovery_time_s: Option<f64>,
-    #[serde(deserialize_with = "number")]
-    steady_state_error_m: f64,
-    #[serde(deserialize_with = "number")]
-    max_tilt_rad: f64,
-    #[serde(deserialize_with = "number")]
-    saturation_fraction: f64,
-    #[serde(deserialize_with = "number")]
-    rotor_floor_fraction: f64,
-    #[serde(deserialize_with = "number")]
-    rotor_ceiling_fraction: f64,
-    #[serde(deserialize_with = "number")]
-    tilt_limit_fraction: f64,
-    #[serde(deserialize_with = "number")]
-    thrust_boost_cap_fraction: f64,
-    diverged: bool,
-    lost_track: bool,
-    steps: usize,
-    #[serde(deserialize_with = "number")]
-    wall_time_s: f64,
-}
-
-/// A number, or `null` for the NaN (or infinity) that JSON cannot hold.
-fn number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
-}
-
-fn optional<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<f64>, D::Error> {
-    Option::<f64>::deserialize(deserializer)
-}
-
-impl From<Entry> for ControllerMetrics {
-    fn from(e: Entry) -> Self {
-        Self {
-            metrics: Metrics {
-                rmse_m: e.rmse_m,
-                rmse_before_disturbance_m: e.rmse_before_disturbance_m,
-                rmse_after_disturbance_m: e.rmse_after_disturbance_m,
-                max_error_after_disturbance_m: e.max_error_after_disturbance_m,
-                recovery_time_s: e.recovery_time_s,
-                steady_state_error_m: e.steady_state_error_m,
-                max_tilt_rad: e.max_tilt_rad,
-                saturation_fraction: e.saturation_fraction,
-                rotor_floor_fraction: e.rotor_floor_fraction,
-                rotor_ceiling_fraction: e.rotor_ceiling_fraction,
-                tilt_limit_fraction: e.tilt_limit_fraction,
-                thrust_boost_cap_fraction: e.thrust_boost_cap_fraction,
-                diverged: e.diverged,
-                lost_track: e.lost_track,
-                steps: e.steps,
-            },
-            wall_time_s: e.wall_time_s,
-        }
     }
 }
 

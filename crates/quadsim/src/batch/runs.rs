@@ -9,14 +9,15 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use quad_control::ControllerKind;
+use quad_sim::metric::{self, Metric};
 use quad_sim::record::Num;
 use quad_sim::sweep::{Draw, FlightIndex};
 use quad_sim::{Metrics, Sweep};
 
 use super::{BatchOutputError, MergeError, SUMMARY_METRICS};
 
-/// The columns of runs.csv: the flight's place, its draw, its figures.
-pub const RUNS_COLUMNS: [&str; 24] = [
+/// The columns of runs.csv before the figures: the flight's place and its draw.
+const PLACE_COLUMNS: [&str; 13] = [
     "flight",
     "case",
     "draw",
@@ -30,18 +31,37 @@ pub const RUNS_COLUMNS: [&str; 24] = [
     "turbulence_seed",
     "mass_error_fraction",
     "inertia_error_fraction",
-    "rmse_m",
-    "rmse_before_disturbance_m",
-    "rmse_after_disturbance_m",
-    "max_error_after_disturbance_m",
-    "recovery_time_s",
-    "steady_state_error_m",
-    "max_tilt_rad",
-    "saturation_fraction",
-    "diverged",
-    "lost_track",
-    "steps",
 ];
+
+/// The figures of runs.csv, after the place: the summarised numbers, then the
+/// outcome.
+const RUNS_METRICS: [Metric; SUMMARY_METRICS.len() + 3] = {
+    let mut metrics = [Metric::Steps; SUMMARY_METRICS.len() + 3];
+    let mut i = 0;
+    while i < SUMMARY_METRICS.len() {
+        metrics[i] = SUMMARY_METRICS[i];
+        i += 1;
+    }
+    metrics[i] = Metric::Diverged;
+    metrics[i + 1] = Metric::LostTrack;
+    metrics
+};
+
+/// The columns of runs.csv: the flight's place, its draw, its figures.
+pub const RUNS_COLUMNS: [&str; PLACE_COLUMNS.len() + RUNS_METRICS.len()] = {
+    let figures = metric::names(RUNS_METRICS);
+    let mut columns = [""; PLACE_COLUMNS.len() + RUNS_METRICS.len()];
+    let mut i = 0;
+    while i < columns.len() {
+        columns[i] = if i < PLACE_COLUMNS.len() {
+            PLACE_COLUMNS[i]
+        } else {
+            figures[i - PLACE_COLUMNS.len()]
+        };
+        i += 1;
+    }
+    columns
+};
 
 /// One row of runs.csv. The field names and their order are [`RUNS_COLUMNS`] (a
 /// test holds them to it); an optional figure that is not defined is an empty
@@ -112,20 +132,26 @@ impl RunRow {
         }
     }
 
-    /// The figures of [`SUMMARY_METRICS`], in its order (`None` where one is not
-    /// defined).
-    pub fn figures(&self) -> [Option<f64>; SUMMARY_METRICS.len()] {
-        let num = |n: Option<Num>| n.map(|n| n.0);
-        [
-            Some(self.rmse_m.0),
-            num(self.rmse_before_disturbance_m),
-            num(self.rmse_after_disturbance_m),
-            num(self.max_error_after_disturbance_m),
-            num(self.recovery_time_s),
-            Some(self.steady_state_error_m.0),
-            Some(self.max_tilt_rad.0),
-            Some(self.saturation_fraction.0),
-        ]
+    /// The figure `metric` as a number (`None` where it is not defined, and for
+    /// the flags, the count and the figures runs.csv does not hold).
+    pub fn figure(&self, metric: Metric) -> Option<f64> {
+        match metric {
+            Metric::RmseM => Some(self.rmse_m.0),
+            Metric::RmseBeforeDisturbanceM => self.rmse_before_disturbance_m.map(|n| n.0),
+            Metric::RmseAfterDisturbanceM => self.rmse_after_disturbance_m.map(|n| n.0),
+            Metric::MaxErrorAfterDisturbanceM => self.max_error_after_disturbance_m.map(|n| n.0),
+            Metric::RecoveryTimeS => self.recovery_time_s.map(|n| n.0),
+            Metric::SteadyStateErrorM => Some(self.steady_state_error_m.0),
+            Metric::MaxTiltRad => Some(self.max_tilt_rad.0),
+            Metric::SaturationFraction => Some(self.saturation_fraction.0),
+            Metric::RotorFloorFraction
+            | Metric::RotorCeilingFraction
+            | Metric::TiltLimitFraction
+            | Metric::ThrustBoostCapFraction
+            | Metric::Diverged
+            | Metric::LostTrack
+            | Metric::Steps => None,
+        }
     }
 }
 
@@ -337,13 +363,13 @@ mod tests {
         writer.finish().expect("finish");
         let mut back = Vec::new();
         for_each_run(&path, |row| {
-            back.push(row.figures());
+            back.push([row.figure(Metric::RmseM), row.figure(Metric::RecoveryTimeS)]);
             Ok(())
         })
         .expect("reads");
         assert_eq!(back.len(), values.len());
         for (figures, v) in back.iter().zip(values) {
-            for figure in [figures[0], figures[4]] {
+            for figure in *figures {
                 assert_eq!(figure.map(f64::to_bits), Some(v.to_bits()), "{v}");
             }
         }

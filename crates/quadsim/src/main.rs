@@ -17,6 +17,8 @@
 //! replayed recording further from its in-process flight than `--max-difference`.
 
 mod batch;
+mod replay;
+mod report;
 mod tune;
 
 use std::io::Write;
@@ -70,29 +72,6 @@ const LARGE_CSV_BYTES: f64 = 100.0e6;
 struct OutputError {
     path: PathBuf,
     error: std::io::Error,
-}
-
-/// Recorded flights that are missing or do not belong together (exit 5, with
-/// `ReadError` for the files themselves).
-#[derive(Debug, thiserror::Error)]
-enum FlightsError {
-    #[error("{} is not a directory", .0.display())]
-    NoDirectory(PathBuf),
-    #[error(
-        "no recorded flight under {}: expected {}/<controller>/metrics.json for one of \
-         pid, backstepping, integral_backstepping",
-        .0.display(),
-        .0.display()
-    )]
-    NoFlights(PathBuf),
-    #[error("{} has no entry for `{kind}`", .path.display())]
-    NoEntry { path: PathBuf, kind: ControllerKind },
-    #[error("{} is a flight of scenario `{found}`, not of `{expected}` (--scenario)", .path.display())]
-    OtherScenario {
-        path: PathBuf,
-        found: String,
-        expected: String,
-    },
 }
 
 #[derive(Debug, Parser)]
@@ -344,7 +323,7 @@ fn exit_code(error: &anyhow::Error) -> u8 {
             || e.is::<tune::TuneOutputError>()
     }) {
         EXIT_OUTPUT
-    } else if chain().any(|e| e.is::<ReadError>() || e.is::<FlightsError>() || e.is::<batch::MergeError>()) {
+    } else if chain().any(|e| e.is::<ReadError>() || e.is::<report::FlightsError>() || e.is::<batch::MergeError>()) {
         EXIT_FLIGHTS
     } else {
         1
@@ -361,7 +340,7 @@ fn execute(command: Command) -> Result<()> {
         } => {
             fly(&scenario, &[controller], &output)?;
             match mcap {
-                Some(path) => record_mcap(&scenario, controller, &path),
+                Some(path) => replay::record_mcap(&scenario, controller, &path),
                 None => Ok(()),
             }
         }
@@ -372,7 +351,7 @@ fn execute(command: Command) -> Result<()> {
             odom_topic,
             max_difference,
             json,
-        } => replay(
+        } => replay::replay(
             &recording,
             scenario.as_deref(),
             controller,
@@ -393,7 +372,7 @@ fn execute(command: Command) -> Result<()> {
             flights,
             controllers,
             no_plots,
-        } => report(
+        } => report::report(
             &scenario,
             flights.as_deref().unwrap_or(&out),
             &out,
@@ -426,108 +405,6 @@ fn execute(command: Command) -> Result<()> {
                 scenario.metrics.recovery_band_m
             ))
         }
-    }
-}
-
-/// `quadsim run --mcap`: the flight again (in-process flights are
-/// deterministic), recorded with the nodes' topics.
-fn record_mcap(args: &ScenarioArgs, kind: ControllerKind, path: &Path) -> Result<()> {
-    let (scenario, _) = prepare(args)?;
-    let (_, summary) = quad_mcap::in_process::record_flight(&scenario, kind, path).map_err(|e| match e {
-        quad_mcap::in_process::RecordError::Write(e) => anyhow::Error::new(e),
-        other => anyhow::Error::new(other),
-    })?;
-    let counts: Vec<String> = summary.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
-    emit(&format!("recorded {}: {}\n", summary.path.display(), counts.join(", ")))
-}
-
-/// `quadsim replay`.
-fn replay(
-    recording: &Path,
-    scenario: Option<&Path>,
-    controller: Option<ControllerKind>,
-    odometry_topic: Option<String>,
-    max_difference: Option<f64>,
-    json: bool,
-) -> Result<()> {
-    let scenario = match scenario {
-        Some(path) => Some(load_scenario(path).with_context(|| format!("cannot load scenario {}", path.display()))?),
-        None => None,
-    };
-    let options = quad_mcap::replay::ReplayOptions {
-        scenario,
-        controller,
-        odometry_topic,
-    };
-    let report = quad_mcap::replay::replay(recording, &options)
-        .with_context(|| format!("cannot replay {}", recording.display()))?;
-    let largest = report.largest_state_difference();
-    let text = if json {
-        let at = |d: &quad_mcap::replay::LargestDifference| serde_json::json!({"value": d.value, "t_s": d.t_s});
-        serde_json::to_string_pretty(&serde_json::json!({
-            "recording": recording.display().to_string(),
-            "scenario": report.scenario_name,
-            "scenario_from": report.scenario_from,
-            "flown_by": report.flown_by.as_str(),
-            "controller": report.controller.as_str(),
-            "odometry_topic": report.odometry_topic,
-            "recorded_odometries": report.recorded_odometries,
-            "compared_odometries": report.compared_odometries,
-            "unmatched_odometries": report.unmatched_odometries,
-            "missing_odometries": report.missing_odometries,
-            "compared_commands": report.compared_commands,
-            "largest_state_difference": largest,
-            "position_m": at(&report.position_m),
-            "velocity_mps": at(&report.velocity_mps),
-            "attitude_rad": at(&report.attitude_rad),
-            "body_rates_radps": at(&report.body_rates_radps),
-            "rotor_thrust_n": at(&report.rotor_thrust_n),
-        }))? + "\n"
-    } else {
-        let line = |name: &str, d: &quad_mcap::replay::LargestDifference| {
-            format!("  {name:<18} {:.3e} (at t = {:.3} s)\n", d.value, d.t_s)
-        };
-        format!(
-            "replayed {}: scenario `{}` (from the {}), {}, flown by the {}\n\
-             odometry {}: {} recorded, {} compared, {} beyond the in-process flight, {} control updates not \
-             recorded; {} commands compared\n\
-             largest difference from the in-process flight:\n{}{}{}{}{}\
-             largest state difference: {:e}\n",
-            recording.display(),
-            report.scenario_name,
-            if report.scenario_from == "given" {
-                "command line"
-            } else {
-                "recording"
-            },
-            report.controller,
-            match report.flown_by {
-                quad_mcap::replay::FlownBy::InProcess => "in-process loop",
-                quad_mcap::replay::FlownBy::Nodes => "nodes (the law sees the odometry message)",
-            },
-            report.odometry_topic,
-            report.recorded_odometries,
-            report.compared_odometries,
-            report.unmatched_odometries,
-            report.missing_odometries,
-            report.compared_commands,
-            line("position_m", &report.position_m),
-            line("velocity_mps", &report.velocity_mps),
-            line("attitude_rad", &report.attitude_rad),
-            line("body_rates_radps", &report.body_rates_radps),
-            line("rotor_thrust_n", &report.rotor_thrust_n),
-            largest
-        )
-    };
-    emit(&text)?;
-    match max_difference {
-        // NaN (a recorded non-finite state) is never within.
-        Some(allowed) if largest.is_nan() || largest > allowed => Err(TooDifferent {
-            found: largest,
-            allowed,
-        }
-        .into()),
-        _ => Ok(()),
     }
 }
 
@@ -718,70 +595,6 @@ fn fly(args: &ScenarioArgs, kinds: &[ControllerKind], output: &OutputArgs) -> Re
         kinds.iter().map(|k| format!("{k}.csv")).collect()
     };
     write_report(staging, &scenario, &flights, csv_files, !output.no_plots)
-}
-
-/// Reads the flights recorded under `flights_dir`, one directory per controller,
-/// and writes their report to `out`.
-fn report(args: &ScenarioArgs, flights_dir: &Path, out: &Path, kinds: &[ControllerKind], no_plots: bool) -> Result<()> {
-    let (scenario, note) = prepare(args)?;
-    if let Some(note) = note {
-        let _ = writeln!(std::io::stderr(), "quadsim: note: {note}");
-    }
-    if !flights_dir.is_dir() {
-        return Err(FlightsError::NoDirectory(flights_dir.to_owned())).context("cannot read the recorded flights");
-    }
-    let kinds: Vec<ControllerKind> = if kinds.is_empty() {
-        ControllerKind::ALL
-            .into_iter()
-            .filter(|k| flights_dir.join(k.as_str()).join("metrics.json").is_file())
-            .collect()
-    } else {
-        kinds.to_vec()
-    };
-    if kinds.is_empty() {
-        return Err(FlightsError::NoFlights(flights_dir.to_owned()).into());
-    }
-    let mut recorded: Vec<(ControllerKind, record::ControllerMetrics, BoundedSeries)> = Vec::with_capacity(kinds.len());
-    for kind in kinds {
-        let dir = flights_dir.join(kind.as_str());
-        let metrics_path = dir.join("metrics.json");
-        let file = record::read_metrics(&metrics_path).with_context(|| format!("cannot read the flight of {kind}"))?;
-        if file.scenario != scenario.name {
-            return Err(FlightsError::OtherScenario {
-                path: metrics_path,
-                found: file.scenario,
-                expected: scenario.name.clone(),
-            }
-            .into());
-        }
-        let entry = *file.get(kind).ok_or_else(|| FlightsError::NoEntry {
-            path: metrics_path.clone(),
-            kind,
-        })?;
-        // Read one row at a time into a bounded series: a long flight's CSV is
-        // never held whole.
-        let mut series = BoundedSeries::new(if no_plots { 2 } else { PLOT_SAMPLES });
-        record::read_samples_with(&dir.join(format!("{kind}.csv")), |s| series.push(s))
-            .with_context(|| format!("cannot read the flight of {kind}"))?;
-        recorded.push((kind, entry, series));
-    }
-    create_dir(out)?;
-    let flights: Vec<FlightRecord> = recorded
-        .iter()
-        .map(|(kind, entry, series)| FlightRecord {
-            kind: *kind,
-            samples: series.samples(),
-            metrics: entry.metrics,
-            wall_time_s: entry.wall_time_s,
-        })
-        .collect();
-    write_report(
-        StagingDir::create(out, "quadsim")?,
-        &scenario,
-        &flights,
-        Vec::new(),
-        !no_plots,
-    )
 }
 
 /// Writes metrics.json, metrics.md and, if asked, the figures of `flights` into

@@ -2,8 +2,11 @@
 //! count, shards merged are bit for bit one run, and bad sweeps or shards are
 //! refused with the documented exit codes.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
+
+mod common;
+use common::{assert_fails, assert_succeeds, quadsim, stderr, temp_dir, workspace};
 
 const EXIT_INVALID_SCENARIO: i32 = 3;
 const EXIT_FLIGHTS: i32 = 5;
@@ -19,42 +22,6 @@ const OUTPUTS: [&str; 8] = [
     "box_steady_state_error_m.png",
     "box_max_tilt_rad.png",
 ];
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("quadsim-batch-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("create temp dir");
-    dir
-}
-
-fn quadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(args)
-        .current_dir(workspace())
-        .output()
-        .expect("run quadsim")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn assert_succeeds(out: &Output) {
-    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(out));
-}
-
-fn assert_fails(out: &Output, code: i32, needles: &[&str]) {
-    let err = stderr(out);
-    assert_eq!(out.status.code(), Some(code), "stderr: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for needle in needles {
-        assert!(err.contains(needle), "expected {needle:?} in stderr: {err}");
-    }
-}
 
 /// A small sweep (6 s flights, so that a debug build flies it in seconds):
 /// two cases of 3 and 2 draws, three controllers, 15 flights.

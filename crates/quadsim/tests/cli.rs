@@ -2,22 +2,21 @@
 //! non-zero exit code (never a panic), the paper scenario writes every file, and
 //! `metrics.json` has exactly the documented shape.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use serde_json::Value;
 
 use quad_sim::record::METRICS_JSON_KEYS;
 
+mod common;
+use common::{assert_fails, assert_succeeds, quadsim, stderr, stdout, temp_dir, workspace};
+
 /// Exit codes documented in `quadsim --help`.
 const EXIT_USAGE: i32 = 2;
 const EXIT_INVALID_SCENARIO: i32 = 3;
 const EXIT_OUTPUT: i32 = 4;
 const EXIT_FLIGHTS: i32 = 5;
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 fn config(rel: &str) -> String {
     workspace().join("config").join(rel).display().to_string()
@@ -26,46 +25,6 @@ fn config(rel: &str) -> String {
 /// The path of `config/scenarios/<name>.yaml`.
 fn config_scenario(name: &str) -> String {
     config(&format!("scenarios/{name}.yaml"))
-}
-
-/// A fresh, empty temporary directory for one test, removed again when the test
-/// passes (kept for a look when it fails).
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn join(&self, rel: &str) -> PathBuf {
-        self.0.join(rel)
-    }
-}
-
-impl std::ops::Deref for TempDir {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-fn temp_dir(test: &str) -> TempDir {
-    let dir = std::env::temp_dir().join(format!("quadsim-cli-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("create temp dir");
-    TempDir(dir)
-}
-
-fn quadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(args)
-        .current_dir(workspace())
-        .output()
-        .expect("run quadsim")
 }
 
 /// `quadsim run --scenario <scenario> --controller <controller> <options> --out <out>`.
@@ -80,29 +39,6 @@ fn run(scenario: &str, controller: &str, options: &[&str], out: &Path) -> Output
 fn compare(scenario: &str, options: &[&str], out: &Path) -> Output {
     let out = out.display().to_string();
     quadsim(&[&["compare", "--scenario", scenario], options, &["--out", &out]].concat())
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn stdout(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Asserts exit code 0, showing stderr otherwise.
-fn assert_succeeds(out: &Output) {
-    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(out));
-}
-
-/// Asserts the exit code, that nothing panicked, and that stderr holds every `needle`.
-fn assert_fails(out: &Output, code: i32, needles: &[&str]) {
-    let err = stderr(out);
-    assert_eq!(out.status.code(), Some(code), "stderr: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for needle in needles {
-        assert!(err.contains(needle), "expected {needle:?} in stderr: {err}");
-    }
 }
 
 /// A scenario file in `dir` with `body` after the paths to the real vehicle and

@@ -2,27 +2,10 @@
 //! writes a gains file the scenarios read unchanged, and gives the same result
 //! twice.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("quadsim-tune-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("create temp dir");
-    dir
-}
-
-fn quadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(args)
-        .current_dir(workspace())
-        .output()
-        .expect("run quadsim")
-}
+mod common;
+use common::{quadsim, temp_dir, workspace};
 
 /// Steady wind from any direction on the paper's spiral, 8 s flights (3 s
 /// after the transient), `draws` draws.

@@ -73,23 +73,14 @@ impl PidGains {
     /// PID gains whose linearised closed loop has the same poles, axis by axis, as
     /// integral backstepping with `ib` (see the module documentation).
     pub fn matching(ib: &IntegralBacksteppingGains) -> Self {
-        let kd = |c: [f64; 3], cn: [f64; 3]| [c[0] + cn[0], c[1] + cn[1], c[2] + cn[2]];
-        let kp = |c: [f64; 3], cn: [f64; 3], l: [f64; 3]| {
-            [
-                1.0 + l[0] + c[0] * cn[0],
-                1.0 + l[1] + c[1] * cn[1],
-                1.0 + l[2] + c[2] * cn[2],
-            ]
-        };
-        let ki = |cn: [f64; 3], l: [f64; 3]| [cn[0] * l[0], cn[1] * l[1], cn[2] * l[2]];
         let b = &ib.backstepping;
         Self {
-            position_kp: kp(b.position, b.velocity, ib.integral_position),
-            position_ki: ki(b.velocity, ib.integral_position),
-            position_kd: kd(b.position, b.velocity),
-            attitude_kp: kp(b.attitude, b.rate, ib.integral_attitude),
-            attitude_ki: ki(b.rate, ib.integral_attitude),
-            attitude_kd: kd(b.attitude, b.rate),
+            position_kp: matched_kp(b.position, b.velocity, ib.integral_position),
+            position_ki: matched_ki(b.velocity, ib.integral_position),
+            position_kd: matched_kd(b.position, b.velocity),
+            attitude_kp: matched_kp(b.attitude, b.rate, ib.integral_attitude),
+            attitude_ki: matched_ki(b.rate, ib.integral_attitude),
+            attitude_kd: matched_kd(b.attitude, b.rate),
             max_tilt_rad: b.max_tilt_rad,
             integral_limit_position_m_s: ib.integral_limit_position_m_s,
             integral_limit_attitude_rad_s: ib.integral_limit_attitude_rad_s,
@@ -107,6 +98,24 @@ impl PidGains {
         in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
         Integrators::validate_limits(self.integral_limit_position_m_s, self.integral_limit_attitude_rad_s)
     }
+}
+
+/// Pole matching, axis by axis (docs/controllers.md): a backstepping pair
+/// `(c, next)` with integral gain `lambda` has the linearised closed loop of a
+/// PID with `k_p = 1 + lambda + c next`, `k_i = next lambda`, `k_d = c + next`
+/// (and, with `lambda = 0`, of a PD: the SE(3) law's).
+pub(crate) fn matched_kp(c: [f64; 3], next: [f64; 3], lambda: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| 1.0 + lambda[i] + c[i] * next[i])
+}
+
+/// `k_i` of [`matched_kp`].
+fn matched_ki(next: [f64; 3], lambda: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| next[i] * lambda[i])
+}
+
+/// `k_d` of [`matched_kp`].
+pub(crate) fn matched_kd(c: [f64; 3], next: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| c[i] + next[i])
 }
 
 /// The cascaded PID controller.

@@ -44,6 +44,7 @@ use crate::common::{
     check_inputs, desired_attitude, wrap_angle, BindingLimits, ControlError, ControlOutput, Controller, ControllerKind,
     ControllerStatus, FlightState,
 };
+use crate::pid::{matched_kd, matched_kp};
 use crate::trajectory::Reference;
 
 /// Gains of the SE(3) controller.
@@ -74,13 +75,11 @@ impl Se3Gains {
     /// `s^2 + k_d s + k_p`) have the poles of plain backstepping with `b`:
     /// `k_p = 1 + c_i c_{i+1}`, `k_d = c_i + c_{i+1}` (docs/controllers.md).
     pub fn matching(b: &BacksteppingGains) -> Self {
-        let kp = |c: [f64; 3], n: [f64; 3]| std::array::from_fn(|i| 1.0 + c[i] * n[i]);
-        let kd = |c: [f64; 3], n: [f64; 3]| std::array::from_fn(|i| c[i] + n[i]);
         Self {
-            position_kp: kp(b.position, b.velocity),
-            position_kd: kd(b.position, b.velocity),
-            attitude_kp: kp(b.attitude, b.rate),
-            attitude_kd: kd(b.attitude, b.rate),
+            position_kp: matched_kp(b.position, b.velocity, [0.0; 3]),
+            position_kd: matched_kd(b.position, b.velocity),
+            attitude_kp: matched_kp(b.attitude, b.rate, [0.0; 3]),
+            attitude_kd: matched_kd(b.attitude, b.rate),
             max_tilt_rad: b.max_tilt_rad,
         }
     }

@@ -192,43 +192,55 @@ impl TrajectoryParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         const FAR: f64 = 1.0e4;
         match self {
-            Self::Hover {
-                position_m,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-            } => {
-                all_in_range("position_m", position_m, -FAR, FAR)?;
-                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
-            }
+            Self::Hover { position_m, .. } => all_in_range("position_m", position_m, -FAR, FAR)?,
             Self::Step {
                 initial_position_m,
                 final_position_m,
                 step_time_s,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
+                ..
             } => {
                 all_in_range("initial_position_m", initial_position_m, -FAR, FAR)?;
                 all_in_range("final_position_m", final_position_m, -FAR, FAR)?;
                 in_range("step_time_s", *step_time_s, 0.0, 1.0e6)?;
-                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
             }
             Self::Spiral {
                 center_m,
                 radius_m,
                 angular_rate_radps,
                 climb_rate_mps,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
+                ..
             } => {
                 all_in_range("center_m", center_m, -FAR, FAR)?;
                 in_range_open_min("radius_m", *radius_m, 0.0, 1.0e3)?;
                 in_range("angular_rate_radps", *angular_rate_radps, -10.0, 10.0)?;
                 in_range("climb_rate_mps", *climb_rate_mps, -20.0, 20.0)?;
-                validate_heading(*yaw_rad, *yaw_rate_radps, yaw_steps)
             }
+        }
+        let (yaw_rad, yaw_rate_radps, yaw_steps) = self.heading_params();
+        validate_heading(yaw_rad, yaw_rate_radps, yaw_steps)
+    }
+
+    /// The heading every kind of trajectory has: the yaw, its rate and the steps.
+    fn heading_params(&self) -> (f64, f64, &[YawStep]) {
+        match self {
+            Self::Hover {
+                yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
+                ..
+            }
+            | Self::Step {
+                yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
+                ..
+            }
+            | Self::Spiral {
+                yaw_rad,
+                yaw_rate_radps,
+                yaw_steps,
+                ..
+            } => (*yaw_rad, *yaw_rate_radps, yaw_steps),
         }
     }
 
@@ -240,48 +252,31 @@ impl TrajectoryParams {
 
 impl Trajectory for TrajectoryParams {
     fn reference(&self, t_s: f64) -> Reference {
+        let (yaw_rad, yaw_rate_radps, yaw_steps) = self.heading_params();
+        let (yaw_rad, yaw_rate_radps) = heading(yaw_rad, yaw_rate_radps, yaw_steps, t_s);
+        let hold = |p: &[f64; 3]| Reference {
+            yaw_rate_radps,
+            ..Reference::hold(Vector3::from(*p), yaw_rad)
+        };
         match self {
-            Self::Hover {
-                position_m,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-            } => {
-                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
-                Reference {
-                    yaw_rate_radps,
-                    ..Reference::hold(Vector3::from(*position_m), yaw_rad)
-                }
-            }
+            Self::Hover { position_m, .. } => hold(position_m),
             Self::Step {
                 initial_position_m,
                 final_position_m,
                 step_time_s,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-            } => {
-                let p = if t_s < *step_time_s {
-                    initial_position_m
-                } else {
-                    final_position_m
-                };
-                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
-                Reference {
-                    yaw_rate_radps,
-                    ..Reference::hold(Vector3::from(*p), yaw_rad)
-                }
-            }
+                ..
+            } => hold(if t_s < *step_time_s {
+                initial_position_m
+            } else {
+                final_position_m
+            }),
             Self::Spiral {
                 center_m,
                 radius_m,
                 angular_rate_radps,
                 climb_rate_mps,
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
+                ..
             } => {
-                let (yaw_rad, yaw_rate_radps) = heading(*yaw_rad, *yaw_rate_radps, yaw_steps, t_s);
                 let (r, w) = (*radius_m, *angular_rate_radps);
                 let (s, c) = (w * t_s).sin_cos();
                 let center = Vector3::from(*center_m);

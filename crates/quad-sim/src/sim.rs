@@ -317,12 +317,17 @@ pub fn simulate_into<E>(
     options: RecordOptions,
     mut sink: impl FnMut(&Sample) -> Result<(), E>,
 ) -> Result<FlightOutcome, StreamError<E>> {
-    scenario.validate().map_err(SimError::from)?;
-    let model = Quadrotor::new(scenario.vehicle.clone()).map_err(SimError::from)?;
-    let mut controller =
-        build_controller(kind, &scenario.gains, scenario.controller_vehicle()).map_err(SimError::from)?;
-    let mut wind = Wind::new(scenario.wind.clone());
+    let (model, mut controller, mut wind) = flight_parts(scenario, kind)?;
     run_loop_into(scenario, &model, controller.as_mut(), &mut wind, options, &mut sink).map_err(StreamError::Sink)
+}
+
+/// What a scenario flies with `kind`: its model, the controller, the wind
+/// (after checking the scenario).
+fn flight_parts(scenario: &Scenario, kind: ControllerKind) -> Result<(Quadrotor, Box<dyn Controller>, Wind), SimError> {
+    scenario.validate()?;
+    let model = Quadrotor::new(scenario.vehicle.clone())?;
+    let controller = build_controller(kind, &scenario.gains, scenario.controller_vehicle())?;
+    Ok((model, controller, Wind::new(scenario.wind.clone())))
 }
 
 /// What the loop sees at one physics step, before flying it: what a recording of
@@ -351,11 +356,7 @@ pub fn simulate_observed<E>(
     kind: ControllerKind,
     mut observer: impl FnMut(&StepView<'_>) -> Result<(), E>,
 ) -> Result<FlightOutcome, StreamError<E>> {
-    scenario.validate().map_err(SimError::from)?;
-    let model = Quadrotor::new(scenario.vehicle.clone()).map_err(SimError::from)?;
-    let mut controller =
-        build_controller(kind, &scenario.gains, scenario.controller_vehicle()).map_err(SimError::from)?;
-    let mut wind = Wind::new(scenario.wind.clone());
+    let (model, mut controller, mut wind) = flight_parts(scenario, kind)?;
     run_loop_observed(scenario, &model, controller.as_mut(), &mut wind, &mut observer).map_err(StreamError::Sink)
 }
 

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::plot::{render, span, tick, Area, DrawResult, FONT, GRID_BOLD, GRID_LIGHT};
+use crate::axes::{draw_title, span, tick};
+use crate::plot::{render, Area, DrawResult, FONT, GRID_BOLD, GRID_LIGHT};
 use crate::ReportError;
 
 /// One box: a label, a colour, and the values (non-finite ones are left out).
@@ -53,14 +54,8 @@ pub fn write_box_plot(path: &Path, title: &str, y_desc: &str, panels: &[BoxPanel
 }
 
 fn draw(root: &Area, title: &str, y_desc: &str, panels: &[BoxPanel]) -> DrawResult<()> {
-    let title_style = (FONT, 26).into_font().color(&BLACK);
+    draw_title(root, title)?;
     let (w, _) = root.dim_in_pixel();
-    let (tw, _) = root.estimate_text_size(title, &title_style)?;
-    root.draw(&Text::new(
-        title.to_owned(),
-        ((w as i32 - tw as i32) / 2, 8),
-        title_style,
-    ))?;
     let body = root.margin(44, 0, 0, 0);
     let (lo, hi) = span(
         panels

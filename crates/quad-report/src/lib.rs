@@ -10,6 +10,7 @@
 //! This crate carries the plotting stack (plotters, png, a vendored font); the
 //! ROS 2 nodes do not link it. `quadsim report` draws a DDS flight's figures.
 
+mod axes;
 pub mod boxplot;
 pub mod plot;
 mod tables;

@@ -454,51 +454,40 @@ fn unknown_field(message: &str) -> Option<&str> {
 fn locate_nested_key(text: &str, section: &str, key: &str) -> Option<(usize, usize)> {
     const FOUND: &str = "quad-sim: the key is here";
 
-    struct Document<'a> {
-        section: &'a str,
-        key: &'a str,
+    /// The mapping at the end of `path` (top-level key first), walked to.
+    struct Walk<'a> {
+        path: &'a [&'a str],
     }
-    struct Section<'a> {
-        key: &'a str,
-    }
-    impl<'de> DeserializeSeed<'de> for Document<'_> {
+    impl<'de> DeserializeSeed<'de> for Walk<'_> {
         type Value = ();
         fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
             deserializer.deserialize_map(self)
         }
     }
-    impl<'de> Visitor<'de> for Document<'_> {
+    impl<'de> Visitor<'de> for Walk<'_> {
         type Value = ();
         fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
             f.write_str("a mapping")
         }
         fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
-            while let Some(name) = map.next_key::<String>()? {
-                if name == self.section {
-                    map.next_value_seed(Section { key: self.key })?;
-                } else {
-                    map.next_value::<IgnoredAny>()?;
+            match self.path {
+                // The error is raised while the parser stands on the key itself,
+                // so that it is the key's place that the error carries.
+                [key] => {
+                    while map.next_key_seed(Key { key })?.is_some() {
+                        map.next_value::<IgnoredAny>()?;
+                    }
                 }
-            }
-            Ok(())
-        }
-    }
-    impl<'de> DeserializeSeed<'de> for Section<'_> {
-        type Value = ();
-        fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
-            deserializer.deserialize_map(self)
-        }
-    }
-    impl<'de> Visitor<'de> for Section<'_> {
-        type Value = ();
-        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.write_str("a mapping")
-        }
-        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
-            // The error is raised while the parser stands on the key itself, so
-            // that it is the key's place that the error carries.
-            while map.next_key_seed(Key { key: self.key })?.is_some() {
-                map.next_value::<IgnoredAny>()?;
+                [section, rest @ ..] => {
+                    while let Some(name) = map.next_key::<String>()? {
+                        if name == *section {
+                            map.next_value_seed(Walk { path: rest })?;
+                        } else {
+                            map.next_value::<IgnoredAny>()?;
+                        }
+                    }
+                }
+                [] => {}
             }
             Ok(())
         }
@@ -526,7 +515,7 @@ fn locate_nested_key(text: &str, section: &str, key: &str) -> Option<(usize, usi
         }
     }
 
-    let error = Document { section, key }
+    let error = Walk { path: &[section, key] }
         .deserialize(serde_yaml_ng::Deserializer::from_str(text))
         .err()?;
     // serde_yaml_ng prefixes the path of the section ("trajectory: ").

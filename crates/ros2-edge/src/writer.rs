@@ -175,6 +175,14 @@ impl<M: Serialize> ResilientPublisher<M> {
         }
     }
 
+    /// Readers the current writer is matched with, as the writer's own side of
+    /// discovery has it. A reader can see the writer before the writer knows the
+    /// reader: a reader that must hold the writer up (a test's stopped reader)
+    /// counts only once it is here.
+    pub fn matched_readers(&self, node: &Node) -> usize {
+        self.publisher.get_subscription_count(node)
+    }
+
     /// How long samples have been refused in a row (`None`: the last one went through).
     pub fn refused_for(&self) -> Option<Duration> {
         self.refused_since.map(|since| since.elapsed())

@@ -27,6 +27,9 @@
 //! (for a restarted controller) is only offered: what a full window refuses of
 //! it is dropped, never held back and never a reason to replace the writer,
 //! since every live reader had it the first time.
+//!
+//! Whenever the number of readers its writer is matched with changes (checked
+//! once a second), it says so: `reference matched 2 reader(s)`.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -109,6 +112,9 @@ async fn run() -> anyhow::Result<()> {
     let mut last_resend: Option<tokio::time::Instant> = None;
     let mut repeats_not_resent = 0u64;
     let mut stopped: Option<DdsThreadsStopped> = None;
+    // Said on every change, as the recorder says its writers: whoever needs a
+    // reader matched before the flight (a test that stops one) waits on it.
+    let mut matched_readers = 0;
     {
         let clock = clock_sub.async_stream();
         tokio::pin!(clock);
@@ -130,6 +136,11 @@ async fn run() -> anyhow::Result<()> {
                         log!(node, LogLevel::Error, &format!("{e}: stopping"));
                         stopped = Some(e);
                         break;
+                    }
+                    let now = reference_pub.matched_readers(node);
+                    if now != matched_readers {
+                        matched_readers = now;
+                        log!(node, LogLevel::Info, &format!("reference matched {now} reader(s)"));
                     }
                 }
                 Some(received) = clock.next() => {

@@ -1347,11 +1347,12 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() ->
         &["--ros-args", "-p", &out_arg, "-p", &format!("run_label:={kind}")],
     )?;
     // The recorder reads the references before the first step (the flight
-    // waits for the controller): its reader has matched the writer. The
-    // writer's side of the match has no line to wait on (the reference node
-    // does not log its matches), so the old settle time stays after it.
+    // waits for the controller): its reader has matched the writer, and the
+    // writer both readers, the recorder's and the plant's (a fixed 3 s for the
+    // writer's side were once not enough under load: the writer never knew
+    // the stopped reader, and its window never filled).
     wait_for_recorder_matches(&mut nodes, &["/reference"])?;
-    std::thread::sleep(Duration::from_secs(3));
+    nodes.wait_for_stderr(REFERENCE, 0, "reference matched 2 reader(s)", Duration::from_secs(60))?;
     // The recorder stops before the flight can start (it waits for the
     // controller), so it holds back every reference of the 60 s flight: the
     // writer's window (32,768) fills after about 33 s of it, whatever the load.

@@ -537,6 +537,13 @@ def python_value(v: ParameterValue):
     return bytes(v.byte_array_value)
 
 
+#: How long a service may take to appear in the graph, or to answer, before a
+#: test gives up: a hang guard, not a figure. Discovery of a node's services
+#: beside three builds on a 2-core machine (load average 9 to 13) took longer
+#: than the 30 s once used.
+SERVICE_WAIT_S = 120.0
+
+
 class ParameterClient:
     """The standard parameter services of one node (`/ns/name/get_parameters`, ...)."""
 
@@ -545,13 +552,13 @@ class ParameterClient:
         self._get = ros.node.create_client(GetParameters, f"{self.node_fqn}/get_parameters")
         self._set = ros.node.create_client(SetParameters, f"{self.node_fqn}/set_parameters")
 
-    def wait(self, timeout: float = 30.0):
+    def wait(self, timeout: float = SERVICE_WAIT_S):
         for client in (self._get, self._set):
             assert client.wait_for_service(timeout_sec=timeout), \
                 f"service {client.srv_name} not in the graph after {timeout} s"
 
     @staticmethod
-    def _call(client, request, timeout: float = 5.0, attempts: int = 3):
+    def _call(client, request, timeout: float = SERVICE_WAIT_S / 3, attempts: int = 3):
         # The graph can show a service a moment before its request reader is
         # matched with ours, and the first request of a client is then lost: retry
         # (the calls made here are idempotent).

@@ -187,7 +187,7 @@ def test_a_thousand_pipelined_requests_are_all_answered_and_no_op_sets_leave_the
     name = "gains.backstepping.position"
     current = params.get(name)[name]
     client = ros.node.create_client(SetParameters, "/controller/set_parameters", qos_profile=qos_profile_parameters)
-    assert client.wait_for_service(timeout_sec=30.0)
+    assert client.wait_for_service(timeout_sec=qh.SERVICE_WAIT_S)
     # One request first, so that the client's reader is matched before the flood.
     first = params._call(client, SetParameters.Request(parameters=[qh.parameter(name, current)]))
     assert first.results[0].successful, first.results[0].reason

@@ -52,10 +52,10 @@ class Services:
         self.get = node.create_client(GetParameters, f"{node_fqn}/get_parameters")
         self.types = node.create_client(GetParameterTypes, f"{node_fqn}/get_parameter_types")
         for c in (self.list, self.describe, self.get, self.types):
-            assert c.wait_for_service(timeout_sec=30.0), f"{c.srv_name} not in the graph"
+            assert c.wait_for_service(timeout_sec=qh.SERVICE_WAIT_S), f"{c.srv_name} not in the graph"
 
     @staticmethod
-    def call(client, request, what: str, timeout: float = 8.0):
+    def call(client, request, what: str, timeout: float = qh.SERVICE_WAIT_S / 3):
         response = client.call(request, timeout_sec=timeout)
         assert response is not None, f"no reply to {what} within {timeout} s"
         return response

@@ -97,8 +97,10 @@ pub struct ControllerConfig {
     pub metrics: quad_sim::MetricsParams,
 }
 
-/// Which reference an odometry is answered with (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which reference an odometry is answered with (see the module docs); named
+/// `auto`, `stamped`, `latest` (the `reference_mode` parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ReferenceMode {
     /// `stamped` while a reference stream runs ahead, `latest` otherwise.
     Auto,
@@ -106,20 +108,6 @@ pub enum ReferenceMode {
     Stamped,
     /// The newest valid reference or set-point, held.
     Latest,
-}
-
-impl std::str::FromStr for ReferenceMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "auto" => Ok(Self::Auto),
-            "stamped" => Ok(Self::Stamped),
-            "latest" => Ok(Self::Latest),
-            other => Err(format!(
-                "unknown reference mode `{other}` (expected auto | stamped | latest)"
-            )),
-        }
-    }
 }
 
 /// How long, in simulated seconds, a reference stream that paired an odometry

@@ -53,8 +53,10 @@ pub enum Timing {
 }
 
 /// What a real-time plant does with the periods it missed (its loop was kept
-/// from running for longer than a period: a loaded machine, a slow write).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// from running for longer than a period: a loaded machine, a slow write);
+/// named `stretch`, `skip` (the `overrun_policy` parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum OverrunPolicy {
     /// One step per period taken: simulated time falls behind wall time by the
     /// missed periods (the flight is stretched; every step is flown on a command
@@ -64,17 +66,6 @@ pub enum OverrunPolicy {
     /// once, each on the command held then (as the real vehicle would have kept
     /// flying), and one odometry is published after them.
     Skip,
-}
-
-impl std::str::FromStr for OverrunPolicy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "stretch" => Ok(Self::Stretch),
-            "skip" => Ok(Self::Skip),
-            other => Err(format!("unknown overrun policy `{other}` (expected stretch | skip)")),
-        }
-    }
 }
 
 /// A period start later than this counts as late (the figure of

@@ -48,7 +48,7 @@ pub const LOCKSTEP_DEAD_READER: std::time::Duration = std::time::Duration::from_
 /// The scenario named by the `scenario_file` parameter (start-up only): it sets
 /// the defaults of the other parameters, so it is read first.
 pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenario)> {
-    let path = setup.string_override("scenario_file", DEFAULT_SCENARIO)?;
+    let path = setup.string_override(declarations::SCENARIO_FILE, DEFAULT_SCENARIO)?;
     let scenario =
         load_scenario(std::path::Path::new(&path)).with_context(|| format!("cannot load scenario_file {path:?}"))?;
     Ok((path, scenario))
@@ -58,9 +58,9 @@ pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenari
 /// thread; call it before the DDS session opens, so that the participant's
 /// threads inherit them. Returns the lines to log once the node exists.
 pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Result<Vec<(LogLevel, String)>> {
-    let priority = u8::try_from(parameters.i64("realtime_priority")?).context("realtime_priority")?;
-    let cpu = usize::try_from(parameters.i64("cpu_affinity")?).ok();
-    let outcome = ros2_edge::realtime::apply_realtime_scheduling(priority, cpu);
+    let scheduling = declarations::Scheduling::read(parameters)?;
+    let cpu = usize::try_from(scheduling.cpu_affinity).ok();
+    let outcome = ros2_edge::realtime::apply_realtime_scheduling(scheduling.realtime_priority, cpu);
     Ok(outcome
         .notes
         .into_iter()

@@ -12,6 +12,9 @@ use serde::Serialize;
 use serde_json::{Map, Number, Value as Json};
 use serde_yaml_ng::Value as Yaml;
 
+mod typed;
+pub use typed::{Declare, Group, Param};
+
 /// A parameter problem, with the parameter's name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamsError {

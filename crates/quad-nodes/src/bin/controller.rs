@@ -16,13 +16,14 @@ use tokio::sync::mpsc::Receiver;
 use quad_control::{ControllerGains, ControllerKind};
 use quad_msgs::{ControllerStatus, Odometry, PoseStamped, RotorCommand, TrajectoryReference};
 use quad_node_core::controller::{ControllerConfig, ControllerCore, LawChange, Output};
-use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::declarations::{self, ControllerParameters};
+use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{self, DdsThreadsStopped};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::{ParameterValue, Subscription};
+use ros2_edge::ros2_client::Subscription;
 use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ParameterSet, ShutdownSignal};
+use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
 const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
@@ -109,24 +110,22 @@ async fn run() -> anyhow::Result<()> {
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::controller(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;
+    let settings = ControllerParameters::read(&parameters)?;
     let config = ControllerConfig {
         dt_s: scenario.dt_s,
         // As quad_sim::run_loop: the hold times the step.
         control_dt_s: scenario.control_hold_steps() as f64 * scenario.dt_s,
-        odom_timeout_s: parameters.f64("odom_timeout_s")?,
-        reference_wait_s: parameters.f64("reference_wait_s")?,
-        reference_mode: parameters
-            .string("reference_mode")?
-            .parse()
-            .map_err(anyhow::Error::msg)?,
-        setpoint_timeout_s: parameters.f64("setpoint_timeout_s")?,
-        status_period_s: parameters.f64("status_period_s")?,
-        reconnect_after_s: parameters.f64("reconnect_after_s")?,
+        odom_timeout_s: settings.odom_timeout_s,
+        reference_wait_s: settings.reference_wait_s,
+        reference_mode: settings.reference_mode,
+        setpoint_timeout_s: settings.setpoint_timeout_s,
+        status_period_s: settings.status_period_s,
+        reconnect_after_s: settings.reconnect_after_s,
         metrics: scenario.metrics.clone(),
     };
-    let kind: ControllerKind = parameters.string("controller_type")?.parse()?;
-    let mut core = ControllerCore::new(config, kind, parameters.group("gains")?, parameters.group("vehicle")?)
-        .context("invalid start-up parameters")?;
+    let kind = settings.controller_type;
+    let mut core =
+        ControllerCore::new(config, kind, settings.gains, settings.vehicle).context("invalid start-up parameters")?;
 
     // Before the participant exists, so that its threads inherit the policy.
     let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
@@ -241,8 +240,13 @@ async fn fly(
         let outputs = tokio::select! {
             biased;
             () = shutdown.recv() => return Outcome::Shutdown,
-            Some(change) = changes.recv() => match law_change(change, parameters) {
-                Ok(change) => core.change_law(change),
+            Some(_) = changes.recv() => match live_law(parameters) {
+                // Each is nothing when it is the law already flying.
+                Ok((kind, gains)) => {
+                    let mut outputs = core.change_law(LawChange::Kind(kind));
+                    outputs.extend(core.change_law(LawChange::Gains(Box::new(gains))));
+                    outputs
+                }
                 Err(e) => {
                     log!(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
                     Vec::new()
@@ -294,18 +298,12 @@ async fn fly(
     }
 }
 
-/// The typed law change a parameter change makes (the value was validated
-/// against its declaration and group before it got here).
-fn law_change((name, value): ParameterChange, parameters: &SharedParameters) -> anyhow::Result<LawChange> {
-    if name == "controller_type" {
-        let ParameterValue::String(kind) = value else {
-            anyhow::bail!("controller_type is not a string");
-        };
-        return Ok(LawChange::Kind(kind.parse()?));
-    }
+/// The law the live parameters ask for now: a change is applied to them
+/// (validated against its declaration and group) before it is sent here.
+fn live_law(parameters: &SharedParameters) -> anyhow::Result<(ControllerKind, ControllerGains)> {
     let set = parameters
         .lock()
         .map_err(|_| anyhow::anyhow!("parameter store poisoned"))?;
-    let gains: ControllerGains = ParameterSet::group(&set, "gains")?;
-    Ok(LawChange::Gains(Box::new(gains)))
+    let settings = ControllerParameters::read(&set)?;
+    Ok((settings.controller_type, settings.gains))
 }

@@ -18,9 +18,10 @@ use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReferenc
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
 use quad_node_core::report::{Delivery, FlightReport, RunFigures};
 use quad_node_core::Notice;
+use quad_nodes::declarations::{self, PlantParameters};
 use quad_nodes::frames::{self, MarkerOutlet, PathOutlet, TfOutlet};
 use quad_nodes::output::{write_atomically, FlightOutput};
-use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
@@ -99,42 +100,33 @@ async fn run() -> anyhow::Result<Flight> {
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;
-    scenario.vehicle = parameters.group("vehicle")?;
-    scenario.duration_s = parameters.f64("duration_s")?;
+    let settings = PlantParameters::read(&parameters)?;
+    scenario.vehicle = settings.vehicle;
+    scenario.duration_s = settings.duration_s;
     let control_rate = scenario.control_rate_hz.map(|hz| (hz, 1.0 / scenario.dt_s));
-    let timing = match parameters.string("timing_mode")?.as_str() {
-        "realtime" => Timing::RealTime,
-        _ => Timing::LockStep,
-    };
+    let timing = settings.timing_mode;
     let config = PlantConfig {
         scenario,
         timing,
-        command_timeout_s: parameters.f64("command_timeout_s")?,
-        max_command_age_s: parameters.f64("max_command_age_s")?,
-        command_steady_s: parameters.f64("command_steady_s")?,
-        record_reference: parameters.bool("record_reference")?,
-        overrun_policy: parameters
-            .string("overrun_policy")?
-            .parse()
-            .map_err(anyhow::Error::msg)?,
+        command_timeout_s: settings.command_timeout_s,
+        max_command_age_s: settings.max_command_age_s,
+        command_steady_s: settings.command_steady_s,
+        record_reference: settings.record_reference,
+        overrun_policy: settings.overrun_policy,
     };
     let node_config = NodeConfig {
-        republish_period: Duration::from_secs_f64(parameters.f64("republish_period_s")?),
-        clock_every_steps: usize::try_from(parameters.i64("clock_every_steps")?)?,
-        output_dir: Some(parameters.string("output_dir")?)
-            .filter(|s| !s.is_empty())
-            .map(Into::into),
-        report_file: Some(parameters.string("report_file")?)
-            .filter(|s| !s.is_empty())
-            .map(Into::into),
-        run_label: parameters.string("run_label")?.parse()?,
-        linger_s: parameters.f64("linger_s")?,
-        publish_clock: parameters.bool("publish_clock")?,
-        publish_tf: parameters.bool("publish_tf")?,
-        frame_prefix: quad_msgs::tf::frame_prefix(&parameters.string("frame_prefix")?)?,
-        path_every_steps: usize::try_from(parameters.i64("path_every_steps")?)?,
-        path_max_poses: usize::try_from(parameters.i64("path_max_poses")?)?,
-        publish_markers: parameters.bool("publish_markers")?,
+        republish_period: Duration::from_secs_f64(settings.republish_period_s),
+        clock_every_steps: settings.clock_every_steps,
+        output_dir: Some(settings.output_dir).filter(|s| !s.is_empty()).map(Into::into),
+        report_file: Some(settings.report_file).filter(|s| !s.is_empty()).map(Into::into),
+        run_label: settings.run_label,
+        linger_s: settings.linger_s,
+        publish_clock: settings.publish_clock,
+        publish_tf: settings.publish_tf,
+        frame_prefix: quad_msgs::tf::frame_prefix(&settings.frame_prefix)?,
+        path_every_steps: settings.path_every_steps,
+        path_max_poses: settings.path_max_poses,
+        publish_markers: settings.publish_markers,
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
     let mut output = match &node_config.output_dir {

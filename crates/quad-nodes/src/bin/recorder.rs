@@ -181,7 +181,7 @@ async fn run() -> anyhow::Result<()> {
     };
     let mut parameters = declarations::recorder();
     setup.apply_overrides(&mut parameters)?;
-    let output = parameters.string("output")?;
+    let output = declarations::RecorderParameters::read(&parameters)?.output;
     if output.is_empty() {
         bail!("no output file: give one with --ros-args -p output:=FILE.mcap");
     }

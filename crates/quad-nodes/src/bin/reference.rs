@@ -70,7 +70,7 @@ async fn run() -> anyhow::Result<()> {
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::reference(&scenario_path);
     setup.apply_overrides(&mut parameters)?;
-    let lookahead = usize::try_from(parameters.i64("lookahead_steps")?)?;
+    let lookahead = declarations::ReferenceParameters::read(&parameters)?.lookahead_steps;
     // Before the participant exists, so that its threads inherit the policy.
     let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));

@@ -41,6 +41,9 @@ use quad_sim::{Actuation, Flight, Metrics, MetricsRecorder, Sample, Scenario};
 
 use crate::{bounded, notice, Notice, Throttle};
 
+mod pacing;
+pub use pacing::{RepeatDelay, FIRST_REPEAT, REFERENCE_DRAIN};
+
 /// How the plant paces itself (in the report: `lockstep`, `realtime`, the
 /// values of the `timing_mode` parameter).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -19,7 +19,7 @@ use quad_model::VehicleState;
 use quad_sim::record::MetricsFile;
 use quad_sim::Metrics;
 
-use crate::plant::{FlightSummary, Timing};
+use crate::plant::{FlightSummary, Timing, LATE_PERIOD};
 
 /// The value of [`FlightReport::format`].
 pub const REPORT_FORMAT: &str = "quadrotor-flight-report";
@@ -158,6 +158,73 @@ impl FlightReport {
             error,
         })?;
         Self::from_json(&text, &shown)
+    }
+}
+
+impl FlightReport {
+    /// The report as the plant prints it for people, a line each (each with
+    /// the `plant: ` prefix). Not an interface: programs read the JSON.
+    pub fn lines(&self) -> Vec<String> {
+        let s = &self.summary;
+        let mut lines = vec![format!(
+            "{} of {} steps in {:.2} s of wall time ({:.0} steps/s){}",
+            s.steps,
+            s.planned_steps,
+            self.wall_time_s,
+            s.steps as f64 / self.wall_time_s.max(1e-9),
+            if self.interrupted { ", interrupted" } else { "" }
+        )];
+        if s.steps > 1 && self.flight_wall_time_s > 0.0 {
+            lines.push(format!(
+                "closed-loop rate after the first step: {:.0} steps/s",
+                (s.steps - 1) as f64 / self.flight_wall_time_s
+            ));
+        }
+        lines.push(format!(
+            "rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
+            s.rejected_commands, s.failsafe_steps, s.stale_command_steps, s.steps_without_reference
+        ));
+        lines.push(format!(
+            "commands while more than one publisher sent them {}",
+            s.duplicate_commands
+        ));
+        if let Some(l) = s.latency {
+            lines.push(format!(
+                "odometry-to-command latency over {} answers: p50 {} us, p99 {} us, max {} us; missed periods {}",
+                l.answers, l.p50_us, l.p99_us, l.max_us, s.missed_periods
+            ));
+        }
+        // The loop's own latency: before the start-up ends, answers wait for
+        // discovery (and, secured, the key exchange), seconds that can make the p99.
+        if let (Some(l), Some(from_s)) = (s.latency_after_startup, s.startup_end_s) {
+            lines.push(format!(
+                "odometry-to-command latency after the start-up (from t = {from_s:.3} s) over {} answers: \
+                 p50 {} us, p99 {} us, max {} us",
+                l.answers, l.p50_us, l.p99_us, l.max_us
+            ));
+        }
+        if self.timing_mode == Timing::RealTime {
+            lines.push(format!(
+                "periods late by more than {} us: {} of {}",
+                LATE_PERIOD.as_micros(),
+                s.late_periods,
+                s.periods
+            ));
+        }
+        let d = &self.delivery;
+        lines.push(format!(
+            "dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
+             /clock writer replacements {}, dropped /tf samples {}",
+            d.dropped_odometry,
+            d.odometry_writer_replacements,
+            d.dropped_clock,
+            d.clock_writer_replacements,
+            d.dropped_tf
+        ));
+        // Numbers and bools only: serde_json cannot fail here.
+        let figures = serde_json::to_string(&s.metrics).unwrap_or_default();
+        lines.push(format!("tracking figures: {figures}"));
+        lines.into_iter().map(|l| format!("plant: {l}")).collect()
     }
 }
 

@@ -15,7 +15,7 @@ use futures::StreamExt;
 
 use quad_control::ControllerKind;
 use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
-use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
+use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, RepeatDelay, Timing};
 use quad_node_core::report::{Delivery, FlightReport, RunFigures};
 use quad_node_core::Notice;
 use quad_nodes::declarations::{self, PlantParameters};
@@ -257,7 +257,7 @@ async fn run() -> anyhow::Result<Flight> {
             node_config.report_file.as_deref(),
         )
     });
-    if reported.is_ok() && !flown.interrupted && node_config.linger_s > 0.0 {
+    if reported.is_ok() && !flown.figures.interrupted && node_config.linger_s > 0.0 {
         // A reliable reader that fell behind (a Python recorder on a busy
         // machine) may not have the tail of the flight yet, and dropping the
         // writer would lose it. The report is out, so whoever reads it can stop
@@ -451,51 +451,11 @@ impl Outlets {
     }
 }
 
-/// The lock-step plant's wait before it re-sends a step's odometry and
-/// `/clock`: [`FIRST_REPEAT`] after the step, then doubling up to
-/// `republish_period_s`. A message lost on the link is the last one of its
-/// stream until the step is answered, so nothing tells the reader it is
-/// missing but the writer's periodic HEARTBEAT or a re-send: at a flat 0.2 s,
-/// 1 % loss on a relayed link took lock-step from 1,464 to 216 steps/s and
-/// 10 % to under 10 (docs/nodes.md). A controller that is simply not there
-/// gets a re-send every `republish_period_s` after the first few.
-struct RepeatDelay {
-    now: Duration,
-    longest: Duration,
-}
-
-/// The first re-send of a step, wall time.
-const FIRST_REPEAT: Duration = Duration::from_millis(20);
-
-impl RepeatDelay {
-    fn new(longest: Duration) -> Self {
-        Self {
-            now: FIRST_REPEAT.min(longest),
-            longest,
-        }
-    }
-
-    fn delay(&self) -> Duration {
-        self.now
-    }
-
-    fn repeated(&mut self) {
-        self.now = (self.now * 2).min(self.longest);
-    }
-
-    fn stepped(&mut self) {
-        self.now = FIRST_REPEAT.min(self.longest);
-    }
-}
-
 /// How the flight went, beyond the core's figures.
 #[derive(Default)]
 struct Flown {
-    interrupted: bool,
+    figures: RunFigures,
     dds_stopped: Option<DdsThreadsStopped>,
-    wall_time_s: f64,
-    /// Wall time from the first step flown to the end, s (leaves out discovery).
-    flight_wall_time_s: f64,
 }
 
 fn say(node: &Node, notices: impl IntoIterator<Item = Notice>) {
@@ -550,7 +510,7 @@ async fn fly(
         tokio::select! {
             biased;
             () = shutdown.recv() => {
-                run.interrupted = true;
+                run.figures.interrupted = true;
                 break;
             }
             _ = health.due() => {
@@ -560,7 +520,7 @@ async fn fly(
                 if let Err(e) = health.check(node, "flying on with the peers matched so far") {
                     log!(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {:.3} s", core.t_s()));
                     run.dds_stopped = Some(e);
-                    run.interrupted = true;
+                    run.figures.interrupted = true;
                     break;
                 }
             }
@@ -610,15 +570,14 @@ async fn fly(
         }
     }
     // The flight's own figures end here: the drain below is not flying.
-    run.wall_time_s = wall_start.elapsed().as_secs_f64();
-    run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
-    // The references of the last steps may still be on their way: wait for them
-    // (at most 2 s; the report counts any step still without one).
-    let drain_until = Instant::now() + Duration::from_secs(2);
-    while !run.interrupted && !core.all_recorded() && Instant::now() < drain_until {
-        match tokio::time::timeout_at(drain_until.into(), references.next()).await {
-            Ok(Some(Ok((r, _)))) => say(node, core.on_reference(&r)),
-            _ => break,
+    run.figures.wall_time_s = wall_start.elapsed().as_secs_f64();
+    run.figures.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
+    if let Some(drain_until) = core.reference_drain_until(Instant::now(), run.figures.interrupted) {
+        while !core.all_recorded() {
+            match tokio::time::timeout_at(drain_until.into(), references.next()).await {
+                Ok(Some(Ok((r, _)))) => say(node, core.on_reference(&r)),
+                _ => break,
+            }
         }
     }
     let recorded = core.take_recorded();
@@ -652,51 +611,6 @@ fn report(
     outlets: &Outlets,
     report_file: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    println!(
-        "plant: {} of {} steps in {:.2} s of wall time ({:.0} steps/s){}",
-        summary.steps,
-        summary.planned_steps,
-        run.wall_time_s,
-        summary.steps as f64 / run.wall_time_s.max(1e-9),
-        if run.interrupted { ", interrupted" } else { "" }
-    );
-    if summary.steps > 1 && run.flight_wall_time_s > 0.0 {
-        println!(
-            "plant: closed-loop rate after the first step: {:.0} steps/s",
-            (summary.steps - 1) as f64 / run.flight_wall_time_s
-        );
-    }
-    println!(
-        "plant: rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
-        summary.rejected_commands, summary.failsafe_steps, summary.stale_command_steps, summary.steps_without_reference
-    );
-    println!(
-        "plant: commands while more than one publisher sent them {}",
-        summary.duplicate_commands
-    );
-    if let Some(l) = summary.latency {
-        println!(
-            "plant: odometry-to-command latency over {} answers: p50 {} us, p99 {} us, max {} us; missed periods {}",
-            l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
-        );
-    }
-    // The loop's own latency: before the start-up ends, answers wait for
-    // discovery (and, secured, the key exchange), seconds that can make the p99.
-    if let (Some(l), Some(from_s)) = (summary.latency_after_startup, summary.startup_end_s) {
-        println!(
-            "plant: odometry-to-command latency after the start-up (from t = {from_s:.3} s) over {} answers: \
-             p50 {} us, p99 {} us, max {} us",
-            l.answers, l.p50_us, l.p99_us, l.max_us
-        );
-    }
-    if core.timing() == Timing::RealTime {
-        println!(
-            "plant: periods late by more than {} us: {} of {}",
-            LATE_PERIOD.as_micros(),
-            summary.late_periods,
-            summary.periods
-        );
-    }
     let (dropped_clock, clock_writer_replacements) =
         outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
     let delivery = Delivery {
@@ -706,27 +620,16 @@ fn report(
         clock_writer_replacements,
         dropped_tf: outlets.tf.as_ref().map_or(0, TfOutlet::dropped),
     };
-    println!(
-        "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
-         /clock writer replacements {}, dropped /tf samples {}",
-        delivery.dropped_odometry,
-        delivery.odometry_writer_replacements,
-        delivery.dropped_clock,
-        delivery.clock_writer_replacements,
-        delivery.dropped_tf
-    );
-    println!("plant: tracking figures: {}", serde_json::to_string(&summary.metrics)?);
     let report = FlightReport::new(
         &core.scenario().name,
         core.timing(),
         summary.clone(),
-        RunFigures {
-            interrupted: run.interrupted,
-            wall_time_s: run.wall_time_s,
-            flight_wall_time_s: run.flight_wall_time_s,
-        },
+        run.figures,
         delivery,
     );
+    for line in report.lines() {
+        println!("{line}");
+    }
     if let Some(output) = output {
         let dir = output.finish(&report)?;
         println!("plant: wrote {}", dir.display());
@@ -737,27 +640,4 @@ fn report(
         println!("plant: wrote the flight report {}", path.display());
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_waiting_step_is_resent_soon_then_less_often_up_to_the_period() {
-        let mut repeat = RepeatDelay::new(Duration::from_millis(200));
-        let mut delays = vec![repeat.delay()];
-        for _ in 0..5 {
-            repeat.repeated();
-            delays.push(repeat.delay());
-        }
-        assert_eq!(delays, [20, 40, 80, 160, 200, 200].map(Duration::from_millis));
-        repeat.stepped();
-        assert_eq!(repeat.delay(), Duration::from_millis(20));
-        assert_eq!(
-            RepeatDelay::new(Duration::from_millis(5)).delay(),
-            Duration::from_millis(5),
-            "a period below the first re-send"
-        );
-    }
 }

@@ -10,6 +10,7 @@
 pub mod declarations;
 pub mod frames;
 pub mod output;
+pub mod plant_outlets;
 
 use anyhow::Context as _;
 use quad_node_core::{Level, Notice};

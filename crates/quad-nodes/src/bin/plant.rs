@@ -14,20 +14,19 @@ use anyhow::Context as _;
 use futures::StreamExt;
 
 use quad_control::ControllerKind;
-use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
+use quad_msgs::{RotorCommand, StringMessage, TrajectoryReference};
 use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, RepeatDelay, Timing};
-use quad_node_core::report::{Delivery, FlightReport, RunFigures};
+use quad_node_core::report::{FlightReport, RunFigures};
 use quad_node_core::Notice;
 use quad_nodes::declarations::{self, PlantParameters};
-use quad_nodes::frames::{self, MarkerOutlet, PathOutlet, TfOutlet};
 use quad_nodes::output::{write_atomically, FlightOutput};
+use quad_nodes::plant_outlets::{OutletConfig, Outlets, ACKNOWLEDGMENT_WAIT};
 use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::writer::{ResilientPublisher, WhenRefused};
 use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
@@ -37,20 +36,14 @@ const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/
                       (visualization_msgs/MarkerArray: arms, rotors, rotor thrusts, wind);\n        \
                       subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).";
 
-/// The node's own settings, beside the core's.
+/// The node's own settings, beside the core's and its writers'.
 struct NodeConfig {
     republish_period: Duration,
-    clock_every_steps: usize,
     output_dir: Option<std::path::PathBuf>,
     report_file: Option<std::path::PathBuf>,
     run_label: ControllerKind,
     linger_s: f64,
-    publish_clock: bool,
-    publish_tf: bool,
-    frame_prefix: String,
-    path_every_steps: usize,
-    path_max_poses: usize,
-    publish_markers: bool,
+    outlets: OutletConfig,
 }
 
 const EXIT_STATUS: &str = "Exit status: 0 the flight was flown (or interrupted by SIGINT/SIGTERM) and reported; \
@@ -116,17 +109,19 @@ async fn run() -> anyhow::Result<Flight> {
     };
     let node_config = NodeConfig {
         republish_period: Duration::from_secs_f64(settings.republish_period_s),
-        clock_every_steps: settings.clock_every_steps,
         output_dir: Some(settings.output_dir).filter(|s| !s.is_empty()).map(Into::into),
         report_file: Some(settings.report_file).filter(|s| !s.is_empty()).map(Into::into),
         run_label: settings.run_label,
         linger_s: settings.linger_s,
-        publish_clock: settings.publish_clock,
-        publish_tf: settings.publish_tf,
-        frame_prefix: quad_msgs::tf::frame_prefix(&settings.frame_prefix)?,
-        path_every_steps: settings.path_every_steps,
-        path_max_poses: settings.path_max_poses,
-        publish_markers: settings.publish_markers,
+        outlets: OutletConfig {
+            clock_every_steps: settings.clock_every_steps,
+            publish_clock: settings.publish_clock,
+            publish_tf: settings.publish_tf,
+            frame_prefix: quad_msgs::tf::frame_prefix(&settings.frame_prefix)?,
+            path_every_steps: settings.path_every_steps,
+            path_max_poses: settings.path_max_poses,
+            publish_markers: settings.publish_markers,
+        },
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
     let mut output = match &node_config.output_dir {
@@ -152,64 +147,7 @@ async fn run() -> anyhow::Result<Flight> {
         );
         log!(node, LogLevel::Info, &text);
     }
-    let when_refused = when_refused(timing);
-    let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
-    let clock = match node_config.publish_clock {
-        true => {
-            let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
-            Some(ResilientPublisher::new(
-                node,
-                "/clock",
-                clock_topic,
-                qos::reliable(),
-                when_refused,
-            )?)
-        }
-        false => None,
-    };
-    let tf = match node_config.publish_tf {
-        true => Some(TfOutlet::open(
-            &setup,
-            node,
-            &core.scenario().vehicle,
-            &node_config.frame_prefix,
-        )?),
-        false => None,
-    };
-    let paths = match node_config.path_max_poses {
-        0 => None,
-        max_poses => Some(PathOutlet::open(
-            &setup,
-            node,
-            &quad_msgs::tf::prefixed(&node_config.frame_prefix, quad_msgs::ODOM_FRAME),
-            frames::steps_ns(node_config.path_every_steps, core.scenario().dt_s),
-            max_poses,
-        )?),
-    };
-    let markers = match node_config.publish_markers {
-        true => Some(MarkerOutlet::open(
-            &setup,
-            node,
-            &core.scenario().vehicle,
-            &node_config.frame_prefix,
-            node_config.path_every_steps,
-        )?),
-        false => None,
-    };
-    let mut outlets = Outlets {
-        odom: ResilientPublisher::new(node, "odometry", odom_topic, qos::reliable(), when_refused)?,
-        clock,
-        clock_every_steps: node_config.clock_every_steps,
-        tf,
-        paths,
-        markers,
-        frame_prefix: node_config.frame_prefix.clone(),
-        clock_check: Some(ClockCheck {
-            at: Instant::now() + Duration::from_secs_f64(frames::CLOCK_CHECK_AFTER_S),
-            topic: setup.topic_name("/clock")?.to_string(),
-            participant,
-        }),
-    };
+    let mut outlets = Outlets::open(&setup, node, participant, &core, &node_config.outlets)?;
     // The scenario flown, resolved (vehicle and gains included, the parameters'
     // overrides applied), latched: a recording carries it, so `quadsim replay`
     // re-flies the flight from the file alone.
@@ -299,156 +237,10 @@ async fn run() -> anyhow::Result<Flight> {
     })
 }
 
-/// How the plant's writers treat a full window (a matched reader that has
-/// stopped acknowledging: killed without a goodbye, or cut off).
-///
-/// Real time: a 1 kHz loop cannot wait, and the flight must go on (the failsafe
-/// flies the vehicle when commands stop), so a refused sample is dropped at
-/// once; 0.1 s of refusals in a row (a full window already means a reader 8.2 s
-/// behind) is well inside the controller's `odom_timeout_s`, so a live
-/// controller sees a short gap, not its failsafe, when the writer is replaced.
-///
-/// Lock-step: every odometry must reach a live reader, however slow (the rclpy
-/// harness records them all), so the plant waits and retries; a reader that has
-/// let nothing through for 20 s of wall time is taken for dead. (5 s was too
-/// short: the harness's rclpy recorder on the 2-core CI machine was once silent
-/// longer, and lost the 8,000 samples the replaced writer held. The flight is
-/// frozen meanwhile, so waiting costs wall time only.)
-fn when_refused(timing: Timing) -> WhenRefused {
-    match timing {
-        Timing::RealTime => WhenRefused::Drop {
-            replace_after: Duration::from_millis(100),
-        },
-        Timing::LockStep => WhenRefused::Wait {
-            replace_after: quad_nodes::LOCKSTEP_DEAD_READER,
-        },
-    }
-}
-
 /// What the plant reads.
 struct Inlets {
     commands: Subscription<RotorCommand>,
     references: Subscription<TrajectoryReference>,
-}
-
-/// At exit, the longest the plant waits for its readers to acknowledge the
-/// last samples (a second Ctrl-C ends it); a dead reader costs this much.
-const ACKNOWLEDGMENT_WAIT: Duration = Duration::from_secs(2);
-/// How often that wait looks again.
-const ACKNOWLEDGMENT_POLL: Duration = Duration::from_millis(10);
-
-/// The plant's writers.
-struct Outlets {
-    odom: ResilientPublisher<Odometry>,
-    /// `None` with `publish_clock:=false` (another plant is the clock authority).
-    clock: Option<ResilientPublisher<Clock>>,
-    clock_every_steps: usize,
-    /// `None` with `publish_tf:=false`.
-    tf: Option<TfOutlet>,
-    /// `None` with `path_max_poses:=0`.
-    paths: Option<PathOutlet>,
-    /// `None` with `publish_markers:=false`.
-    markers: Option<MarkerOutlet>,
-    frame_prefix: String,
-    /// When to look for other `/clock` writers (once).
-    clock_check: Option<ClockCheck>,
-}
-
-/// The one look for other `/clock` writers, once discovery has had time.
-struct ClockCheck {
-    at: Instant,
-    /// `/clock` as remapped.
-    topic: String,
-    participant: ros2_edge::ros2_client::dds::rustdds::DomainParticipant,
-}
-
-impl Outlets {
-    /// The per-step writers whose matched reliable readers have not yet
-    /// acknowledged everything sent (a reader that is behind, or dead).
-    fn unacknowledged(&self) -> anyhow::Result<Vec<&'static str>> {
-        let mut behind = Vec::new();
-        if !self.odom.wait_for_acknowledgments(Duration::ZERO)? {
-            behind.push("odom");
-        }
-        if let Some(clock) = &self.clock {
-            if !clock.wait_for_acknowledgments(Duration::ZERO)? {
-                behind.push("/clock");
-            }
-        }
-        if let Some(tf) = &self.tf {
-            if !tf.acknowledged(Duration::ZERO)? {
-                behind.push("/tf");
-            }
-        }
-        Ok(behind)
-    }
-
-    /// Waits, at most `limit` (and not past a signal), until every matched
-    /// reliable reader has acknowledged all that was sent; returns the writers
-    /// still waiting on a reader then.
-    async fn wait_for_readers(
-        &self,
-        limit: Duration,
-        shutdown: &mut ShutdownSignal,
-    ) -> anyhow::Result<Vec<&'static str>> {
-        let deadline = tokio::time::Instant::now() + limit;
-        loop {
-            let behind = self.unacknowledged()?;
-            if behind.is_empty() || tokio::time::Instant::now() >= deadline {
-                return Ok(behind);
-            }
-            tokio::select! {
-                () = shutdown.recv() => return Ok(behind),
-                () = tokio::time::sleep(ACKNOWLEDGMENT_POLL) => {}
-            }
-        }
-    }
-
-    /// Publishes the current step's odometry and its `/tf` (and `/clock` every
-    /// `clock_every_steps`, or always when `repeat`: a waiting plant re-sends both
-    /// so a restarted reference node catches up).
-    fn publish(&mut self, node: &mut Node, core: &mut PlantCore, repeat: bool) -> anyhow::Result<()> {
-        let stamp = core.stamp();
-        if let Some(clock) = &mut self.clock {
-            if repeat || core.steps().is_multiple_of(self.clock_every_steps) {
-                clock.publish(node, Clock { clock: stamp })?;
-            }
-        }
-        let now = Instant::now();
-        self.check_clock_authority(node, now);
-        core.odometry_sent(now);
-        let mut odom = core.odometry();
-        if !self.frame_prefix.is_empty() {
-            odom.header.frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.header.frame_id);
-            odom.child_frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.child_frame_id);
-        }
-        if let Some(tf) = &mut self.tf {
-            tf.publish(node, &odom)?;
-        }
-        // Re-sends of a waiting lock-step plant are not new steps of the trail.
-        if let (Some(paths), false) = (&mut self.paths, repeat) {
-            paths.flown(node, &odom)?;
-        }
-        if let (Some(markers), false) = (&mut self.markers, repeat) {
-            markers.flown(node, core.steps(), &odom, core.last_flown())?;
-        }
-        self.odom.publish(node, odom)
-    }
-
-    /// Once, when discovery has had time: says so when other participants
-    /// publish the `/clock` this plant publishes too (two namespaced vehicles
-    /// both on the global `/clock`: time would jump between their clocks).
-    fn check_clock_authority(&mut self, node: &Node, now: Instant) {
-        let Some(check) = &self.clock_check else { return };
-        if now < check.at {
-            return;
-        }
-        let others = ros2_edge::session::other_writers(&check.participant, &check.topic);
-        if let Some(text) = frames::clock_authority_notice(self.clock.is_some(), others, &check.topic) {
-            log!(node, LogLevel::Warn, &text);
-        }
-        self.clock_check = None;
-    }
 }
 
 /// How the flight went, beyond the core's figures.
@@ -537,9 +329,7 @@ async fn fly(
             Some(received) = references.next(), if record_reference => {
                 if let Ok((reference, _)) = received {
                     say(node, core.on_reference(&reference));
-                    if let Some(paths) = &mut outlets.paths {
-                        paths.reference(node, &reference)?;
-                    }
+                    outlets.reference(node, &reference)?;
                 }
             }
             _ = tokio::time::sleep_until((last_publish + repeat.delay()).into()), if !realtime => {
@@ -611,15 +401,7 @@ fn report(
     outlets: &Outlets,
     report_file: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    let (dropped_clock, clock_writer_replacements) =
-        outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
-    let delivery = Delivery {
-        dropped_odometry: outlets.odom.dropped,
-        odometry_writer_replacements: outlets.odom.replacements,
-        dropped_clock,
-        clock_writer_replacements,
-        dropped_tf: outlets.tf.as_ref().map_or(0, TfOutlet::dropped),
-    };
+    let delivery = outlets.delivery();
     let report = FlightReport::new(
         &core.scenario().name,
         core.timing(),

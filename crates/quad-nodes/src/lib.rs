@@ -7,6 +7,7 @@
 //! one place a parameter's name, type, range, description and mutability are
 //! written; `--help` comes from them) and the scenario the nodes fly.
 
+pub mod controller_endpoints;
 pub mod declarations;
 pub mod frames;
 pub mod output;
@@ -74,6 +75,18 @@ pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Resu
             (level, note)
         })
         .collect())
+}
+
+/// The node's setup from its command line, or `None` when `--help` was asked
+/// for: the help is printed, and the node ends with exit status 0.
+pub fn setup_or_help(default_name: &str, help: impl FnOnce() -> String) -> anyhow::Result<Option<NodeSetup>> {
+    Ok(match NodeSetup::from_command_line(default_name, help)? {
+        ros2_edge::CommandLine::Run(setup) => Some(setup),
+        ros2_edge::CommandLine::HelpRequested(help) => {
+            println!("{help}");
+            None
+        }
+    })
 }
 
 /// Logs a core's notice to `/rosout` and stderr, from where the core said it.

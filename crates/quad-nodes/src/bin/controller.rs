@@ -14,16 +14,14 @@ use futures::StreamExt;
 use tokio::sync::mpsc::Receiver;
 
 use quad_control::{ControllerGains, ControllerKind};
-use quad_msgs::{ControllerStatus, Odometry, PoseStamped, RotorCommand, TrajectoryReference};
 use quad_node_core::controller::{ControllerConfig, ControllerCore, LawChange, Output};
+use quad_nodes::controller_endpoints::{Delivery, Endpoints};
 use quad_nodes::declarations::{self, ControllerParameters};
-use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::{log_notice, scenario_from_setup, usage};
 use ros2_edge::health::{self, DdsThreadsStopped};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::Subscription;
 use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
-use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
+use ros2_edge::{log, ShutdownSignal};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
 const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
@@ -39,73 +37,17 @@ async fn main() {
     }
 }
 
-/// The session's endpoints.
-struct Endpoints {
-    command: ResilientPublisher<RotorCommand>,
-    status: ResilientPublisher<ControllerStatus>,
-    odometry: Subscription<Odometry>,
-    reference: Subscription<TrajectoryReference>,
-    setpoint: Subscription<PoseStamped>,
-}
-
-/// How the controller's writers treat a full window (a matched reader of
-/// `command` or `status` that stopped acknowledging: an `ros2 topic echo` killed
-/// with SIGKILL, a host cut off). Waiting would stall every command behind the
-/// dead reader until its lease ends (the plant then flies its failsafe for
-/// seconds), so a refused sample is dropped at once and the writer replaced after
-/// 0.1 s of refusals, in both timing modes: a lock-step plant that misses a
-/// command re-sends its odometry, and the repeat is answered again.
-const WHEN_REFUSED: WhenRefused = WhenRefused::Drop {
-    replace_after: Duration::from_millis(100),
-};
-
-impl Endpoints {
-    fn open(setup: &NodeSetup, session: &mut Session) -> anyhow::Result<Self> {
-        let node = &mut session.node;
-        let command_topic = setup.topic::<RotorCommand>(node, "command", &qos::reliable())?;
-        let status_topic = setup.topic::<ControllerStatus>(node, "status", &qos::reliable())?;
-        Ok(Self {
-            command: ResilientPublisher::new(node, "command", command_topic, qos::reliable(), WHEN_REFUSED)?,
-            status: ResilientPublisher::new(node, "status", status_topic, qos::reliable(), WHEN_REFUSED)?,
-            odometry: setup.subscription(node, "odom", qos::reliable())?,
-            reference: setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?,
-            setpoint: setup.subscription(node, "setpoint", qos::reliable().reliability_best_effort())?,
-        })
-    }
-}
-
-/// What the writers of every session so far dropped and replaced.
-#[derive(Debug, Default)]
-struct Delivery {
-    dropped_commands: u64,
-    command_writer_replacements: u64,
-    dropped_status: u64,
-    status_writer_replacements: u64,
-}
-
-impl Delivery {
-    fn add(&mut self, endpoints: &Endpoints) {
-        self.dropped_commands += endpoints.command.dropped;
-        self.command_writer_replacements += endpoints.command.replacements;
-        self.dropped_status += endpoints.status.dropped;
-        self.status_writer_replacements += endpoints.status.replacements;
-    }
-}
-
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("controller", || {
+    let Some(setup) = quad_nodes::setup_or_help("controller", || {
         usage(
             ABOUT,
             &declarations::controller(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         )
-    })? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    })?
+    else {
+        return Ok(());
     };
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::controller(&scenario_path, &scenario);

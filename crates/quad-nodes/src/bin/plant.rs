@@ -27,7 +27,7 @@ use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
+use ros2_edge::{log, qos, ShutdownSignal};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
@@ -76,19 +76,16 @@ enum Flight {
 
 async fn run() -> anyhow::Result<Flight> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("plant", || {
+    let Some(setup) = quad_nodes::setup_or_help("plant", || {
         let help = usage(
             ABOUT,
             &declarations::plant(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         );
         format!("{help}\n{EXIT_STATUS}")
-    })? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    })?
+    else {
+        return Ok(Flight::Flown);
     };
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);

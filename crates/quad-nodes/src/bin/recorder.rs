@@ -36,7 +36,7 @@ use quad_nodes::{declarations, usage, REFERENCE_WINDOW};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, QosProfile};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, RosMessage, ShutdownSignal};
+use ros2_edge::{log, qos, NodeSetup, RosMessage, ShutdownSignal};
 
 const ABOUT: &str = "recorder: writes every topic of its vehicle into an MCAP file (ros2 bag's format)";
 const TOPICS: &str =
@@ -172,12 +172,8 @@ fn wall_clock_ns() -> u64 {
 
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("recorder", || usage(ABOUT, &declarations::recorder(), TOPICS))? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    let Some(setup) = quad_nodes::setup_or_help("recorder", || usage(ABOUT, &declarations::recorder(), TOPICS))? else {
+        return Ok(());
     };
     let mut parameters = declarations::recorder();
     setup.apply_overrides(&mut parameters)?;

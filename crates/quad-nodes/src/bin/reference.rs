@@ -42,7 +42,7 @@ use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::session::{Session, SharedParameters};
 use ros2_edge::writer::{ResilientPublisher, WhenRefused, REMATCH_WAIT};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
+use ros2_edge::{log, qos, ShutdownSignal};
 
 const ABOUT: &str = "reference: publishes the scenario's trajectory, driven by /clock";
 const TOPICS: &str =
@@ -58,14 +58,11 @@ async fn main() {
 
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("reference", || {
+    let Some(setup) = quad_nodes::setup_or_help("reference", || {
         usage(ABOUT, &declarations::reference(quad_nodes::DEFAULT_SCENARIO), TOPICS)
-    })? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    })?
+    else {
+        return Ok(());
     };
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::reference(&scenario_path);

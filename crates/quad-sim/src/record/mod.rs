@@ -8,7 +8,10 @@
 //! shortest round-trip form, so a value read back is the value written, bit for
 //! bit (a NaN reads back as the canonical NaN). `metrics.json` writes non-finite
 //! numbers as `null`, which reads back as NaN (or `None` for the optional figures).
+//!
+//! Every file is put in place whole or not at all ([`atomic`]).
 
+pub mod atomic;
 mod metrics_file;
 mod samples;
 
@@ -16,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 pub use metrics_file::{read_metrics, write_metrics, ControllerMetrics, MetricsFile, METRICS_JSON_KEYS};
 pub use samples::{
-    read_samples, read_samples_from, read_samples_with, write_samples, BoundedSeries, CsvSink, CSV_COLUMNS,
+    read_samples, read_samples_from, read_samples_with, write_samples, BoundedSeries, CsvSink, Num, CSV_COLUMNS,
 };
 
 /// A record file (or stream) could not be written.

@@ -19,9 +19,10 @@ use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, RepeatDelay, 
 use quad_node_core::report::{FlightReport, RunFigures};
 use quad_node_core::Notice;
 use quad_nodes::declarations::{self, PlantParameters};
-use quad_nodes::output::{write_atomically, FlightOutput};
+use quad_nodes::output::FlightOutput;
 use quad_nodes::plant_outlets::{OutletConfig, Outlets, ACKNOWLEDGMENT_WAIT};
 use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_sim::record::atomic::write_atomically;
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
@@ -415,7 +416,7 @@ fn report(
     }
     // Last: a reader that sees the report file finds the output directory whole.
     if let Some(path) = report_file {
-        write_atomically(path, &report.to_json())?;
+        write_atomically(path, report.to_json().as_bytes())?;
         println!("plant: wrote the flight report {}", path.display());
     }
     Ok(())

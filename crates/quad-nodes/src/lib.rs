@@ -7,9 +7,11 @@
 //! one place a parameter's name, type, range, description and mutability are
 //! written; `--help` comes from them) and the scenario the nodes fly.
 
+pub mod controller_endpoints;
 pub mod declarations;
 pub mod frames;
 pub mod output;
+pub mod plant_outlets;
 
 use anyhow::Context as _;
 use quad_node_core::{Level, Notice};
@@ -48,7 +50,7 @@ pub const LOCKSTEP_DEAD_READER: std::time::Duration = std::time::Duration::from_
 /// The scenario named by the `scenario_file` parameter (start-up only): it sets
 /// the defaults of the other parameters, so it is read first.
 pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenario)> {
-    let path = setup.string_override("scenario_file", DEFAULT_SCENARIO)?;
+    let path = setup.string_override(declarations::SCENARIO_FILE, DEFAULT_SCENARIO)?;
     let scenario =
         load_scenario(std::path::Path::new(&path)).with_context(|| format!("cannot load scenario_file {path:?}"))?;
     Ok((path, scenario))
@@ -58,9 +60,9 @@ pub fn scenario_from_setup(setup: &NodeSetup) -> anyhow::Result<(String, Scenari
 /// thread; call it before the DDS session opens, so that the participant's
 /// threads inherit them. Returns the lines to log once the node exists.
 pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Result<Vec<(LogLevel, String)>> {
-    let priority = u8::try_from(parameters.i64("realtime_priority")?).context("realtime_priority")?;
-    let cpu = usize::try_from(parameters.i64("cpu_affinity")?).ok();
-    let outcome = ros2_edge::realtime::apply_realtime_scheduling(priority, cpu);
+    let scheduling = declarations::Scheduling::read(parameters)?;
+    let cpu = usize::try_from(scheduling.cpu_affinity).ok();
+    let outcome = ros2_edge::realtime::apply_realtime_scheduling(scheduling.realtime_priority, cpu);
     Ok(outcome
         .notes
         .into_iter()
@@ -73,6 +75,18 @@ pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Resu
             (level, note)
         })
         .collect())
+}
+
+/// The node's setup from its command line, or `None` when `--help` was asked
+/// for: the help is printed, and the node ends with exit status 0.
+pub fn setup_or_help(default_name: &str, help: impl FnOnce() -> String) -> anyhow::Result<Option<NodeSetup>> {
+    Ok(match NodeSetup::from_command_line(default_name, help)? {
+        ros2_edge::CommandLine::Run(setup) => Some(setup),
+        ros2_edge::CommandLine::HelpRequested(help) => {
+            println!("{help}");
+            None
+        }
+    })
 }
 
 /// Logs a core's notice to `/rosout` and stderr, from where the core said it.

@@ -14,15 +14,14 @@ use futures::StreamExt;
 use tokio::sync::mpsc::Receiver;
 
 use quad_control::{ControllerGains, ControllerKind};
-use quad_msgs::{ControllerStatus, Odometry, PoseStamped, RotorCommand, TrajectoryReference};
 use quad_node_core::controller::{ControllerConfig, ControllerCore, LawChange, Output};
-use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::controller_endpoints::{Delivery, Endpoints};
+use quad_nodes::declarations::{self, ControllerParameters};
+use quad_nodes::{log_notice, scenario_from_setup, usage};
 use ros2_edge::health::{self, DdsThreadsStopped};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::{ParameterValue, Subscription};
 use ros2_edge::session::{other_writers, ParameterChange, Session, SharedParameters};
-use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ParameterSet, ShutdownSignal};
+use ros2_edge::{log, ShutdownSignal};
 
 const ABOUT: &str = "controller: flies the plant with pid, backstepping or integral_backstepping";
 const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_msgs/TrajectoryReference),\n        \
@@ -38,95 +37,37 @@ async fn main() {
     }
 }
 
-/// The session's endpoints.
-struct Endpoints {
-    command: ResilientPublisher<RotorCommand>,
-    status: ResilientPublisher<ControllerStatus>,
-    odometry: Subscription<Odometry>,
-    reference: Subscription<TrajectoryReference>,
-    setpoint: Subscription<PoseStamped>,
-}
-
-/// How the controller's writers treat a full window (a matched reader of
-/// `command` or `status` that stopped acknowledging: an `ros2 topic echo` killed
-/// with SIGKILL, a host cut off). Waiting would stall every command behind the
-/// dead reader until its lease ends (the plant then flies its failsafe for
-/// seconds), so a refused sample is dropped at once and the writer replaced after
-/// 0.1 s of refusals, in both timing modes: a lock-step plant that misses a
-/// command re-sends its odometry, and the repeat is answered again.
-const WHEN_REFUSED: WhenRefused = WhenRefused::Drop {
-    replace_after: Duration::from_millis(100),
-};
-
-impl Endpoints {
-    fn open(setup: &NodeSetup, session: &mut Session) -> anyhow::Result<Self> {
-        let node = &mut session.node;
-        let command_topic = setup.topic::<RotorCommand>(node, "command", &qos::reliable())?;
-        let status_topic = setup.topic::<ControllerStatus>(node, "status", &qos::reliable())?;
-        Ok(Self {
-            command: ResilientPublisher::new(node, "command", command_topic, qos::reliable(), WHEN_REFUSED)?,
-            status: ResilientPublisher::new(node, "status", status_topic, qos::reliable(), WHEN_REFUSED)?,
-            odometry: setup.subscription(node, "odom", qos::reliable())?,
-            reference: setup.subscription(node, "reference", qos::reliable_with_depth(REFERENCE_DEPTH))?,
-            setpoint: setup.subscription(node, "setpoint", qos::reliable().reliability_best_effort())?,
-        })
-    }
-}
-
-/// What the writers of every session so far dropped and replaced.
-#[derive(Debug, Default)]
-struct Delivery {
-    dropped_commands: u64,
-    command_writer_replacements: u64,
-    dropped_status: u64,
-    status_writer_replacements: u64,
-}
-
-impl Delivery {
-    fn add(&mut self, endpoints: &Endpoints) {
-        self.dropped_commands += endpoints.command.dropped;
-        self.command_writer_replacements += endpoints.command.replacements;
-        self.dropped_status += endpoints.status.dropped;
-        self.status_writer_replacements += endpoints.status.replacements;
-    }
-}
-
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("controller", || {
+    let Some(setup) = quad_nodes::setup_or_help("controller", || {
         usage(
             ABOUT,
             &declarations::controller(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         )
-    })? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    })?
+    else {
+        return Ok(());
     };
     let (scenario_path, scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::controller(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;
+    let settings = ControllerParameters::read(&parameters)?;
     let config = ControllerConfig {
         dt_s: scenario.dt_s,
         // As quad_sim::run_loop: the hold times the step.
         control_dt_s: scenario.control_hold_steps() as f64 * scenario.dt_s,
-        odom_timeout_s: parameters.f64("odom_timeout_s")?,
-        reference_wait_s: parameters.f64("reference_wait_s")?,
-        reference_mode: parameters
-            .string("reference_mode")?
-            .parse()
-            .map_err(anyhow::Error::msg)?,
-        setpoint_timeout_s: parameters.f64("setpoint_timeout_s")?,
-        status_period_s: parameters.f64("status_period_s")?,
-        reconnect_after_s: parameters.f64("reconnect_after_s")?,
+        odom_timeout_s: settings.odom_timeout_s,
+        reference_wait_s: settings.reference_wait_s,
+        reference_mode: settings.reference_mode,
+        setpoint_timeout_s: settings.setpoint_timeout_s,
+        status_period_s: settings.status_period_s,
+        reconnect_after_s: settings.reconnect_after_s,
         metrics: scenario.metrics.clone(),
     };
-    let kind: ControllerKind = parameters.string("controller_type")?.parse()?;
-    let mut core = ControllerCore::new(config, kind, parameters.group("gains")?, parameters.group("vehicle")?)
-        .context("invalid start-up parameters")?;
+    let kind = settings.controller_type;
+    let mut core =
+        ControllerCore::new(config, kind, settings.gains, settings.vehicle).context("invalid start-up parameters")?;
 
     // Before the participant exists, so that its threads inherit the policy.
     let scheduling = quad_nodes::realtime_scheduling(&parameters)?;
@@ -241,8 +182,13 @@ async fn fly(
         let outputs = tokio::select! {
             biased;
             () = shutdown.recv() => return Outcome::Shutdown,
-            Some(change) = changes.recv() => match law_change(change, parameters) {
-                Ok(change) => core.change_law(change),
+            Some(_) = changes.recv() => match live_law(parameters) {
+                // Each is nothing when it is the law already flying.
+                Ok((kind, gains)) => {
+                    let mut outputs = core.change_law(LawChange::Kind(kind));
+                    outputs.extend(core.change_law(LawChange::Gains(Box::new(gains))));
+                    outputs
+                }
                 Err(e) => {
                     log!(&session.node, LogLevel::Error, &format!("accepted a parameter but cannot apply it: {e:#}"));
                     Vec::new()
@@ -294,18 +240,12 @@ async fn fly(
     }
 }
 
-/// The typed law change a parameter change makes (the value was validated
-/// against its declaration and group before it got here).
-fn law_change((name, value): ParameterChange, parameters: &SharedParameters) -> anyhow::Result<LawChange> {
-    if name == "controller_type" {
-        let ParameterValue::String(kind) = value else {
-            anyhow::bail!("controller_type is not a string");
-        };
-        return Ok(LawChange::Kind(kind.parse()?));
-    }
+/// The law the live parameters ask for now: a change is applied to them
+/// (validated against its declaration and group) before it is sent here.
+fn live_law(parameters: &SharedParameters) -> anyhow::Result<(ControllerKind, ControllerGains)> {
     let set = parameters
         .lock()
         .map_err(|_| anyhow::anyhow!("parameter store poisoned"))?;
-    let gains: ControllerGains = ParameterSet::group(&set, "gains")?;
-    Ok(LawChange::Gains(Box::new(gains)))
+    let settings = ControllerParameters::read(&set)?;
+    Ok((settings.controller_type, settings.gains))
 }

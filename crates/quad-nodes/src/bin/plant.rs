@@ -14,20 +14,21 @@ use anyhow::Context as _;
 use futures::StreamExt;
 
 use quad_control::ControllerKind;
-use quad_msgs::{Clock, Odometry, RotorCommand, StringMessage, TrajectoryReference};
-use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, Timing, LATE_PERIOD};
-use quad_node_core::report::{Delivery, FlightReport, RunFigures};
+use quad_msgs::{RotorCommand, StringMessage, TrajectoryReference};
+use quad_node_core::plant::{FlightSummary, PlantConfig, PlantCore, RepeatDelay, Timing};
+use quad_node_core::report::{FlightReport, RunFigures};
 use quad_node_core::Notice;
-use quad_nodes::frames::{self, MarkerOutlet, PathOutlet, TfOutlet};
-use quad_nodes::output::{write_atomically, FlightOutput};
-use quad_nodes::{declarations, log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_nodes::declarations::{self, PlantParameters};
+use quad_nodes::output::FlightOutput;
+use quad_nodes::plant_outlets::{OutletConfig, Outlets, ACKNOWLEDGMENT_WAIT};
+use quad_nodes::{log_notice, scenario_from_setup, usage, REFERENCE_DEPTH};
+use quad_sim::record::atomic::write_atomically;
 use ros2_edge::health::{DdsThreadsStopped, Watch};
 use ros2_edge::realtime::{PeriodClock, Periods};
 use ros2_edge::ros2_client::log::LogLevel;
 use ros2_edge::ros2_client::{Node, Publisher, Subscription};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::writer::{ResilientPublisher, WhenRefused};
-use ros2_edge::{log, qos, CommandLine, NodeSetup, ShutdownSignal};
+use ros2_edge::{log, qos, ShutdownSignal};
 
 const ABOUT: &str = "plant: simulates the scenario's quadrotor over DDS";
 const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/Clock), /tf and /tf_static\n        \
@@ -36,20 +37,14 @@ const TOPICS: &str = "publishes odom (nav_msgs/Odometry), /clock (rosgraph_msgs/
                       (visualization_msgs/MarkerArray: arms, rotors, rotor thrusts, wind);\n        \
                       subscribes command (quadrotor_msgs/RotorCommand), reference (quadrotor_msgs/TrajectoryReference).";
 
-/// The node's own settings, beside the core's.
+/// The node's own settings, beside the core's and its writers'.
 struct NodeConfig {
     republish_period: Duration,
-    clock_every_steps: usize,
     output_dir: Option<std::path::PathBuf>,
     report_file: Option<std::path::PathBuf>,
     run_label: ControllerKind,
     linger_s: f64,
-    publish_clock: bool,
-    publish_tf: bool,
-    frame_prefix: String,
-    path_every_steps: usize,
-    path_max_poses: usize,
-    publish_markers: bool,
+    outlets: OutletConfig,
 }
 
 const EXIT_STATUS: &str = "Exit status: 0 the flight was flown (or interrupted by SIGINT/SIGTERM) and reported; \
@@ -82,59 +77,49 @@ enum Flight {
 
 async fn run() -> anyhow::Result<Flight> {
     let mut shutdown = ShutdownSignal::listen()?;
-    let setup = match NodeSetup::from_command_line("plant", || {
+    let Some(setup) = quad_nodes::setup_or_help("plant", || {
         let help = usage(
             ABOUT,
             &declarations::plant(quad_nodes::DEFAULT_SCENARIO, &quad_sim::Scenario::paper()),
             TOPICS,
         );
         format!("{help}\n{EXIT_STATUS}")
-    })? {
-        CommandLine::Run(setup) => setup,
-        CommandLine::HelpRequested(help) => {
-            println!("{help}");
-            std::process::exit(0);
-        }
+    })?
+    else {
+        return Ok(Flight::Flown);
     };
     let (scenario_path, mut scenario) = scenario_from_setup(&setup)?;
     let mut parameters = declarations::plant(&scenario_path, &scenario);
     setup.apply_overrides(&mut parameters)?;
-    scenario.vehicle = parameters.group("vehicle")?;
-    scenario.duration_s = parameters.f64("duration_s")?;
+    let settings = PlantParameters::read(&parameters)?;
+    scenario.vehicle = settings.vehicle;
+    scenario.duration_s = settings.duration_s;
     let control_rate = scenario.control_rate_hz.map(|hz| (hz, 1.0 / scenario.dt_s));
-    let timing = match parameters.string("timing_mode")?.as_str() {
-        "realtime" => Timing::RealTime,
-        _ => Timing::LockStep,
-    };
+    let timing = settings.timing_mode;
     let config = PlantConfig {
         scenario,
         timing,
-        command_timeout_s: parameters.f64("command_timeout_s")?,
-        max_command_age_s: parameters.f64("max_command_age_s")?,
-        command_steady_s: parameters.f64("command_steady_s")?,
-        record_reference: parameters.bool("record_reference")?,
-        overrun_policy: parameters
-            .string("overrun_policy")?
-            .parse()
-            .map_err(anyhow::Error::msg)?,
+        command_timeout_s: settings.command_timeout_s,
+        max_command_age_s: settings.max_command_age_s,
+        command_steady_s: settings.command_steady_s,
+        record_reference: settings.record_reference,
+        overrun_policy: settings.overrun_policy,
     };
     let node_config = NodeConfig {
-        republish_period: Duration::from_secs_f64(parameters.f64("republish_period_s")?),
-        clock_every_steps: usize::try_from(parameters.i64("clock_every_steps")?)?,
-        output_dir: Some(parameters.string("output_dir")?)
-            .filter(|s| !s.is_empty())
-            .map(Into::into),
-        report_file: Some(parameters.string("report_file")?)
-            .filter(|s| !s.is_empty())
-            .map(Into::into),
-        run_label: parameters.string("run_label")?.parse()?,
-        linger_s: parameters.f64("linger_s")?,
-        publish_clock: parameters.bool("publish_clock")?,
-        publish_tf: parameters.bool("publish_tf")?,
-        frame_prefix: quad_msgs::tf::frame_prefix(&parameters.string("frame_prefix")?)?,
-        path_every_steps: usize::try_from(parameters.i64("path_every_steps")?)?,
-        path_max_poses: usize::try_from(parameters.i64("path_max_poses")?)?,
-        publish_markers: parameters.bool("publish_markers")?,
+        republish_period: Duration::from_secs_f64(settings.republish_period_s),
+        output_dir: Some(settings.output_dir).filter(|s| !s.is_empty()).map(Into::into),
+        report_file: Some(settings.report_file).filter(|s| !s.is_empty()).map(Into::into),
+        run_label: settings.run_label,
+        linger_s: settings.linger_s,
+        outlets: OutletConfig {
+            clock_every_steps: settings.clock_every_steps,
+            publish_clock: settings.publish_clock,
+            publish_tf: settings.publish_tf,
+            frame_prefix: quad_msgs::tf::frame_prefix(&settings.frame_prefix)?,
+            path_every_steps: settings.path_every_steps,
+            path_max_poses: settings.path_max_poses,
+            publish_markers: settings.publish_markers,
+        },
     };
     let mut core = PlantCore::new(config).context("invalid plant parameters")?;
     let mut output = match &node_config.output_dir {
@@ -160,64 +145,7 @@ async fn run() -> anyhow::Result<Flight> {
         );
         log!(node, LogLevel::Info, &text);
     }
-    let when_refused = when_refused(timing);
-    let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
-    let clock = match node_config.publish_clock {
-        true => {
-            let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
-            Some(ResilientPublisher::new(
-                node,
-                "/clock",
-                clock_topic,
-                qos::reliable(),
-                when_refused,
-            )?)
-        }
-        false => None,
-    };
-    let tf = match node_config.publish_tf {
-        true => Some(TfOutlet::open(
-            &setup,
-            node,
-            &core.scenario().vehicle,
-            &node_config.frame_prefix,
-        )?),
-        false => None,
-    };
-    let paths = match node_config.path_max_poses {
-        0 => None,
-        max_poses => Some(PathOutlet::open(
-            &setup,
-            node,
-            &quad_msgs::tf::prefixed(&node_config.frame_prefix, quad_msgs::ODOM_FRAME),
-            frames::steps_ns(node_config.path_every_steps, core.scenario().dt_s),
-            max_poses,
-        )?),
-    };
-    let markers = match node_config.publish_markers {
-        true => Some(MarkerOutlet::open(
-            &setup,
-            node,
-            &core.scenario().vehicle,
-            &node_config.frame_prefix,
-            node_config.path_every_steps,
-        )?),
-        false => None,
-    };
-    let mut outlets = Outlets {
-        odom: ResilientPublisher::new(node, "odometry", odom_topic, qos::reliable(), when_refused)?,
-        clock,
-        clock_every_steps: node_config.clock_every_steps,
-        tf,
-        paths,
-        markers,
-        frame_prefix: node_config.frame_prefix.clone(),
-        clock_check: Some(ClockCheck {
-            at: Instant::now() + Duration::from_secs_f64(frames::CLOCK_CHECK_AFTER_S),
-            topic: setup.topic_name("/clock")?.to_string(),
-            participant,
-        }),
-    };
+    let mut outlets = Outlets::open(&setup, node, participant, &core, &node_config.outlets)?;
     // The scenario flown, resolved (vehicle and gains included, the parameters'
     // overrides applied), latched: a recording carries it, so `quadsim replay`
     // re-flies the flight from the file alone.
@@ -265,7 +193,7 @@ async fn run() -> anyhow::Result<Flight> {
             node_config.report_file.as_deref(),
         )
     });
-    if reported.is_ok() && !flown.interrupted && node_config.linger_s > 0.0 {
+    if reported.is_ok() && !flown.figures.interrupted && node_config.linger_s > 0.0 {
         // A reliable reader that fell behind (a Python recorder on a busy
         // machine) may not have the tail of the flight yet, and dropping the
         // writer would lose it. The report is out, so whoever reads it can stop
@@ -307,203 +235,17 @@ async fn run() -> anyhow::Result<Flight> {
     })
 }
 
-/// How the plant's writers treat a full window (a matched reader that has
-/// stopped acknowledging: killed without a goodbye, or cut off).
-///
-/// Real time: a 1 kHz loop cannot wait, and the flight must go on (the failsafe
-/// flies the vehicle when commands stop), so a refused sample is dropped at
-/// once; 0.1 s of refusals in a row (a full window already means a reader 8.2 s
-/// behind) is well inside the controller's `odom_timeout_s`, so a live
-/// controller sees a short gap, not its failsafe, when the writer is replaced.
-///
-/// Lock-step: every odometry must reach a live reader, however slow (the rclpy
-/// harness records them all), so the plant waits and retries; a reader that has
-/// let nothing through for 20 s of wall time is taken for dead. (5 s was too
-/// short: the harness's rclpy recorder on the 2-core CI machine was once silent
-/// longer, and lost the 8,000 samples the replaced writer held. The flight is
-/// frozen meanwhile, so waiting costs wall time only.)
-fn when_refused(timing: Timing) -> WhenRefused {
-    match timing {
-        Timing::RealTime => WhenRefused::Drop {
-            replace_after: Duration::from_millis(100),
-        },
-        Timing::LockStep => WhenRefused::Wait {
-            replace_after: quad_nodes::LOCKSTEP_DEAD_READER,
-        },
-    }
-}
-
 /// What the plant reads.
 struct Inlets {
     commands: Subscription<RotorCommand>,
     references: Subscription<TrajectoryReference>,
 }
 
-/// At exit, the longest the plant waits for its readers to acknowledge the
-/// last samples (a second Ctrl-C ends it); a dead reader costs this much.
-const ACKNOWLEDGMENT_WAIT: Duration = Duration::from_secs(2);
-/// How often that wait looks again.
-const ACKNOWLEDGMENT_POLL: Duration = Duration::from_millis(10);
-
-/// The plant's writers.
-struct Outlets {
-    odom: ResilientPublisher<Odometry>,
-    /// `None` with `publish_clock:=false` (another plant is the clock authority).
-    clock: Option<ResilientPublisher<Clock>>,
-    clock_every_steps: usize,
-    /// `None` with `publish_tf:=false`.
-    tf: Option<TfOutlet>,
-    /// `None` with `path_max_poses:=0`.
-    paths: Option<PathOutlet>,
-    /// `None` with `publish_markers:=false`.
-    markers: Option<MarkerOutlet>,
-    frame_prefix: String,
-    /// When to look for other `/clock` writers (once).
-    clock_check: Option<ClockCheck>,
-}
-
-/// The one look for other `/clock` writers, once discovery has had time.
-struct ClockCheck {
-    at: Instant,
-    /// `/clock` as remapped.
-    topic: String,
-    participant: ros2_edge::ros2_client::dds::rustdds::DomainParticipant,
-}
-
-impl Outlets {
-    /// The per-step writers whose matched reliable readers have not yet
-    /// acknowledged everything sent (a reader that is behind, or dead).
-    fn unacknowledged(&self) -> anyhow::Result<Vec<&'static str>> {
-        let mut behind = Vec::new();
-        if !self.odom.wait_for_acknowledgments(Duration::ZERO)? {
-            behind.push("odom");
-        }
-        if let Some(clock) = &self.clock {
-            if !clock.wait_for_acknowledgments(Duration::ZERO)? {
-                behind.push("/clock");
-            }
-        }
-        if let Some(tf) = &self.tf {
-            if !tf.acknowledged(Duration::ZERO)? {
-                behind.push("/tf");
-            }
-        }
-        Ok(behind)
-    }
-
-    /// Waits, at most `limit` (and not past a signal), until every matched
-    /// reliable reader has acknowledged all that was sent; returns the writers
-    /// still waiting on a reader then.
-    async fn wait_for_readers(
-        &self,
-        limit: Duration,
-        shutdown: &mut ShutdownSignal,
-    ) -> anyhow::Result<Vec<&'static str>> {
-        let deadline = tokio::time::Instant::now() + limit;
-        loop {
-            let behind = self.unacknowledged()?;
-            if behind.is_empty() || tokio::time::Instant::now() >= deadline {
-                return Ok(behind);
-            }
-            tokio::select! {
-                () = shutdown.recv() => return Ok(behind),
-                () = tokio::time::sleep(ACKNOWLEDGMENT_POLL) => {}
-            }
-        }
-    }
-
-    /// Publishes the current step's odometry and its `/tf` (and `/clock` every
-    /// `clock_every_steps`, or always when `repeat`: a waiting plant re-sends both
-    /// so a restarted reference node catches up).
-    fn publish(&mut self, node: &mut Node, core: &mut PlantCore, repeat: bool) -> anyhow::Result<()> {
-        let stamp = core.stamp();
-        if let Some(clock) = &mut self.clock {
-            if repeat || core.steps().is_multiple_of(self.clock_every_steps) {
-                clock.publish(node, Clock { clock: stamp })?;
-            }
-        }
-        let now = Instant::now();
-        self.check_clock_authority(node, now);
-        core.odometry_sent(now);
-        let mut odom = core.odometry();
-        if !self.frame_prefix.is_empty() {
-            odom.header.frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.header.frame_id);
-            odom.child_frame_id = quad_msgs::tf::prefixed(&self.frame_prefix, &odom.child_frame_id);
-        }
-        if let Some(tf) = &mut self.tf {
-            tf.publish(node, &odom)?;
-        }
-        // Re-sends of a waiting lock-step plant are not new steps of the trail.
-        if let (Some(paths), false) = (&mut self.paths, repeat) {
-            paths.flown(node, &odom)?;
-        }
-        if let (Some(markers), false) = (&mut self.markers, repeat) {
-            markers.flown(node, core.steps(), &odom, core.last_flown())?;
-        }
-        self.odom.publish(node, odom)
-    }
-
-    /// Once, when discovery has had time: says so when other participants
-    /// publish the `/clock` this plant publishes too (two namespaced vehicles
-    /// both on the global `/clock`: time would jump between their clocks).
-    fn check_clock_authority(&mut self, node: &Node, now: Instant) {
-        let Some(check) = &self.clock_check else { return };
-        if now < check.at {
-            return;
-        }
-        let others = ros2_edge::session::other_writers(&check.participant, &check.topic);
-        if let Some(text) = frames::clock_authority_notice(self.clock.is_some(), others, &check.topic) {
-            log!(node, LogLevel::Warn, &text);
-        }
-        self.clock_check = None;
-    }
-}
-
-/// The lock-step plant's wait before it re-sends a step's odometry and
-/// `/clock`: [`FIRST_REPEAT`] after the step, then doubling up to
-/// `republish_period_s`. A message lost on the link is the last one of its
-/// stream until the step is answered, so nothing tells the reader it is
-/// missing but the writer's periodic HEARTBEAT or a re-send: at a flat 0.2 s,
-/// 1 % loss on a relayed link took lock-step from 1,464 to 216 steps/s and
-/// 10 % to under 10 (docs/nodes.md). A controller that is simply not there
-/// gets a re-send every `republish_period_s` after the first few.
-struct RepeatDelay {
-    now: Duration,
-    longest: Duration,
-}
-
-/// The first re-send of a step, wall time.
-const FIRST_REPEAT: Duration = Duration::from_millis(20);
-
-impl RepeatDelay {
-    fn new(longest: Duration) -> Self {
-        Self {
-            now: FIRST_REPEAT.min(longest),
-            longest,
-        }
-    }
-
-    fn delay(&self) -> Duration {
-        self.now
-    }
-
-    fn repeated(&mut self) {
-        self.now = (self.now * 2).min(self.longest);
-    }
-
-    fn stepped(&mut self) {
-        self.now = FIRST_REPEAT.min(self.longest);
-    }
-}
-
 /// How the flight went, beyond the core's figures.
 #[derive(Default)]
 struct Flown {
-    interrupted: bool,
+    figures: RunFigures,
     dds_stopped: Option<DdsThreadsStopped>,
-    wall_time_s: f64,
-    /// Wall time from the first step flown to the end, s (leaves out discovery).
-    flight_wall_time_s: f64,
 }
 
 fn say(node: &Node, notices: impl IntoIterator<Item = Notice>) {
@@ -558,7 +300,7 @@ async fn fly(
         tokio::select! {
             biased;
             () = shutdown.recv() => {
-                run.interrupted = true;
+                run.figures.interrupted = true;
                 break;
             }
             _ = health.due() => {
@@ -568,7 +310,7 @@ async fn fly(
                 if let Err(e) = health.check(node, "flying on with the peers matched so far") {
                     log!(node, LogLevel::Error, &format!("{e}: stopping the flight at t = {:.3} s", core.t_s()));
                     run.dds_stopped = Some(e);
-                    run.interrupted = true;
+                    run.figures.interrupted = true;
                     break;
                 }
             }
@@ -585,9 +327,7 @@ async fn fly(
             Some(received) = references.next(), if record_reference => {
                 if let Ok((reference, _)) = received {
                     say(node, core.on_reference(&reference));
-                    if let Some(paths) = &mut outlets.paths {
-                        paths.reference(node, &reference)?;
-                    }
+                    outlets.reference(node, &reference)?;
                 }
             }
             _ = tokio::time::sleep_until((last_publish + repeat.delay()).into()), if !realtime => {
@@ -618,15 +358,14 @@ async fn fly(
         }
     }
     // The flight's own figures end here: the drain below is not flying.
-    run.wall_time_s = wall_start.elapsed().as_secs_f64();
-    run.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
-    // The references of the last steps may still be on their way: wait for them
-    // (at most 2 s; the report counts any step still without one).
-    let drain_until = Instant::now() + Duration::from_secs(2);
-    while !run.interrupted && !core.all_recorded() && Instant::now() < drain_until {
-        match tokio::time::timeout_at(drain_until.into(), references.next()).await {
-            Ok(Some(Ok((r, _)))) => say(node, core.on_reference(&r)),
-            _ => break,
+    run.figures.wall_time_s = wall_start.elapsed().as_secs_f64();
+    run.figures.flight_wall_time_s = first_step_wall.map_or(0.0, |t| t.elapsed().as_secs_f64());
+    if let Some(drain_until) = core.reference_drain_until(Instant::now(), run.figures.interrupted) {
+        while !core.all_recorded() {
+            match tokio::time::timeout_at(drain_until.into(), references.next()).await {
+                Ok(Some(Ok((r, _)))) => say(node, core.on_reference(&r)),
+                _ => break,
+            }
         }
     }
     let recorded = core.take_recorded();
@@ -660,112 +399,25 @@ fn report(
     outlets: &Outlets,
     report_file: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    println!(
-        "plant: {} of {} steps in {:.2} s of wall time ({:.0} steps/s){}",
-        summary.steps,
-        summary.planned_steps,
-        run.wall_time_s,
-        summary.steps as f64 / run.wall_time_s.max(1e-9),
-        if run.interrupted { ", interrupted" } else { "" }
-    );
-    if summary.steps > 1 && run.flight_wall_time_s > 0.0 {
-        println!(
-            "plant: closed-loop rate after the first step: {:.0} steps/s",
-            (summary.steps - 1) as f64 / run.flight_wall_time_s
-        );
-    }
-    println!(
-        "plant: rejected commands {}, failsafe steps {}, stale-command steps {}, steps without a received reference {}",
-        summary.rejected_commands, summary.failsafe_steps, summary.stale_command_steps, summary.steps_without_reference
-    );
-    println!(
-        "plant: commands while more than one publisher sent them {}",
-        summary.duplicate_commands
-    );
-    if let Some(l) = summary.latency {
-        println!(
-            "plant: odometry-to-command latency over {} answers: p50 {} us, p99 {} us, max {} us; missed periods {}",
-            l.answers, l.p50_us, l.p99_us, l.max_us, summary.missed_periods
-        );
-    }
-    // The loop's own latency: before the start-up ends, answers wait for
-    // discovery (and, secured, the key exchange), seconds that can make the p99.
-    if let (Some(l), Some(from_s)) = (summary.latency_after_startup, summary.startup_end_s) {
-        println!(
-            "plant: odometry-to-command latency after the start-up (from t = {from_s:.3} s) over {} answers: \
-             p50 {} us, p99 {} us, max {} us",
-            l.answers, l.p50_us, l.p99_us, l.max_us
-        );
-    }
-    if core.timing() == Timing::RealTime {
-        println!(
-            "plant: periods late by more than {} us: {} of {}",
-            LATE_PERIOD.as_micros(),
-            summary.late_periods,
-            summary.periods
-        );
-    }
-    let (dropped_clock, clock_writer_replacements) =
-        outlets.clock.as_ref().map_or((0, 0), |c| (c.dropped, c.replacements));
-    let delivery = Delivery {
-        dropped_odometry: outlets.odom.dropped,
-        odometry_writer_replacements: outlets.odom.replacements,
-        dropped_clock,
-        clock_writer_replacements,
-        dropped_tf: outlets.tf.as_ref().map_or(0, TfOutlet::dropped),
-    };
-    println!(
-        "plant: dropped odometry samples {}, odometry writer replacements {}, dropped /clock samples {}, \
-         /clock writer replacements {}, dropped /tf samples {}",
-        delivery.dropped_odometry,
-        delivery.odometry_writer_replacements,
-        delivery.dropped_clock,
-        delivery.clock_writer_replacements,
-        delivery.dropped_tf
-    );
-    println!("plant: tracking figures: {}", serde_json::to_string(&summary.metrics)?);
+    let delivery = outlets.delivery();
     let report = FlightReport::new(
         &core.scenario().name,
         core.timing(),
         summary.clone(),
-        RunFigures {
-            interrupted: run.interrupted,
-            wall_time_s: run.wall_time_s,
-            flight_wall_time_s: run.flight_wall_time_s,
-        },
+        run.figures,
         delivery,
     );
+    for line in report.lines() {
+        println!("{line}");
+    }
     if let Some(output) = output {
         let dir = output.finish(&report)?;
         println!("plant: wrote {}", dir.display());
     }
     // Last: a reader that sees the report file finds the output directory whole.
     if let Some(path) = report_file {
-        write_atomically(path, &report.to_json())?;
+        write_atomically(path, report.to_json().as_bytes())?;
         println!("plant: wrote the flight report {}", path.display());
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_waiting_step_is_resent_soon_then_less_often_up_to_the_period() {
-        let mut repeat = RepeatDelay::new(Duration::from_millis(200));
-        let mut delays = vec![repeat.delay()];
-        for _ in 0..5 {
-            repeat.repeated();
-            delays.push(repeat.delay());
-        }
-        assert_eq!(delays, [20, 40, 80, 160, 200, 200].map(Duration::from_millis));
-        repeat.stepped();
-        assert_eq!(repeat.delay(), Duration::from_millis(20));
-        assert_eq!(
-            RepeatDelay::new(Duration::from_millis(5)).delay(),
-            Duration::from_millis(5),
-            "a period below the first re-send"
-        );
-    }
 }

@@ -11,7 +11,10 @@ pub mod controller_endpoints;
 pub mod declarations;
 pub mod frames;
 pub mod output;
+pub mod plant_flight;
 pub mod plant_outlets;
+pub mod recording;
+pub mod reference_window;
 
 use anyhow::Context as _;
 use quad_node_core::{Level, Notice};

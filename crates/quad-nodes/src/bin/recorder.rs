@@ -17,26 +17,22 @@
 //! stream shows why, and a script (or a test) can start a flight once the
 //! streams it wants recorded are matched.
 
-use std::pin::Pin;
-use std::rc::Rc;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use anyhow::{bail, Context as _};
-use futures::stream::{select_all, Stream, StreamExt};
-use serde::de::DeserializeOwned;
-use serde::Serialize;
+use futures::stream::{select_all, StreamExt};
 
-use quad_mcap::{ChannelId, Recorder};
+use quad_mcap::Recorder;
 use quad_msgs::visualization::MarkerArray;
 use quad_msgs::{
     Clock, ControllerStatus, Odometry, Path, PoseStamped, RotorCommand, StringMessage, TFMessage, TrajectoryReference,
 };
+use quad_nodes::recording::{wall_clock_ns, Taker, Topics};
 use quad_nodes::{declarations, usage, REFERENCE_WINDOW};
 use ros2_edge::ros2_client::log::LogLevel;
-use ros2_edge::ros2_client::{Node, QosProfile};
 use ros2_edge::session::{Session, SharedParameters};
-use ros2_edge::{log, qos, NodeSetup, RosMessage, ShutdownSignal};
+use ros2_edge::{log, qos, ShutdownSignal};
 
 const ABOUT: &str = "recorder: writes every topic of its vehicle into an MCAP file (ros2 bag's format)";
 const TOPICS: &str =
@@ -63,11 +59,6 @@ async fn main() {
     }
 }
 
-/// One received message: its channel, when the DDS reader received it (wall
-/// clock, ns since the epoch; `None` if it did not say), and its CDR or why it
-/// could not be read.
-type Received = (usize, Option<u64>, Result<Vec<u8>, String>);
-
 /// After the stop, how long the recorder waits for a sample it has already
 /// received to come out of its readers before it closes the file. The samples
 /// a reader holds come out at once; this is only for a recorder starved of CPU.
@@ -78,97 +69,6 @@ const DRAIN_LIMIT: Duration = Duration::from_secs(10);
 
 /// How often the recorder looks at its readers' matches.
 const MATCH_CHECK_EVERY: Duration = Duration::from_millis(100);
-
-/// The number of writers a reader is matched with (asked of its node).
-type MatchCount = Box<dyn Fn(&Node) -> usize>;
-
-struct Topics<'a> {
-    setup: &'a NodeSetup,
-    recorder: &'a mut Recorder,
-    channels: Vec<(ChannelId, String)>,
-    streams: Vec<Pin<Box<dyn Stream<Item = Received>>>>,
-    /// Per channel: its reader's matched writers.
-    matches: Vec<MatchCount>,
-}
-
-impl Topics<'_> {
-    /// Subscribes to the topic the nodes call `name` with type `M`.
-    fn add<M>(&mut self, node: &mut Node, name: &str, qos: QosProfile) -> anyhow::Result<()>
-    where
-        M: RosMessage + Serialize + DeserializeOwned + 'static,
-    {
-        let resolved = self.setup.topic_name(name)?.to_string();
-        let channel = self.recorder.channel::<M>(&resolved)?;
-        let subscription = Rc::new(self.setup.subscription::<M>(node, name, qos)?);
-        let index = self.channels.len();
-        self.channels.push((channel, resolved));
-        let counted = Rc::clone(&subscription);
-        self.matches
-            .push(Box::new(move |node: &Node| counted.get_publisher_count(node)));
-        // The subscription lives as long as its stream: moved into it.
-        let stream = futures::stream::unfold(subscription, move |subscription| async move {
-            let next = {
-                let mut stream = std::pin::pin!(subscription.async_stream());
-                stream.next().await
-            };
-            next.map(|received| {
-                let (received_ns, item) = match received {
-                    Ok((message, info)) => (
-                        info.received_timestamp().and_then(|t| u64::try_from(t.to_nanos()).ok()),
-                        quad_mcap::cdr::encode(&message).map_err(|e| e.to_string()),
-                    ),
-                    Err(e) => (None, Err(format!("{e:?}"))),
-                };
-                ((index, received_ns, item), subscription)
-            })
-        });
-        self.streams.push(Box::pin(stream));
-        Ok(())
-    }
-}
-
-/// Writes received messages into the file, counting those that do not read.
-struct Taker<'a> {
-    recorder: &'a mut Recorder,
-    channels: &'a [(ChannelId, String)],
-    unreadable: u64,
-}
-
-impl Taker<'_> {
-    /// Records one received message; an error is the file's (the recording
-    /// cannot go on), a sample that does not read is only counted.
-    fn take(&mut self, node: &Node, index: usize, item: Result<Vec<u8>, String>) -> anyhow::Result<()> {
-        let (channel, topic) = &self.channels[index];
-        match item {
-            Ok(bytes) => {
-                let now_ns = wall_clock_ns();
-                self.recorder
-                    .write_cdr(*channel, now_ns, now_ns, &bytes)
-                    .with_context(|| format!("recording {topic}"))
-            }
-            Err(e) => {
-                // Said once: a reader error is the sender's (a sample that
-                // does not decode), not the recording's.
-                self.unreadable += 1;
-                if self.unreadable == 1 {
-                    log!(
-                        node,
-                        LogLevel::Warn,
-                        &format!("{topic}: a sample that does not read: {e} (not recorded; counted)")
-                    );
-                }
-                Ok(())
-            }
-        }
-    }
-}
-
-/// The wall clock in ns since the epoch (the MCAP log and publish times).
-fn wall_clock_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-}
 
 async fn run() -> anyhow::Result<()> {
     let mut shutdown = ShutdownSignal::listen()?;
@@ -189,13 +89,7 @@ async fn run() -> anyhow::Result<()> {
     let parameters: SharedParameters = Arc::new(Mutex::new(parameters));
     let mut session = Session::open(&setup, &parameters, None)?;
     let node = &mut session.node;
-    let mut topics = Topics {
-        setup: &setup,
-        recorder: &mut recorder,
-        channels: Vec::new(),
-        streams: Vec::new(),
-        matches: Vec::new(),
-    };
+    let mut topics = Topics::new(&setup, &mut recorder);
     // Transient-local readers for the latched topics, so a recorder started after
     // the plant still gets them; best effort for `setpoint`, so it matches every
     // publisher (a reliable reader does not match a best-effort writer).

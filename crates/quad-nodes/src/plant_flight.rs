@@ -91,6 +91,7 @@ pub async fn fly(
         None
     };
     let mut health = Watch::new();
+    let mut odometry_readers = 0;
     while !core.is_over() {
         let steps_before = core.steps();
         tokio::select! {
@@ -108,6 +109,14 @@ pub async fn fly(
                     run.dds_stopped = Some(e);
                     run.figures.interrupted = true;
                     break;
+                }
+                // Said on every change, as the recorder says its writers: a
+                // reader that must hold the plant up (a test's stopped
+                // recorder) does so only once the writer knows it.
+                let readers = outlets.odometry_readers(node);
+                if readers != odometry_readers {
+                    odometry_readers = readers;
+                    log!(node, LogLevel::Info, &format!("odom matched {readers} reader(s)"));
                 }
             }
             Some(received) = commands.next() => {

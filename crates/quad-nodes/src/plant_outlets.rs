@@ -168,6 +168,12 @@ impl Outlets {
         }
     }
 
+    /// Readers the odometry writer is matched with, as its own side of
+    /// discovery has it ([`ResilientPublisher::matched_readers`]).
+    pub fn odometry_readers(&self, node: &Node) -> usize {
+        self.odom.matched_readers(node)
+    }
+
     /// What the writers could not deliver so far.
     pub fn delivery(&self) -> Delivery {
         let (dropped_clock, clock_writer_replacements) =

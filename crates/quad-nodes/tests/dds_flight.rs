@@ -1214,12 +1214,12 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() -
     // The recorder matched with the plant and the controller before the first
     // step, which waits for the first reference (the controller answers
     // nothing before it has one); the reference node's writer keeps its window
-    // for a reader that matches it late. The writers' side of the matches has
-    // no line to wait on, and a recorder stopped before the plant's odometry
-    // writer has matched it could not hold the plant up: the old settle time
-    // stays after the recorder's lines.
+    // for a reader that matches it late. A recorder stopped before the plant's
+    // odometry writer knows it could not hold the plant up, so the flight
+    // starts once the writer's side has both readers too (the controller's and
+    // the recorder's), not after a fixed settle time.
     wait_for_recorder_matches(&mut nodes, &["/odom", "/command", "/status", "/tf", "/clock"])?;
-    std::thread::sleep(Duration::from_secs(3));
+    nodes.wait_for_stderr(PLANT, 0, "odom matched 2 reader(s)", Duration::from_secs(60))?;
     nodes.spawn(REFERENCE, &[])?;
     let started = std::time::Instant::now();
     while clock.lock().expect("clock lock").is_none_or(|(t, _)| t < 0.5) {

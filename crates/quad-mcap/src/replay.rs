@@ -389,24 +389,12 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
 fn compare_odometry(report: &mut ReplayReport, expected: &Odometry, recorded: &Odometry, t_s: f64) {
     report.compared_odometries += 1;
     let (e, r) = (&expected.pose.pose, &recorded.pose.pose);
-    let position = Vector3::new(
-        e.position.x - r.position.x,
-        e.position.y - r.position.y,
-        e.position.z - r.position.z,
-    );
+    let position = Vector3::from(e.position) - Vector3::from(r.position);
     report.position_m.observe(position.norm(), t_s);
     let (ev, rv) = (&expected.twist.twist, &recorded.twist.twist);
-    let velocity = Vector3::new(
-        ev.linear.x - rv.linear.x,
-        ev.linear.y - rv.linear.y,
-        ev.linear.z - rv.linear.z,
-    );
+    let velocity = Vector3::from(ev.linear) - Vector3::from(rv.linear);
     report.velocity_mps.observe(velocity.norm(), t_s);
-    let rates = Vector3::new(
-        ev.angular.x - rv.angular.x,
-        ev.angular.y - rv.angular.y,
-        ev.angular.z - rv.angular.z,
-    );
+    let rates = Vector3::from(ev.angular) - Vector3::from(rv.angular);
     report.body_rates_radps.observe(rates.norm(), t_s);
     let attitude = if e.orientation == r.orientation {
         // Bit-identical orientations: exactly 0 (the angle's arithmetic would

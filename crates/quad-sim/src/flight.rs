@@ -203,6 +203,29 @@ impl Sample {
         self
     }
 
+    /// The sample's numbers in the order of the columns of its CSV row, less the
+    /// three per-axis error columns (they derive from the reference and the
+    /// position): time, reference, position, velocity, attitude, body rates,
+    /// thrust, moment, rotor thrusts, wind, error norm. The flags stand apart.
+    pub fn values(&self) -> Vec<f64> {
+        let mut v = vec![self.t_s];
+        for a in [
+            self.reference_position_m,
+            self.position_m,
+            self.velocity_mps,
+            self.attitude_rad,
+            self.body_rates_radps,
+        ] {
+            v.extend(a);
+        }
+        v.push(self.thrust_n);
+        v.extend(self.moment_nm);
+        v.extend(self.rotor_thrusts_n);
+        v.extend(self.wind_mps);
+        v.push(self.error_m);
+        v
+    }
+
     /// Tilt of the body z axis from vertical, rad, from the sample's roll and
     /// pitch. For Z-Y-X Euler angles body z is, before the yaw turns it about the
     /// vertical, (cos(roll) sin(pitch), -sin(roll), cos(roll) cos(pitch)); the

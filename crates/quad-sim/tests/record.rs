@@ -70,25 +70,6 @@ fn sample_of(v: &[f64; 27], saturated: bool) -> Sample {
     }
 }
 
-fn values(s: &Sample) -> Vec<f64> {
-    let mut v = vec![s.t_s];
-    for a in [
-        s.reference_position_m,
-        s.position_m,
-        s.velocity_mps,
-        s.attitude_rad,
-        s.body_rates_radps,
-    ] {
-        v.extend(a);
-    }
-    v.push(s.thrust_n);
-    v.extend(s.moment_nm);
-    v.extend(s.rotor_thrusts_n);
-    v.extend(s.wind_mps);
-    v.push(s.error_m);
-    v
-}
-
 /// Same bits, or both NaN (the CSV keeps no NaN payload or sign).
 fn same(a: f64, b: f64) -> bool {
     a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
@@ -113,7 +94,7 @@ proptest! {
         let bytes = sink.finish().expect("memory");
         let back = read_samples_from(bytes.as_slice(), Path::new("p.csv")).expect("reads");
         prop_assert_eq!(back.len(), 1);
-        for (a, b) in values(&sample).into_iter().zip(values(&back[0])) {
+        for (a, b) in sample.values().into_iter().zip(back[0].values()) {
             prop_assert!(same(a, b), "{} read back as {}", a, b);
         }
         prop_assert_eq!(back[0].saturated, saturated);

@@ -533,20 +533,7 @@ rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
     }
 
     fn bits(s: &Sample) -> Vec<u64> {
-        let mut v = vec![s.t_s, s.thrust_n, s.error_m];
-        for a in [
-            s.reference_position_m,
-            s.position_m,
-            s.velocity_mps,
-            s.attitude_rad,
-            s.body_rates_radps,
-            s.moment_nm,
-            s.wind_mps,
-        ] {
-            v.extend(a);
-        }
-        v.extend(s.rotor_thrusts_n);
-        v.into_iter().map(f64::to_bits).collect()
+        s.values().into_iter().map(f64::to_bits).collect()
     }
 
     fn read(bytes: &[u8]) -> Result<Vec<Sample>, ReadError> {
@@ -592,22 +579,12 @@ rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
         let samples: Vec<Sample> = (0..5).map(sample).collect();
         let mut expected = format!("{HEADER}\n");
         for s in &samples {
-            let mut row: Vec<String> = vec![s.t_s.to_string()];
-            for a in [
-                s.reference_position_m,
-                s.position_m,
-                s.velocity_mps,
-                s.attitude_rad,
-                s.body_rates_radps,
-            ] {
-                row.extend(a.iter().map(f64::to_string));
-            }
-            row.push(s.thrust_n.to_string());
-            row.extend(s.moment_nm.iter().map(f64::to_string));
-            row.extend(s.rotor_thrusts_n.iter().map(f64::to_string));
-            row.extend(s.wind_mps.iter().map(f64::to_string));
+            // `values` ends in the error norm; the per-axis errors stand before it.
+            let values = s.values();
+            let (measured, error_norm) = values.split_at(values.len() - 1);
+            let mut row: Vec<String> = measured.iter().map(f64::to_string).collect();
             row.extend((0..3).map(|i| (s.reference_position_m[i] - s.position_m[i]).to_string()));
-            row.push(s.error_m.to_string());
+            row.extend(error_norm.iter().map(f64::to_string));
             row.push(u8::from(s.saturated).to_string());
             // The limit columns, added at the end.
             for flag in [

@@ -14,6 +14,8 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::chart::MeshStyle;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -438,19 +440,10 @@ impl Figures<'_> {
             .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)?;
         let fx = |v: &f64| tick(*v, xs.1 - xs.0, 10);
         let fy = |v: &f64| tick(*v, ys.1 - ys.0, 10);
-        chart
-            .configure_mesh()
+        let mut mesh = chart.configure_mesh();
+        house_mesh(&mut mesh, (10, 10), &fx, &fy)
             .x_desc("x, east (m)")
             .y_desc("y, north (m)")
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 18))
-            .light_line_style(GRID_LIGHT)
-            .bold_line_style(GRID_BOLD)
-            .max_light_lines(4)
-            .x_labels(10)
-            .y_labels(10)
-            .x_label_formatter(&fx)
-            .y_label_formatter(&fy)
             .draw()?;
         let (reference, flown) = self.paths(2.0 * scale);
         for (kind, path) in &flown {
@@ -597,6 +590,26 @@ fn legend_item(area: &Area, x: i32, y: i32, label: &str, color: RGBColor, stroke
     Ok(())
 }
 
+/// Gives a chart's mesh the style of every line chart here: the fonts, the two
+/// grid greys, at most four light lines between bold ones, and `x_labels` by
+/// `y_labels` ticks written by `fx` and `fy`.
+fn house_mesh<'m, 'a, 'b, DB: DrawingBackend>(
+    mesh: &'m mut MeshStyle<'a, 'b, RangedCoordf64, RangedCoordf64, DB>,
+    (x_labels, y_labels): (usize, usize),
+    fx: &'b dyn Fn(&f64) -> String,
+    fy: &'b dyn Fn(&f64) -> String,
+) -> &'m mut MeshStyle<'a, 'b, RangedCoordf64, RangedCoordf64, DB> {
+    mesh.label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .light_line_style(GRID_LIGHT)
+        .bold_line_style(GRID_BOLD)
+        .max_light_lines(4)
+        .x_labels(x_labels)
+        .y_labels(y_labels)
+        .x_label_formatter(fx)
+        .y_label_formatter(fy)
+}
+
 /// Draws one [`Panel`], with the disturbance onset (and a gust's extent) marked.
 fn time_panel(area: &Area, panel: &Panel, t: (f64, f64), disturbance: Option<&Disturbance>) -> DrawResult<()> {
     let mut values: Vec<f64> = panel
@@ -625,16 +638,7 @@ fn time_panel(area: &Area, panel: &Panel, t: (f64, f64), disturbance: Option<&Di
     let fx = |v: &f64| tick(*v, t.1 - t.0, 13);
     let fy = |v: &f64| tick(*v, hi - lo, 6);
     let mut mesh = chart.configure_mesh();
-    mesh.y_desc(panel.y_desc)
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(GRID_LIGHT)
-        .bold_line_style(GRID_BOLD)
-        .max_light_lines(4)
-        .x_labels(13)
-        .y_labels(6)
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy);
+    house_mesh(&mut mesh, (13, 6), &fx, &fy).y_desc(panel.y_desc);
     if panel.time_desc {
         mesh.x_desc("time (s)");
     }

@@ -304,13 +304,6 @@ fn spawn_recording_plant(nodes: &mut Launcher, out: &Path, kind: ControllerKind)
 /// dropping nothing.
 #[test]
 fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Outcome {
-    let kind = ControllerKind::IntegralBackstepping;
-    let out = std::env::temp_dir().join(format!("quad-nodes-silent-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = launcher()?;
-    let domain_id = nodes.domain_id();
-    nodes.spawn(REFERENCE, &[])?;
-    spawn_waiting_controller(&mut nodes, kind, &[])?;
     let silent = [
         "--ros-args",
         "-r",
@@ -320,36 +313,28 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
         "-r",
         "status:=silent/status",
     ];
-    nodes.spawn(CONTROLLER, &silent)?;
-    // In the wind (the gust starts at 25 s), where the integrators hold the
-    // vehicle; the whole 60 s flight, so a probe that matches late still sees
-    // the flight before its end.
-    let silence_at_s = 27.0;
-    let probe = probe_status(domain_id, "silent/status", silence_at_s);
-    spawn_recording_plant(&mut nodes, &out, kind)?;
-    // The silent reader answered an odometry of this time: it is matched.
-    let seen = probe.recv_timeout(Duration::from_secs(300));
-    nodes.signal(CONTROLLER, 1, "STOP")?;
-    let silenced_at_s = match seen {
-        Ok(status) => status.header.stamp.as_seconds(),
-        other => panic!("the second controller never answered odometry from {silence_at_s} s: {other:?}"),
+    let flight = InterruptedFlight {
+        tag: "silent",
+        extra_controller: Some(&silent),
+        probed_status: "silent/status",
+        plant_timeout: Duration::from_secs(300),
     };
-    assert!(
-        silenced_at_s < 55.0,
-        "silenced at the end of the flight ({silenced_at_s} s)"
-    );
-    let plant = nodes.wait_for(PLANT, Duration::from_secs(300))?;
-    let report = plant.report()?;
+    // The silent reader answered an odometry of this time: it is matched.
+    let Interrupted {
+        mut nodes,
+        out,
+        interrupted_at_s: silenced_at_s,
+        plant,
+        report,
+        worst_m: worst,
+    } = flight.fly(|nodes| nodes.signal(CONTROLLER, 1, "STOP"))?;
     let Finished { stdout, stderr, .. } = plant;
-    assert_flew_all(&report, 60000, &stdout);
     assert!(stderr.contains("waiting"), "the plant never waited:\n{stderr}");
     assert!(
         report.delivery.odometry_writer_replacements >= 1,
         "the silent reader filled the window:\n{stdout}\n{stderr}"
     );
     assert_eq!(report.delivery.dropped_odometry, 0, "{stdout}");
-
-    let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
     println!(
         "silent reader from {silenced_at_s:.3} s; largest position difference from the in-process flight: {worst:.3e} m"
     );
@@ -369,6 +354,76 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
     Ok(())
 }
 
+/// The lock-step integral-backstepping paper flight, interrupted in the wind (the
+/// gust starts at 25 s, where the integrators hold the vehicle) and compared
+/// with the in-process one. The whole 60 s flight, so a probe that matches late
+/// still sees the flight before its end.
+struct InterruptedFlight<'a> {
+    /// Names the output directory.
+    tag: &'static str,
+    /// A second controller's arguments, spawned after the flying one.
+    extra_controller: Option<&'a [&'a str]>,
+    /// The status topic whose stamp at 27 s says when to interrupt.
+    probed_status: &'static str,
+    /// How long the plant may take after the interruption.
+    plant_timeout: Duration,
+}
+
+/// An [`InterruptedFlight`] flown: the plant has ended, the other nodes run on.
+struct Interrupted {
+    nodes: Launcher,
+    out: PathBuf,
+    /// The stamp of the probed status the interruption followed.
+    interrupted_at_s: f64,
+    plant: Finished,
+    report: FlightReport,
+    /// The largest position difference from the in-process flight (m).
+    worst_m: f64,
+}
+
+impl InterruptedFlight<'_> {
+    /// Flies it, calling `interrupt` once the probed status has reached 27 s,
+    /// and checks that the interruption came before the end of the flight and
+    /// that the plant flew every step.
+    fn fly(self, interrupt: impl FnOnce(&mut Launcher) -> Result<(), LaunchError>) -> Result<Interrupted, LaunchError> {
+        let kind = ControllerKind::IntegralBackstepping;
+        let out = std::env::temp_dir().join(format!("quad-nodes-{}-{}", self.tag, std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let mut nodes = launcher()?;
+        let domain_id = nodes.domain_id();
+        nodes.spawn(REFERENCE, &[])?;
+        spawn_waiting_controller(&mut nodes, kind, &[])?;
+        if let Some(args) = self.extra_controller {
+            nodes.spawn(CONTROLLER, args)?;
+        }
+        let interrupt_at_s = 27.0;
+        let probe = probe_status(domain_id, self.probed_status, interrupt_at_s);
+        spawn_recording_plant(&mut nodes, &out, kind)?;
+        let seen = probe.recv_timeout(Duration::from_secs(300));
+        interrupt(&mut nodes)?;
+        let interrupted_at_s = match seen {
+            Ok(status) => status.header.stamp.as_seconds(),
+            other => panic!("no status on {} from {interrupt_at_s} s: {other:?}", self.probed_status),
+        };
+        assert!(
+            interrupted_at_s < 55.0,
+            "interrupted at the end of the flight ({interrupted_at_s} s)"
+        );
+        let plant = nodes.wait_for(PLANT, self.plant_timeout)?;
+        let report = plant.report()?;
+        assert_flew_all(&report, 60000, &plant.stdout);
+        let worst_m = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
+        Ok(Interrupted {
+            nodes,
+            out,
+            interrupted_at_s,
+            plant,
+            report,
+            worst_m,
+        })
+    }
+}
+
 /// A controller stopped and continued (SIGSTOP, 1.5 s, SIGCONT: Ctrl-Z and `fg`,
 /// a debugger attaching) often came back with its rustdds threads gone (rustdds
 /// 0.15.1 ended them on an interrupted poll, until the patch's fix of
@@ -377,30 +432,23 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
 /// the in-process one. (When the threads survive the pause, the same holds.)
 #[test]
 fn a_controller_stopped_and_continued_flies_on() -> Outcome {
-    let kind = ControllerKind::IntegralBackstepping;
-    let out = std::env::temp_dir().join(format!("quad-nodes-sigstop-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut nodes = launcher()?;
-    let domain_id = nodes.domain_id();
-    nodes.spawn(REFERENCE, &[])?;
-    spawn_waiting_controller(&mut nodes, kind, &[])?;
-    let pause_at_s = 27.0;
-    let probe = probe_status(domain_id, "status", pause_at_s);
-    spawn_recording_plant(&mut nodes, &out, kind)?;
-    let seen = probe.recv_timeout(Duration::from_secs(300));
-    nodes.signal(CONTROLLER, 0, "STOP")?;
-    std::thread::sleep(Duration::from_millis(1500));
-    nodes.signal(CONTROLLER, 0, "CONT")?;
-    let paused_at_s = match seen {
-        Ok(status) => status.header.stamp.as_seconds(),
-        other => panic!("the controller never flew to {pause_at_s} s: {other:?}"),
+    let flight = InterruptedFlight {
+        tag: "sigstop",
+        extra_controller: None,
+        probed_status: "status",
+        plant_timeout: Duration::from_secs(120),
     };
-    assert!(paused_at_s < 55.0, "paused at the end of the flight ({paused_at_s} s)");
-    let plant = nodes.wait_for(PLANT, Duration::from_secs(120))?;
-    let report = plant.report()?;
-    let Finished { stdout, .. } = plant;
-    assert_flew_all(&report, 60000, &stdout);
-    let worst = largest_difference_from_in_process(&out.join(format!("{kind}.csv")), kind);
+    let Interrupted {
+        mut nodes,
+        out,
+        interrupted_at_s: paused_at_s,
+        worst_m: worst,
+        ..
+    } = flight.fly(|nodes| {
+        nodes.signal(CONTROLLER, 0, "STOP")?;
+        std::thread::sleep(Duration::from_millis(1500));
+        nodes.signal(CONTROLLER, 0, "CONT")
+    })?;
     let Finished {
         stderr: controller_log, ..
     } = nodes.end(CONTROLLER, Duration::from_secs(20))?;

@@ -293,29 +293,26 @@ crate::ros_message_types! {
     Path => "nav_msgs",
 }
 
-impl From<nalgebra::Vector3<f64>> for Vector3 {
-    fn from(v: nalgebra::Vector3<f64>) -> Self {
-        Self { x: v.x, y: v.y, z: v.z }
-    }
+/// `From` both ways between `nalgebra::Vector3<f64>` and a message of three
+/// `f64` fields `x`, `y`, `z` (a vector or a point: ROS tells them apart, the
+/// conversion does not).
+macro_rules! xyz_from_nalgebra {
+    ($($msg:ident),+) => {$(
+        impl From<nalgebra::Vector3<f64>> for $msg {
+            fn from(v: nalgebra::Vector3<f64>) -> Self {
+                Self { x: v.x, y: v.y, z: v.z }
+            }
+        }
+
+        impl From<$msg> for nalgebra::Vector3<f64> {
+            fn from(v: $msg) -> Self {
+                Self::new(v.x, v.y, v.z)
+            }
+        }
+    )+};
 }
 
-impl From<Vector3> for nalgebra::Vector3<f64> {
-    fn from(v: Vector3) -> Self {
-        Self::new(v.x, v.y, v.z)
-    }
-}
-
-impl From<nalgebra::Vector3<f64>> for Point {
-    fn from(v: nalgebra::Vector3<f64>) -> Self {
-        Self { x: v.x, y: v.y, z: v.z }
-    }
-}
-
-impl From<Point> for nalgebra::Vector3<f64> {
-    fn from(p: Point) -> Self {
-        Self::new(p.x, p.y, p.z)
-    }
-}
+xyz_from_nalgebra!(Vector3, Point);
 
 impl From<nalgebra::UnitQuaternion<f64>> for Quaternion {
     fn from(q: nalgebra::UnitQuaternion<f64>) -> Self {

@@ -5,6 +5,22 @@ use std::f64::consts::FRAC_PI_2;
 /// A way to spoil a message, and the field the error must name.
 type Corruption<T> = (fn(&mut T), &'static str);
 
+/// Each corruption of `good` is refused by `check` as too large, naming its field.
+fn assert_too_large_refused<M: Clone, T: std::fmt::Debug>(
+    good: &M,
+    cases: &[Corruption<M>],
+    check: impl Fn(&M) -> Result<T, InputError>,
+) {
+    for (corrupt, field) in cases {
+        let mut msg = good.clone();
+        corrupt(&mut msg);
+        match check(&msg) {
+            Err(InputError::TooLarge { field: f, .. }) => assert_eq!(f, *field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+}
+
 fn stamp() -> Time {
     Time {
         sec: 3,
@@ -123,14 +139,7 @@ fn absurd_odometry_is_refused() {
         (|o| o.twist.twist.linear.y = 101.0, "twist.twist.linear"),
         (|o| o.twist.twist.angular.z = -1e3, "twist.twist.angular"),
     ];
-    for (corrupt, field) in cases {
-        let mut odometry = good.clone();
-        corrupt(&mut odometry);
-        match flight_state_from_odometry(&odometry, &limits) {
-            Err(InputError::TooLarge { field: f, .. }) => assert_eq!(f, field),
-            other => panic!("{field}: {other:?}"),
-        }
-    }
+    assert_too_large_refused(&good, &cases, |odometry| flight_state_from_odometry(odometry, &limits));
 }
 
 #[test]
@@ -267,14 +276,7 @@ fn non_finite_huge_or_misframed_references_are_refused() {
         (|m| m.yaw_rate = -11.0, "yaw_rate"),
         (|m| m.yaw_acceleration = 101.0, "yaw_acceleration"),
     ];
-    for (corrupt, field) in huge {
-        let mut msg = good.clone();
-        corrupt(&mut msg);
-        match reference_from_msg(&msg, &limits) {
-            Err(InputError::TooLarge { field: f, .. }) => assert_eq!(f, field),
-            other => panic!("{field}: {other:?}"),
-        }
-    }
+    assert_too_large_refused(&good, &huge, |msg| reference_from_msg(msg, &limits));
     let mut body_frame = good;
     body_frame.header.frame_id = "base_link".into();
     assert!(matches!(

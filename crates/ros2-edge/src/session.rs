@@ -99,40 +99,39 @@ fn secured(options: ContextOptions, security: &Security) -> anyhow::Result<Conte
     }
 }
 
-#[cfg(feature = "security")]
+/// The options for the enclave `name`'s files in `dir`. Built without the
+/// `security` feature, there are none to use: `Enforce` refuses to start, and
+/// `Permissive` runs unsecured, saying so.
 fn enclave_options(
     options: ContextOptions,
     name: &str,
     dir: &std::path::Path,
     strategy: crate::security::Strategy,
 ) -> anyhow::Result<ContextOptions> {
-    // Said on every (re-)creation of the participant, as the warnings are: what
-    // a secured node runs with is on record in its log.
-    eprintln!(
-        "DDS Security: enclave {name} ({}), {strategy:?}: authenticated, access-controlled and protected as its governance says",
-        dir.display()
-    );
-    // SROS2 keys are not encrypted: no password.
-    Ok(options.enable_security(dir, String::new()))
-}
-
-#[cfg(not(feature = "security"))]
-fn enclave_options(
-    options: ContextOptions,
-    name: &str,
-    dir: &std::path::Path,
-    strategy: crate::security::Strategy,
-) -> anyhow::Result<ContextOptions> {
-    let why = format!(
-        "enclave {name} ({}) is set up, but this build has no DDS Security (built with \
-         --no-default-features): build the nodes with their default features (needs libssl-dev and pkg-config)",
-        dir.display()
-    );
-    match strategy {
-        crate::security::Strategy::Enforce => Err(anyhow!("ROS_SECURITY_STRATEGY=Enforce: {why}")),
-        crate::security::Strategy::Permissive => {
-            eprintln!("warning: DDS Security: {why}; Permissive: running unsecured");
-            Ok(options)
+    #[cfg(feature = "security")]
+    {
+        // Said on every (re-)creation of the participant, as the warnings are: what
+        // a secured node runs with is on record in its log.
+        eprintln!(
+            "DDS Security: enclave {name} ({}), {strategy:?}: authenticated, access-controlled and protected as its governance says",
+            dir.display()
+        );
+        // SROS2 keys are not encrypted: no password.
+        Ok(options.enable_security(dir, String::new()))
+    }
+    #[cfg(not(feature = "security"))]
+    {
+        let why = format!(
+            "enclave {name} ({}) is set up, but this build has no DDS Security (built with \
+             --no-default-features): build the nodes with their default features (needs libssl-dev and pkg-config)",
+            dir.display()
+        );
+        match strategy {
+            crate::security::Strategy::Enforce => Err(anyhow!("ROS_SECURITY_STRATEGY=Enforce: {why}")),
+            crate::security::Strategy::Permissive => {
+                eprintln!("warning: DDS Security: {why}; Permissive: running unsecured");
+                Ok(options)
+            }
         }
     }
 }

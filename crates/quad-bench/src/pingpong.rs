@@ -5,25 +5,39 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
 use futures::StreamExt;
-use ros2_edge::ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use ros2_edge::ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions};
 use ros2_edge::{qos, NodeSetup};
 
 use quad_msgs::{Odometry, RotorCommand, Time};
 
 use crate::nodes::NodeSet;
 
-/// The echo side of the ping-pong: answers each Odometry with a RotorCommand of
-/// the same stamp.
-pub async fn echo() -> anyhow::Result<()> {
-    let domain = ros2_edge::domain_id_from_env()?;
+/// A plain ros2-client node `name` on `domain` (no rosout, no parameter
+/// services, nothing the benchmark does not measure), its spinner running;
+/// the context must outlive the node.
+fn open_node(domain: u16, name: &str) -> anyhow::Result<(Context, Node, tokio::task::JoinHandle<impl Send>)> {
     let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| anyhow!("{e:?}"))?;
     let mut node = context
         .new_node(
-            NodeName::new("/", "bench_echo").map_err(|e| anyhow!("{e:?}"))?,
+            NodeName::new("/", name).map_err(|e| anyhow!("{e:?}"))?,
             NodeOptions::new(),
         )
         .map_err(|e| anyhow!("{e:?}"))?;
     let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+    Ok((context, node, spin))
+}
+
+/// Stops the spinner of [`open_node`], waiting for it at most 1 s.
+async fn close_node<T>(node: Node, spin: tokio::task::JoinHandle<T>) {
+    node.stop_spinner();
+    let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
+}
+
+/// The echo side of the ping-pong: answers each Odometry with a RotorCommand of
+/// the same stamp.
+pub async fn echo() -> anyhow::Result<()> {
+    let domain = ros2_edge::domain_id_from_env()?;
+    let (_context, mut node, spin) = open_node(domain, "bench_echo")?;
     let names = bench_names(domain)?;
     let ping = names.subscription::<Odometry>(&mut node, "bench_ping", qos::reliable())?;
     let pong = names.publisher::<RotorCommand>(&mut node, "bench_pong", qos::reliable())?;
@@ -41,8 +55,7 @@ pub async fn echo() -> anyhow::Result<()> {
         }
     }
     drop((ping, pong));
-    node.stop_spinner();
-    let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
+    close_node(node, spin).await;
     Ok(())
 }
 
@@ -51,14 +64,7 @@ pub async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f
     let nodes = NodeSet::plain()?;
     let mut launcher = nodes.launcher(domain)?;
     launcher.spawn("dds_bench", &["echo"])?;
-    let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| anyhow!("{e:?}"))?;
-    let mut node = context
-        .new_node(
-            NodeName::new("/", "bench_ping").map_err(|e| anyhow!("{e:?}"))?,
-            NodeOptions::new(),
-        )
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let spin = tokio::spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+    let (_context, mut node, spin) = open_node(domain, "bench_ping")?;
     let names = bench_names(domain)?;
     let ping = names.publisher::<Odometry>(&mut node, "bench_ping", qos::reliable())?;
     let pong = names.subscription::<RotorCommand>(&mut node, "bench_pong", qos::reliable())?;
@@ -112,8 +118,7 @@ pub async fn pingpong(round_trips: usize, domain: u16) -> anyhow::Result<(f64, f
     let p50 = latencies_us.value_at_quantile(0.5) as f64;
     let p99 = latencies_us.value_at_quantile(0.99) as f64;
     drop((ping, pong));
-    node.stop_spinner();
-    let _ = tokio::time::timeout(Duration::from_secs(1), spin).await;
+    close_node(node, spin).await;
     Ok((rate, p50, p99))
 }
 

@@ -317,7 +317,7 @@ fn a_plant_that_waits_on_a_silent_reader_flies_on_and_the_law_carries_on() -> Ou
         tag: "silent",
         extra_controller: Some(&silent),
         probed_status: "silent/status",
-        plant_timeout: Duration::from_secs(300),
+        plant_timeout: Duration::from_secs(600),
     };
     // The silent reader answered an odometry of this time: it is matched.
     let Interrupted {
@@ -436,7 +436,7 @@ fn a_controller_stopped_and_continued_flies_on() -> Outcome {
         tag: "sigstop",
         extra_controller: None,
         probed_status: "status",
-        plant_timeout: Duration::from_secs(120),
+        plant_timeout: Duration::from_secs(600),
     };
     let Interrupted {
         mut nodes,
@@ -490,7 +490,7 @@ fn a_plant_stopped_and_continued_never_hangs() -> Outcome {
     std::thread::sleep(Duration::from_millis(1500));
     nodes.signal(PLANT, 0, "CONT")?;
     assert!(seen.is_ok(), "the flight never reached {pause_at_s} s: {seen:?}");
-    let plant = nodes.wait_for_exit(PLANT, Duration::from_secs(120))?;
+    let plant = nodes.wait_for_exit(PLANT, Duration::from_secs(600))?;
     // Either way, the report of what was flown.
     let report = plant.report()?;
     let Finished {

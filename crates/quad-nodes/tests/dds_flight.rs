@@ -292,6 +292,13 @@ fn spawn_recording_plant(nodes: &mut Launcher, out: &Path, kind: ControllerKind)
     Ok(())
 }
 
+/// The environment of a node that a test stops (SIGSTOP) and needs matched
+/// while it is stopped: a participant lease of 900 s (`QUAD_DDS_LEASE_S`).
+/// With rustdds's 50 s, a stopped reader was dropped before a slow flight (a
+/// debug build at a load of 20, 452 steps/s in release at a load of 13) had
+/// filled the writer's window that the test waits to see full.
+const STOPPED_NODE_ENV: [(&str, &str); 1] = [(ros2_edge::dds_lease::ENV, "900")];
+
 /// When the plant's time stands still, the controller's odometry stops for
 /// longer than its timeout and it goes to its failsafe; when the odometry comes
 /// back where it stopped, the law must carry on with its integrators, not
@@ -394,7 +401,7 @@ impl InterruptedFlight<'_> {
         nodes.spawn(REFERENCE, &[])?;
         spawn_waiting_controller(&mut nodes, kind, &[])?;
         if let Some(args) = self.extra_controller {
-            nodes.spawn(CONTROLLER, args)?;
+            nodes.spawn_with_env(CONTROLLER, args, &STOPPED_NODE_ENV)?;
         }
         let interrupt_at_s = 27.0;
         let probe = probe_status(domain_id, self.probed_status, interrupt_at_s);
@@ -1253,7 +1260,11 @@ fn a_recorder_stopped_for_a_while_in_lockstep_loses_no_step_of_either_stream() -
     std::fs::create_dir_all(&dir).expect("temp dir");
     let file = dir.join("flight.mcap");
     let clock = watch_clock(nodes.domain_id());
-    nodes.spawn(RECORDER, &["--ros-args", "-p", &format!("output:={}", file.display())])?;
+    nodes.spawn_with_env(
+        RECORDER,
+        &["--ros-args", "-p", &format!("output:={}", file.display())],
+        &STOPPED_NODE_ENV,
+    )?;
     nodes.spawn(
         PLANT,
         &["--ros-args", "-p", &format!("duration_s:={}", steps as f64 / 1000.0)],
@@ -1374,7 +1385,7 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() ->
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let output = format!("output:={}", dir.join("flight.mcap").display());
-    nodes.spawn(
+    nodes.spawn_with_env(
         RECORDER,
         &[
             "--ros-args",
@@ -1387,6 +1398,7 @@ fn a_reader_of_reference_that_stops_holds_up_neither_the_flight_nor_the_law() ->
             "-r",
             "status:=unread/status",
         ],
+        &STOPPED_NODE_ENV,
     )?;
     nodes.spawn(REFERENCE, &[])?;
     let out_arg = format!("output_dir:={}", dir.display());

@@ -23,6 +23,7 @@
 //! it can go when upstream fixes it.
 
 pub mod args;
+pub mod dds_lease;
 pub mod dds_log;
 pub mod domains;
 pub mod health;

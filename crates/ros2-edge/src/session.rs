@@ -146,6 +146,7 @@ impl Session {
         changes: Option<ParameterChanges>,
     ) -> anyhow::Result<Self> {
         crate::dds_log::init_from_env()?;
+        crate::dds_lease::init_from_env()?;
         ros2_client::dds::rustdds::set_max_received_sample_bytes(MAX_RECEIVED_SAMPLE_BYTES);
         let options = secured(ContextOptions::new().domain_id(setup.domain_id), &setup.security)?;
         let context = Context::with_options(options)

@@ -227,6 +227,9 @@ pub use dds::{
 /// Bounds the samples that Readers of user-defined topics keep (patched in
 /// this tree; see the README).
 pub use rtps::reader::set_max_received_sample_bytes;
+/// Sets the participant lease this process announces (patched in this tree;
+/// see the README).
+pub use discovery::discovery::{participant_lease_duration, set_participant_lease_duration};
 /// Needed to specify serialized data representation in case it is other than
 /// CDR.
 pub use serialization::RepresentationIdentifier;

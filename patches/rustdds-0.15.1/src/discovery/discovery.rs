@@ -306,6 +306,36 @@ pub(crate) struct Discovery {
   endpoint_reannounce_scheduled: bool,
 }
 
+/// The participant lease this process announces, in milliseconds; 0 means the
+/// default, five SPDP periods (50 s). See [`set_participant_lease_duration`].
+static PARTICIPANT_LEASE_DURATION_MS: std::sync::atomic::AtomicU64 =
+  std::sync::atomic::AtomicU64::new(0);
+
+/// Sets the participant lease that this process's participants announce in
+/// SPDP from their next announcement on: how long the other participants keep
+/// them (and their readers and writers) matched after the last announcement
+/// heard. The default, five SPDP periods (50 s), drops a process that has
+/// stopped (SIGSTOP, a debugger) after 50 s; a longer lease keeps it matched,
+/// so that what its silent readers do to the writers (a full window) can be
+/// seen. A lease below two SPDP periods (20 s) is raised to that: one lost
+/// announcement must not drop a live participant. Not part of upstream 0.15.1.
+pub fn set_participant_lease_duration(lease: StdDuration) {
+  let floor = 2 * Discovery::SPDP_PUBLISH_PERIOD;
+  let millis = u64::try_from(lease.max(floor).as_millis()).unwrap_or(u64::MAX);
+  PARTICIPANT_LEASE_DURATION_MS.store(millis, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The participant lease announced in SPDP: what
+/// [`set_participant_lease_duration`] set, or five SPDP periods.
+pub fn participant_lease_duration() -> StdDuration {
+  match PARTICIPANT_LEASE_DURATION_MS.load(std::sync::atomic::Ordering::Relaxed) {
+    // Five times the period, so that the lease does not break if an update fails
+    // once or twice.
+    0 => 5 * Discovery::SPDP_PUBLISH_PERIOD,
+    millis => StdDuration::from_millis(millis),
+  }
+}
+
 impl Discovery {
   const PARTICIPANT_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(2);
   const TOPIC_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(60); // timer for cleaning up inactive topics
@@ -1501,12 +1531,10 @@ impl Discovery {
   }
 
   fn spdp_publish(&self, local_dp: &DomainParticipant) {
-    // setting 5 times the duration so lease doesn't break if update fails once or
-    // twice
     let data = SpdpDiscoveredParticipantData::from_local_participant(
       local_dp,
       &self.security_opt,
-      5.0 * Duration::from(Self::SPDP_PUBLISH_PERIOD),
+      Duration::from(participant_lease_duration()),
     );
 
     #[cfg(feature = "security")]
@@ -2292,6 +2320,18 @@ mod tests {
     },
     RepresentationIdentifier, SerializedPayload,
   };
+
+  #[test]
+  fn the_participant_lease_is_five_periods_unless_set_and_never_below_two() {
+    assert_eq!(participant_lease_duration(), StdDuration::from_secs(50));
+    set_participant_lease_duration(StdDuration::from_secs(900));
+    assert_eq!(participant_lease_duration(), StdDuration::from_secs(900));
+    set_participant_lease_duration(StdDuration::from_millis(1500));
+    assert_eq!(participant_lease_duration(), StdDuration::from_secs(20));
+    // Back to the default for the tests that run after this one.
+    PARTICIPANT_LEASE_DURATION_MS.store(0, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(participant_lease_duration(), StdDuration::from_secs(50));
+  }
 
   #[test]
   fn sedp_topic_caches_get_sedp_reader_limits() {

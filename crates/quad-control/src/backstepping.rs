@@ -53,28 +53,131 @@ use quad_model::validate::{all_in_range, all_in_range_open_min, in_range_open_mi
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::common::{
-    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, wrap_angle, ControlError,
-    ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators, WindupGuard,
+    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, validate_max_tilt, wrap_angle,
+    ControlError, ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
+    WindupGuard,
 };
 use crate::trajectory::Reference;
 
-/// Gains of the plain backstepping controller. Each pair `(c_i, c_{i+1})` places
-/// the linearised closed loop of its axis at `s^2 + (c_i + c_{i+1}) s + 1 + c_i c_{i+1}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BacksteppingGains {
-    /// `c` on the position errors x, y, z (z: the paper's c7), 1/s. Default [2.5, 2.5, 3.0].
-    pub position: [f64; 3],
-    /// `c` on the velocity errors x, y, z (z: the paper's c8), 1/s. Default [2.5, 2.5, 3.0].
-    pub velocity: [f64; 3],
-    /// `c` on the roll, pitch, yaw errors (the paper's c1, c3, c5), 1/s. Default [16, 16, 8].
-    pub attitude: [f64; 3],
-    /// `c` on the roll, pitch, yaw rate errors (the paper's c2, c4, c6), 1/s. Default [16, 16, 8].
-    pub rate: [f64; 3],
-    /// Largest desired tilt the position loop asks for, rad. Default 0.6 (34 degrees).
-    pub max_tilt_rad: f64,
-    /// Natural frequency of the command filter on desired roll and pitch, rad/s. Default 50.
-    pub command_filter_radps: f64,
+/// Declares [`BacksteppingGains`] and [`IntegralBacksteppingGains`] as written
+/// in its invocation, and `IntegralBacksteppingFields`, the serde form of the
+/// integral gains, with the conversions both ways: every field is named once,
+/// in its struct, and the mirror and the conversions follow from that list.
+macro_rules! backstepping_gains_with_flat_integral_form {
+    (
+        $(#[$plain_meta:meta])*
+        pub struct BacksteppingGains {
+            $($(#[$gain_meta:meta])* pub $gain:ident: $gain_type:ty,)*
+        }
+
+        $(#[$integral_meta:meta])*
+        pub struct IntegralBacksteppingGains {
+            $(#[$nested_meta:meta])*
+            pub backstepping: BacksteppingGains,
+            $($(#[$integral_field_meta:meta])* pub $integral:ident: $integral_type:ty,)*
+        }
+    ) => {
+        $(#[$plain_meta])*
+        pub struct BacksteppingGains {
+            $($(#[$gain_meta])* pub $gain: $gain_type,)*
+        }
+
+        $(#[$integral_meta])*
+        pub struct IntegralBacksteppingGains {
+            $(#[$nested_meta])*
+            pub backstepping: BacksteppingGains,
+            $($(#[$integral_field_meta])* pub $integral: $integral_type,)*
+        }
+
+        /// The serde form of [`IntegralBacksteppingGains`]: all its gains at one level,
+        /// the backstepping ones first, as the parameter files and the node parameters
+        /// have them.
+        ///
+        /// Not `#[serde(flatten)]`: serde reads a flattened struct through a buffer, so
+        /// an unknown key or a value of the wrong type inside `integral_backstepping`
+        /// would be reported at the section's first line, without the key's own line
+        /// and column, the field's path (`position[2]`) or the list of expected keys.
+        #[derive(Serialize, Deserialize)]
+        #[serde(deny_unknown_fields, default)]
+        struct IntegralBacksteppingFields {
+            $($gain: $gain_type,)*
+            $($integral: $integral_type,)*
+        }
+
+        impl Default for IntegralBacksteppingFields {
+            fn default() -> Self {
+                IntegralBacksteppingGains::default().into()
+            }
+        }
+
+        impl From<IntegralBacksteppingFields> for IntegralBacksteppingGains {
+            fn from(fields: IntegralBacksteppingFields) -> Self {
+                let IntegralBacksteppingFields { $($gain,)* $($integral,)* } = fields;
+                Self {
+                    backstepping: BacksteppingGains { $($gain,)* },
+                    $($integral,)*
+                }
+            }
+        }
+
+        impl From<IntegralBacksteppingGains> for IntegralBacksteppingFields {
+            fn from(gains: IntegralBacksteppingGains) -> Self {
+                let IntegralBacksteppingGains {
+                    backstepping: BacksteppingGains { $($gain,)* },
+                    $($integral,)*
+                } = gains;
+                Self { $($gain,)* $($integral,)* }
+            }
+        }
+    };
+}
+
+backstepping_gains_with_flat_integral_form! {
+    /// Gains of the plain backstepping controller. Each pair `(c_i, c_{i+1})` places
+    /// the linearised closed loop of its axis at `s^2 + (c_i + c_{i+1}) s + 1 + c_i c_{i+1}`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    pub struct BacksteppingGains {
+        /// `c` on the position errors x, y, z (z: the paper's c7), 1/s. Default [2.5, 2.5, 3.0].
+        pub position: [f64; 3],
+        /// `c` on the velocity errors x, y, z (z: the paper's c8), 1/s. Default [2.5, 2.5, 3.0].
+        pub velocity: [f64; 3],
+        /// `c` on the roll, pitch, yaw errors (the paper's c1, c3, c5), 1/s. Default [16, 16, 8].
+        pub attitude: [f64; 3],
+        /// `c` on the roll, pitch, yaw rate errors (the paper's c2, c4, c6), 1/s. Default [16, 16, 8].
+        pub rate: [f64; 3],
+        /// Largest desired tilt the position loop asks for, rad. Default 0.6 (34 degrees).
+        pub max_tilt_rad: f64,
+        /// Natural frequency of the command filter on desired roll and pitch, rad/s. Default 50.
+        pub command_filter_radps: f64,
+    }
+
+    /// Gains of integral backstepping: the backstepping gains plus integral gains
+    /// (`lambda`) and integrator limits.
+    ///
+    /// In a parameter file and as node parameters the backstepping gains stand
+    /// beside the integral ones, not in a group of their own
+    /// (`gains.integral_backstepping.position`, `gains.integral_backstepping.integral_position`):
+    /// serde reads and writes the struct as that one flat map (through a private
+    /// mirror with every field, whose conversions keep the two in step).
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(from = "IntegralBacksteppingFields", into = "IntegralBacksteppingFields")]
+    pub struct IntegralBacksteppingGains {
+        /// The plain backstepping gains (`position`, `velocity`, `attitude`, `rate`,
+        /// `max_tilt_rad`, `command_filter_radps`). Default [`BacksteppingGains::default`].
+        pub backstepping: BacksteppingGains,
+        /// `lambda` on the integrated position errors x, y, z, 1/s^2. Default [2.0, 2.0, 3.0].
+        pub integral_position: [f64; 3],
+        /// `lambda` on the integrated roll, pitch, yaw errors, 1/s^2. Default [0, 0, 4]:
+        /// the model puts no disturbance moment on roll and pitch (drag acts at the centre
+        /// of mass), so integral action there would only add lag; yaw keeps one against
+        /// rotor mismatch.
+        pub integral_attitude: [f64; 3],
+        /// Clamp on each integrated position error, m s. Default 2.0.
+        pub integral_limit_position_m_s: f64,
+        /// Clamp on each integrated attitude error, rad s. Default 0.5.
+        pub integral_limit_attitude_rad_s: f64,
+    }
 }
 
 impl Default for BacksteppingGains {
@@ -97,129 +200,8 @@ impl BacksteppingGains {
         all_in_range_open_min("velocity", &self.velocity, 0.0, 1000.0)?;
         all_in_range_open_min("attitude", &self.attitude, 0.0, 1000.0)?;
         all_in_range_open_min("rate", &self.rate, 0.0, 1000.0)?;
-        in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
+        validate_max_tilt(self.max_tilt_rad)?;
         in_range_open_min("command_filter_radps", self.command_filter_radps, 0.0, 1000.0)
-    }
-}
-
-/// Gains of integral backstepping: the backstepping gains plus integral gains
-/// (`lambda`) and integrator limits.
-///
-/// In a parameter file and as node parameters the backstepping gains stand
-/// beside the integral ones, not in a group of their own
-/// (`gains.integral_backstepping.position`, `gains.integral_backstepping.integral_position`):
-/// serde reads and writes the struct as that one flat map (through a private
-/// mirror with every field, whose conversions keep the two in step).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(from = "IntegralBacksteppingFields", into = "IntegralBacksteppingFields")]
-pub struct IntegralBacksteppingGains {
-    /// The plain backstepping gains (`position`, `velocity`, `attitude`, `rate`,
-    /// `max_tilt_rad`, `command_filter_radps`). Default [`BacksteppingGains::default`].
-    pub backstepping: BacksteppingGains,
-    /// `lambda` on the integrated position errors x, y, z, 1/s^2. Default [2.0, 2.0, 3.0].
-    pub integral_position: [f64; 3],
-    /// `lambda` on the integrated roll, pitch, yaw errors, 1/s^2. Default [0, 0, 4]:
-    /// the model puts no disturbance moment on roll and pitch (drag acts at the centre
-    /// of mass), so integral action there would only add lag; yaw keeps one against
-    /// rotor mismatch.
-    pub integral_attitude: [f64; 3],
-    /// Clamp on each integrated position error, m s. Default 2.0.
-    pub integral_limit_position_m_s: f64,
-    /// Clamp on each integrated attitude error, rad s. Default 0.5.
-    pub integral_limit_attitude_rad_s: f64,
-}
-
-/// The serde form of [`IntegralBacksteppingGains`]: all its gains at one level,
-/// the backstepping ones first, as the parameter files and the node parameters
-/// have them.
-///
-/// Not `#[serde(flatten)]`: serde reads a flattened struct through a buffer, so
-/// an unknown key or a value of the wrong type inside `integral_backstepping`
-/// would be reported at the section's first line, without the key's own line
-/// and column, the field's path (`position[2]`) or the list of expected keys.
-/// The conversions destructure both sides, so a field added to
-/// [`BacksteppingGains`] does not compile until it is mapped here.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct IntegralBacksteppingFields {
-    position: [f64; 3],
-    velocity: [f64; 3],
-    attitude: [f64; 3],
-    rate: [f64; 3],
-    max_tilt_rad: f64,
-    command_filter_radps: f64,
-    integral_position: [f64; 3],
-    integral_attitude: [f64; 3],
-    integral_limit_position_m_s: f64,
-    integral_limit_attitude_rad_s: f64,
-}
-
-impl Default for IntegralBacksteppingFields {
-    fn default() -> Self {
-        IntegralBacksteppingGains::default().into()
-    }
-}
-
-impl From<IntegralBacksteppingFields> for IntegralBacksteppingGains {
-    fn from(f: IntegralBacksteppingFields) -> Self {
-        let IntegralBacksteppingFields {
-            position,
-            velocity,
-            attitude,
-            rate,
-            max_tilt_rad,
-            command_filter_radps,
-            integral_position,
-            integral_attitude,
-            integral_limit_position_m_s,
-            integral_limit_attitude_rad_s,
-        } = f;
-        Self {
-            backstepping: BacksteppingGains {
-                position,
-                velocity,
-                attitude,
-                rate,
-                max_tilt_rad,
-                command_filter_radps,
-            },
-            integral_position,
-            integral_attitude,
-            integral_limit_position_m_s,
-            integral_limit_attitude_rad_s,
-        }
-    }
-}
-
-impl From<IntegralBacksteppingGains> for IntegralBacksteppingFields {
-    fn from(g: IntegralBacksteppingGains) -> Self {
-        let IntegralBacksteppingGains {
-            backstepping:
-                BacksteppingGains {
-                    position,
-                    velocity,
-                    attitude,
-                    rate,
-                    max_tilt_rad,
-                    command_filter_radps,
-                },
-            integral_position,
-            integral_attitude,
-            integral_limit_position_m_s,
-            integral_limit_attitude_rad_s,
-        } = g;
-        Self {
-            position,
-            velocity,
-            attitude,
-            rate,
-            max_tilt_rad,
-            command_filter_radps,
-            integral_position,
-            integral_attitude,
-            integral_limit_position_m_s,
-            integral_limit_attitude_rad_s,
-        }
     }
 }
 

@@ -6,7 +6,7 @@ use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use quad_model::attitude::{euler_rates_from_body_rates, EulerAngles};
-use quad_model::validate::{in_range, ParamError};
+use quad_model::validate::{in_range, in_range_open_min, ParamError};
 use quad_model::{Allocation, VehicleParams, VehicleState, Wrench};
 
 use crate::trajectory::Reference;
@@ -488,6 +488,16 @@ pub fn wrap_angle(a: f64) -> f64 {
     } else {
         w
     }
+}
+
+/// Largest `max_tilt_rad` a law accepts, rad (80 degrees).
+pub const MAX_TILT_LIMIT_RAD: f64 = 1.4;
+
+/// Checks a law's `max_tilt_rad` (the limit [`desired_attitude`] applies):
+/// positive and at most [`MAX_TILT_LIMIT_RAD`]. One check for every law, so
+/// that a tilt limit a gains file gives one law is accepted by all of them.
+pub(crate) fn validate_max_tilt(max_tilt_rad: f64) -> Result<(), ParamError> {
+    in_range_open_min("max_tilt_rad", max_tilt_rad, 0.0, MAX_TILT_LIMIT_RAD)
 }
 
 /// Desired roll and pitch that point the thrust along a desired acceleration, and

@@ -28,13 +28,14 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use quad_model::validate::{all_in_range, all_in_range_open_min, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range, all_in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::IntegralBacksteppingGains;
 use crate::common::{
-    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, wrap_angle, ControlError,
-    ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators, WindupGuard,
+    binding_limits, check_inputs, collective_thrust_n, desired_attitude, euler_state, validate_max_tilt, wrap_angle,
+    ControlError, ControlOutput, Controller, ControllerKind, ControllerStatus, FlightState, Handover, Integrators,
+    WindupGuard,
 };
 use crate::trajectory::Reference;
 
@@ -95,7 +96,7 @@ impl PidGains {
         all_in_range_open_min("attitude_kd", &self.attitude_kd, 0.0, 1.0e5)?;
         all_in_range("position_ki", &self.position_ki, 0.0, 1.0e5)?;
         all_in_range("attitude_ki", &self.attitude_ki, 0.0, 1.0e5)?;
-        in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)?;
+        validate_max_tilt(self.max_tilt_rad)?;
         Integrators::validate_limits(self.integral_limit_position_m_s, self.integral_limit_attitude_rad_s)
     }
 }

@@ -36,13 +36,13 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use quad_model::attitude::EulerAngles;
-use quad_model::validate::{all_in_range_open_min, in_range_open_min, ParamError};
+use quad_model::validate::{all_in_range_open_min, ParamError};
 use quad_model::{Mixer, VehicleParams, Wrench};
 
 use crate::backstepping::BacksteppingGains;
 use crate::common::{
-    check_inputs, desired_attitude, wrap_angle, BindingLimits, ControlError, ControlOutput, Controller, ControllerKind,
-    ControllerStatus, FlightState,
+    check_inputs, desired_attitude, validate_max_tilt, wrap_angle, BindingLimits, ControlError, ControlOutput,
+    Controller, ControllerKind, ControllerStatus, FlightState,
 };
 use crate::pid::{matched_kd, matched_kp};
 use crate::trajectory::Reference;
@@ -93,7 +93,7 @@ impl Se3Gains {
         all_in_range_open_min("position_kd", &self.position_kd, 0.0, 1.0e5)?;
         all_in_range_open_min("attitude_kp", &self.attitude_kp, 0.0, 1.0e5)?;
         all_in_range_open_min("attitude_kd", &self.attitude_kd, 0.0, 1.0e5)?;
-        in_range_open_min("max_tilt_rad", self.max_tilt_rad, 0.0, 1.4)
+        validate_max_tilt(self.max_tilt_rad)
     }
 }
 

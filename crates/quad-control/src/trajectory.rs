@@ -58,48 +58,93 @@ pub trait Trajectory {
     fn reference(&self, t_s: f64) -> Reference;
 }
 
-/// Trajectory configuration, tagged by `type` in YAML.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum TrajectoryParams {
+/// Declares [`TrajectoryParams`] from each kind's own fields, adding to every
+/// kind the heading fields they all have (`yaw_rad`, `yaw_rate_radps`,
+/// `yaw_steps`: see [`heading`]), a constructor of the kind with a level heading
+/// (yaw 0, no turn, no steps), and `heading_params`, which reads the heading of
+/// any kind.
+///
+/// Not a heading struct of their own under `#[serde(flatten)]`: serde's
+/// `deny_unknown_fields` does not reach through a flattened field, and a
+/// flattened one is read through a buffer that loses the line and column of
+/// what it refuses.
+macro_rules! trajectory_kinds {
+    ($(
+        $(#[$kind_meta:meta])*
+        $kind:ident, $constructor:ident {
+            $($(#[$field_meta:meta])* $field:ident: $field_type:ty,)*
+        }
+    )*) => {
+        /// Trajectory configuration, tagged by `type` in YAML.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+        pub enum TrajectoryParams {
+            $(
+                $(#[$kind_meta])*
+                $kind {
+                    $($(#[$field_meta])* $field: $field_type,)*
+                    /// Heading at t = 0, rad.
+                    #[serde(default)]
+                    yaw_rad: f64,
+                    /// Constant turn of the heading, rad/s (default 0): see [`heading`].
+                    #[serde(default)]
+                    yaw_rate_radps: f64,
+                    /// Steps of the heading (default none): see [`heading`].
+                    #[serde(default)]
+                    yaw_steps: Vec<YawStep>,
+                },
+            )*
+        }
+
+        impl TrajectoryParams {
+            $(
+                #[doc = concat!("A `", stringify!($kind), "` with a level heading: yaw 0, no turn, no steps.")]
+                pub fn $constructor($($field: $field_type),*) -> Self {
+                    Self::$kind {
+                        $($field,)*
+                        yaw_rad: 0.0,
+                        yaw_rate_radps: 0.0,
+                        yaw_steps: Vec::new(),
+                    }
+                }
+            )*
+
+            /// The heading every kind of trajectory has: the yaw, its rate and the steps.
+            fn heading_params(&self) -> (f64, f64, &[YawStep]) {
+                match self {
+                    $(Self::$kind {
+                        yaw_rad,
+                        yaw_rate_radps,
+                        yaw_steps,
+                        ..
+                    })|* => (*yaw_rad, *yaw_rate_radps, yaw_steps),
+                }
+            }
+        }
+    };
+}
+
+trajectory_kinds! {
     /// Hold one point.
-    Hover {
+    Hover, hover {
         /// Position to hold, m.
         position_m: [f64; 3],
-        /// Heading, rad.
-        #[serde(default)]
-        yaw_rad: f64,
-        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
-        #[serde(default)]
-        yaw_rate_radps: f64,
-        /// Steps of the heading (default none): see [`heading`].
-        #[serde(default)]
-        yaw_steps: Vec<YawStep>,
-    },
+    }
     /// Jump from one point to another at `step_time_s` (a setpoint step: its
     /// derivatives are zero except at the jump, where they are not defined).
-    Step {
+    Step, step {
         /// Position before the step, m.
         initial_position_m: [f64; 3],
         /// Position after the step, m.
         final_position_m: [f64; 3],
         /// Time of the step, s.
         step_time_s: f64,
-        /// Heading, rad.
-        #[serde(default)]
-        yaw_rad: f64,
-        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
-        #[serde(default)]
-        yaw_rate_radps: f64,
-        /// Steps of the heading (default none): see [`heading`].
-        #[serde(default)]
-        yaw_steps: Vec<YawStep>,
-    },
+    }
     /// The paper's spiral (a helix about the vertical), whose parameters the paper
     /// does not give: `x = cx + r cos(w t)`, `y = cy + r sin(w t)`,
     /// `z = z0 + climb_rate t`. At t = 0 it is at `(cx + r, cy, z0)` moving at `r w`
     /// along +y, so a vehicle starting at rest there has a short initial transient.
-    Spiral {
+    Spiral, spiral {
         /// Centre of the circle at t = 0, m.
         center_m: [f64; 3],
         /// Radius, m.
@@ -108,16 +153,7 @@ pub enum TrajectoryParams {
         angular_rate_radps: f64,
         /// Vertical speed, m/s.
         climb_rate_mps: f64,
-        /// Heading at t = 0, rad.
-        #[serde(default)]
-        yaw_rad: f64,
-        /// Constant turn of the heading, rad/s (default 0): see [`heading`].
-        #[serde(default)]
-        yaw_rate_radps: f64,
-        /// Steps of the heading (default none): see [`heading`].
-        #[serde(default)]
-        yaw_steps: Vec<YawStep>,
-    },
+    }
 }
 
 /// A step of the reference heading: from `time_s` on, the heading is
@@ -177,15 +213,7 @@ impl TrajectoryParams {
     /// The paper-scenario default: radius 2 m, one turn every 20 s (0.63 m/s),
     /// climbing 0.1 m/s from 1 m, centred on the origin.
     pub fn paper_spiral() -> Self {
-        Self::Spiral {
-            center_m: [0.0, 0.0, 1.0],
-            radius_m: 2.0,
-            angular_rate_radps: std::f64::consts::TAU / 20.0,
-            climb_rate_mps: 0.1,
-            yaw_rad: 0.0,
-            yaw_rate_radps: 0.0,
-            yaw_steps: Vec::new(),
-        }
+        Self::spiral([0.0, 0.0, 1.0], 2.0, std::f64::consts::TAU / 20.0, 0.1)
     }
 
     /// Checks ranges.
@@ -220,30 +248,6 @@ impl TrajectoryParams {
         validate_heading(yaw_rad, yaw_rate_radps, yaw_steps)
     }
 
-    /// The heading every kind of trajectory has: the yaw, its rate and the steps.
-    fn heading_params(&self) -> (f64, f64, &[YawStep]) {
-        match self {
-            Self::Hover {
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-                ..
-            }
-            | Self::Step {
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-                ..
-            }
-            | Self::Spiral {
-                yaw_rad,
-                yaw_rate_radps,
-                yaw_steps,
-                ..
-            } => (*yaw_rad, *yaw_rate_radps, yaw_steps),
-        }
-    }
-
     /// Where the trajectory starts (the natural initial position of the vehicle).
     pub fn start(&self) -> Reference {
         self.reference(0.0)
@@ -272,12 +276,11 @@ impl Trajectory for TrajectoryParams {
             }),
             Self::Spiral {
                 center_m,
-                radius_m,
-                angular_rate_radps,
+                radius_m: r,
+                angular_rate_radps: w,
                 climb_rate_mps,
                 ..
             } => {
-                let (r, w) = (*radius_m, *angular_rate_radps);
                 let (s, c) = (w * t_s).sin_cos();
                 let center = Vector3::from(*center_m);
                 Reference {
@@ -328,14 +331,7 @@ mod tests {
 
     #[test]
     fn step_switches_at_its_time() {
-        let step = TrajectoryParams::Step {
-            initial_position_m: [0.0, 0.0, 1.0],
-            final_position_m: [1.0, 0.0, 1.0],
-            step_time_s: 2.0,
-            yaw_rad: 0.0,
-            yaw_rate_radps: 0.0,
-            yaw_steps: Vec::new(),
-        };
+        let step = TrajectoryParams::step([0.0, 0.0, 1.0], [1.0, 0.0, 1.0], 2.0);
         assert_eq!(step.reference(1.999).position_m.x, 0.0);
         assert_eq!(step.reference(2.0).position_m.x, 1.0);
     }

@@ -7,17 +7,17 @@ use quad_control::{build_controller, ControlError, ControllerGains, ControllerKi
 use quad_model::{Quadrotor, VehicleParams, Wind, WindParams};
 use quad_sim::{run_loop, simulate, RecordOptions, Scenario};
 
+/// The steady wind of the integral-action tests: 6 m/s along +x.
+const STEADY_WIND: WindParams = WindParams::Constant {
+    velocity_mps: [6.0, 0.0, 0.0],
+};
+
 fn hover_scenario(offset_m: [f64; 3], wind: WindParams, duration_s: f64) -> Scenario {
     Scenario {
         name: "hover".into(),
         description: String::new(),
         duration_s,
-        trajectory: TrajectoryParams::Hover {
-            position_m: [0.0, 0.0, 2.0],
-            yaw_rad: 0.0,
-            yaw_rate_radps: 0.0,
-            yaw_steps: Vec::new(),
-        },
+        trajectory: TrajectoryParams::hover([0.0, 0.0, 2.0]),
         wind,
         initial_offset_m: offset_m,
         ..Scenario::paper()
@@ -150,13 +150,7 @@ fn backstepping_lyapunov_functions_do_not_increase_on_the_nominal_model() {
 
 #[test]
 fn under_constant_wind_integral_backstepping_removes_the_offset_plain_backstepping_keeps() {
-    let scenario = hover_scenario(
-        [0.0; 3],
-        WindParams::Constant {
-            velocity_mps: [6.0, 0.0, 0.0],
-        },
-        30.0,
-    );
+    let scenario = hover_scenario([0.0; 3], STEADY_WIND, 30.0);
     let plain = simulate(
         &scenario,
         ControllerKind::Backstepping,
@@ -303,13 +297,7 @@ fn controllers_refuse_non_finite_input_and_stay_bounded_near_the_singularity() {
 /// the wind and the error grows (but stays bounded).
 #[test]
 fn a_mid_flight_swap_with_handover_is_bumpless() {
-    let scenario = hover_scenario(
-        [0.0; 3],
-        WindParams::Constant {
-            velocity_mps: [6.0, 0.0, 0.0],
-        },
-        1.0,
-    );
+    let scenario = hover_scenario([0.0; 3], STEADY_WIND, 1.0);
     let model = Quadrotor::new(scenario.vehicle.clone()).expect("valid");
     let reference = Reference::hold(Vector3::new(0.0, 0.0, 2.0), 0.0);
     let wind = Vector3::new(6.0, 0.0, 0.0);

@@ -40,12 +40,7 @@ fn hover(duration_s: f64) -> Scenario {
     Scenario {
         name: "hover".into(),
         duration_s,
-        trajectory: TrajectoryParams::Hover {
-            position_m: [0.0, 0.0, 1.0],
-            yaw_rad: 0.0,
-            yaw_rate_radps: 0.0,
-            yaw_steps: Vec::new(),
-        },
+        trajectory: TrajectoryParams::hover([0.0, 0.0, 1.0]),
         wind: WindParams::None,
         ..Scenario::paper()
     }

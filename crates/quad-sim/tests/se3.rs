@@ -50,12 +50,7 @@ fn with_a_heavier_vehicle_se3_sags_as_plain_backstepping_does() {
     let mut scenario = Scenario::paper();
     scenario.duration_s = 20.0;
     scenario.wind = quad_model::WindParams::None;
-    scenario.trajectory = quad_control::TrajectoryParams::Hover {
-        position_m: [0.0, 0.0, 1.0],
-        yaw_rad: 0.0,
-        yaw_rate_radps: 0.0,
-        yaw_steps: Vec::new(),
-    };
+    scenario.trajectory = quad_control::TrajectoryParams::hover([0.0, 0.0, 1.0]);
     let believed = scenario.vehicle.clone();
     scenario.vehicle.mass_kg = 2.3;
     scenario.controller_model = Some(believed);

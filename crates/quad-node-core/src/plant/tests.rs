@@ -115,15 +115,8 @@ fn a_lockstep_flight_at_a_control_rate_holds_each_command_as_the_in_process_flig
 fn a_lockstep_flight_at_the_limits_records_them_as_the_in_process_flight_does() {
     // A circle out of tilt reach, with an updraft step: tilt limit and rotor floor bind.
     let mut config = config(Timing::LockStep, 5.0);
-    config.scenario.trajectory = quad_control::TrajectoryParams::Spiral {
-        center_m: [0.0, 0.0, 1.0],
-        radius_m: 2.0,
-        angular_rate_radps: std::f64::consts::TAU / 3.5,
-        climb_rate_mps: 0.0,
-        yaw_rad: 0.0,
-        yaw_rate_radps: 0.0,
-        yaw_steps: Vec::new(),
-    };
+    config.scenario.trajectory =
+        quad_control::TrajectoryParams::spiral([0.0, 0.0, 1.0], 2.0, std::f64::consts::TAU / 3.5, 0.0);
     config.scenario.wind = quad_model::WindParams::Step {
         onset_s: 3.5,
         initial_speed_mps: 0.0,

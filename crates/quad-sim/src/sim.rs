@@ -369,16 +369,12 @@ pub fn run_loop_observed<E>(
     wind: &mut dyn WindModel,
     observer: &mut dyn FnMut(&StepView<'_>) -> Result<(), E>,
 ) -> Result<FlightOutcome, E> {
-    let options = RecordOptions { record_every: 0 };
-    fly(
-        scenario,
-        model,
-        controller,
-        wind,
-        options,
-        &mut |_: &Sample| Ok(()),
-        Some(observer),
-    )
+    let outputs = Outputs {
+        options: RecordOptions { record_every: 0 },
+        sink: &mut |_: &Sample| Ok(()),
+        observer: Some(observer),
+    };
+    fly(scenario, model, controller, wind, outputs)
 }
 
 /// The loop itself, for callers that bring their own controller or wind model.
@@ -410,21 +406,38 @@ pub fn run_loop_into<E>(
     options: RecordOptions,
     sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
 ) -> Result<FlightOutcome, E> {
-    fly(scenario, model, controller, wind, options, sink, None)
+    let outputs = Outputs {
+        options,
+        sink,
+        observer: None,
+    };
+    fly(scenario, model, controller, wind, outputs)
+}
+
+/// Where [`fly`] hands what it flies: a sample every `options.record_every`
+/// steps to `sink`, and every step, before it is flown, to `observer` (that of
+/// [`simulate_observed`]), if any.
+struct Outputs<'o, E> {
+    options: RecordOptions,
+    sink: &'o mut dyn FnMut(&Sample) -> Result<(), E>,
+    observer: Option<Observer<'o, E>>,
 }
 
 /// The observer of [`simulate_observed`].
-type Observer<'o, E> = Option<&'o mut dyn FnMut(&StepView<'_>) -> Result<(), E>>;
+type Observer<'o, E> = &'o mut dyn FnMut(&StepView<'_>) -> Result<(), E>;
 
 fn fly<E>(
     scenario: &Scenario,
     model: &Quadrotor,
     controller: &mut dyn Controller,
     wind: &mut dyn WindModel,
-    options: RecordOptions,
-    sink: &mut dyn FnMut(&Sample) -> Result<(), E>,
-    mut observer: Observer<'_, E>,
+    outputs: Outputs<'_, E>,
 ) -> Result<FlightOutcome, E> {
+    let Outputs {
+        options,
+        sink,
+        mut observer,
+    } = outputs;
     // The controller runs every `hold` physics steps, with the time since its
     // last run as its step, and its command is held in between (zero-order hold).
     let hold = scenario.control_hold_steps();

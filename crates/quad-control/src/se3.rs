@@ -261,12 +261,19 @@ mod tests {
         ))
     }
 
+    /// The default vehicle (and the law's command for it) hovering at 1 m with
+    /// heading 0.3 rad, on a still reference at the same point with heading
+    /// `reference_yaw_rad`.
+    fn command_at_hover(reference_yaw_rad: f64) -> (VehicleParams, Se3Command) {
+        let vehicle = VehicleParams::default();
+        let reference = Reference::hold(Vector3::new(0.0, 0.0, 1.0), reference_yaw_rad);
+        let command = se3_command(&Se3Gains::default(), &vehicle, &hover_state(&vehicle), &reference);
+        (vehicle, command)
+    }
+
     #[test]
     fn hover_on_the_reference_asks_for_the_weight_and_no_moment() {
-        let vehicle = VehicleParams::default();
-        let state = hover_state(&vehicle);
-        let reference = Reference::hold(Vector3::new(0.0, 0.0, 1.0), 0.3);
-        let c = se3_command(&Se3Gains::default(), &vehicle, &state, &reference);
+        let (vehicle, c) = command_at_hover(0.3);
         assert!((c.thrust_n - vehicle.mass_kg * vehicle.gravity_mps2).abs() < 1e-12);
         assert!(c.moment_nm.norm() < 1e-12, "{:?}", c.moment_nm);
         assert!(c.attitude_error.norm() < 1e-12);
@@ -274,11 +281,8 @@ mod tests {
 
     #[test]
     fn a_yaw_error_gives_a_yaw_moment_toward_the_reference() {
-        let vehicle = VehicleParams::default();
-        let state = hover_state(&vehicle);
         // The reference heading is 0.1 rad further counter-clockwise: a positive moment about z.
-        let reference = Reference::hold(Vector3::new(0.0, 0.0, 1.0), 0.4);
-        let c = se3_command(&Se3Gains::default(), &vehicle, &state, &reference);
+        let (vehicle, c) = command_at_hover(0.4);
         assert!(c.moment_nm.z > 0.0 && c.moment_nm.x.abs() < 1e-12 && c.moment_nm.y.abs() < 1e-12);
         // Small angles: e_R about z is -sin(0.1), the moment J_z k_R sin(0.1).
         let expected = vehicle.inertia_kg_m2[2] * Se3Gains::default().attitude_kp[2] * 0.1f64.sin();

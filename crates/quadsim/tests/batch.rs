@@ -2,7 +2,7 @@
 //! count, shards merged are bit for bit one run, and bad sweeps or shards are
 //! refused with the documented exit codes.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Output;
 
 mod common;
@@ -55,15 +55,32 @@ fn assert_same_files(a: &Path, b: &Path) {
     }
 }
 
+/// `sweep` run twice: into `dir`'s folder `first.0` with the options `first.1`,
+/// and into `second.0` with `second.1`. Both succeed and write the same files;
+/// returns the two output folders.
+fn assert_batches_alike(
+    dir: &Path,
+    sweep: &str,
+    first: (&str, &[&str]),
+    second: (&str, &[&str]),
+) -> (PathBuf, PathBuf) {
+    let (a, b) = (dir.join(first.0), dir.join(second.0));
+    assert_succeeds(&batch(sweep, &a, first.1));
+    assert_succeeds(&batch(sweep, &b, second.1));
+    assert_same_files(&a, &b);
+    (a, b)
+}
+
 #[test]
 fn the_files_do_not_depend_on_the_thread_count() {
     let dir = temp_dir("threads");
     let sweep = small_sweep(&dir, "");
-    let one = dir.join("one");
-    let three = dir.join("three");
-    assert_succeeds(&batch(&sweep, &one, &["--threads", "1"]));
-    assert_succeeds(&batch(&sweep, &three, &["--threads", "3"]));
-    assert_same_files(&one, &three);
+    let (one, _) = assert_batches_alike(
+        &dir,
+        &sweep,
+        ("one", &["--threads", "1"]),
+        ("three", &["--threads", "3"]),
+    );
     // 15 flights, one row each, in flight order, every controller of a draw.
     let runs = std::fs::read_to_string(one.join("runs.csv")).expect("runs.csv");
     let rows: Vec<&str> = runs.lines().skip(1).collect();
@@ -197,11 +214,7 @@ fn check_says_what_the_controllers_believe_and_their_rate() {
 fn keep_series_writes_each_flights_time_series_and_changes_no_other_file() {
     let dir = temp_dir("series");
     let sweep = small_sweep(&dir, "");
-    let plain = dir.join("plain");
-    let series = dir.join("series");
-    assert_succeeds(&batch(&sweep, &plain, &[]));
-    assert_succeeds(&batch(&sweep, &series, &["--keep-series"]));
-    assert_same_files(&plain, &series);
+    let (plain, series) = assert_batches_alike(&dir, &sweep, ("plain", &[]), ("series", &["--keep-series"]));
     assert!(!plain.join("series").exists(), "no time series unless asked");
     for flight in 0..15 {
         let csv = std::fs::read_to_string(series.join(format!("series/{flight}.csv"))).expect("a series per flight");

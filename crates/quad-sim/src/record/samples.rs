@@ -626,14 +626,22 @@ rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
         assert!(matches!(read(b""), Err(ReadError::Empty { .. })));
     }
 
+    /// Replaces cells of line 3 of `lines` (`(index, text)`), keeping the change,
+    /// and reads the file back: the error, which `why` expects.
+    fn refused_with_line_3(lines: &mut [String], changes: &[(usize, &str)], why: &str) -> ReadError {
+        let mut cells: Vec<&str> = lines[2].split(',').collect();
+        for &(index, text) in changes {
+            cells[index] = text;
+        }
+        lines[2] = cells.join(",");
+        read(lines.join("\n").as_bytes()).expect_err(why)
+    }
+
     #[test]
     fn a_bad_cell_names_line_and_column() {
         let text = String::from_utf8(to_bytes(&[sample(0), sample(1), sample(2)])).expect("utf8");
         let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-        let mut cells: Vec<&str> = lines[2].split(',').collect();
-        cells[16] = "fast";
-        lines[2] = cells.join(",");
-        let err = read(lines.join("\n").as_bytes()).expect_err("not a number");
+        let err = refused_with_line_3(&mut lines, &[(16, "fast")], "not a number");
         assert!(
             matches!(&err, ReadError::Cell { line: 3, column: 17, name, .. } if name == "thrust_n"),
             "{err:?}"
@@ -643,11 +651,7 @@ rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
             "{err}"
         );
 
-        let mut cells: Vec<&str> = lines[2].split(',').collect();
-        cells[16] = "1";
-        cells[31] = "2";
-        lines[2] = cells.join(",");
-        let err = read(lines.join("\n").as_bytes()).expect_err("not a flag");
+        let err = refused_with_line_3(&mut lines, &[(16, "1"), (31, "2")], "not a flag");
         assert!(
             err.to_string()
                 .contains("column 32 `saturated`: expected 0 or 1, found 2"),
@@ -655,15 +659,9 @@ rotor_floor,rotor_ceiling,tilt_limit,thrust_boost_cap";
         );
 
         lines[3].push_str(",1");
-        let mut cells: Vec<String> = lines[2].split(',').map(str::to_owned).collect();
-        cells[31] = "1".into();
-        cells[34] = "x".into();
-        lines[2] = cells.join(",");
-        let err = read(lines.join("\n").as_bytes()).expect_err("not a number");
+        let err = refused_with_line_3(&mut lines, &[(31, "1"), (34, "x")], "not a number");
         assert!(err.to_string().contains("column 35 `tilt_limit`"), "{err}");
-        cells[34] = "3".into();
-        lines[2] = cells.join(",");
-        let err = read(lines.join("\n").as_bytes()).expect_err("not a flag");
+        let err = refused_with_line_3(&mut lines, &[(34, "3")], "not a flag");
         assert!(
             err.to_string()
                 .contains("column 35 `tilt_limit`: expected 0 or 1, found 3"),

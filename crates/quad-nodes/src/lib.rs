@@ -80,6 +80,15 @@ pub fn realtime_scheduling(parameters: &ros2_edge::ParameterSet) -> anyhow::Resu
         .collect())
 }
 
+/// A node's end when its `run` failed: `NODE: error: ...` on stderr, the error
+/// with its causes, and exit status 1. Nothing when `outcome` is `Ok`.
+pub fn exit_on_error(node: &str, outcome: anyhow::Result<()>) {
+    if let Err(e) = outcome {
+        eprintln!("{node}: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
 /// The node's setup from its command line, or `None` when `--help` was asked
 /// for: the help is printed, and the node ends with exit status 0.
 pub fn setup_or_help(default_name: &str, help: impl FnOnce() -> String) -> anyhow::Result<Option<NodeSetup>> {

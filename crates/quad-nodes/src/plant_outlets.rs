@@ -102,47 +102,45 @@ impl Outlets {
     ) -> anyhow::Result<Self> {
         let when_refused = when_refused(core.timing());
         let odom_topic = setup.topic::<Odometry>(node, "odom", &qos::reliable())?;
-        let clock = match config.publish_clock {
-            true => {
-                let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
-                Some(ResilientPublisher::new(
-                    node,
-                    "/clock",
-                    clock_topic,
-                    qos::reliable(),
-                    when_refused,
-                )?)
-            }
-            false => None,
-        };
-        let tf = match config.publish_tf {
-            true => Some(TfOutlet::open(
-                setup,
+        let clock = if config.publish_clock {
+            let clock_topic = setup.topic::<Clock>(node, "/clock", &qos::reliable())?;
+            Some(ResilientPublisher::new(
                 node,
-                &core.scenario().vehicle,
-                &config.frame_prefix,
-            )?),
-            false => None,
+                "/clock",
+                clock_topic,
+                qos::reliable(),
+                when_refused,
+            )?)
+        } else {
+            None
+        };
+        // What the tf, path and marker writers frame their messages with.
+        let (vehicle, frame_prefix) = (&core.scenario().vehicle, &config.frame_prefix);
+        let tf = if config.publish_tf {
+            Some(TfOutlet::open(setup, node, vehicle, frame_prefix)?)
+        } else {
+            None
         };
         let paths = match config.path_max_poses {
             0 => None,
             max_poses => Some(PathOutlet::open(
                 setup,
                 node,
-                &quad_msgs::tf::prefixed(&config.frame_prefix, quad_msgs::ODOM_FRAME),
+                &quad_msgs::tf::prefixed(frame_prefix, quad_msgs::ODOM_FRAME),
                 frames::steps_ns(config.path_every_steps, core.scenario().dt_s),
                 max_poses,
             )?),
         };
-        let markers = match config.publish_markers {
-            true => Some(MarkerOutlet::open(
+        let markers = if config.publish_markers {
+            Some(MarkerOutlet::open(
                 setup,
                 node,
-                &core.scenario().vehicle,
-                &config.frame_prefix,
+                vehicle,
+                frame_prefix,
                 config.path_every_steps,
-            )?),
-            false => None,
+            )?)
+        } else {
+            None
         };
         Ok(Self {
             odom: ResilientPublisher::new(node, "odometry", odom_topic, qos::reliable(), when_refused)?,

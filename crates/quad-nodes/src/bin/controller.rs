@@ -31,10 +31,7 @@ const TOPICS: &str = "subscribes odom (nav_msgs/Odometry), reference (quadrotor_
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("controller: error: {e:#}");
-        std::process::exit(1);
-    }
+    quad_nodes::exit_on_error("controller", run().await);
 }
 
 async fn run() -> anyhow::Result<()> {

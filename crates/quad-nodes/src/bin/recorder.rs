@@ -53,10 +53,7 @@ const STREAM_DEPTH: usize = 4 * ros2_edge::writer::DEFAULT_WINDOW;
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("recorder: error: {e:#}");
-        std::process::exit(1);
-    }
+    quad_nodes::exit_on_error("recorder", run().await);
 }
 
 /// After the stop, how long the recorder waits for a sample it has already

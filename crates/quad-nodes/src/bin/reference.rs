@@ -53,10 +53,7 @@ const TOPICS: &str =
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
-    if let Err(e) = run().await {
-        eprintln!("reference: error: {e:#}");
-        std::process::exit(1);
-    }
+    quad_nodes::exit_on_error("reference", run().await);
 }
 
 async fn run() -> anyhow::Result<()> {

@@ -477,11 +477,7 @@ fn a_controller_stopped_and_continued_flies_on() -> Outcome {
 fn a_plant_stopped_and_continued_never_hangs() -> Outcome {
     let mut nodes = launcher()?;
     let domain_id = nodes.domain_id();
-    nodes.spawn(REFERENCE, &[])?;
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    )?;
+    spawn_reference_and_controller(&mut nodes)?;
     let pause_at_s = 20.0;
     let probe = probe_status(domain_id, "status", pause_at_s);
     nodes.spawn(PLANT, &["--ros-args", "-p", "record_reference:=false"])?;
@@ -905,11 +901,7 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() -> Outcome {
 fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
     let mut nodes = launcher()?;
     let probe = probe_status(nodes.domain_id(), "status", 1.0);
-    nodes.spawn(REFERENCE, &[])?;
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    )?;
+    spawn_reference_and_controller(&mut nodes)?;
     spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0)?;
     // The ghost (the second plant started).
     nodes.spawn(

@@ -46,11 +46,7 @@ fn forged_heartbeats_and_gaps_neither_kill_the_plant_nor_end_its_commands() -> O
     let domain_id = nodes.domain_id();
     // Before the nodes, so that it hears their discovery from the start.
     let participant = DomainParticipant::new(domain_id).expect("DDS participant");
-    nodes.spawn(REFERENCE, &[])?;
-    nodes.spawn(
-        CONTROLLER,
-        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
-    )?;
+    spawn_reference_and_controller(&mut nodes)?;
     // Long enough that the attack (from 3 s for 6 s) ends well within it on a
     // loaded machine, and that a forged position acknowledged by the reader
     // would fill the controller's window (8.2 s after the first forged GAP) and

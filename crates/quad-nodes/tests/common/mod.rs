@@ -62,6 +62,17 @@ pub fn fresh_domain_id() -> u16 {
     domain_id
 }
 
+/// Starts the reference node and a controller flying integral backstepping:
+/// what a test that is about the plant flies it with.
+pub fn spawn_reference_and_controller(nodes: &mut Launcher) -> Outcome {
+    nodes.spawn(REFERENCE, &[])?;
+    nodes.spawn(
+        CONTROLLER,
+        &["--ros-args", "-p", "controller_type:=integral_backstepping"],
+    )?;
+    Ok(())
+}
+
 /// Starts a real-time plant flying `duration_s` for a test that is not about
 /// command freshness: it flies commands up to 0.5 s old (the defaults, 20 ms
 /// for `max_command_age_s` and 50 ms for `command_timeout_s`, turn a loaded

@@ -83,7 +83,10 @@ def test_a_round_trip_inside_the_margin_flies_the_reference(launcher):
     assert stale <= 0.03 * STEPS, f"{stale} stale-command steps inside the margin"
     figures = report.figures
     # In-process, backstepping's RMSE before the wind is 0.0111 m; measured
-    # here 0.0111 m with a 10 ms round trip and without the delay.
+    # here 0.0111 m with a 10 ms round trip and without the delay, and with two
+    # CPU hogs beside the harness (2026-12-24, six runs) 0.0111 to 0.0222 m
+    # with 0 to 7 stale steps. At a load of 20 (three builds beside it) 0.10 m
+    # was seen: this bound holds for the load CI states (docs/ci.md), not more.
     assert figures["rmse_m"] < 0.05, figures
     assert frames <= FRAMES_PER_FLIGHT_S_LIMIT * FLIGHT_S, \
         f"{frames} frames for {FLIGHT_S} s of flight: a HEARTBEAT/ACKNACK storm"
@@ -103,7 +106,8 @@ def test_a_start_under_ten_percent_loss_is_held_then_flown(launcher):
     # Flown by the controller for most of the flight, not held throughout.
     failsafe = report["failsafe_steps"]
     assert failsafe <= 0.5 * STEPS, f"{failsafe} of {STEPS} steps on the plant's own hold"
-    # Measured 2026-12-20: RMSE 0.08 to 0.20 m (0.011 m without loss): each lost
+    # Measured 2026-12-20: RMSE 0.08 to 0.20 m (0.011 m without loss; with two
+    # CPU hogs beside it, 2026-12-24, six runs: 0.14 to 0.24 m): each lost
     # command stalls the reliable, ordered command stream until it is repaired,
     # the plant holds the vehicle in episodes of about 0.15 s (docs/nodes.md).
     assert figures["rmse_m"] < 0.5, figures

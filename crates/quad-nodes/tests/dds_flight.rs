@@ -894,12 +894,13 @@ fn a_scenario_with_a_control_rate_flies_over_dds_as_in_process() -> Outcome {
     Ok(())
 }
 
-/// A reader of `command` that stops acknowledging (SIGSTOP: still matched until
-/// its lease ends, 50 s) fills the controller's reliable command window after
-/// 8,192 commands. The controller must drop, replace its writer and fly on: at
-/// da12f31 it waited on the ghost, and the plant flew on its failsafe from then on
-/// (11,232 failsafe steps, 1.44 m RMSE). The ghost is a second real-time plant
-/// with its odometry, clock and reference remapped away: it reads `command` only.
+/// A reader of `command` that stops acknowledging (SIGSTOP, with the lease of
+/// [`STOPPED_NODE_ENV`]: still matched) fills the controller's reliable command
+/// window after 8,192 commands. The controller must drop, replace its writer
+/// and fly on: at da12f31 it waited on the ghost, and the plant flew on its
+/// failsafe from then on (11,232 failsafe steps, 1.44 m RMSE). The ghost is a
+/// second real-time plant with its odometry, clock and reference remapped away:
+/// it reads `command` only.
 ///
 /// Not a test of command freshness: the flying plant takes commands up to 0.5 s
 /// old (20 ms and 50 ms by default), so that a loaded machine (two real-time
@@ -911,7 +912,7 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
     spawn_reference_and_controller(&mut nodes)?;
     spawn_realtime_plant_with_relaxed_freshness(&mut nodes, 16.0)?;
     // The ghost (the second plant started).
-    nodes.spawn(
+    nodes.spawn_with_env(
         PLANT,
         &[
             "--ros-args",
@@ -926,6 +927,7 @@ fn a_dead_reader_of_command_does_not_stall_the_controller() -> Outcome {
             "-r",
             "reference:=ghost/reference",
         ],
+        &STOPPED_NODE_ENV,
     )?;
     let seen = probe.recv_timeout(Duration::from_secs(60));
     assert!(seen.is_ok(), "the controller never flew: {seen:?}");

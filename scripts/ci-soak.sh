@@ -74,8 +74,12 @@ start_load() {
       CARGO_TERM_QUIET=true release_build
       (
         while :; do
-          ROS_DOMAIN_ID=7 "$repo/scripts/fly-dds.sh" --controllers pid --out "$work/beside" \
-            >"$work/beside.log" 2>&1 || echo "$me: the flight beside failed: $work/beside.log" >&2
+          if ROS_DOMAIN_ID=7 "$repo/scripts/fly-dds.sh" --controllers pid --out "$work/beside" \
+            >"$work/beside.log" 2>&1; then
+            echo flown >>"$work/beside-flights"
+          else
+            echo "$me: the flight beside failed: $work/beside.log" >&2
+          fi
         done
       ) &
       load_pgids+=("$!")
@@ -108,4 +112,7 @@ for ((run = 1; run <= runs; run++)); do
   rm -rf "$work/run-$run"
 done
 stop_load
+if [[ "$beside" == flight ]]; then
+  echo "$me: $(wc -l <"$work/beside-flights" 2>/dev/null || echo 0) flight(s) flown beside the runs"
+fi
 exit "$failed"
